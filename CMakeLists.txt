@@ -1,0 +1,79 @@
+cmake_minimum_required(VERSION 3.25)
+project(wiresim VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(WIRESIM_BUILD_TESTS "Build the test suite" ON)
+option(WIRESIM_BUILD_BENCHMARKS "Build the benchmarks" OFF)
+option(WIRESIM_BUILD_TUNER "Build the Ceres gain tuner" ON)
+option(WIRESIM_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(SUNDIALS 6 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(WIRESIM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Engine version and git revision for provenance in every result file.
+execute_process(COMMAND git -C "${CMAKE_SOURCE_DIR}" describe --always --dirty
+                OUTPUT_VARIABLE WIRESIM_GIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT WIRESIM_GIT)
+  set(WIRESIM_GIT "unknown")
+endif()
+configure_file(src/version.hpp.in "${CMAKE_BINARY_DIR}/generated/wiresim/version.hpp" @ONLY)
+
+# The model: pure functions of state and parameters (Eigen only; no TOML, no HDF5, no CVODE).
+add_library(wiresim_core
+  src/rotation.cpp
+  src/geometry.cpp
+  src/dynamics.cpp
+  src/regressor.cpp
+  src/trajectory.cpp
+  src/loads.cpp
+  src/scenario.cpp
+  src/feasibility.cpp
+)
+target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/generated")
+target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
+target_compile_definitions(wiresim_core PUBLIC EIGEN_MPL2_ONLY)
+
+# Studies, controllers, the hybrid integrator and results (no CLI, no Ceres).
+add_library(wiresim_lib
+  src/study.cpp
+)
+target_link_libraries(wiresim_lib PUBLIC
+  wiresim_core
+  tomlplusplus::tomlplusplus
+  SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared
+  SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared
+  hdf5::hdf5
+  OpenMP::OpenMP_CXX)
+
+add_executable(wiresim src/cli/main.cpp)
+target_link_libraries(wiresim PRIVATE wiresim_lib CLI11::CLI11)
+
+if(WIRESIM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(WIRESIM_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,71 @@
+// Rails, trolleys, wires and the 9x9 distribution matrix B (MODEL.md §2 and §4, paper eqs. 3-6, 27).
+#pragma once
+
+#include <array>
+
+#include "wiresim/types.hpp"
+
+namespace wiresim {
+
+/// Rail i: the line b + lambda s (|s| = 1), trolley travel lambda in [travel_min, travel_max].
+struct Rail {
+  Vec3 origin = Vec3::Zero();     ///< b_i, m (world frame, z down)
+  Vec3 direction = Vec3::UnitX(); ///< s_i, unit vector
+  double travel_min = -3.0;       ///< lambda_min, m
+  double travel_max = 10.0;       ///< lambda_max, m
+};
+
+/// The three rails and the wire attachment points rho_i (body frame, m).
+struct Geometry {
+  std::array<Rail, 3> rails;
+  std::array<Vec3, 3> attachments;
+};
+
+/// World-frame quantities of the wires at one pose, everything B needs.
+struct WireFrame {
+  std::array<Vec3, 3> lever;       ///< r_i = R rho_i
+  std::array<Vec3, 3> attachment;  ///< c_i = x + r_i
+  std::array<Vec3, 3> normal;      ///< n_i = (b_i - c_i) x s_i  (eq. 3)
+};
+
+WireFrame wire_frame(const Geometry& geometry, const Vec3& position, const Mat3& rotation);
+
+/// B = [[I, I, I], [S(r1), S(r2), S(r3)], [n1^T, 0, 0], [0, n2^T, 0], [0, 0, n3^T]] (eq. 5).
+Mat9 distribution_matrix(const WireFrame& frame);
+
+/// u = B^{-1} [w; 0] (eq. 27): the three tension vectors stacked.
+Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench);
+
+/// The wrench [sum T_i; sum r_i x T_i] that tension vectors u apply (top six rows of B u).
+Vec6 applied_wrench(const WireFrame& frame, const Vec9& u);
+
+/// Why a wire's trolley/length solution is degenerate (MODEL.md §4).
+enum class WireDegeneracy {
+  none,
+  zero_tension,        ///< |T_i| ~ 0: no wire direction is defined
+  parallel_to_rail,    ///< T_i parallel to s_i: the wire never meets the rail
+};
+
+/// Solution of c_i + mu_i T_i = b_i + lambda_i s_i for one wire.
+struct WireState {
+  double tension = 0.0;         ///< t_i = |T_i|, N
+  double signed_tension = 0.0;  ///< sign(mu_i) |T_i|: negative means the wire would have to push
+  double trolley = 0.0;         ///< lambda_i, m
+  double length = 0.0;          ///< l_i = |mu_i| t_i, m
+  double plane_residual = 0.0;  ///< n_i . T_i / (|n_i| |T_i|), should be ~0
+  WireDegeneracy degeneracy = WireDegeneracy::none;
+  bool pushing() const { return signed_tension < 0.0; }
+};
+
+/// Trolley position and wire length of each wire from its tension vector (MODEL.md §4),
+/// solved in the wire plane by least squares on [T_i, -s_i] [mu; lambda] = b_i - c_i.
+std::array<WireState, 3> solve_wires(const Geometry& geometry, const WireFrame& frame,
+                                     const Vec9& u);
+
+/// 2-norm condition number of B (singular values).
+double condition_number(const Mat9& b);
+
+/// Largest |lambda| a trolley may take before it is reported as "off any sensible rail".
+inline constexpr double kTrolleyFar = 1.0e6;
+
+}  // namespace wiresim

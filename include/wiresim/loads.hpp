@@ -1,0 +1,78 @@
+// External loads on the body: paper, gait, passive, material, table (MODEL.md §8).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "wiresim/dynamics.hpp"
+#include "wiresim/types.hpp"
+
+namespace wiresim {
+
+enum class LoadModel { paper, gait, passive, material, table };
+
+/// One sample of a tabulated load, t in s, force in N, torque in N m (world frame).
+struct LoadSample {
+  double t = 0.0;
+  Vec3 force = Vec3::Zero();
+  Vec3 torque = Vec3::Zero();
+};
+
+struct LoadSpec {
+  LoadModel model = LoadModel::paper;
+  double body_weight = 1000.0;  ///< W, N (gait, passive); the object's weight for material
+  double cadence = 1.0;         ///< steps per second (gait, passive)
+  double level = 1.0;           ///< gait-force level in [0, 1]: fraction of the envelope used
+  /// Foot lever arm in the walking frame (anterior, lateral, down), m: tau_d = r_foot x f_d.
+  Vec3 foot_lever = Vec3(0.0, 0.3, 1.0);
+  std::string table_file;           ///< CSV file, for `table`
+  std::vector<LoadSample> table;    ///< the file's samples, sorted by t
+};
+
+/// Horizontal unit vectors of the walking frame: anterior (along the reference's horizontal
+/// travel) and lateral (anterior rotated +90 deg about z); vertical is world +z (down).
+struct WalkingFrame {
+  Vec3 anterior = Vec3::UnitX();
+  Vec3 lateral = Vec3::UnitY();
+};
+
+WalkingFrame walking_frame(const Vec6& start, const Vec6& goal);
+
+/// A load model ready to evaluate: no allocation per call.
+class Load {
+ public:
+  Load() = default;
+  Load(const LoadSpec& spec, const WalkingFrame& frame);
+
+  Wrench at(double t) const;
+
+  /// Centre and half-width of the box that holds every value the load can take, per world
+  /// component: the envelope of MODEL.md §8 mapped through the walking frame by interval
+  /// arithmetic (torques through r_foot x f). For `paper` it is the paper's §4 ranges.
+  struct Envelope {
+    Wrench centre;
+    Wrench half_width;
+  };
+  Envelope envelope() const;
+
+  const LoadSpec& spec() const { return spec_; }
+
+ private:
+  LoadSpec spec_;
+  WalkingFrame frame_;
+  Vec3 lever_world_ = Vec3::Zero();
+};
+
+/// Normalised gait profiles, periodic with one step period, each with range exactly [-1, 1].
+/// Vertical: the double-hump dynamic-load-factor shape (harmonics 1 and 3 of the step rate);
+/// anterior-posterior: braking then propulsion (harmonics 1 and 2); medial-lateral: one
+/// oscillation per stride (half the step rate).
+double gait_vertical_profile(double phase);
+double gait_anterior_profile(double phase);
+double gait_lateral_profile(double phase);
+
+/// Reads a CSV load table with header t,fx,fy,fz,tx,ty,tz. Throws std::runtime_error naming
+/// the file and line on a malformed row, a missing file, or times that do not increase.
+std::vector<LoadSample> read_load_table(const std::string& path);
+
+}  // namespace wiresim

@@ -1,0 +1,118 @@
+// A fully resolved scenario: everything one simulation run needs, in SI units.
+// Study files (TOML) are parsed into this by the study loader (study.hpp); the model, the
+// controllers and the integrator read it and nothing else.
+#pragma once
+
+#include <array>
+#include <string>
+
+#include "wiresim/dynamics.hpp"
+#include "wiresim/geometry.hpp"
+#include "wiresim/loads.hpp"
+#include "wiresim/regressor.hpp"
+#include "wiresim/trajectory.hpp"
+#include "wiresim/types.hpp"
+
+namespace wiresim {
+
+enum class ControllerKind { adaptive, robust };
+
+/// How the robust term k o sgn(s) is realised (MODEL.md §7).
+enum class SwitchRealisation {
+  filippov,        ///< ideal sgn with sliding modes (equivalent control)
+  boundary_layer,  ///< sat(s / phi)
+  sampled,         ///< sampled-data controller at sample_rate with zero-order hold of u
+};
+
+/// A value per parameter group (mass, force, torque, inertia); force and torque are per axis.
+struct GroupValues {
+  double mass = 0.0;
+  Vec3 force = Vec3::Zero();
+  Vec3 torque = Vec3::Zero();
+  double inertia = 0.0;
+};
+
+/// How the robust nominals p_bar_R and bounds P are set (MODEL.md §6).
+enum class RobustBoundsSource {
+  envelope,  ///< mass from `bound.mass`; force and torque from the load envelope (loads.hpp)
+  explicit_, ///< exactly the study's `nominal` and `bound` tables
+};
+
+struct ControllerSpec {
+  ControllerKind kind = ControllerKind::adaptive;
+  ParameterLayout layout = ParameterLayout::paper18;
+  SwitchRealisation realisation = SwitchRealisation::filippov;
+  Vec6 lambda = Vec6::Constant(10.0);                        ///< Lambda, 1/s
+  Vec6 kd = (Vec6() << 2000, 2000, 2000, 50, 50, 50).finished();  ///< K_D: N s/m, N m s/rad
+  Vec6 eta = (Vec6() << 5, 5, 5, 1, 1, 1).finished();             ///< eta: N, N m
+  Vec6 boundary_layer = Vec6::Constant(0.01);  ///< phi: m/s (position), rad/s (attitude)
+  double sample_rate = 1000.0;                 ///< f_c, Hz (sampled realisation)
+  /// Gamma^{-1} per group (mass, force, torque, inertia).
+  GroupValues adaptation_rate{1e3, Vec3::Constant(1e5), Vec3::Constant(2e3), 10.0};
+  /// Initial estimates: mass (kg, every mass entry), force (N), torque (N m) and the J0
+  /// estimate as a fraction of the true J0 (`inertia`).
+  GroupValues initial_estimate{8.0, Vec3(25, 0, 1050), Vec3(25, 0, 0), 0.5};
+  /// Groups held robustly (not adapted) by the robust controller; the rest are adapted.
+  std::array<bool, 4> robust_groups{true, true, true, false};
+  RobustBoundsSource bounds_source = RobustBoundsSource::explicit_;
+  GroupValues nominal{8.0, Vec3(25, 0, 1050), Vec3(25, 0, 0), 0.0};
+  GroupValues bound{3.0, Vec3(225, 25, 350), Vec3(225, 25, 25), 0.0};
+  /// Smooth bound sqrt(y^2 + eps^2) >= |y| used for |Y_R,ij| in k_i (MODEL.md §7 kinks);
+  /// 0 uses |y| itself.
+  double gain_smoothing = 1e-3;
+  /// Projection of p_hat onto the physical box (sampled realisation): mass in
+  /// [mass_min, mass_max], each J0 entry within inertia_scale_max * max(diag J0_true)...
+  bool projection = false;
+  bool projection_set = false;  ///< whether the study set `projection` (else the default applies)
+  double projection_mass_min = 0.1;
+  double projection_mass_max = 1000.0;
+  double projection_inertia_max = 100.0;  ///< |J0_ij| bound, kg m^2; diagonal kept >= 1e-6
+  double sliding_stabilisation = 20.0;    ///< alpha, 1/s: ds_S/dt = -alpha s_S while sliding
+};
+
+enum class IntegratorMethod { bdf, adams };
+
+struct SolverSpec {
+  IntegratorMethod method = IntegratorMethod::bdf;
+  double rtol = 1e-6;
+  double atol = 1e-9;
+  double horizon = 10.0;         ///< s
+  long max_steps = 500000;       ///< per run
+  double max_step = 0.0;         ///< s, 0 = no limit
+  int max_events_at_instant = 20;  ///< restarts allowed at one instant before a chattering error
+  double sliding_tolerance = 1e-8; ///< |s_i| below which a component is tested for sliding
+  bool sliding = true;             ///< Filippov sliding on (off: plain switching, chatters)
+  double chattering_window = 0.05; ///< s; more than chattering_events events in it is chattering
+  int chattering_events = 200;
+};
+
+struct OutputSpec {
+  double interval = 0.01;  ///< stored time-series grid, s (a multiple of the 1 ms metric grid)
+};
+
+/// Initial state: pose and twist; by default at rest on the reference start.
+struct InitialState {
+  Vec6 pose_offset = Vec6::Zero();  ///< q(0) - q_d(0): m, rad
+  Vec6 twist = Vec6::Zero();        ///< nu(0) = (v, omega): m/s, rad/s
+};
+
+struct Scenario {
+  std::string name = "paper";
+  Geometry geometry;
+  Body body;
+  ReferenceSpec reference;
+  LoadSpec loads;
+  ControllerSpec controller;
+  SolverSpec solver;
+  OutputSpec output;
+  InitialState initial;
+  double pitch_guard = 80.0 * 3.14159265358979323846 / 180.0;  ///< rad, refuse |pitch| >= this
+};
+
+/// The paper's scenario (MODEL.md §9) with the default rail layout: the embedded default.
+Scenario paper_scenario();
+
+/// The rail layout of MODEL.md §9 (also data/paper_rails.toml).
+Geometry paper_geometry();
+
+}  // namespace wiresim

@@ -1,0 +1,61 @@
+// Study files (TOML): a base scenario plus sweep axes, parsed and validated into run specs.
+// Every error names the file, the key and the line (StudyError).
+#pragma once
+
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "wiresim/scenario.hpp"
+
+namespace wiresim {
+
+/// A problem in a study file: "FILE:LINE:COL: key 'a.b': what is wrong".
+class StudyError : public std::runtime_error {
+ public:
+  StudyError(std::string file, int line, int column, std::string key, const std::string& what);
+  const std::string& file() const { return file_; }
+  int line() const { return line_; }
+  int column() const { return column_; }
+  const std::string& key() const { return key_; }
+
+ private:
+  std::string file_;
+  int line_;
+  int column_;
+  std::string key_;
+};
+
+/// One run of a study: its stable id, the values of the swept keys, the resolved scenario.
+struct RunSpec {
+  std::string id;                                          ///< "run-00042": Cartesian index
+  int index = 0;
+  std::vector<std::pair<std::string, std::string>> swept;  ///< (dotted key, value as text)
+  Scenario scenario;
+};
+
+struct Study {
+  std::string path;  ///< as given
+  std::string text;  ///< the study file's text, verbatim (provenance)
+  std::string name;
+  Scenario base;
+  std::vector<std::string> swept_keys;  ///< dotted keys of every sweep axis, in order
+  std::vector<RunSpec> runs;            ///< Cartesian product of the axes (1 run if none)
+  /// Source line of every key and table that was set, by dotted key ("geometry", "body.mass").
+  std::map<std::string, int> key_lines;
+  /// Line of a dotted key or, failing that, of its nearest enclosing table; 0 if unknown.
+  int line_of(const std::string& key) const;
+};
+
+/// Parses and validates a study file. Throws StudyError.
+Study load_study(const std::string& path);
+
+/// Same, from text; `path` is used in messages and to resolve relative file names.
+Study load_study_text(const std::string& text, const std::string& path);
+
+/// The embedded default study (the paper's scenario, both controllers).
+const char* default_study_text();
+
+}  // namespace wiresim

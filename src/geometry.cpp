@@ -1,0 +1,93 @@
+#include "wiresim/geometry.hpp"
+
+#include <Eigen/LU>
+#include <Eigen/SVD>
+#include <cmath>
+
+#include "wiresim/rotation.hpp"
+
+namespace wiresim {
+
+WireFrame wire_frame(const Geometry& geometry, const Vec3& position, const Mat3& rotation) {
+  WireFrame f;
+  for (int i = 0; i < 3; ++i) {
+    f.lever[i] = rotation * geometry.attachments[i];
+    f.attachment[i] = position + f.lever[i];
+    const Rail& rail = geometry.rails[i];
+    f.normal[i] = (rail.origin - f.attachment[i]).cross(rail.direction);
+  }
+  return f;
+}
+
+Mat9 distribution_matrix(const WireFrame& frame) {
+  Mat9 b = Mat9::Zero();
+  for (int i = 0; i < 3; ++i) {
+    b.block<3, 3>(0, 3 * i).setIdentity();
+    b.block<3, 3>(3, 3 * i) = skew(frame.lever[i]);
+    b.block<1, 3>(6 + i, 3 * i) = frame.normal[i].transpose();
+  }
+  return b;
+}
+
+Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench) {
+  Vec9 rhs;
+  rhs << wrench, Vec3::Zero();
+  return b.partialPivLu().solve(rhs);
+}
+
+Vec6 applied_wrench(const WireFrame& frame, const Vec9& u) {
+  Vec6 w = Vec6::Zero();
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 t = u.segment<3>(3 * i);
+    w.head<3>() += t;
+    w.tail<3>() += frame.lever[i].cross(t);
+  }
+  return w;
+}
+
+std::array<WireState, 3> solve_wires(const Geometry& geometry, const WireFrame& frame,
+                                     const Vec9& u) {
+  std::array<WireState, 3> out;
+  for (int i = 0; i < 3; ++i) {
+    const Rail& rail = geometry.rails[i];
+    const Vec3 t = u.segment<3>(3 * i);
+    WireState& w = out[i];
+    w.tension = t.norm();
+    const double scale = std::max(1.0, u.norm());
+    if (w.tension <= 1e-12 * scale) {
+      w.degeneracy = WireDegeneracy::zero_tension;
+      continue;
+    }
+    const double nn = frame.normal[i].norm();
+    w.plane_residual = nn > 0.0 ? frame.normal[i].dot(t) / (nn * w.tension) : 0.0;
+    // Least squares on A [mu; lambda] = d, A = [T, -s]: the normal equations are 2x2.
+    const Vec3 d = rail.origin - frame.attachment[i];
+    const Vec3& s = rail.direction;
+    const double tt = t.dot(t), ts = t.dot(s), ss = s.dot(s);
+    const double det = tt * ss - ts * ts;  // = |T x s|^2
+    if (det <= 1e-12 * tt * ss) {
+      w.degeneracy = WireDegeneracy::parallel_to_rail;
+      w.signed_tension = w.tension;  // no defined sign; reported through the degeneracy
+      continue;
+    }
+    const double td = t.dot(d), sd = s.dot(d);
+    const double mu = (ss * td - ts * sd) / det;
+    const double lambda = -(tt * sd - ts * td) / det;
+    w.trolley = lambda;
+    w.length = std::abs(mu) * w.tension;
+    w.signed_tension = mu > 0.0 ? w.tension : -w.tension;
+  }
+  return out;
+}
+
+double condition_number(const Mat9& b) {
+  // GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's fixed-size JacobiSVD.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+  const Eigen::JacobiSVD<Mat9> svd(b);
+  const Vec9 sv = svd.singularValues();
+#pragma GCC diagnostic pop
+  return sv(0) / sv(8);
+}
+
+}  // namespace wiresim

@@ -1,0 +1,24 @@
+#include "wiresim/trajectory.hpp"
+
+#include <algorithm>
+
+namespace wiresim {
+
+ReferencePoint reference_at(const ReferenceSpec& spec, double t) {
+  const double tf = spec.duration;
+  const double tau = std::clamp(t / tf, 0.0, 1.0);
+  const double tau2 = tau * tau, tau3 = tau2 * tau;
+  const double s = tau3 * (10.0 - 15.0 * tau + 6.0 * tau2);
+  const double ds = 30.0 * tau2 * (1.0 - 2.0 * tau + tau2) / tf;
+  const double dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau2) / (tf * tf);
+  const Vec6 delta = spec.goal - spec.start;
+  ReferencePoint p;
+  p.q = spec.start + s * delta;
+  if (t > 0.0 && t < tf) {
+    p.q_dot = ds * delta;
+    p.q_ddot = dds * delta;
+  }
+  return p;
+}
+
+}  // namespace wiresim

@@ -1,0 +1,123 @@
+// Load models of MODEL.md §8: bounds, period, torques.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "wiresim/loads.hpp"
+#include "wiresim/rotation.hpp"
+
+namespace wiresim {
+namespace {
+
+TEST(GaitLoads, StayWithinThePaperEnvelopeAndReachIt) {
+  LoadSpec spec;
+  spec.model = LoadModel::gait;
+  spec.body_weight = 800.0;
+  spec.cadence = 1.7;
+  const WalkingFrame frame = walking_frame((Vec6() << 0, 0, 1, 0, 0, 0).finished(),
+                                           (Vec6() << 3, 4, 1, 0, 0, 0).finished());
+  const Load load(spec, frame);
+  double vmin = 1e9, vmax = -1e9, amin = 1e9, amax = -1e9, lmin = 1e9, lmax = -1e9;
+  for (int k = 0; k <= 200000; ++k) {
+    const double t = k * 1e-5 * 2.0 / spec.cadence;  // two full steps (one stride)
+    const Vec3 f = load.at(t).force;
+    const double v = f.z(), a = f.dot(frame.anterior), l = f.dot(frame.lateral);
+    vmin = std::min(vmin, v), vmax = std::max(vmax, v);
+    amin = std::min(amin, a), amax = std::max(amax, a);
+    lmin = std::min(lmin, l), lmax = std::max(lmax, l);
+  }
+  const double w = spec.body_weight;
+  EXPECT_NEAR(vmin, 0.7 * w, 1e-3);
+  EXPECT_NEAR(vmax, 1.4 * w, 1e-3);
+  EXPECT_NEAR(amin, -0.20 * w, 1e-3);
+  EXPECT_NEAR(amax, 0.25 * w, 1e-3);
+  EXPECT_NEAR(lmin, -0.025 * w, 1e-3);
+  EXPECT_NEAR(lmax, 0.025 * w, 1e-3);
+}
+
+TEST(GaitLoads, AreHarmonicAndPeriodicWithTheStride) {
+  LoadSpec spec;
+  spec.model = LoadModel::gait;
+  spec.cadence = 2.0;  // steps per second: vertical/anterior period 0.5 s, lateral 1 s
+  const Load load(spec, WalkingFrame{});
+  for (double t : {0.013, 0.21, 0.77, 1.3}) {
+    const Wrench a = load.at(t), b = load.at(t + 1.0);
+    EXPECT_LT((a.force - b.force).norm(), 1e-9);
+    EXPECT_NEAR(load.at(t).force.z(), load.at(t + 0.5).force.z(), 1e-9);
+    EXPECT_NEAR(load.at(t).force.x(), load.at(t + 0.5).force.x(), 1e-9);
+  }
+  // more than one harmonic: the vertical profile is not a pure sine of the step rate
+  const double v0 = load.at(0.0).force.z(), v1 = load.at(0.125).force.z(),
+               v2 = load.at(0.25).force.z(), v3 = load.at(0.375).force.z();
+  EXPECT_GT(std::abs((v1 - v0) + (v3 - v2)), 1.0);
+}
+
+TEST(GaitLoads, TorqueIsFootLeverCrossForce) {
+  LoadSpec spec;
+  spec.model = LoadModel::gait;
+  const WalkingFrame frame{Vec3(0.6, 0.8, 0), Vec3(-0.8, 0.6, 0)};
+  const Load load(spec, frame);
+  const Vec3 r = frame.anterior * 0.0 + frame.lateral * 0.3 + Vec3::UnitZ() * 1.0;
+  const Wrench w = load.at(0.31);
+  EXPECT_LT((w.torque - r.cross(w.force)).norm(), 1e-9);
+}
+
+TEST(GaitLoads, EnvelopeHoldsEverySample) {
+  LoadSpec spec;
+  spec.model = LoadModel::gait;
+  spec.body_weight = 1100.0;
+  spec.level = 0.6;
+  const WalkingFrame frame{Vec3(0.6, 0.8, 0), Vec3(-0.8, 0.6, 0)};
+  const Load load(spec, frame);
+  const auto env = load.envelope();
+  for (int k = 0; k < 5000; ++k) {
+    const Wrench w = load.at(k * 1e-3);
+    EXPECT_TRUE(((w.force - env.centre.force).cwiseAbs().array() <=
+                 env.half_width.force.array() + 1e-6).all());
+    EXPECT_TRUE(((w.torque - env.centre.torque).cwiseAbs().array() <=
+                 env.half_width.torque.array() + 1e-6).all());
+  }
+}
+
+TEST(PaperLoads, AreTheLiteralNumbersAndSitOnTheEnvelope) {
+  const Load load(LoadSpec{}, WalkingFrame{});
+  const Wrench w = load.at(0.5);
+  EXPECT_NEAR(w.force.z(), 1400.0, 1e-9);
+  EXPECT_LT((w.torque - Vec3(250, 25, 0)).norm(), 1e-12);
+  const auto env = load.envelope();
+  EXPECT_NEAR(env.centre.force.x() + env.half_width.force.x(), 250.0, 1e-12);
+  EXPECT_NEAR(env.centre.force.z() + env.half_width.force.z(), 1400.0, 1e-12);
+}
+
+TEST(TableLoads, InterpolateLinearlyAndRejectMalformedRows) {
+  const std::string path = ::testing::TempDir() + "/loads_ok.csv";
+  {
+    std::ofstream f(path);
+    f << "t,fx,fy,fz,tx,ty,tz\n0,0,0,1000,0,0,0\n1,10,0,1200,2,0,0\n";
+  }
+  LoadSpec spec;
+  spec.model = LoadModel::table;
+  spec.table = read_load_table(path);
+  const Load load(spec, WalkingFrame{});
+  EXPECT_NEAR(load.at(0.25).force.z(), 1050.0, 1e-9);
+  EXPECT_NEAR(load.at(0.5).torque.x(), 1.0, 1e-12);
+  EXPECT_NEAR(load.at(3.0).force.x(), 10.0, 1e-12);
+
+  const std::string bad = ::testing::TempDir() + "/loads_bad.csv";
+  {
+    std::ofstream f(bad);
+    f << "t,fx,fy,fz,tx,ty,tz\n0,0,0,1000,0,0,0\n1,10,zero,1200,2,0,0\n";
+  }
+  try {
+    read_load_table(bad);
+    FAIL() << "malformed row accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("loads_bad.csv:3"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("column 3"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(read_load_table(::testing::TempDir() + "/missing.csv"), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace wiresim
