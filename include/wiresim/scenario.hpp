@@ -66,7 +66,7 @@ struct ControllerSpec {
   bool projection_set = false;  ///< whether the study set `projection` (else the default applies)
   double projection_mass_min = 0.1;
   double projection_mass_max = 1000.0;
-  double projection_inertia_max = 100.0;  ///< |J0_ij| bound, kg m^2; diagonal kept >= 1e-6
+  double projection_inertia_max = 1.0;  ///< |J0_ij| bound, kg m^2; diagonal kept >= 1e-6 max J0
   double sliding_stabilisation = 20.0;    ///< alpha, 1/s: ds_S/dt = -alpha s_S while sliding
 };
 

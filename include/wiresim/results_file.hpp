@@ -1,0 +1,45 @@
+// HDF5 result files (C API only; every call from one thread at a time).
+//
+// Crash safety: a study writes each completed run to its own small HDF5 file inside a work
+// directory (written as NAME.part, closed, then renamed atomically), and lists it in a
+// manifest. The study file that users open is assembled from those run files at the end
+// (again written as .part and renamed). A study killed at any moment leaves only closed,
+// readable run files; `--resume` assembles from them and runs only what is missing.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "wiresim/results.hpp"
+#include "wiresim/study.hpp"
+
+namespace wiresim {
+
+/// Provenance stored as attributes on the study file's root group.
+struct Provenance {
+  std::string study_path;
+  std::string study_text;       ///< the study file's text, verbatim
+  std::string study_hash;       ///< hex FNV-1a 64 of study_text: resume refuses another study
+  std::string engine_version;   ///< kVersion
+  std::string git_revision;     ///< kGitRevision
+  std::string created;          ///< ISO 8601 UTC
+  std::string command_line;
+};
+
+Provenance make_provenance(const Study& study, const std::string& command_line);
+
+/// Writes one completed run (its resolved parameters, summary, events and time series) to
+/// `path` atomically: `path + ".part"`, closed, renamed. Throws std::runtime_error on failure.
+void write_run_file(const std::string& path, const RunSpec& spec, const RunResult& result,
+                    const Provenance& provenance);
+
+/// Reads back the summary of a run file (for resume and for assembling the summary table).
+RunSummary read_run_summary(const std::string& path);
+
+/// Assembles the study file at `output` from run files (in run order): root attributes from
+/// `provenance`, one group /runs/<id> per run (copied whole from its run file), and the
+/// table /summary with one row per run. Written as `output + ".part"` and renamed.
+void assemble_study_file(const std::string& output, const Study& study,
+                         const std::vector<std::string>& run_files, const Provenance& provenance);
+
+}  // namespace wiresim

@@ -1,0 +1,841 @@
+#include "wiresim/simulation.hpp"
+
+#include <cvode/cvode.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <Eigen/LU>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <stdexcept>
+
+#include "wiresim/controller.hpp"
+#include "wiresim/geometry.hpp"
+#include "wiresim/rotation.hpp"
+
+namespace wiresim {
+
+// ---------------------------------------------------------------------------------------------
+// Switching LCP (MODEL.md §7)
+// ---------------------------------------------------------------------------------------------
+
+unsigned solve_switching_lcp(const Mat6& am, const Vec6& a, unsigned candidates, Vec6& sigma,
+                             double tie) {
+  int idx[6];
+  int nc = 0;
+  for (int i = 0; i < 6; ++i)
+    if (candidates & (1u << i)) idx[nc++] = i;
+  if (nc == 0) return 0;
+  int combos = 1;
+  for (int c = 0; c < nc; ++c) combos *= 3;
+  const double dscale = 1e-9 * (1.0 + a.cwiseAbs().maxCoeff());
+  unsigned best_set = 0;
+  Vec6 best_sigma = sigma;
+  int best_sliding = 7;
+  bool found = false;
+  // Enumerate every assignment (slide, +1, -1) of the candidates; A is a P-matrix, so exactly
+  // one is consistent (up to ties, resolved towards clamping).
+  for (int code = 0; code < combos; ++code) {
+    Vec6 sg = sigma;
+    unsigned set = 0;
+    int sliding = 0;
+    int cc = code;
+    for (int c = 0; c < nc; ++c) {
+      const int choice = cc % 3;
+      cc /= 3;
+      if (choice == 0) {
+        set |= 1u << idx[c];
+        ++sliding;
+      } else {
+        sg(idx[c]) = choice == 1 ? 1.0 : -1.0;
+      }
+    }
+    if (sliding >= best_sliding) continue;  // prefer fewer sliding components (tie rule)
+    if (sliding > 0) {
+      // rows of S: A_S. sigma = a_S; the others fixed.
+      Mat6 m = Mat6::Identity();
+      Vec6 r = sg;
+      for (int i = 0; i < 6; ++i)
+        if (set & (1u << i)) {
+          m.row(i) = am.row(i);
+          r(i) = a(i);
+        }
+      sg = m.partialPivLu().solve(r);
+      bool ok = true;
+      for (int i = 0; i < 6; ++i)
+        if ((set & (1u << i)) && !(std::abs(sg(i)) < 1.0 - tie)) ok = false;
+      if (!ok) continue;
+    }
+    const Vec6 d = a - am * sg;
+    bool ok = true;
+    for (int c = 0; c < nc; ++c) {
+      const int i = idx[c];
+      if (set & (1u << i)) continue;
+      if (sg(i) > 0 && d(i) < -dscale) ok = false;
+      if (sg(i) < 0 && d(i) > dscale) ok = false;
+    }
+    if (!ok) continue;
+    found = true;
+    best_sliding = sliding;
+    best_set = set;
+    best_sigma = sg;
+  }
+  if (!found) {
+    // Cannot happen for a P-matrix; keep the previous modes rather than invent one.
+    return 0;
+  }
+  sigma = best_sigma;
+  return best_set;
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// SUNDIALS resources, owned (SUNDIALS examples: one context per integration, every flag checked)
+// ---------------------------------------------------------------------------------------------
+
+// Ends a run early; the summary already says why.
+struct StopRun {};
+
+struct CvodeError : std::runtime_error {
+  CvodeError(const std::string& call, int flag)
+      : std::runtime_error(call + " failed with " + CVodeGetReturnFlagName(flag)), flag(flag) {}
+  int flag;
+};
+
+void check(int flag, const char* call) {
+  if (flag < 0) throw CvodeError(call, flag);
+}
+
+struct Sundials {
+  SUNContext ctx = nullptr;
+  N_Vector y = nullptr;
+  SUNMatrix jac = nullptr;
+  SUNLinearSolver ls = nullptr;
+  void* mem = nullptr;
+  explicit Sundials(int n, IntegratorMethod method) {
+    if (SUNContext_Create(nullptr, &ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
+    y = N_VNew_Serial(n, ctx);
+    mem = CVodeCreate(method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, ctx);
+    if (!y || !mem) throw std::runtime_error("CVODE allocation failed");
+  }
+  ~Sundials() {
+    if (mem) CVodeFree(&mem);
+    if (ls) SUNLinSolFree(ls);
+    if (jac) SUNMatDestroy(jac);
+    if (y) N_VDestroy(y);
+    if (ctx) SUNContext_Free(&ctx);
+  }
+  Sundials(const Sundials&) = delete;
+  Sundials& operator=(const Sundials&) = delete;
+  double* data() { return N_VGetArrayPointer(y); }
+};
+
+// Root function slots.
+constexpr int kRootComponents = 0;   // 0..5: switching surfaces / sliding exits / layer corners
+constexpr int kRootTension = 6;      // 6..8: signed tension of wire i
+constexpr int kRootTrolleyLow = 9;   // 9..11: lambda_i - lambda_min
+constexpr int kRootTrolleyHigh = 12; // 12..14: lambda_max - lambda_i
+constexpr int kRootPitch = 15;       // pitch guard - |pitch|
+constexpr int kRoots = 16;
+
+// ---------------------------------------------------------------------------------------------
+// The closed-loop system: state y = [q (6), nu (6), p_hat_E (n_a, continuous adaptation only)]
+// ---------------------------------------------------------------------------------------------
+
+struct Evaluation {
+  TrackingState ts;
+  ControlOutput ctrl;
+  Vec6 sigma;       ///< switching values used (sgn, sigma_eq, sat)
+  Vec6 wrench;      ///< wrench applied to the body
+  Vec6 nu_dot;
+  Vec9 u;           ///< commanded tension vectors
+  Wrench load;
+};
+
+class ClosedLoop {
+ public:
+  explicit ClosedLoop(const Scenario& s)
+      : s_(s),
+        load_(s.loads, walking_frame(s.reference.start, s.reference.goal)),
+        law_(make_control_law(s, load_)),
+        j0_inv_(s.body.inertia.inverse()) {
+    // `sampled` applies to either law (a controller board); filippov / boundary_layer only
+    // concern the robust term.
+    realisation_ = s.controller.realisation;
+    sampled_ = realisation_ == SwitchRealisation::sampled;
+    switching_ = law_.kind == ControllerKind::robust && !sampled_;
+    adapt_in_state_ = !sampled_;
+    n_state_ = 12 + (adapt_in_state_ ? law_.n_adapted : 0);
+    p_hat_.resize(law_.n_adapted);
+    for (int a = 0; a < law_.n_adapted; ++a) p_hat_(a) = law_.initial(law_.adapted[a]);
+    sigma_.setZero();
+    held_u_.setZero();
+    projection_ = s.controller.projection_set ? s.controller.projection : sampled_;
+  }
+
+  int state_size() const { return n_state_; }
+  const Scenario& scenario() const { return s_; }
+  const ControlLaw& law() const { return law_; }
+  const Load& load() const { return load_; }
+  bool switching() const { return switching_; }
+  bool sampled() const { return sampled_; }
+  SwitchRealisation realisation() const { return realisation_; }
+
+  void initial_state(double* y) const {
+    const ReferencePoint ref = reference_at(s_.reference, 0.0);
+    const Vec6 q = ref.q + s_.initial.pose_offset;
+    for (int i = 0; i < 6; ++i) {
+      y[i] = q(i);
+      y[6 + i] = s_.initial.twist(i);
+    }
+    if (adapt_in_state_)
+      for (int a = 0; a < law_.n_adapted; ++a) y[12 + a] = p_hat_(a);
+  }
+
+  ParamVec adapted_estimates(const double* y) const {
+    if (!adapt_in_state_) return p_hat_;
+    ParamVec p(law_.n_adapted);
+    for (int a = 0; a < law_.n_adapted; ++a) p(a) = y[12 + a];
+    return p;
+  }
+
+  // M^{-1} diag(k) with the true parameters (the simulator knows them).
+  Mat6 inverse_mass_times_gain(const Mat3& rot, const Vec6& k) const {
+    Mat6 minv = Mat6::Zero();
+    minv.topLeftCorner<3, 3>() = Mat3::Identity() / s_.body.mass;
+    minv.bottomRightCorner<3, 3>() = rot * j0_inv_ * rot.transpose();
+    return minv * k.asDiagonal();
+  }
+
+  /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots).
+  Evaluation evaluate(double t, const double* y, bool with_tensions) const {
+    Evaluation ev;
+    const Eigen::Map<const Vec6> q(y), nu(y + 6);
+    ev.load = load_.at(t);
+    ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
+    if (sampled_) {
+      // Zero-order hold of the tension vectors commanded at the last sample.
+      const WireFrame frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+      ev.u = held_u_;
+      ev.wrench = applied_wrench(frame, held_u_);
+      ev.sigma = sigma_;
+      ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+      ev.ctrl.k.setZero();
+      return ev;
+    }
+    ev.ctrl = control_output(law_, ev.ts, nu.tail<3>(), adapted_estimates(y));
+    ev.sigma.setZero();
+    if (switching_) ev.sigma = switching_values(ev, nu);
+    ev.wrench = ev.ctrl.w0 - ev.ctrl.k.cwiseProduct(ev.sigma);
+    ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+    if (with_tensions) ev.u = tensions(q, ev.ts.rotation, ev.wrench);
+    return ev;
+  }
+
+  Vec9 tensions(const Eigen::Map<const Vec6>& q, const Mat3& rot, const Vec6& w) const {
+    const WireFrame frame = wire_frame(s_.geometry, q.head<3>(), rot);
+    return wire_tension_vectors(distribution_matrix(frame), w);
+  }
+
+  /// Switching values sigma for the frozen modes: +-1 off the surfaces, the equivalent value
+  /// on the sliding set (ds_S/dt = -alpha s_S), sat(s/phi) inside a boundary layer.
+  Vec6 switching_values(const Evaluation& ev, const Eigen::Map<const Vec6>& nu) const {
+    Vec6 sg = sigma_;
+    if (realisation_ == SwitchRealisation::boundary_layer) {
+      for (int i = 0; i < 6; ++i)
+        if (inside_ & (1u << i)) sg(i) = ev.ts.s(i) / law_.phi(i);
+      return sg;
+    }
+    if (sliding_ == 0) return sg;
+    // ds/dt = a - M^{-1} K sigma, a = M^{-1}(w0 - C nu - G) - nu_r_dot.
+    const Vec6 nu_dot0 = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.ctrl.w0);
+    const Vec6 a = nu_dot0 - ev.ts.nu_r_dot;
+    const Mat6 am = inverse_mass_times_gain(ev.ts.rotation, ev.ctrl.k);
+    Mat6 m = Mat6::Identity();
+    Vec6 r = sg;
+    const double alpha = s_.controller.sliding_stabilisation;
+    for (int i = 0; i < 6; ++i)
+      if (sliding_ & (1u << i)) {
+        m.row(i) = am.row(i);
+        r(i) = a(i) + alpha * ev.ts.s(i);
+      }
+    return m.partialPivLu().solve(r);
+  }
+
+  void rhs(double t, const double* y, double* ydot) const {
+    const Evaluation ev = evaluate(t, y, false);
+    const Eigen::Map<const Vec6> nu(y + 6);
+    const Vec3 theta_dot = euler_rates(Vec3(y[3], y[4], y[5]), nu.tail<3>());
+    for (int i = 0; i < 3; ++i) {
+      ydot[i] = nu(i);
+      ydot[3 + i] = theta_dot(i);
+    }
+    for (int i = 0; i < 6; ++i) ydot[6 + i] = ev.nu_dot(i);
+    if (adapt_in_state_)
+      for (int a = 0; a < law_.n_adapted; ++a) ydot[12 + a] = ev.ctrl.p_hat_dot(a);
+  }
+
+  void roots(double t, const double* y, double* g) const {
+    const Evaluation ev = evaluate(t, y, true);
+    for (int i = 0; i < 6; ++i) g[kRootComponents + i] = component_root(ev, i);
+    const Eigen::Map<const Vec6> q(y);
+    const WireFrame frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+    const auto wires = solve_wires(s_.geometry, frame, ev.u);
+    for (int i = 0; i < 3; ++i) {
+      const Rail& rail = s_.geometry.rails[i];
+      const bool ok = wires[i].degeneracy == WireDegeneracy::none;
+      g[kRootTension + i] = ok ? wires[i].signed_tension : 1.0;
+      g[kRootTrolleyLow + i] = ok ? wires[i].trolley - rail.travel_min : 1.0;
+      g[kRootTrolleyHigh + i] = ok ? rail.travel_max - wires[i].trolley : 1.0;
+    }
+    g[kRootPitch] = s_.pitch_guard - std::abs(y[4]);
+  }
+
+  double component_root(const Evaluation& ev, int i) const {
+    if (!switching_ || sampled_) return 1.0;
+    const unsigned bit = 1u << i;
+    if (realisation_ == SwitchRealisation::boundary_layer)
+      return (inside_ & bit) ? law_.phi(i) - std::abs(ev.ts.s(i))
+                             : sigma_(i) * ev.ts.s(i) - law_.phi(i);
+    if (sliding_ & bit) return 1.0 - std::abs(ev.sigma(i));
+    return ev.ts.s(i);
+  }
+
+  void root_directions(int* dir) const {
+    for (int i = 0; i < kRoots; ++i) dir[i] = 0;
+    for (int i = 0; i < 6; ++i) {
+      const unsigned bit = 1u << i;
+      if (!switching_ || sampled_) continue;
+      if (realisation_ == SwitchRealisation::boundary_layer || (sliding_ & bit))
+        dir[i] = -1;
+      else
+        dir[i] = sigma_(i) > 0 ? -1 : 1;
+    }
+    dir[kRootPitch] = -1;
+  }
+
+  // --- modes ---------------------------------------------------------------------------------
+  unsigned sliding() const { return sliding_; }
+  unsigned inside() const { return inside_; }
+  const Vec6& sigma() const { return sigma_; }
+
+  struct ModeChange {
+    int index;
+    EventKind kind;
+    double value;
+  };
+
+  /// Re-decides the modes at (t, y) after the component roots in `fired` (bit mask). Returns
+  /// the changes. `initial`: decide every component at t = 0.
+  int decide_modes(double t, const double* y, unsigned fired, bool initial,
+                   ModeChange* changes) {
+    int n = 0;
+    const Eigen::Map<const Vec6> nu(y + 6);
+    if (!switching_ || sampled_) return 0;
+    const TrackingState ts = tracking_state(s_.reference, law_.lambda, t,
+                                            Eigen::Map<const Vec6>(y), nu);
+    if (realisation_ == SwitchRealisation::boundary_layer) {
+      for (int i = 0; i < 6; ++i) {
+        const unsigned bit = 1u << i;
+        const bool was = inside_ & bit;
+        // A corner root toggles the mode; at t = 0 the mode is where s lies.
+        const bool in = initial ? std::abs(ts.s(i)) < law_.phi(i) : !was;
+        if (initial || (fired & bit)) {
+          if (in) {
+            inside_ |= bit;
+          } else {
+            inside_ &= ~bit;
+            sigma_(i) = ts.s(i) >= 0 ? 1.0 : -1.0;
+          }
+          if (!initial && in != was) changes[n++] = {i, EventKind::boundary_layer, ts.s(i)};
+        }
+      }
+      return n;
+    }
+    const double tol = s_.solver.sliding_tolerance;
+    unsigned candidates = fired | sliding_;
+    for (int i = 0; i < 6; ++i)
+      if (std::abs(ts.s(i)) <= tol) candidates |= 1u << i;
+    if (initial)
+      for (int i = 0; i < 6; ++i)
+        if (!(candidates & (1u << i))) sigma_(i) = ts.s(i) > 0 ? 1.0 : -1.0;
+    const Vec6 old_sigma = sigma_;
+    const unsigned old_sliding = sliding_;
+    if (!s_.solver.sliding) {
+      // Plain switching: a crossing flips the mode (chatters; for comparison only).
+      for (int i = 0; i < 6; ++i)
+        if (fired & (1u << i)) sigma_(i) = -sigma_(i);
+      if (initial)
+        for (int i = 0; i < 6; ++i)
+          if (candidates & (1u << i)) sigma_(i) = 1.0;
+    } else {
+      Evaluation ev;
+      ev.load = load_.at(t);
+      ev.ts = ts;
+      ev.ctrl = control_output(law_, ts, nu.tail<3>(), adapted_estimates(y));
+      const Vec6 nu_dot0 = body_acceleration(s_.body, ts.rotation, nu, ev.load, ev.ctrl.w0);
+      const Vec6 a = nu_dot0 - ts.nu_r_dot;
+      const Mat6 am = inverse_mass_times_gain(ts.rotation, ev.ctrl.k);
+      Vec6 sg = sigma_;
+      sliding_ = solve_switching_lcp(am, a, candidates, sg);
+      sigma_ = sg;
+      for (int i = 0; i < 6; ++i)
+        if (!(sliding_ & (1u << i))) sigma_(i) = sigma_(i) >= 0 ? 1.0 : -1.0;
+    }
+    for (int i = 0; i < 6; ++i) {
+      const unsigned bit = 1u << i;
+      const bool was = old_sliding & bit, now = sliding_ & bit;
+      if (now && (!was || initial))
+        changes[n++] = {i, EventKind::sliding_entry, sigma_(i)};
+      else if (was && !now)
+        changes[n++] = {i, EventKind::sliding_exit, sigma_(i)};
+      else if (!now && (fired & bit) && sigma_(i) != old_sigma(i))
+        changes[n++] = {i, EventKind::surface_crossing, sigma_(i)};
+      else if (!now && !was && initial)
+        continue;  // starts off its surface
+    }
+    return n;
+  }
+
+  /// Controller sample at t_k (sampled realisation): u_k = B^{-1}[w_k; 0] with sgn(s_k), then
+  /// p_hat_{k+1} = proj(p_hat_k + dt * dp_hat/dt). Returns the number of projection clips.
+  int sample(double t, const double* y, double dt) {
+    const Eigen::Map<const Vec6> q(y), nu(y + 6);
+    const TrackingState ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
+    const ControlOutput ctrl = control_output(law_, ts, nu.tail<3>(), p_hat_);
+    for (int i = 0; i < 6; ++i) sigma_(i) = ts.s(i) > 0 ? 1.0 : (ts.s(i) < 0 ? -1.0 : 0.0);
+    const Vec6 w = ctrl.w0 - ctrl.k.cwiseProduct(sigma_);
+    held_u_ = tensions(q, ts.rotation, w);
+    int clips = 0;
+    for (int a = 0; a < law_.n_adapted; ++a) {
+      const int j = law_.adapted[a];
+      double v = p_hat_(a) + dt * ctrl.p_hat_dot(a);
+      if (projection_) {
+        const double c = std::clamp(v, law_.lower(j), law_.upper(j));
+        if (c != v) ++clips;
+        v = c;
+      }
+      p_hat_(a) = v;
+    }
+    return clips;
+  }
+
+ private:
+  const Scenario& s_;
+  Load load_;
+  ControlLaw law_;
+  Mat3 j0_inv_;
+  SwitchRealisation realisation_ = SwitchRealisation::filippov;
+  bool switching_ = false, sampled_ = false, adapt_in_state_ = true, projection_ = false;
+  int n_state_ = 12;
+  ParamVec p_hat_;   // sampled: the controller's discrete estimates
+  Vec6 sigma_;       // frozen switching modes (+-1), or held sgn (sampled)
+  unsigned sliding_ = 0;  // Filippov sliding set
+  unsigned inside_ = 0;   // boundary-layer: components with |s_i| < phi_i
+  Vec9 held_u_;
+};
+
+int rhs_callback(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
+  const auto* sys = static_cast<const ClosedLoop*>(user);
+  sys->rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot));
+  const double* d = N_VGetArrayPointer(ydot);
+  for (int i = 0; i < sys->state_size(); ++i)
+    if (!std::isfinite(d[i])) return 1;  // recoverable: CVODE retries with a smaller step
+  return 0;
+}
+
+int root_callback(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
+  const auto* sys = static_cast<const ClosedLoop*>(user);
+  sys->roots(t, N_VGetArrayPointer(y), g);
+  for (int i = 0; i < kRoots; ++i)
+    if (!std::isfinite(g[i])) return -1;  // a NaN in a root function is an error
+  return 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Recording
+// ---------------------------------------------------------------------------------------------
+
+struct Recorder {
+  std::vector<Channel> channels;
+  Channel* add(const char* name, const char* unit, const char* desc, int width, std::size_t n) {
+    Channel c;
+    c.name = name;
+    c.unit = unit;
+    c.description = desc;
+    c.width = width;
+    c.data.reserve(n * width);
+    channels.push_back(std::move(c));
+    return &channels.back();
+  }
+};
+
+template <typename V>
+void append(Channel& c, const V& v) {
+  for (int i = 0; i < v.size(); ++i) c.data.push_back(v(i));
+}
+
+struct MetricAccumulator {
+  double sum_pos_m = 0, sum_att_m = 0, sum_pos = 0, sum_att = 0;
+  long n_m = 0, n = 0;
+  void add(TrackingMetrics& m, double t, double tf, double pos, double att) {
+    sum_pos += pos * pos;
+    sum_att += att * att;
+    ++n;
+    m.max_position = std::max(m.max_position, pos);
+    m.max_attitude = std::max(m.max_attitude, att);
+    if (t <= tf + 1e-12) {
+      sum_pos_m += pos * pos;
+      sum_att_m += att * att;
+      ++n_m;
+      m.max_position_manoeuvre = std::max(m.max_position_manoeuvre, pos);
+      m.max_attitude_manoeuvre = std::max(m.max_attitude_manoeuvre, att);
+    }
+    m.final_position = pos;
+    m.final_attitude = att;
+  }
+  void finish(TrackingMetrics& m) const {
+    if (n > 0) {
+      m.rms_position = std::sqrt(sum_pos / n);
+      m.rms_attitude = std::sqrt(sum_att / n);
+    }
+    if (n_m > 0) {
+      m.rms_position_manoeuvre = std::sqrt(sum_pos_m / n_m);
+      m.rms_attitude_manoeuvre = std::sqrt(sum_att_m / n_m);
+    }
+  }
+};
+
+void accumulate_stats(void* mem, SolverStatistics& st) {
+  long v = 0;
+  CVodeGetNumSteps(mem, &v), st.steps += v;
+  CVodeGetNumRhsEvals(mem, &v), st.rhs_evals += v;
+  CVodeGetNumLinRhsEvals(mem, &v), st.rhs_evals += v;
+  CVodeGetNumJacEvals(mem, &v), st.jac_evals += v;
+  CVodeGetNumLinSolvSetups(mem, &v), st.lin_setups += v;
+  CVodeGetNumNonlinSolvIters(mem, &v), st.nonlin_iters += v;
+  CVodeGetNumNonlinSolvConvFails(mem, &v), st.nonlin_conv_fails += v;
+  CVodeGetNumErrTestFails(mem, &v), st.err_test_fails += v;
+  CVodeGetNumGEvals(mem, &v), st.root_evals += v;
+  double h = 0;
+  if (CVodeGetLastStep(mem, &h) == CV_SUCCESS && h > 0) st.last_step = h;
+}
+
+}  // namespace
+
+RunResult simulate(const Scenario& s, const RunOptions& opt) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  RunResult result;
+  RunSummary& sum = result.summary;
+  sum.id = opt.id;
+  if (s.solver.horizon <= 0.0) throw std::invalid_argument("solver.horizon must be positive");
+
+  ClosedLoop sys(s);
+  const ControlLaw& law = sys.law();
+  const int n = sys.state_size();
+  Sundials sun(n, s.solver.method);
+  double* y = sun.data();
+  sys.initial_state(y);
+  if (std::abs(y[4]) >= s.pitch_guard)
+    throw std::invalid_argument("the initial pitch is at or beyond the pitch guard");
+
+  constexpr double kMetricRate = 1000.0;  // the fixed 1 ms metric grid
+  const double metric_dt = 1.0 / kMetricRate;
+  const long n_metric = std::lround(s.solver.horizon / metric_dt);
+  const long out_every = std::max(1L, std::lround(s.output.interval / metric_dt));
+  const std::size_t n_out = static_cast<std::size_t>(n_metric / out_every + 1);
+
+  // Channels (output grid).
+  Recorder rec;
+  Channel *c_t = nullptr, *c_q = nullptr, *c_qd = nullptr, *c_e = nullptr, *c_s = nullptr,
+          *c_p = nullptr, *c_u = nullptr, *c_ten = nullptr, *c_lam = nullptr, *c_len = nullptr,
+          *c_sig = nullptr, *c_k = nullptr, *c_cond = nullptr;
+  if (opt.record_series) {
+    rec.channels.reserve(16);
+    c_t = rec.add("t", "s", "time", 1, n_out);
+    c_q = rec.add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n_out);
+    c_qd = rec.add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n_out);
+    c_e = rec.add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n_out);
+    c_s = rec.add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s", "sliding variable nu - nu_r", 6,
+                  n_out);
+    c_p = rec.add("p_hat", "layout order (kg, N, N m, kg m^2)",
+                  "parameters used by the controller (adapted estimates, robust nominals)",
+                  law.n_params, n_out);
+    c_u = rec.add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n_out);
+    c_ten = rec.add("tension", "N", "signed wire tensions (negative: the wire would push)", 3,
+                    n_out);
+    c_lam = rec.add("trolley", "m", "trolley positions lambda_i along their rails", 3, n_out);
+    c_len = rec.add("length", "m", "wire lengths", 3, n_out);
+    c_sig = rec.add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n_out);
+    c_k = rec.add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n_out);
+    c_cond = rec.add("cond_B", "1", "1-norm condition estimate of B", 1, n_out);
+  }
+
+  MetricAccumulator acc;
+  Assumptions& as = sum.assumptions;
+  const double tf = s.reference.duration;
+
+  auto record_point = [&](double t, long k) {
+    const Evaluation ev = sys.evaluate(t, y, true);
+    const double pos = ev.ts.e.head<3>().norm(), att = ev.ts.e.tail<3>().norm();
+    acc.add(sum.metrics, t, tf, pos, att);
+    const Eigen::Map<const Vec6> q(y);
+    const WireFrame frame = wire_frame(s.geometry, q.head<3>(), ev.ts.rotation);
+    const Mat9 b = distribution_matrix(frame);
+    const auto lu = b.partialPivLu();
+    const double cond = 1.0 / lu.rcond();
+    as.worst_condition = std::max(as.worst_condition, cond);
+    const auto wires = solve_wires(s.geometry, frame, ev.u);
+    Vec3 ten, lam, len;
+    for (int i = 0; i < 3; ++i) {
+      ten(i) = wires[i].signed_tension;
+      lam(i) = wires[i].trolley;
+      len(i) = wires[i].length;
+      if (wires[i].signed_tension < as.min_tension) {
+        as.min_tension = wires[i].signed_tension;
+        as.min_tension_wire = i;
+        as.min_tension_time = t;
+      }
+      if (wires[i].degeneracy != WireDegeneracy::none || wires[i].signed_tension < 0)
+        as.wires_pulling = false;
+      const Rail& rail = s.geometry.rails[i];
+      as.trolley_min(i) = std::min(as.trolley_min(i), lam(i));
+      as.trolley_max(i) = std::max(as.trolley_max(i), lam(i));
+      if (lam(i) < rail.travel_min || lam(i) > rail.travel_max) as.trolleys_on_rails = false;
+    }
+    // Robust bounds: the true load parameters within p_bar_R +- P (the proof rests on it).
+    if (law.n_robust > 0) {
+      const ParamVec p_true = parameter_vector(law.layout, s.body, ev.load);
+      for (int r = 0; r < law.n_robust; ++r) {
+        const int j = law.robust[r];
+        const double dev = std::abs(p_true(j) - law.nominal(j));
+        const double ratio = law.bound(j) > 0 ? dev / law.bound(j) : (dev > 0 ? 1e300 : 0.0);
+        as.worst_bound_ratio = std::max(as.worst_bound_ratio, ratio);
+        if (dev > law.bound(j) * (1.0 + 1e-9) + 1e-9) as.loads_within_bounds = false;
+      }
+    }
+    if (opt.record_series && k % out_every == 0) {
+      c_t->data.push_back(t);
+      append(*c_q, q);
+      append(*c_qd, ev.ts.ref.q);
+      append(*c_e, ev.ts.e);
+      append(*c_s, ev.ts.s);
+      append(*c_p, used_parameters(law, sys.adapted_estimates(y)));
+      append(*c_u, ev.u);
+      append(*c_ten, ten);
+      append(*c_lam, lam);
+      append(*c_len, len);
+      append(*c_sig, ev.sigma);
+      append(*c_k, ev.ctrl.k);
+      c_cond->data.push_back(cond);
+    }
+  };
+
+  auto add_event = [&](double t, EventKind kind, int index, double value) {
+    ++sum.stats.recorded_events;
+    if (static_cast<int>(sum.events.size()) < opt.max_recorded_events)
+      sum.events.push_back({t, kind, index, value});
+  };
+
+  // Sliding-time bookkeeping.
+  std::array<double, 6> slide_since{};
+  auto account_sliding = [&](unsigned before, unsigned after, double t) {
+    for (int i = 0; i < 6; ++i) {
+      const unsigned bit = 1u << i;
+      if (!(before & bit) && (after & bit)) slide_since[i] = t;
+      if ((before & bit) && !(after & bit)) sum.sliding_time[i] += t - slide_since[i];
+    }
+  };
+
+  double t = 0.0;
+  // Initial modes: every component with s_i = 0 is tested for sliding (MODEL.md §7).
+  {
+    ClosedLoop::ModeChange ch[6];
+    const int nc = sys.decide_modes(0.0, y, 0, true, ch);
+    for (int c = 0; c < nc; ++c) add_event(0.0, ch[c].kind, ch[c].index, ch[c].value);
+    account_sliding(0, sys.sliding(), 0.0);
+  }
+  const double sample_dt = sys.sampled() ? 1.0 / s.controller.sample_rate : 0.0;
+  long sample_k = 0;
+  if (sys.sampled()) {
+    const int clips = sys.sample(0.0, y, sample_dt);
+    as.projection_clips += clips;
+  }
+
+  try {
+    check(CVodeInit(sun.mem, rhs_callback, 0.0, sun.y), "CVodeInit");
+    check(CVodeSetUserData(sun.mem, &sys), "CVodeSetUserData");
+    check(CVodeSStolerances(sun.mem, s.solver.rtol, s.solver.atol), "CVodeSStolerances");
+    sun.jac = SUNDenseMatrix(n, n, sun.ctx);
+    sun.ls = SUNLinSol_Dense(sun.y, sun.jac, sun.ctx);
+    if (!sun.jac || !sun.ls) throw std::runtime_error("dense linear solver allocation failed");
+    check(CVodeSetLinearSolver(sun.mem, sun.ls, sun.jac), "CVodeSetLinearSolver");
+    check(CVodeSetMaxNumSteps(sun.mem, s.solver.max_steps), "CVodeSetMaxNumSteps");
+    if (s.solver.max_step > 0) check(CVodeSetMaxStep(sun.mem, s.solver.max_step), "CVodeSetMaxStep");
+    check(CVodeRootInit(sun.mem, kRoots, root_callback), "CVodeRootInit");
+    check(CVodeSetNoInactiveRootWarn(sun.mem), "CVodeSetNoInactiveRootWarn");
+    int dir[kRoots];
+    sys.root_directions(dir);
+    check(CVodeSetRootDirection(sun.mem, dir), "CVodeSetRootDirection");
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("cannot set up CVODE: ") + e.what());
+  }
+
+  auto restart = [&](double t0) {
+    accumulate_stats(sun.mem, sum.stats);
+    check(CVodeReInit(sun.mem, t0, sun.y), "CVodeReInit");
+    int dir[kRoots];
+    sys.root_directions(dir);
+    check(CVodeSetRootDirection(sun.mem, dir), "CVodeSetRootDirection");
+    ++sum.stats.restarts;
+  };
+
+  record_point(0.0, 0);
+  std::deque<std::pair<double, int>> recent;  // (time, component) of mode changes
+  double last_event_t = -1.0;
+  int events_here = 0;
+  std::array<int, 16> root_info{};
+  const double horizon = s.solver.horizon;
+
+  try {
+    for (long k = 1; k <= n_metric; ++k) {
+      const double tout = static_cast<double>(k) / kMetricRate;
+      while (t < tout) {
+        // Never ask CVODE for an output time (numerically) equal to the current one: after a
+        // restart a hair before tout, the state at t is the state at tout.
+        if (tout - t <= 1e-13 * std::max(1.0, tout)) break;
+        double tstop = horizon;
+        if (sys.sampled()) tstop = std::min(horizon, static_cast<double>(sample_k + 1) / s.controller.sample_rate);
+        check(CVodeSetStopTime(sun.mem, tstop), "CVodeSetStopTime");
+        double tret = t;
+        const int flag = CVode(sun.mem, tout, sun.y, &tret, CV_NORMAL);
+        if (flag < 0) {
+          sum.status = RunStatus::solver_failure;
+          char buf[200];
+          std::snprintf(buf, sizeof buf, "CVode failed with %s at t = %.9g s",
+                        CVodeGetReturnFlagName(flag), tret);
+          sum.message = buf;
+          sum.t_end = tret;
+          throw StopRun{};
+        }
+        t = tret;
+        if (flag == CV_ROOT_RETURN) {
+          check(CVodeGetRootInfo(sun.mem, root_info.data()), "CVodeGetRootInfo");
+          if (root_info[kRootPitch] != 0) {
+            as.pitch_ok = false;
+            sum.status = RunStatus::pitch_guard;
+            char buf[160];
+            std::snprintf(buf, sizeof buf,
+                          "pitch reached the guard |pitch| = %.1f deg at t = %.6f s",
+                          s.pitch_guard * 180.0 / 3.14159265358979323846, t);
+            sum.message = buf;
+            sum.t_end = t;
+            throw StopRun{};
+          }
+          for (int i = 0; i < 3; ++i) {
+            if (root_info[kRootTension + i] != 0) {
+              const bool push = root_info[kRootTension + i] < 0;
+              add_event(t, push ? EventKind::wire_push : EventKind::wire_pull, i, 0.0);
+              if (push) {
+                as.wires_pulling = false;
+                if (0.0 < as.min_tension) {
+                  as.min_tension = 0.0;
+                  as.min_tension_wire = i;
+                  as.min_tension_time = t;
+                }
+              }
+            }
+            const int lo = root_info[kRootTrolleyLow + i], hi = root_info[kRootTrolleyHigh + i];
+            if (lo != 0 || hi != 0) {
+              const bool leaves = (lo < 0) || (hi < 0);
+              if (leaves) as.trolleys_on_rails = false;
+              add_event(t, leaves ? EventKind::trolley_limit : EventKind::trolley_back, i,
+                        lo != 0 ? s.geometry.rails[i].travel_min : s.geometry.rails[i].travel_max);
+            }
+          }
+          unsigned fired = 0;
+          for (int i = 0; i < 6; ++i)
+            if (root_info[kRootComponents + i] != 0) fired |= 1u << i;
+          if (fired) {
+            ClosedLoop::ModeChange ch[6];
+            const unsigned before = sys.sliding();
+            const int nc = sys.decide_modes(t, y, fired, false, ch);
+            account_sliding(before, sys.sliding(), t);
+            for (int c = 0; c < nc; ++c) {
+              add_event(t, ch[c].kind, ch[c].index, ch[c].value);
+              ++sum.stats.events;
+              recent.emplace_back(t, ch[c].index);
+            }
+            // Chattering guards: restarts at one instant, and events in a sliding window.
+            if (std::abs(t - last_event_t) <= 1e-12 * std::max(1.0, t)) {
+              ++events_here;
+            } else {
+              events_here = 0;
+              last_event_t = t;
+            }
+            while (!recent.empty() && recent.front().first < t - s.solver.chattering_window)
+              recent.pop_front();
+            const bool stuck = events_here >= s.solver.max_events_at_instant;
+            if (stuck || static_cast<int>(recent.size()) > s.solver.chattering_events) {
+              std::array<int, 6> count{};
+              for (const auto& r : recent) ++count[r.second];
+              int worst = 0;
+              for (int i = 1; i < 6; ++i)
+                if (count[i] > count[worst]) worst = i;
+              char buf[240];
+              if (stuck)
+                std::snprintf(buf, sizeof buf,
+                              "surface s_%d is stuck: %d restarts at t = %.9g s without progress",
+                              worst + 1, events_here, t);
+              else
+                std::snprintf(buf, sizeof buf,
+                              "surface s_%d chattered: %d events on it (%zu in all) in [%.6f, "
+                              "%.6f] s",
+                              worst + 1, count[worst], recent.size(), recent.front().first, t);
+              sum.status = RunStatus::chattering;
+              sum.message = buf;
+              sum.t_end = t;
+              throw StopRun{};
+            }
+            restart(t);
+          }
+          continue;
+        }
+        if (flag == CV_TSTOP_RETURN && sys.sampled() && t < horizon) {
+          ++sample_k;
+          t = static_cast<double>(sample_k) / s.controller.sample_rate;
+          as.projection_clips += sys.sample(t, y, sample_dt);
+          restart(t);
+          continue;
+        }
+        // CV_SUCCESS: t == tout.
+      }
+      record_point(tout, k);
+      sum.t_end = tout;
+    }
+  } catch (const CvodeError& e) {
+    sum.status = RunStatus::solver_failure;
+    char buf[240];
+    std::snprintf(buf, sizeof buf, "%s at t = %.9g s", e.what(), t);
+    sum.message = buf;
+    sum.t_end = t;
+  } catch (const StopRun&) {
+    // status and message already set
+  }
+  accumulate_stats(sun.mem, sum.stats);
+  account_sliding(sys.sliding(), 0, sum.t_end);
+  acc.finish(sum.metrics);
+  as.projection_active = as.projection_clips > 0;
+  if (as.min_tension > 1e299) as.min_tension = 0.0;
+  result.series = std::move(rec.channels);
+  sum.wall_time =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return result;
+}
+
+}  // namespace wiresim
