@@ -587,8 +587,12 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     const Eigen::Map<const Vec6> q(y);
     const WireFrame frame = wire_frame(s.geometry, q.head<3>(), ev.ts.rotation);
     const Mat9 b = distribution_matrix(frame);
-    const auto lu = b.partialPivLu();
+    const Eigen::PartialPivLU<Mat9> lu(b);
+    // GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's rcond estimator.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
     const double cond = 1.0 / lu.rcond();
+#pragma GCC diagnostic pop
     as.worst_condition = std::max(as.worst_condition, cond);
     const auto wires = solve_wires(s.geometry, frame, ev.u);
     Vec3 ten, lam, len;

@@ -1,0 +1,170 @@
+// wiresim: the command-line front end. It only parses arguments, calls the library and prints.
+#include <CLI/CLI.hpp>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <set>
+#include <unistd.h>
+
+#include "wiresim/batch.hpp"
+#include "wiresim/feasibility.hpp"
+#include "wiresim/results.hpp"
+#include "wiresim/study.hpp"
+#include "wiresim/version.hpp"
+
+namespace {
+
+using namespace wiresim;
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void on_sigint(int) { g_stop.store(true); }
+
+Study load(const std::string& path) {
+  return path.empty() ? load_study_text(default_study_text(), "<embedded default>")
+                      : load_study(path);
+}
+
+const char* kind_name(const Scenario& s) {
+  if (s.controller.realisation == SwitchRealisation::sampled)
+    return s.controller.kind == ControllerKind::robust ? "robust/sampled" : "adaptive/sampled";
+  if (s.controller.kind == ControllerKind::adaptive) return "adaptive";
+  return s.controller.realisation == SwitchRealisation::filippov ? "robust/filippov"
+                                                                 : "robust/layer";
+}
+
+int cmd_check(const std::string& path) {
+  const Study study = load(path);
+  std::set<std::string> printed;
+  bool all_feasible = true;
+  for (const RunSpec& run : study.runs) {
+    FeasibilityReport r;
+    try {
+      r = check_feasibility(run.scenario, 1e-3, 0.0);
+    } catch (const std::domain_error& e) {
+      std::fprintf(stderr, "wiresim: error: %s:%d: key 'geometry': %s\n", study.path.c_str(),
+                   study.line_of("geometry"), e.what());
+      return 2;
+    }
+    std::string text = format_report(run.scenario, r);
+    // Runs that differ only in the controller share one report.
+    const std::string body = text.substr(text.find('\n') + 1);
+    if (!printed.insert(body).second) continue;
+    if (study.runs.size() > 1) std::printf("[%s] ", run.id.c_str());
+    std::fputs(text.c_str(), stdout);
+    all_feasible = all_feasible && r.feasible();
+  }
+  return all_feasible ? 0 : 1;
+}
+
+void print_summary_table(const Study& study, const BatchReport& rep) {
+  std::printf(
+      "\n%-10s %-17s %-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run", "controller",
+      "status", "rms|e_x|", "max|e_x|", "rms|e_th|", "max|e_th|", "min t[N]", "events",
+      "slide[s]", "steps", "rhs", "wall[ms]");
+  std::printf("%-10s %-17s %-13s %10s %10s %10s %10s\n", "", "", "", "m", "m", "rad", "rad");
+  for (const RunSummary& s : rep.summaries) {
+    const RunSpec* spec = nullptr;
+    for (const auto& r : study.runs)
+      if (r.id == s.id) spec = &r;
+    double slide = 0.0;
+    for (double v : s.sliding_time) slide += v;
+    std::printf("%-10s %-17s %-13s %10.3e %10.3e %10.3e %10.3e %9.2f %6ld %8.2f %7ld %8ld %8.1f\n",
+                s.id.c_str(), spec ? kind_name(spec->scenario) : "?", to_string(s.status),
+                s.metrics.rms_position, s.metrics.max_position, s.metrics.rms_attitude,
+                s.metrics.max_attitude, s.assumptions.min_tension, s.stats.events, slide,
+                s.stats.steps, s.stats.rhs_evals, s.wall_time * 1e3);
+  }
+  for (const RunSummary& s : rep.summaries) {
+    if (s.status != RunStatus::ok) std::printf("  %s: %s\n", s.id.c_str(), s.message.c_str());
+    const Assumptions& a = s.assumptions;
+    if (!a.wires_pulling)
+      std::printf("  %s: a wire would have to push (min signed tension %.2f N, wire %d, t = %.3f s)\n",
+                  s.id.c_str(), a.min_tension, a.min_tension_wire + 1, a.min_tension_time);
+    if (!a.trolleys_on_rails) std::printf("  %s: a trolley left its travel\n", s.id.c_str());
+    if (!a.loads_within_bounds)
+      std::printf("  %s: the true loads left the robust bounds (worst |p - p_bar| / P = %.3f)\n",
+                  s.id.c_str(), a.worst_bound_ratio);
+    if (a.projection_active)
+      std::printf("  %s: parameter projection was active (%ld clips)\n", s.id.c_str(),
+                  a.projection_clips);
+  }
+}
+
+int cmd_run(const std::string& path, std::string output, bool dry_run, bool resume, int threads,
+            bool quiet, bool progress, const std::string& command_line) {
+  const Study study = load(path);
+  if (dry_run) {
+    std::printf("study '%s': %zu runs\n", study.name.c_str(), study.runs.size());
+    for (const RunSpec& r : study.runs) {
+      std::printf("%s", r.id.c_str());
+      for (const auto& [k, v] : r.swept) std::printf("  %s=%s", k.c_str(), v.c_str());
+      std::printf("\n");
+    }
+    return 0;
+  }
+  if (output.empty()) output = "results/" + study.name + ".h5";
+  BatchOptions opt;
+  opt.output = output;
+  opt.threads = threads;
+  opt.resume = resume;
+  opt.progress = !quiet && (progress || isatty(STDERR_FILENO));
+  opt.command_line = command_line;
+  opt.stop = &g_stop;
+  std::signal(SIGINT, on_sigint);
+  const BatchReport rep = run_study(study, opt);
+  if (!quiet || rep.failed > 0) print_summary_table(study, rep);
+  if (rep.interrupted) {
+    std::fprintf(stderr,
+                 "wiresim: interrupted: %d of %d runs done and kept in %s; finish with "
+                 "'wiresim run %s --resume -o %s'\n",
+                 rep.completed, rep.total, rep.work_dir.c_str(),
+                 path.empty() ? "" : path.c_str(), output.c_str());
+    return 130;
+  }
+  std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
+              rep.failed, rep.wall_time, rep.output.c_str());
+  return rep.failed > 0 ? 3 : 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"wiresim: stiff-ODE batch simulation of wire-suspended parallel manipulators"};
+  app.set_version_flag("--version", std::string(wiresim::kVersion) + " (" +
+                                        wiresim::kGitRevision + ")");
+  app.require_subcommand(0, 1);
+  std::string command_line;
+  for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
+
+  std::string study_path, output;
+  bool dry_run = false, resume = false, quiet = false, progress = false;
+  int threads = 0;
+  auto* run = app.add_subcommand("run", "run a study (default: the embedded paper scenario, both controllers)");
+  run->add_option("study", study_path, "study file (TOML)")->check(CLI::ExistingFile);
+  run->add_option("-o,--output", output, "result file (HDF5); default results/<study name>.h5");
+  run->add_flag("--dry-run", dry_run, "list the runs without running them");
+  run->add_flag("--resume", resume, "finish an interrupted study, keeping its completed runs");
+  run->add_option("-j,--threads", threads, "threads (default: all cores)")->check(CLI::NonNegativeNumber);
+  run->add_flag("-q,--quiet", quiet, "no progress and no table (errors still print)");
+  run->add_flag("--progress", progress, "progress on stderr even when it is not a terminal");
+
+  std::string check_path;
+  auto* check = app.add_subcommand("check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
+  check->add_option("study", check_path, "study file (TOML)")->check(CLI::ExistingFile);
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (*check) return cmd_check(check_path);
+    return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, command_line);
+  } catch (const wiresim::StudyError& e) {
+    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    return 2;
+  }
+}
