@@ -303,6 +303,9 @@ class ClosedLoop {
       return (inside_ & bit) ? law_.phi(i) - std::abs(ev.ts.s(i))
                              : sigma_(i) * ev.ts.s(i) - law_.phi(i);
     if (sliding_ & bit) return 1.0 - std::abs(ev.sigma(i));
+    // Plain switching (sliding off): a relay with hysteresis +-tol, since a crossing that
+    // starts exactly on the surface is invisible to CVODE's root finding.
+    if (!s_.solver.sliding) return ev.ts.s(i) + sigma_(i) * s_.solver.sliding_tolerance;
     return ev.ts.s(i);
   }
 
@@ -373,6 +376,7 @@ class ClosedLoop {
       if (initial)
         for (int i = 0; i < 6; ++i)
           if (candidates & (1u << i)) sigma_(i) = 1.0;
+      sliding_ = 0;
     } else {
       Evaluation ev;
       ev.load = load_.at(t);
@@ -439,6 +443,11 @@ class ClosedLoop {
   unsigned inside_ = 0;   // boundary-layer: components with |s_i| < phi_i
   Vec9 held_u_;
 };
+
+void error_callback(int, const char* module, const char* function, char* msg, void* data) {
+  auto* out = static_cast<std::string*>(data);
+  *out = std::string(module) + "/" + function + ": " + msg;
+}
 
 int rhs_callback(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
   const auto* sys = static_cast<const ClosedLoop*>(user);
@@ -657,6 +666,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   };
 
   double t = 0.0;
+  std::string cvode_message;  // CVODE's own words for its last error
   // Initial modes: every component with s_i = 0 is tested for sliding (MODEL.md §7).
   {
     ClosedLoop::ModeChange ch[6];
@@ -674,6 +684,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   try {
     check(CVodeInit(sun.mem, rhs_callback, 0.0, sun.y), "CVodeInit");
     check(CVodeSetUserData(sun.mem, &sys), "CVodeSetUserData");
+    check(CVodeSetErrHandlerFn(sun.mem, error_callback, &cvode_message), "CVodeSetErrHandlerFn");
     check(CVodeSStolerances(sun.mem, s.solver.rtol, s.solver.atol), "CVodeSStolerances");
     sun.jac = SUNDenseMatrix(n, n, sun.ctx);
     sun.ls = SUNLinSol_Dense(sun.y, sun.jac, sun.ctx);
@@ -724,6 +735,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
           std::snprintf(buf, sizeof buf, "CVode failed with %s at t = %.9g s",
                         CVodeGetReturnFlagName(flag), tret);
           sum.message = buf;
+          if (!cvode_message.empty()) sum.message += " (" + cvode_message + ")";
           sum.t_end = tret;
           throw StopRun{};
         }
