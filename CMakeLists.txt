@@ -53,11 +53,15 @@ add_library(wiresim_core
 )
 target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/generated")
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
-target_compile_definitions(wiresim_core PUBLIC EIGEN_MPL2_ONLY)
+target_compile_definitions(wiresim_core PUBLIC EIGEN_MPL2_ONLY EIGEN_DONT_PARALLELIZE)
 
 # Studies, controllers, the hybrid integrator and results (no CLI, no Ceres).
 add_library(wiresim_lib
   src/study.cpp
+  src/results_file.cpp
+  src/controller.cpp
+  src/simulation.cpp
+  src/batch.cpp
 )
 target_link_libraries(wiresim_lib PUBLIC
   wiresim_core

@@ -7,7 +7,7 @@ namespace wiresim {
 Geometry paper_geometry() {
   // MODEL.md §9: rails at ceiling height z = -1.5 m (z down), attachments 0.3 m below the CoM.
   Geometry g;
-  const double r2 = 1.0 / std::sqrt(2.0);
+  const double r2 = std::sqrt(0.5);
   g.rails[0] = {Vec3(0.0, 0.0, -1.5), Vec3(1.0, 0.0, 0.0), -3.0, 10.0};
   g.rails[1] = {Vec3(-0.5, 0.0, -1.5), Vec3(0.0, 1.0, 0.0), -3.0, 10.0};
   g.rails[2] = {Vec3(0.0, 7.0, -1.5), Vec3(r2, r2, 0.0), -3.0, 10.0};

@@ -589,14 +589,30 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   Assumptions& as = sum.assumptions;
   const double tf = s.reference.duration;
 
-  auto record_point = [&](double t, long k) {
+  // Every 1 ms: tracking errors and the robust-bound check (cheap). Every output sample: the
+  // commanded tensions, the wire solution and cond(B) as well; sign changes of the tensions
+  // and trolleys leaving their travel are located exactly by root finding in between.
+  auto record_point = [&](double t, long k, const double* y) {
+    const Eigen::Map<const Vec6> q(y), nu(y + 6);
+    const bool output = k % out_every == 0;
+    const ReferencePoint ref = reference_at(s.reference, t);
+    const Vec6 e = q - ref.q;
+    acc.add(sum.metrics, t, tf, e.head<3>().norm(), e.tail<3>().norm());
+    // Robust bounds: the true load parameters within p_bar_R +- P (the proof rests on it).
+    if (law.n_robust > 0) {
+      const ParamVec p_true = parameter_vector(law.layout, s.body, sys.load().at(t));
+      for (int r = 0; r < law.n_robust; ++r) {
+        const int j = law.robust[r];
+        const double dev = std::abs(p_true(j) - law.nominal(j));
+        const double ratio = law.bound(j) > 0 ? dev / law.bound(j) : (dev > 0 ? 1e300 : 0.0);
+        as.worst_bound_ratio = std::max(as.worst_bound_ratio, ratio);
+        if (dev > law.bound(j) * (1.0 + 1e-9) + 1e-9) as.loads_within_bounds = false;
+      }
+    }
+    if (!output) return;
     const Evaluation ev = sys.evaluate(t, y, true);
-    const double pos = ev.ts.e.head<3>().norm(), att = ev.ts.e.tail<3>().norm();
-    acc.add(sum.metrics, t, tf, pos, att);
-    const Eigen::Map<const Vec6> q(y);
     const WireFrame frame = wire_frame(s.geometry, q.head<3>(), ev.ts.rotation);
-    const Mat9 b = distribution_matrix(frame);
-    const Eigen::PartialPivLU<Mat9> lu(b);
+    const Eigen::PartialPivLU<Mat9> lu(distribution_matrix(frame));
     // GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's rcond estimator.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
@@ -621,32 +637,21 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
       as.trolley_max(i) = std::max(as.trolley_max(i), lam(i));
       if (lam(i) < rail.travel_min || lam(i) > rail.travel_max) as.trolleys_on_rails = false;
     }
-    // Robust bounds: the true load parameters within p_bar_R +- P (the proof rests on it).
-    if (law.n_robust > 0) {
-      const ParamVec p_true = parameter_vector(law.layout, s.body, ev.load);
-      for (int r = 0; r < law.n_robust; ++r) {
-        const int j = law.robust[r];
-        const double dev = std::abs(p_true(j) - law.nominal(j));
-        const double ratio = law.bound(j) > 0 ? dev / law.bound(j) : (dev > 0 ? 1e300 : 0.0);
-        as.worst_bound_ratio = std::max(as.worst_bound_ratio, ratio);
-        if (dev > law.bound(j) * (1.0 + 1e-9) + 1e-9) as.loads_within_bounds = false;
-      }
-    }
-    if (opt.record_series && k % out_every == 0) {
-      c_t->data.push_back(t);
-      append(*c_q, q);
-      append(*c_qd, ev.ts.ref.q);
-      append(*c_e, ev.ts.e);
-      append(*c_s, ev.ts.s);
-      append(*c_p, used_parameters(law, sys.adapted_estimates(y)));
-      append(*c_u, ev.u);
-      append(*c_ten, ten);
-      append(*c_lam, lam);
-      append(*c_len, len);
-      append(*c_sig, ev.sigma);
-      append(*c_k, ev.ctrl.k);
-      c_cond->data.push_back(cond);
-    }
+    if (!opt.record_series) return;
+    c_t->data.push_back(t);
+    append(*c_q, q);
+    append(*c_qd, ev.ts.ref.q);
+    append(*c_e, ev.ts.e);
+    append(*c_s, ev.ts.s);
+    append(*c_p, used_parameters(law, sys.adapted_estimates(y)));
+    append(*c_u, ev.u);
+    append(*c_ten, ten);
+    append(*c_lam, lam);
+    append(*c_len, len);
+    append(*c_sig, ev.sigma);
+    append(*c_k, ev.ctrl.k);
+    c_cond->data.push_back(cond);
+    (void)nu;
   };
 
   auto add_event = [&](double t, EventKind kind, int index, double value) {
@@ -690,7 +695,6 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     sun.ls = SUNLinSol_Dense(sun.y, sun.jac, sun.ctx);
     if (!sun.jac || !sun.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(CVodeSetLinearSolver(sun.mem, sun.ls, sun.jac), "CVodeSetLinearSolver");
-    check(CVodeSetMaxNumSteps(sun.mem, s.solver.max_steps), "CVodeSetMaxNumSteps");
     if (s.solver.max_step > 0) check(CVodeSetMaxStep(sun.mem, s.solver.max_step), "CVodeSetMaxStep");
     check(CVodeRootInit(sun.mem, kRoots, root_callback), "CVodeRootInit");
     check(CVodeSetNoInactiveRootWarn(sun.mem), "CVodeSetNoInactiveRootWarn");
@@ -710,7 +714,36 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     ++sum.stats.restarts;
   };
 
-  record_point(0.0, 0);
+  record_point(0.0, 0, y);
+  // Dense output on the 1 ms grid (CV_ONE_STEP + CVodeGetDky): root functions are evaluated
+  // once per step, not once per grid point as CV_NORMAL's return-time root check would.
+  N_Vector ydense = N_VClone(sun.y);
+  if (!ydense) throw std::runtime_error("N_VClone failed");
+  struct VecGuard {
+    N_Vector v;
+    ~VecGuard() { N_VDestroy(v); }
+  } ydense_guard{ydense};
+  long next_k = 1;
+  auto on_grid = [&](double a, double b) { return std::abs(a - b) <= 1e-12 * std::max(1.0, b); };
+  // Grid points strictly before tlimit, interpolated within the last step.
+  auto record_before = [&](double tlimit) {
+    while (next_k <= n_metric) {
+      const double tk = static_cast<double>(next_k) / kMetricRate;
+      if (tk > tlimit || on_grid(tk, tlimit)) break;
+      check(CVodeGetDky(sun.mem, tk, 0, ydense), "CVodeGetDky");
+      record_point(tk, next_k, N_VGetArrayPointer(ydense));
+      sum.t_end = tk;
+      ++next_k;
+    }
+  };
+  // The grid point at t itself, if any, from the current state (after the event at t).
+  auto record_at = [&](double t_now) {
+    if (next_k <= n_metric && on_grid(static_cast<double>(next_k) / kMetricRate, t_now)) {
+      record_point(static_cast<double>(next_k) / kMetricRate, next_k, y);
+      sum.t_end = t_now;
+      ++next_k;
+    }
+  };
   std::deque<std::pair<double, int>> recent;  // (time, component) of mode changes
   double last_event_t = -1.0;
   int events_here = 0;
@@ -718,17 +751,18 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   const double horizon = s.solver.horizon;
 
   try {
-    for (long k = 1; k <= n_metric; ++k) {
-      const double tout = static_cast<double>(k) / kMetricRate;
-      while (t < tout) {
-        // Never ask CVODE for an output time (numerically) equal to the current one: after a
-        // restart a hair before tout, the state at t is the state at tout.
-        if (tout - t <= 1e-13 * std::max(1.0, tout)) break;
+    while (next_k <= n_metric) {
+      {
+        // Never ask CVODE to integrate towards the time it is at.
+        if (horizon - t <= 1e-13 * std::max(1.0, horizon)) {
+          record_at(horizon);
+          break;
+        }
         double tstop = horizon;
         if (sys.sampled()) tstop = std::min(horizon, static_cast<double>(sample_k + 1) / s.controller.sample_rate);
         check(CVodeSetStopTime(sun.mem, tstop), "CVodeSetStopTime");
         double tret = t;
-        const int flag = CVode(sun.mem, tout, sun.y, &tret, CV_NORMAL);
+        const int flag = CVode(sun.mem, horizon, sun.y, &tret, CV_ONE_STEP);
         if (flag < 0) {
           sum.status = RunStatus::solver_failure;
           char buf[200];
@@ -739,6 +773,19 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
           sum.t_end = tret;
           throw StopRun{};
         }
+        long nst = 0;
+        CVodeGetNumSteps(sun.mem, &nst);
+        if (sum.stats.steps + nst > s.solver.max_steps) {
+          char buf[200];
+          std::snprintf(buf, sizeof buf,
+                        "CV_TOO_MUCH_WORK: more than solver.max_steps = %ld steps by t = %.9g s",
+                        s.solver.max_steps, tret);
+          sum.status = RunStatus::solver_failure;
+          sum.message = buf;
+          sum.t_end = tret;
+          throw StopRun{};
+        }
+        record_before(tret);
         t = tret;
         if (flag == CV_ROOT_RETURN) {
           check(CVodeGetRootInfo(sun.mem, root_info.data()), "CVodeGetRootInfo");
@@ -820,19 +867,24 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
             }
             restart(t);
           }
+          record_at(t);
           continue;
         }
         if (flag == CV_TSTOP_RETURN && sys.sampled() && t < horizon) {
           ++sample_k;
           t = static_cast<double>(sample_k) / s.controller.sample_rate;
           as.projection_clips += sys.sample(t, y, sample_dt);
+          double h_last = 0.0;
+          CVodeGetLastStep(sun.mem, &h_last);
           restart(t);
+          // The held input is smooth between samples: start from the step the last segment
+          // reached rather than CVODE's cautious first-step estimate.
+          if (h_last > 0.0) check(CVodeSetInitStep(sun.mem, std::min(h_last, sample_dt)), "CVodeSetInitStep");
+          record_at(t);
           continue;
         }
-        // CV_SUCCESS: t == tout.
+        record_at(t);  // CV_SUCCESS (one step) or CV_TSTOP_RETURN at the horizon
       }
-      record_point(tout, k);
-      sum.t_end = tout;
     }
   } catch (const CvodeError& e) {
     sum.status = RunStatus::solver_failure;

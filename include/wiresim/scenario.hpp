@@ -77,7 +77,7 @@ struct SolverSpec {
   double rtol = 1e-6;
   double atol = 1e-9;
   double horizon = 10.0;         ///< s
-  long max_steps = 500000;       ///< CVODE mxstep: steps allowed per 1 ms metric interval
+  long max_steps = 500000;       ///< integrator steps allowed in one run (CV_TOO_MUCH_WORK past it)
   double max_step = 0.0;         ///< s, 0 = no limit
   int max_events_at_instant = 20;  ///< restarts allowed at one instant before a chattering error
   double sliding_tolerance = 1e-8; ///< |s_i| below which a component is tested for sliding

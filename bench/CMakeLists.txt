@@ -1,0 +1,5 @@
+find_package(benchmark REQUIRED)
+add_executable(wiresim_bench bench_core.cpp)
+target_link_libraries(wiresim_bench PRIVATE wiresim_lib benchmark::benchmark)
+add_executable(wiresim_study_bench bench_study.cpp)
+target_link_libraries(wiresim_study_bench PRIVATE wiresim_lib)

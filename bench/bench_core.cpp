@@ -1,0 +1,92 @@
+// Google Benchmark: hot paths of the model and one full paper run per controller.
+//   cmake -S . -B build -DWIRESIM_BUILD_BENCHMARKS=ON && cmake --build build -j2 --target wiresim_bench
+//   build/bench/wiresim_bench
+#include <benchmark/benchmark.h>
+
+#include "wiresim/controller.hpp"
+#include "wiresim/geometry.hpp"
+#include "wiresim/regressor.hpp"
+#include "wiresim/rotation.hpp"
+#include "wiresim/scenario.hpp"
+#include "wiresim/simulation.hpp"
+
+namespace {
+
+using namespace wiresim;
+
+void BM_Regressor(benchmark::State& state) {
+  const Mat3 r = rotation_matrix(Vec3(0.1, 0.3, 0.7));
+  const Vec3 w(0.1, -0.2, 0.3);
+  Vec6 nu_r, nu_r_dot;
+  nu_r << 0.3, 0.2, 0.1, 0.1, -0.2, 0.3;
+  nu_r_dot << 1, 2, 3, 0.4, 0.5, 0.6;
+  for (auto _ : state) benchmark::DoNotOptimize(regressor(ParameterLayout::paper18, r, w, nu_r, nu_r_dot));
+}
+BENCHMARK(BM_Regressor);
+
+void BM_WireDistribution(benchmark::State& state) {
+  const Scenario s = paper_scenario();
+  const WireFrame f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
+  Vec6 w;
+  w << 100, 200, -1500, 50, 20, 10;
+  for (auto _ : state) {
+    const Mat9 b = distribution_matrix(f);
+    benchmark::DoNotOptimize(wire_tension_vectors(b, w));
+  }
+}
+BENCHMARK(BM_WireDistribution);
+
+void BM_ControlLaw(benchmark::State& state) {
+  Scenario s = paper_scenario();
+  s.controller.kind = ControllerKind::robust;
+  const Load load(s.loads, walking_frame(s.reference.start, s.reference.goal));
+  const ControlLaw law = make_control_law(s, load);
+  ParamVec p(law.n_adapted);
+  for (int a = 0; a < law.n_adapted; ++a) p(a) = law.initial(law.adapted[a]);
+  Vec6 q = s.reference.start, nu = Vec6::Constant(0.1);
+  double t = 1.0;
+  for (auto _ : state) {
+    const TrackingState ts = tracking_state(s.reference, law.lambda, t, q, nu);
+    benchmark::DoNotOptimize(control_output(law, ts, nu.tail<3>(), p));
+  }
+}
+BENCHMARK(BM_ControlLaw);
+
+void paper_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series) {
+  Scenario s = paper_scenario();
+  s.controller.kind = kind;
+  s.controller.realisation = r;
+  RunOptions opt;
+  opt.record_series = series;
+  long steps = 0, rhs = 0;
+  for (auto _ : state) {
+    const RunResult res = simulate(s, opt);
+    steps = res.summary.stats.steps;
+    rhs = res.summary.stats.rhs_evals;
+    benchmark::DoNotOptimize(res.summary.metrics.rms_position);
+  }
+  state.counters["steps"] = static_cast<double>(steps);
+  state.counters["rhs_evals"] = static_cast<double>(rhs);
+}
+
+void BM_PaperRunAdaptive(benchmark::State& st) {
+  paper_run(st, ControllerKind::adaptive, SwitchRealisation::filippov, st.range(0));
+}
+void BM_PaperRunRobustFilippov(benchmark::State& st) {
+  paper_run(st, ControllerKind::robust, SwitchRealisation::filippov, st.range(0));
+}
+void BM_PaperRunRobustLayer(benchmark::State& st) {
+  paper_run(st, ControllerKind::robust, SwitchRealisation::boundary_layer, st.range(0));
+}
+void BM_PaperRunRobustSampled1k(benchmark::State& st) {
+  paper_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0));
+}
+// Argument: 1 = store the time series (10 ms grid), 0 = summary only.
+BENCHMARK(BM_PaperRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PaperRunRobustFilippov)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PaperRunRobustLayer)->Arg(0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PaperRunRobustSampled1k)->Arg(0)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

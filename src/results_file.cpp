@@ -1,0 +1,1190 @@
+// HDF5 result files: run files, the assembled study file and its /summary table.
+// The layout is documented in docs/results-format.md; keep the two in step.
+//
+// C API only. Every call is checked; a failure throws std::runtime_error naming the file, what
+// was being written or read, and HDF5's innermost error message. Every identifier is owned by
+// an RAII Handle, so nothing leaks when an exception unwinds. All public functions take one
+// process-wide lock: HDF5 is serialised behind a global lock anyway, and the batch runner calls
+// these from one writer thread.
+#include "wiresim/results_file.hpp"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <ctime>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "wiresim/regressor.hpp"
+#include "wiresim/version.hpp"
+
+namespace wiresim {
+
+const char* to_string(EventKind kind) {
+  switch (kind) {
+    case EventKind::surface_crossing: return "surface_crossing";
+    case EventKind::sliding_entry: return "sliding_entry";
+    case EventKind::sliding_exit: return "sliding_exit";
+    case EventKind::boundary_layer: return "boundary_layer";
+    case EventKind::wire_push: return "wire_push";
+    case EventKind::wire_pull: return "wire_pull";
+    case EventKind::trolley_limit: return "trolley_limit";
+    case EventKind::trolley_back: return "trolley_back";
+  }
+  return "unknown";
+}
+
+const char* to_string(RunStatus status) {
+  switch (status) {
+    case RunStatus::ok: return "ok";
+    case RunStatus::solver_failure: return "solver_failure";
+    case RunStatus::chattering: return "chattering";
+    case RunStatus::pitch_guard: return "pitch_guard";
+    case RunStatus::invalid: return "invalid";
+  }
+  return "unknown";
+}
+
+namespace {
+
+constexpr const char* kStudyFormat = "wiresim-study-1";
+constexpr const char* kRunFormat = "wiresim-run-1";
+constexpr hsize_t kSeriesChunkRows = 1024;
+constexpr unsigned kDeflateLevel = 4;
+constexpr std::size_t kEventKindLength = 24;  // longest kind, "surface_crossing", fits
+constexpr std::size_t kStatusLength = 16;
+constexpr std::size_t kMessageLength = 160;
+
+std::mutex& hdf5_mutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Names of the scenario's enums as written to the file (the study file's spellings).
+
+const char* name_of(ControllerKind kind) {
+  return kind == ControllerKind::robust ? "robust" : "adaptive";
+}
+
+const char* name_of(SwitchRealisation realisation) {
+  switch (realisation) {
+    case SwitchRealisation::filippov: return "filippov";
+    case SwitchRealisation::boundary_layer: return "boundary_layer";
+    case SwitchRealisation::sampled: return "sampled";
+  }
+  return "unknown";
+}
+
+const char* name_of(RobustBoundsSource source) {
+  return source == RobustBoundsSource::envelope ? "envelope" : "explicit";
+}
+
+const char* name_of(IntegratorMethod method) {
+  return method == IntegratorMethod::adams ? "adams" : "bdf";
+}
+
+const char* name_of(LoadModel model) {
+  switch (model) {
+    case LoadModel::paper: return "paper";
+    case LoadModel::gait: return "gait";
+    case LoadModel::passive: return "passive";
+    case LoadModel::material: return "material";
+    case LoadModel::table: return "table";
+  }
+  return "unknown";
+}
+
+RunStatus parse_status(const std::string& text, const std::string& file) {
+  for (RunStatus s : {RunStatus::ok, RunStatus::solver_failure, RunStatus::chattering,
+                      RunStatus::pitch_guard, RunStatus::invalid})
+    if (text == to_string(s)) return s;
+  throw std::runtime_error("results file '" + file + "': unknown run status '" + text + "'");
+}
+
+EventKind parse_event_kind(const std::string& text, const std::string& file) {
+  for (EventKind k : {EventKind::surface_crossing, EventKind::sliding_entry,
+                      EventKind::sliding_exit, EventKind::boundary_layer, EventKind::wire_push,
+                      EventKind::wire_pull, EventKind::trolley_limit, EventKind::trolley_back})
+    if (text == to_string(k)) return k;
+  throw std::runtime_error("results file '" + file + "': unknown event kind '" + text + "'");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Error handling and handles.
+
+/// Turns HDF5's automatic error printing off for the lifetime of the object, then restores it.
+class ErrorPrintingOff {
+ public:
+  ErrorPrintingOff() {
+    saved_ = H5Eget_auto2(H5E_DEFAULT, &func_, &data_) >= 0;
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  }
+  ~ErrorPrintingOff() {
+    if (saved_) H5Eset_auto2(H5E_DEFAULT, func_, data_);
+  }
+  ErrorPrintingOff(const ErrorPrintingOff&) = delete;
+  ErrorPrintingOff& operator=(const ErrorPrintingOff&) = delete;
+
+ private:
+  H5E_auto2_t func_ = nullptr;
+  void* data_ = nullptr;
+  bool saved_ = false;
+};
+
+herr_t innermost_error(unsigned n, const H5E_error2_t* err, void* client) {
+  if (n == 0 && err != nullptr) {
+    auto* out = static_cast<std::string*>(client);
+    *out = std::string(err->func_name ? err->func_name : "?") + ": " +
+           (err->desc ? err->desc : "");
+  }
+  return 0;
+}
+
+/// HDF5's innermost message on the default error stack (then cleared), or "".
+std::string hdf5_error_detail() {
+  std::string detail;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_DOWNWARD, innermost_error, &detail);
+  H5Eclear2(H5E_DEFAULT);
+  return detail;
+}
+
+/// An HDF5 identifier with the function that closes it.
+class Handle {
+ public:
+  using Closer = herr_t (*)(hid_t);
+  Handle() = default;
+  Handle(hid_t id, Closer closer) : id_(id), closer_(closer) {}
+  Handle(Handle&& other) noexcept : id_(std::exchange(other.id_, H5I_INVALID_HID)),
+                                    closer_(other.closer_) {}
+  Handle& operator=(Handle&& other) noexcept {
+    if (this != &other) {
+      reset();
+      id_ = std::exchange(other.id_, H5I_INVALID_HID);
+      closer_ = other.closer_;
+    }
+    return *this;
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  ~Handle() { reset(); }
+
+  hid_t get() const { return id_; }
+  operator hid_t() const { return id_; }  // NOLINT: handles stand for their identifiers
+  /// Closes now and reports HDF5's status (for H5Fclose, whose success the rename waits on).
+  herr_t close() {
+    herr_t status = 0;
+    if (id_ >= 0 && closer_ != nullptr) status = closer_(id_);
+    id_ = H5I_INVALID_HID;
+    return status;
+  }
+
+ private:
+  void reset() {
+    if (id_ >= 0 && closer_ != nullptr) closer_(id_);
+    id_ = H5I_INVALID_HID;
+  }
+  hid_t id_ = H5I_INVALID_HID;
+  Closer closer_ = nullptr;
+};
+
+/// The file being written or read, for messages: every check names it and the operation.
+class Io {
+ public:
+  explicit Io(std::string file) : file_(std::move(file)) {}
+  const std::string& file() const { return file_; }
+
+  [[noreturn]] void fail(const std::string& what) const {
+    const std::string detail = hdf5_error_detail();
+    throw std::runtime_error("results file '" + file_ + "': " + what +
+                             (detail.empty() ? "" : " (HDF5: " + detail + ")"));
+  }
+  void check(herr_t status, const std::string& what) const {
+    if (status < 0) fail(what);
+  }
+  Handle own(hid_t id, Handle::Closer closer, const std::string& what) const {
+    if (id < 0) fail(what);
+    return Handle(id, closer);
+  }
+
+ private:
+  std::string file_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Types and dataspaces.
+
+/// Every string in the file is UTF-8 (HDF5 does not convert between ASCII and UTF-8 strings,
+/// so a C reader's memory type must say UTF-8 too). Fixed-length strings are null-padded.
+Handle string_type(const Io& io, std::size_t fixed_length = 0, H5T_cset_t cset = H5T_CSET_UTF8) {
+  Handle type = io.own(H5Tcopy(H5T_C_S1), H5Tclose, "copying the string type");
+  io.check(H5Tset_size(type, fixed_length == 0 ? H5T_VARIABLE : fixed_length),
+           "sizing the string type");
+  io.check(H5Tset_cset(type, cset), "setting the string character set");
+  if (fixed_length != 0) io.check(H5Tset_strpad(type, H5T_STR_NULLPAD), "setting string padding");
+  return type;
+}
+
+Handle scalar_space(const Io& io) {
+  return io.own(H5Screate(H5S_SCALAR), H5Sclose, "creating a scalar dataspace");
+}
+
+Handle simple_space(const Io& io, const std::vector<hsize_t>& dims) {
+  return io.own(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose,
+                "creating a dataspace");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Attributes (written).
+
+void write_attribute(const Io& io, hid_t loc, const char* name, hid_t file_type, hid_t mem_type,
+                     hid_t space, const void* data) {
+  const std::string what = std::string("attribute '") + name + "'";
+  Handle attr = io.own(H5Acreate2(loc, name, file_type, space, H5P_DEFAULT, H5P_DEFAULT),
+                       H5Aclose, "creating " + what);
+  io.check(H5Awrite(attr, mem_type, data), "writing " + what);
+}
+
+void attr_string(const Io& io, hid_t loc, const char* name, const std::string& value) {
+  Handle type = string_type(io);
+  Handle space = scalar_space(io);
+  const char* text = value.c_str();
+  write_attribute(io, loc, name, type, type, space, &text);
+}
+
+void attr_strings(const Io& io, hid_t loc, const char* name,
+                  const std::vector<std::string>& values) {
+  Handle type = string_type(io);
+  Handle space = simple_space(io, {values.size()});
+  std::vector<const char*> texts;
+  for (const auto& v : values) texts.push_back(v.c_str());
+  const char* none = nullptr;
+  write_attribute(io, loc, name, type, type, space, texts.empty() ? &none : texts.data());
+}
+
+void attr_double(const Io& io, hid_t loc, const char* name, double value) {
+  Handle space = scalar_space(io);
+  write_attribute(io, loc, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, space, &value);
+}
+
+/// A float64 attribute of shape `dims` from row-major `data`.
+void attr_doubles(const Io& io, hid_t loc, const char* name, const double* data,
+                  const std::vector<hsize_t>& dims) {
+  Handle space = simple_space(io, dims);
+  write_attribute(io, loc, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, space, data);
+}
+
+void attr_vec3(const Io& io, hid_t loc, const char* name, const Vec3& v) {
+  attr_doubles(io, loc, name, v.data(), {3});
+}
+
+void attr_vec6(const Io& io, hid_t loc, const char* name, const Vec6& v) {
+  attr_doubles(io, loc, name, v.data(), {6});
+}
+
+void attr_int64(const Io& io, hid_t loc, const char* name, long long value) {
+  const std::int64_t v = value;
+  Handle space = scalar_space(io);
+  write_attribute(io, loc, name, H5T_STD_I64LE, H5T_NATIVE_INT64, space, &v);
+}
+
+void attr_int32(const Io& io, hid_t loc, const char* name, int value) {
+  const std::int32_t v = value;
+  Handle space = scalar_space(io);
+  write_attribute(io, loc, name, H5T_STD_I32LE, H5T_NATIVE_INT32, space, &v);
+}
+
+/// Booleans are uint8 0/1 everywhere in the file.
+void attr_bool(const Io& io, hid_t loc, const char* name, bool value) {
+  const std::uint8_t v = value ? 1 : 0;
+  Handle space = scalar_space(io);
+  write_attribute(io, loc, name, H5T_STD_U8LE, H5T_NATIVE_UINT8, space, &v);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Attributes (read).
+
+Handle open_attribute(const Io& io, hid_t loc, const char* name) {
+  return io.own(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose,
+                std::string("opening attribute '") + name + "'");
+}
+
+hssize_t attribute_points(const Io& io, hid_t attr, const char* name) {
+  Handle space = io.own(H5Aget_space(attr), H5Sclose,
+                        std::string("reading the shape of attribute '") + name + "'");
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  if (n < 0) io.fail(std::string("reading the size of attribute '") + name + "'");
+  return n;
+}
+
+/// Reads numeric attribute `name` (any stored numeric type, converted) into `out` (n values).
+void read_numeric(const Io& io, hid_t loc, const char* name, hid_t mem_type, void* out,
+                  hssize_t n) {
+  Handle attr = open_attribute(io, loc, name);
+  if (attribute_points(io, attr, name) != n)
+    throw std::runtime_error("results file '" + io.file() + "': attribute '" + name +
+                             "' does not hold " + std::to_string(n) + " values");
+  io.check(H5Aread(attr, mem_type, out), std::string("reading attribute '") + name + "'");
+}
+
+double read_double(const Io& io, hid_t loc, const char* name) {
+  double v = 0.0;
+  read_numeric(io, loc, name, H5T_NATIVE_DOUBLE, &v, 1);
+  return v;
+}
+
+long long read_int64(const Io& io, hid_t loc, const char* name) {
+  std::int64_t v = 0;
+  read_numeric(io, loc, name, H5T_NATIVE_INT64, &v, 1);
+  return v;
+}
+
+bool read_bool(const Io& io, hid_t loc, const char* name) { return read_int64(io, loc, name) != 0; }
+
+Vec3 read_vec3(const Io& io, hid_t loc, const char* name) {
+  Vec3 v;
+  read_numeric(io, loc, name, H5T_NATIVE_DOUBLE, v.data(), 3);
+  return v;
+}
+
+/// Reads a string attribute, scalar or 1-D, variable- or fixed-length.
+std::vector<std::string> read_strings(const Io& io, hid_t loc, const char* name) {
+  Handle attr = open_attribute(io, loc, name);
+  const std::string what = std::string("reading string attribute '") + name + "'";
+  Handle file_type = io.own(H5Aget_type(attr), H5Tclose, what);
+  if (H5Tget_class(file_type) != H5T_STRING)
+    throw std::runtime_error("results file '" + io.file() + "': attribute '" + name +
+                             "' is not a string");
+  const auto n = static_cast<std::size_t>(attribute_points(io, attr, name));
+  const H5T_cset_t cset = H5Tget_cset(file_type);  // read as stored: ASCII or UTF-8
+  if (cset < 0) io.fail(what);
+  std::vector<std::string> out;
+  const htri_t variable = H5Tis_variable_str(file_type);
+  if (variable < 0) io.fail(what);
+  if (variable > 0) {
+    Handle type = string_type(io, 0, cset);
+    Handle space = io.own(H5Aget_space(attr), H5Sclose, what);
+    std::vector<char*> texts(std::max<std::size_t>(n, 1), nullptr);
+    io.check(H5Aread(attr, type, texts.data()), what);
+    for (std::size_t i = 0; i < n; ++i) out.emplace_back(texts[i] ? texts[i] : "");
+    if (n > 0) io.check(H5Dvlen_reclaim(type, space, H5P_DEFAULT, texts.data()), what);
+  } else {
+    const std::size_t size = H5Tget_size(file_type);
+    if (size == 0) io.fail(what);
+    Handle type = string_type(io, size, cset);
+    std::vector<char> buffer(size * std::max<std::size_t>(n, 1), '\0');
+    io.check(H5Aread(attr, type, buffer.data()), what);
+    for (std::size_t i = 0; i < n; ++i) {
+      const char* p = buffer.data() + i * size;
+      out.emplace_back(p, strnlen(p, size));
+    }
+  }
+  return out;
+}
+
+std::string read_string(const Io& io, hid_t loc, const char* name) {
+  auto values = read_strings(io, loc, name);
+  if (values.size() != 1)
+    throw std::runtime_error("results file '" + io.file() + "': attribute '" + name +
+                             "' is not a single string");
+  return values.front();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Groups and datasets.
+
+Handle create_group(const Io& io, hid_t loc, const std::string& name) {
+  return io.own(H5Gcreate2(loc, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+                "creating group '" + name + "'");
+}
+
+Handle open_group(const Io& io, hid_t loc, const std::string& name) {
+  return io.own(H5Gopen2(loc, name.c_str(), H5P_DEFAULT), H5Gclose,
+                "opening group '" + name + "'");
+}
+
+/// A small contiguous float64 dataset of shape `dims` from row-major `data`.
+void write_matrix(const Io& io, hid_t loc, const char* name, const double* data,
+                  const std::vector<hsize_t>& dims) {
+  const std::string what = std::string("dataset '") + name + "'";
+  Handle space = simple_space(io, dims);
+  Handle set = io.own(H5Dcreate2(loc, name, H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT,
+                                 H5P_DEFAULT),
+                      H5Dclose, "creating " + what);
+  io.check(H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
+           "writing " + what);
+}
+
+/// Rows of three vectors as a row-major 3x3 matrix (one row per rail or wire).
+std::vector<double> rows_of(const std::array<Vec3, 3>& rows) {
+  std::vector<double> out;
+  for (const auto& r : rows) out.insert(out.end(), r.data(), r.data() + 3);
+  return out;
+}
+
+/// series/<name>: float64, shape (samples, width) or (samples,) for width 1, chunked by
+/// kSeriesChunkRows rows, shuffled and deflated at kDeflateLevel; attributes unit, description.
+void write_channel(const Io& io, hid_t series, const Channel& channel) {
+  const std::string what = "series '" + channel.name + "'";
+  if (channel.name.empty() || channel.name.find('/') != std::string::npos ||
+      channel.name == "." || channel.name == "..")
+    throw std::runtime_error("results file '" + io.file() + "': invalid channel name '" +
+                             channel.name + "'");
+  if (channel.width <= 0 || channel.data.size() % static_cast<std::size_t>(channel.width) != 0)
+    throw std::runtime_error("results file '" + io.file() + "': " + what + " has " +
+                             std::to_string(channel.data.size()) +
+                             " values, not a multiple of its width " +
+                             std::to_string(channel.width));
+  const auto rows = static_cast<hsize_t>(channel.samples());
+  std::vector<hsize_t> dims{rows};
+  if (channel.width > 1) dims.push_back(static_cast<hsize_t>(channel.width));
+  Handle space = simple_space(io, dims);
+  Handle dcpl = io.own(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating properties of " + what);
+  if (rows > 0) {  // a chunk may not exceed a fixed dimension, so empty series stay contiguous
+    std::vector<hsize_t> chunk = dims;
+    chunk[0] = std::min(rows, kSeriesChunkRows);
+    io.check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()),
+             "setting the chunks of " + what);
+    io.check(H5Pset_shuffle(dcpl), "setting the shuffle filter of " + what);
+    io.check(H5Pset_deflate(dcpl, kDeflateLevel), "setting the deflate filter of " + what);
+  }
+  Handle set = io.own(H5Dcreate2(series, channel.name.c_str(), H5T_IEEE_F64LE, space,
+                                 H5P_DEFAULT, dcpl, H5P_DEFAULT),
+                      H5Dclose, "creating " + what);
+  if (rows > 0)
+    io.check(H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT,
+                      channel.data.data()),
+             "writing " + what);
+  attr_string(io, set, "unit", channel.unit);
+  attr_string(io, set, "description", channel.description);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Packed compound tables (events, summary): a list of fields, a row buffer, one type.
+
+struct Field {
+  enum class Kind { f64, i32, i64, u8, str };
+  std::string name;
+  Kind kind = Kind::f64;
+  std::size_t length = 0;  ///< str: bytes, null-padded
+  std::size_t offset = 0;
+  std::size_t size() const {
+    switch (kind) {
+      case Kind::f64: return 8;
+      case Kind::i32: return 4;
+      case Kind::i64: return 8;
+      case Kind::u8: return 1;
+      case Kind::str: return length;
+    }
+    return 0;
+  }
+};
+
+class Table {
+ public:
+  explicit Table(std::string what) : what_(std::move(what)) {}
+
+  void add(std::string name, Field::Kind kind, std::size_t length = 0) {
+    for (const auto& f : fields_)
+      if (f.name == name)
+        throw std::runtime_error(what_ + ": two columns named '" + name + "'");
+    Field f{std::move(name), kind, std::max<std::size_t>(length, 1), row_size_};
+    row_size_ += f.size();
+    fields_.push_back(std::move(f));
+  }
+  std::size_t row_size() const { return row_size_; }
+
+  /// The row-major buffer of `rows` rows, zero-filled.
+  void resize(std::size_t rows) { buffer_.assign(rows * row_size_, '\0'); }
+
+  void set(std::size_t row, const std::string& name, double v) { put(row, name, Field::Kind::f64, &v); }
+  void set_i32(std::size_t row, const std::string& name, int v) {
+    const std::int32_t x = v;
+    put(row, name, Field::Kind::i32, &x);
+  }
+  void set_i64(std::size_t row, const std::string& name, long long v) {
+    const std::int64_t x = v;
+    put(row, name, Field::Kind::i64, &x);
+  }
+  void set_bool(std::size_t row, const std::string& name, bool v) {
+    const std::uint8_t x = v ? 1 : 0;
+    put(row, name, Field::Kind::u8, &x);
+  }
+  /// Strings longer than the field are cut at a UTF-8 character boundary.
+  void set_text(std::size_t row, const std::string& name, const std::string& text) {
+    const Field& f = field(name, Field::Kind::str);
+    std::size_t n = std::min(text.size(), f.length);
+    while (n > 0 && n < text.size() && (static_cast<unsigned char>(text[n]) & 0xC0) == 0x80) --n;
+    std::memcpy(buffer_.data() + row * row_size_ + f.offset, text.data(), n);
+  }
+
+  /// The compound type, one member per field at its packed offset.
+  Handle type(const Io& io) const {
+    Handle t = io.own(H5Tcreate(H5T_COMPOUND, row_size_), H5Tclose,
+                      "creating the compound type of " + what_);
+    for (const auto& f : fields_) {
+      Handle text;
+      hid_t member = H5T_NATIVE_DOUBLE;
+      switch (f.kind) {
+        case Field::Kind::f64: member = H5T_NATIVE_DOUBLE; break;
+        case Field::Kind::i32: member = H5T_NATIVE_INT32; break;
+        case Field::Kind::i64: member = H5T_NATIVE_INT64; break;
+        case Field::Kind::u8: member = H5T_NATIVE_UINT8; break;
+        case Field::Kind::str:
+          text = string_type(io, f.length);
+          member = text;
+          break;
+      }
+      io.check(H5Tinsert(t, f.name.c_str(), f.offset, member),
+               "adding column '" + f.name + "' to " + what_);
+    }
+    return t;
+  }
+
+  /// Writes the table as 1-D dataset `name` at `loc` (zero rows allowed).
+  Handle write(const Io& io, hid_t loc, const char* name) const {
+    Handle t = type(io);
+    const auto rows = static_cast<hsize_t>(row_size_ ? buffer_.size() / row_size_ : 0);
+    Handle space = simple_space(io, {rows});
+    Handle set = io.own(H5Dcreate2(loc, name, t, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                        H5Dclose, "creating " + what_);
+    if (rows > 0)
+      io.check(H5Dwrite(set, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer_.data()),
+               "writing " + what_);
+    return set;
+  }
+
+ private:
+  const Field& field(const std::string& name, Field::Kind kind) const {
+    for (const auto& f : fields_)
+      if (f.name == name && f.kind == kind) return f;
+    throw std::logic_error(what_ + ": no column '" + name + "' of that type");
+  }
+  void put(std::size_t row, const std::string& name, Field::Kind kind, const void* v) {
+    const Field& f = field(name, kind);
+    std::memcpy(buffer_.data() + row * row_size_ + f.offset, v, f.size());
+  }
+
+  std::string what_;
+  std::vector<Field> fields_;
+  std::size_t row_size_ = 0;
+  std::vector<char> buffer_;
+};
+
+/// events: compound (t f8, kind string, index i4, value f8), one row per recorded event.
+void write_events(const Io& io, hid_t run, const std::vector<Event>& events) {
+  Table table("the event table");
+  table.add("t", Field::Kind::f64);
+  table.add("kind", Field::Kind::str, kEventKindLength);
+  table.add("index", Field::Kind::i32);
+  table.add("value", Field::Kind::f64);
+  table.resize(events.size());
+  for (std::size_t i = 0; i < events.size(); ++i) {
+    table.set(i, "t", events[i].t);
+    table.set_text(i, "kind", to_string(events[i].kind));
+    table.set_i32(i, "index", events[i].index);
+    table.set(i, "value", events[i].value);
+  }
+  table.write(io, run, "events");
+}
+
+std::vector<Event> read_events(const Io& io, hid_t run) {
+  struct Row {
+    double t;
+    char kind[kEventKindLength];
+    std::int32_t index;
+    double value;
+  };
+  Handle set = io.own(H5Dopen2(run, "events", H5P_DEFAULT), H5Dclose, "opening the events");
+  Handle space = io.own(H5Dget_space(set), H5Sclose, "reading the shape of the events");
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  if (n < 0) io.fail("reading the size of the events");
+  Handle type = io.own(H5Tcreate(H5T_COMPOUND, sizeof(Row)), H5Tclose, "creating the event type");
+  Handle kind = string_type(io, kEventKindLength);
+  io.check(H5Tinsert(type, "t", HOFFSET(Row, t), H5T_NATIVE_DOUBLE), "building the event type");
+  io.check(H5Tinsert(type, "kind", HOFFSET(Row, kind), kind), "building the event type");
+  io.check(H5Tinsert(type, "index", HOFFSET(Row, index), H5T_NATIVE_INT32),
+           "building the event type");
+  io.check(H5Tinsert(type, "value", HOFFSET(Row, value), H5T_NATIVE_DOUBLE),
+           "building the event type");
+  std::vector<Row> rows(static_cast<std::size_t>(n));
+  if (n > 0)
+    io.check(H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data()),
+             "reading the events");
+  std::vector<Event> events;
+  for (const auto& r : rows)
+    events.push_back({r.t,
+                      parse_event_kind(std::string(r.kind, strnlen(r.kind, kEventKindLength)),
+                                       io.file()),
+                      r.index, r.value});
+  return events;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The run group.
+
+void write_group_values(const Io& io, hid_t loc, const char* name, const GroupValues& v) {
+  Handle g = create_group(io, loc, name);
+  attr_double(io, g, "mass", v.mass);
+  attr_vec3(io, g, "force", v.force);
+  attr_vec3(io, g, "torque", v.torque);
+  attr_double(io, g, "inertia", v.inertia);
+}
+
+/// parameters/: the resolved scenario, one subgroup per scenario section.
+void write_parameters(const Io& io, hid_t run, const RunSpec& spec) {
+  const Scenario& s = spec.scenario;
+  Handle params = create_group(io, run, "parameters");
+  attr_string(io, params, "name", s.name);
+  attr_double(io, params, "pitch_guard", s.pitch_guard);
+  std::vector<std::string> swept;
+  for (const auto& [key, value] : spec.swept) swept.push_back(key + "=" + value);
+  attr_strings(io, params, "swept", swept);
+
+  {
+    Handle g = create_group(io, params, "geometry");
+    std::array<Vec3, 3> origin, direction;
+    std::vector<double> travel;
+    for (int i = 0; i < 3; ++i) {
+      origin[i] = s.geometry.rails[i].origin;
+      direction[i] = s.geometry.rails[i].direction;
+      travel.push_back(s.geometry.rails[i].travel_min);
+      travel.push_back(s.geometry.rails[i].travel_max);
+    }
+    write_matrix(io, g, "rail_origin", rows_of(origin).data(), {3, 3});
+    write_matrix(io, g, "rail_direction", rows_of(direction).data(), {3, 3});
+    write_matrix(io, g, "rail_travel", travel.data(), {3, 2});
+    write_matrix(io, g, "attachments", rows_of(s.geometry.attachments).data(), {3, 3});
+  }
+  {
+    Handle g = create_group(io, params, "body");
+    attr_double(io, g, "mass", s.body.mass);
+    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> inertia = s.body.inertia;
+    attr_doubles(io, g, "inertia", inertia.data(), {3, 3});
+  }
+  {
+    Handle g = create_group(io, params, "reference");
+    attr_vec6(io, g, "start", s.reference.start);
+    attr_vec6(io, g, "goal", s.reference.goal);
+    attr_double(io, g, "duration", s.reference.duration);
+  }
+  {
+    Handle g = create_group(io, params, "loads");
+    attr_string(io, g, "model", name_of(s.loads.model));
+    attr_double(io, g, "body_weight", s.loads.body_weight);
+    attr_double(io, g, "cadence", s.loads.cadence);
+    attr_double(io, g, "level", s.loads.level);
+    attr_vec3(io, g, "foot_lever", s.loads.foot_lever);
+    attr_string(io, g, "table_file", s.loads.table_file);
+    if (!s.loads.table.empty()) {
+      std::vector<double> rows;
+      for (const auto& r : s.loads.table) {
+        rows.push_back(r.t);
+        rows.insert(rows.end(), r.force.data(), r.force.data() + 3);
+        rows.insert(rows.end(), r.torque.data(), r.torque.data() + 3);
+      }
+      write_matrix(io, g, "table", rows.data(), {s.loads.table.size(), 7});
+    }
+  }
+  {
+    const ControllerSpec& c = s.controller;
+    Handle g = create_group(io, params, "controller");
+    attr_string(io, g, "kind", name_of(c.kind));
+    attr_string(io, g, "layout", std::string(to_string(c.layout)));
+    attr_string(io, g, "realisation", name_of(c.realisation));
+    attr_vec6(io, g, "lambda", c.lambda);
+    attr_vec6(io, g, "kd", c.kd);
+    attr_vec6(io, g, "eta", c.eta);
+    attr_vec6(io, g, "boundary_layer", c.boundary_layer);
+    attr_double(io, g, "sample_rate", c.sample_rate);
+    std::vector<std::string> robust;
+    for (std::size_t k = 0; k < kParameterGroups.size(); ++k)
+      if (c.robust_groups[k]) robust.emplace_back(to_string(kParameterGroups[k]));
+    attr_strings(io, g, "robust_groups", robust);
+    attr_string(io, g, "bounds_source", name_of(c.bounds_source));
+    attr_double(io, g, "gain_smoothing", c.gain_smoothing);
+    attr_bool(io, g, "projection", c.projection);
+    attr_bool(io, g, "projection_set", c.projection_set);
+    attr_double(io, g, "projection_mass_min", c.projection_mass_min);
+    attr_double(io, g, "projection_mass_max", c.projection_mass_max);
+    attr_double(io, g, "projection_inertia_max", c.projection_inertia_max);
+    attr_double(io, g, "sliding_stabilisation", c.sliding_stabilisation);
+    write_group_values(io, g, "adaptation_rate", c.adaptation_rate);
+    write_group_values(io, g, "initial_estimate", c.initial_estimate);
+    write_group_values(io, g, "nominal", c.nominal);
+    write_group_values(io, g, "bound", c.bound);
+  }
+  {
+    const SolverSpec& v = s.solver;
+    Handle g = create_group(io, params, "solver");
+    attr_string(io, g, "method", name_of(v.method));
+    attr_double(io, g, "rtol", v.rtol);
+    attr_double(io, g, "atol", v.atol);
+    attr_double(io, g, "horizon", v.horizon);
+    attr_int64(io, g, "max_steps", v.max_steps);
+    attr_double(io, g, "max_step", v.max_step);
+    attr_int32(io, g, "max_events_at_instant", v.max_events_at_instant);
+    attr_double(io, g, "sliding_tolerance", v.sliding_tolerance);
+    attr_bool(io, g, "sliding", v.sliding);
+    attr_double(io, g, "chattering_window", v.chattering_window);
+    attr_int32(io, g, "chattering_events", v.chattering_events);
+  }
+  {
+    Handle g = create_group(io, params, "output");
+    attr_double(io, g, "interval", s.output.interval);
+  }
+  {
+    Handle g = create_group(io, params, "initial");
+    attr_vec6(io, g, "pose_offset", s.initial.pose_offset);
+    attr_vec6(io, g, "twist", s.initial.twist);
+  }
+}
+
+// Every field of the summary structs, by name, once: the run group's attributes, the summary
+// table's columns and the reader all go through these lists.
+struct MetricField {
+  const char* name;
+  double TrackingMetrics::*member;
+};
+constexpr MetricField kMetricFields[] = {
+    {"rms_position_manoeuvre", &TrackingMetrics::rms_position_manoeuvre},
+    {"max_position_manoeuvre", &TrackingMetrics::max_position_manoeuvre},
+    {"rms_position", &TrackingMetrics::rms_position},
+    {"max_position", &TrackingMetrics::max_position},
+    {"final_position", &TrackingMetrics::final_position},
+    {"rms_attitude_manoeuvre", &TrackingMetrics::rms_attitude_manoeuvre},
+    {"max_attitude_manoeuvre", &TrackingMetrics::max_attitude_manoeuvre},
+    {"rms_attitude", &TrackingMetrics::rms_attitude},
+    {"max_attitude", &TrackingMetrics::max_attitude},
+    {"final_attitude", &TrackingMetrics::final_attitude},
+};
+
+struct CounterField {
+  const char* name;  ///< with the solver_ prefix
+  long SolverStatistics::*member;
+};
+constexpr CounterField kCounterFields[] = {
+    {"solver_steps", &SolverStatistics::steps},
+    {"solver_rhs_evals", &SolverStatistics::rhs_evals},
+    {"solver_jac_evals", &SolverStatistics::jac_evals},
+    {"solver_lin_setups", &SolverStatistics::lin_setups},
+    {"solver_nonlin_iters", &SolverStatistics::nonlin_iters},
+    {"solver_nonlin_conv_fails", &SolverStatistics::nonlin_conv_fails},
+    {"solver_err_test_fails", &SolverStatistics::err_test_fails},
+    {"solver_root_evals", &SolverStatistics::root_evals},
+    {"solver_restarts", &SolverStatistics::restarts},
+    {"solver_events", &SolverStatistics::events},
+    {"solver_recorded_events", &SolverStatistics::recorded_events},
+};
+
+void write_run_attributes(const Io& io, hid_t run, const RunSpec& spec, const RunSummary& r) {
+  attr_string(io, run, "id", r.id);
+  attr_int32(io, run, "index", spec.index);
+  attr_string(io, run, "status", to_string(r.status));
+  attr_string(io, run, "message", r.message);
+  attr_double(io, run, "t_end", r.t_end);
+  attr_double(io, run, "wall_time", r.wall_time);
+  for (const auto& f : kMetricFields) attr_double(io, run, f.name, r.metrics.*f.member);
+
+  const Assumptions& a = r.assumptions;
+  attr_bool(io, run, "loads_within_bounds", a.loads_within_bounds);
+  attr_double(io, run, "worst_bound_ratio", a.worst_bound_ratio);
+  attr_bool(io, run, "wires_pulling", a.wires_pulling);
+  attr_double(io, run, "min_tension", a.min_tension);
+  attr_int32(io, run, "min_tension_wire", a.min_tension_wire);
+  attr_double(io, run, "min_tension_time", a.min_tension_time);
+  attr_bool(io, run, "trolleys_on_rails", a.trolleys_on_rails);
+  attr_vec3(io, run, "trolley_min", a.trolley_min);
+  attr_vec3(io, run, "trolley_max", a.trolley_max);
+  attr_bool(io, run, "pitch_ok", a.pitch_ok);
+  attr_double(io, run, "worst_condition", a.worst_condition);
+  attr_bool(io, run, "projection_active", a.projection_active);
+  attr_int64(io, run, "projection_clips", a.projection_clips);
+
+  for (const auto& f : kCounterFields) attr_int64(io, run, f.name, r.stats.*f.member);
+  attr_double(io, run, "solver_last_step", r.stats.last_step);
+  attr_doubles(io, run, "sliding_time", r.sliding_time.data(), {r.sliding_time.size()});
+}
+
+/// What the summary table needs from a run file.
+struct RunRecord {
+  RunSummary summary;
+  int index = 0;
+  std::vector<std::pair<std::string, std::string>> swept;
+  std::string study_hash;
+};
+
+RunRecord read_run_record(const Io& io, hid_t file, bool with_events) {
+  Handle runs = open_group(io, file, "runs");
+  H5G_info_t info;
+  io.check(H5Gget_info(runs, &info), "listing /runs");
+  if (info.nlinks != 1)
+    throw std::runtime_error("results file '" + io.file() + "': /runs holds " +
+                             std::to_string(info.nlinks) + " entries, not one run");
+  const ssize_t length = H5Lget_name_by_idx(runs, ".", H5_INDEX_NAME, H5_ITER_INC, 0, nullptr, 0,
+                                            H5P_DEFAULT);
+  if (length < 0) io.fail("reading the run's name in /runs");
+  std::string name(static_cast<std::size_t>(length) + 1, '\0');
+  if (H5Lget_name_by_idx(runs, ".", H5_INDEX_NAME, H5_ITER_INC, 0, name.data(), name.size(),
+                         H5P_DEFAULT) < 0)
+    io.fail("reading the run's name in /runs");
+  name.resize(static_cast<std::size_t>(length));
+  Handle run = open_group(io, runs, name);
+
+  RunRecord rec;
+  RunSummary& r = rec.summary;
+  r.id = read_string(io, run, "id");
+  if (r.id != name)
+    throw std::runtime_error("results file '" + io.file() + "': run group '" + name +
+                             "' has id '" + r.id + "'");
+  rec.index = static_cast<int>(read_int64(io, run, "index"));
+  r.status = parse_status(read_string(io, run, "status"), io.file());
+  r.message = read_string(io, run, "message");
+  r.t_end = read_double(io, run, "t_end");
+  r.wall_time = read_double(io, run, "wall_time");
+  for (const auto& f : kMetricFields) r.metrics.*f.member = read_double(io, run, f.name);
+
+  Assumptions& a = r.assumptions;
+  a.loads_within_bounds = read_bool(io, run, "loads_within_bounds");
+  a.worst_bound_ratio = read_double(io, run, "worst_bound_ratio");
+  a.wires_pulling = read_bool(io, run, "wires_pulling");
+  a.min_tension = read_double(io, run, "min_tension");
+  a.min_tension_wire = static_cast<int>(read_int64(io, run, "min_tension_wire"));
+  a.min_tension_time = read_double(io, run, "min_tension_time");
+  a.trolleys_on_rails = read_bool(io, run, "trolleys_on_rails");
+  a.trolley_min = read_vec3(io, run, "trolley_min");
+  a.trolley_max = read_vec3(io, run, "trolley_max");
+  a.pitch_ok = read_bool(io, run, "pitch_ok");
+  a.worst_condition = read_double(io, run, "worst_condition");
+  a.projection_active = read_bool(io, run, "projection_active");
+  a.projection_clips = read_int64(io, run, "projection_clips");
+
+  for (const auto& f : kCounterFields)
+    r.stats.*f.member = static_cast<long>(read_int64(io, run, f.name));
+  r.stats.last_step = read_double(io, run, "solver_last_step");
+  {
+    Handle attr = open_attribute(io, run, "sliding_time");
+    const hssize_t n = attribute_points(io, attr, "sliding_time");
+    r.sliding_time.assign(static_cast<std::size_t>(n), 0.0);
+    if (n > 0)
+      io.check(H5Aread(attr, H5T_NATIVE_DOUBLE, r.sliding_time.data()),
+               "reading attribute 'sliding_time'");
+  }
+  if (with_events) r.events = read_events(io, run);
+
+  Handle params = open_group(io, run, "parameters");
+  for (const auto& pair : read_strings(io, params, "swept")) {
+    const auto eq = pair.find('=');
+    if (eq == std::string::npos)
+      throw std::runtime_error("results file '" + io.file() + "': swept entry '" + pair +
+                               "' is not key=value");
+    rec.swept.emplace_back(pair.substr(0, eq), pair.substr(eq + 1));
+  }
+  const htri_t has_hash = H5Aexists(file, "study_hash");
+  if (has_hash < 0) io.fail("looking for attribute 'study_hash'");
+  if (has_hash > 0) rec.study_hash = read_string(io, file, "study_hash");
+  return rec;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Files.
+
+void write_provenance(const Io& io, hid_t file, const Provenance& p, const char* format,
+                      long long run_count) {
+  attr_string(io, file, "study_path", p.study_path);
+  attr_string(io, file, "study_text", p.study_text);
+  attr_string(io, file, "study_hash", p.study_hash);
+  attr_string(io, file, "engine_version", p.engine_version);
+  attr_string(io, file, "git_revision", p.git_revision);
+  attr_string(io, file, "created", p.created);
+  attr_string(io, file, "command_line", p.command_line);
+  attr_string(io, file, "format", format);
+  attr_int64(io, file, "run_count", run_count);
+}
+
+/// A file being written as `path + ".part"`: removed unless commit() closed and renamed it.
+class PartFile {
+ public:
+  explicit PartFile(const std::string& path) : path_(path), part_(path + ".part"), io_(part_) {
+    Handle fapl = io_.own(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "creating file access properties");
+    // SEMI: H5Fclose fails rather than silently deferring if an object were still open.
+    io_.check(H5Pset_fclose_degree(fapl, H5F_CLOSE_SEMI), "setting the file close degree");
+    file_ = io_.own(H5Fcreate(part_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), H5Fclose,
+                    "creating the file");
+  }
+  ~PartFile() {
+    if (!committed_) {
+      file_.close();
+      std::remove(part_.c_str());
+    }
+  }
+  PartFile(const PartFile&) = delete;
+  PartFile& operator=(const PartFile&) = delete;
+
+  const Io& io() const { return io_; }
+  hid_t file() const { return file_; }
+
+  /// Closes the file (every object in it must be closed by now), then renames it into place.
+  void commit() {
+    io_.check(file_.close(), "closing the file");
+    if (std::rename(part_.c_str(), path_.c_str()) != 0)
+      throw std::runtime_error("results file '" + part_ + "': cannot rename it to '" + path_ +
+                               "': " + std::strerror(errno));
+    committed_ = true;
+  }
+
+ private:
+  std::string path_;
+  std::string part_;
+  Io io_;
+  Handle file_;
+  bool committed_ = false;
+};
+
+Handle open_file(const Io& io) {
+  return io.own(H5Fopen(io.file().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose,
+                "opening the file");
+}
+
+bool is_number(const std::string& text) {
+  if (text.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  std::strtod(text.c_str(), &end);
+  return end == text.c_str() + text.size() && errno != ERANGE;
+}
+
+constexpr const char* kColumnsDoc =
+    "One row per run, in run order.\n"
+    "id, index: the run's id (run-NNNNN) and Cartesian index in the sweep.\n"
+    "<dotted key> (one per swept key): the run's value, float64 if every run's value is a "
+    "number, else a string.\n"
+    "status: ok, solver_failure, chattering, pitch_guard or invalid; message: why (cut to 160 "
+    "bytes; the full text is the run group's attribute).\n"
+    "rms_/max_/final_position[_manoeuvre]: |x - x_d| in m on the 1 ms grid, over [0, T_f] "
+    "(_manoeuvre) or [0, horizon]; final = at the horizon.\n"
+    "rms_/max_/final_attitude[_manoeuvre]: |theta - theta_d| (roll-pitch-yaw) in rad, same.\n"
+    "t_end: simulated time reached, s.\n"
+    "min_tension: N, least signed wire tension (negative: a wire would have to push); "
+    "min_tension_wire: its wire, 0-2; min_tension_time: s.\n"
+    "wires_pulling, trolleys_on_rails, loads_within_bounds, pitch_ok, projection_active: "
+    "uint8 0/1.\n"
+    "worst_bound_ratio: max_j |p_j - p_bar_j| / P_j (robust bounds held if <= 1).\n"
+    "worst_condition: max condition estimate of the distribution matrix B.\n"
+    "projection_clips: how often the p_hat projection clipped an entry.\n"
+    "events: the solver's mode changes (switching, sliding entry/exit, boundary layer).\n"
+    "sliding_time_total: s, sliding time summed over the six components.\n"
+    "solver_*: CVODE counters summed over every restart; solver_last_step in s.\n"
+    "wall_time: s.";
+
+void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swept_keys,
+                   const std::vector<RunRecord>& records) {
+  // Swept columns: float64 when every run's value parses as a number.
+  std::vector<bool> numeric(swept_keys.size(), true);
+  std::vector<std::size_t> text_length(swept_keys.size(), 1);
+  auto value_of = [](const RunRecord& rec, const std::string& key) -> const std::string* {
+    for (const auto& [k, v] : rec.swept)
+      if (k == key) return &v;
+    return nullptr;
+  };
+  for (std::size_t k = 0; k < swept_keys.size(); ++k)
+    for (const auto& rec : records) {
+      const std::string* v = value_of(rec, swept_keys[k]);
+      if (v && !is_number(*v)) numeric[k] = false;
+      if (v) text_length[k] = std::max(text_length[k], v->size());
+    }
+  std::size_t id_length = 1;
+  for (const auto& rec : records) id_length = std::max(id_length, rec.summary.id.size());
+
+  Table table("the summary table");
+  table.add("id", Field::Kind::str, id_length);
+  table.add("index", Field::Kind::i32);
+  for (std::size_t k = 0; k < swept_keys.size(); ++k)
+    table.add(swept_keys[k], numeric[k] ? Field::Kind::f64 : Field::Kind::str, text_length[k]);
+  table.add("status", Field::Kind::str, kStatusLength);
+  table.add("message", Field::Kind::str, kMessageLength);
+  for (const auto& f : kMetricFields) table.add(f.name, Field::Kind::f64);
+  table.add("t_end", Field::Kind::f64);
+  table.add("min_tension", Field::Kind::f64);
+  table.add("min_tension_wire", Field::Kind::i32);
+  table.add("min_tension_time", Field::Kind::f64);
+  table.add("wires_pulling", Field::Kind::u8);
+  table.add("trolleys_on_rails", Field::Kind::u8);
+  table.add("loads_within_bounds", Field::Kind::u8);
+  table.add("pitch_ok", Field::Kind::u8);
+  table.add("worst_bound_ratio", Field::Kind::f64);
+  table.add("worst_condition", Field::Kind::f64);
+  table.add("projection_active", Field::Kind::u8);
+  table.add("projection_clips", Field::Kind::i64);
+  table.add("events", Field::Kind::i64);
+  table.add("sliding_time_total", Field::Kind::f64);
+  for (const auto& f : kCounterFields) table.add(f.name, Field::Kind::i64);
+  table.add("solver_last_step", Field::Kind::f64);
+  table.add("wall_time", Field::Kind::f64);
+
+  table.resize(records.size());
+  for (std::size_t i = 0; i < records.size(); ++i) {
+    const RunRecord& rec = records[i];
+    const RunSummary& r = rec.summary;
+    table.set_text(i, "id", r.id);
+    table.set_i32(i, "index", rec.index);
+    for (std::size_t k = 0; k < swept_keys.size(); ++k) {
+      const std::string* v = value_of(rec, swept_keys[k]);
+      if (numeric[k])
+        table.set(i, swept_keys[k], v ? std::strtod(v->c_str(), nullptr) : std::nan(""));
+      else
+        table.set_text(i, swept_keys[k], v ? *v : std::string());
+    }
+    table.set_text(i, "status", to_string(r.status));
+    table.set_text(i, "message", r.message);
+    for (const auto& f : kMetricFields) table.set(i, f.name, r.metrics.*f.member);
+    const Assumptions& a = r.assumptions;
+    table.set(i, "t_end", r.t_end);
+    table.set(i, "min_tension", a.min_tension);
+    table.set_i32(i, "min_tension_wire", a.min_tension_wire);
+    table.set(i, "min_tension_time", a.min_tension_time);
+    table.set_bool(i, "wires_pulling", a.wires_pulling);
+    table.set_bool(i, "trolleys_on_rails", a.trolleys_on_rails);
+    table.set_bool(i, "loads_within_bounds", a.loads_within_bounds);
+    table.set_bool(i, "pitch_ok", a.pitch_ok);
+    table.set(i, "worst_bound_ratio", a.worst_bound_ratio);
+    table.set(i, "worst_condition", a.worst_condition);
+    table.set_bool(i, "projection_active", a.projection_active);
+    table.set_i64(i, "projection_clips", a.projection_clips);
+    table.set_i64(i, "events", r.stats.events);
+    double sliding = 0.0;
+    for (double s : r.sliding_time) sliding += s;
+    table.set(i, "sliding_time_total", sliding);
+    for (const auto& f : kCounterFields) table.set_i64(i, f.name, r.stats.*f.member);
+    table.set(i, "solver_last_step", r.stats.last_step);
+    table.set(i, "wall_time", r.wall_time);
+  }
+  Handle set = table.write(io, file, "summary");
+  attr_string(io, set, "columns_doc", kColumnsDoc);
+  attr_strings(io, set, "swept_keys", swept_keys);
+}
+
+std::string fnv1a_hex(const std::string& text) {
+  // FNV-1a, 64 bit: h = (h xor byte) * 1099511628211, from 14695981039346656037.
+  std::uint64_t h = 14695981039346656037ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  char out[17];
+  std::snprintf(out, sizeof out, "%016llx", static_cast<unsigned long long>(h));
+  return out;
+}
+
+std::string utc_now_iso8601() {
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char out[32];
+  std::strftime(out, sizeof out, "%Y-%m-%dT%H:%M:%SZ", &utc);
+  return out;
+}
+
+}  // namespace
+
+Provenance make_provenance(const Study& study, const std::string& command_line) {
+  Provenance p;
+  p.study_path = study.path;
+  p.study_text = study.text;
+  p.study_hash = fnv1a_hex(study.text);
+  p.engine_version = kVersion;
+  p.git_revision = kGitRevision;
+  p.created = utc_now_iso8601();
+  p.command_line = command_line;
+  return p;
+}
+
+void write_run_file(const std::string& path, const RunSpec& spec, const RunResult& result,
+                    const Provenance& provenance) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const RunSummary& summary = result.summary;
+  if (summary.id.empty() || summary.id.find('/') != std::string::npos)
+    throw std::runtime_error("results file '" + path + "': invalid run id '" + summary.id + "'");
+  PartFile part(path);
+  const Io& io = part.io();
+  {
+    write_provenance(io, part.file(), provenance, kRunFormat, 1);
+    Handle runs = create_group(io, part.file(), "runs");
+    Handle run = create_group(io, runs, summary.id);
+    write_run_attributes(io, run, spec, summary);
+    write_parameters(io, run, spec);
+    Handle series = create_group(io, run, "series");
+    std::set<std::string> names;
+    for (const auto& channel : result.series) {
+      if (!names.insert(channel.name).second)
+        throw std::runtime_error("results file '" + io.file() + "': two channels named '" +
+                                 channel.name + "'");
+      write_channel(io, series, channel);
+    }
+    write_events(io, run, summary.events);
+  }
+  part.commit();
+}
+
+RunSummary read_run_summary(const std::string& path) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const Io io(path);
+  Handle file = open_file(io);
+  return read_run_record(io, file, true).summary;
+}
+
+void assemble_study_file(const std::string& output, const Study& study,
+                         const std::vector<std::string>& run_files, const Provenance& provenance) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  PartFile part(output);
+  const Io& io = part.io();
+  std::vector<RunRecord> records;
+  {
+    Handle runs = create_group(io, part.file(), "runs");
+    std::set<std::string> ids;
+    for (const auto& path : run_files) {
+      const Io src_io(path);
+      Handle src = open_file(src_io);
+      RunRecord rec = read_run_record(src_io, src, false);
+      if (!provenance.study_hash.empty() && !rec.study_hash.empty() &&
+          rec.study_hash != provenance.study_hash)
+        throw std::runtime_error("results file '" + path + "': written for another study (hash " +
+                                 rec.study_hash + ", this study's is " + provenance.study_hash +
+                                 ")");
+      if (!ids.insert(rec.summary.id).second)
+        throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
+                                 "' is already in the study file");
+      const std::string source = "/runs/" + rec.summary.id;
+      io.check(H5Ocopy(src, source.c_str(), runs, rec.summary.id.c_str(), H5P_DEFAULT,
+                       H5P_DEFAULT),
+               "copying run '" + rec.summary.id + "' from '" + path + "'");
+      records.push_back(std::move(rec));
+    }
+  }
+  // Columns of the swept keys: the study's axes in order, then any other key a run file has.
+  std::vector<std::string> keys = study.swept_keys;
+  for (const auto& rec : records)
+    for (const auto& kv : rec.swept)
+      if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
+  write_summary(io, part.file(), keys, records);
+  write_provenance(io, part.file(), provenance, kStudyFormat,
+                   static_cast<long long>(records.size()));
+  part.commit();
+}
+
+}  // namespace wiresim

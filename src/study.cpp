@@ -1,0 +1,1525 @@
+// The study loader (study.hpp): TOML study file -> validated Scenario per run.
+//
+// Pipeline
+//   1. Parse the file and its `include`s (toml++) into one toml::table, recording the source
+//      position of every key and array element under its dotted path ("geometry.rail[1].origin").
+//      toml++ drops source regions when a table is copied, so positions live in that map.
+//   2. Check every key against the schema below (unknown key -> error with a suggestion).
+//   3. Read the [[sweep]] axes.
+//   4. For each run: copy the table, write the swept values at their dotted keys (their source
+//      is the [[sweep]] entry), and build the Scenario with build_scenario(), the one function
+//      that validates keys. A swept value is therefore checked exactly like a base value.
+//
+// Every error is a StudyError "FILE:LINE:COL: key 'dotted.key': explanation".
+
+#include "wiresim/study.hpp"
+
+#include <toml++/toml.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <string_view>
+#include <tuple>
+#include <type_traits>
+
+namespace wiresim {
+
+namespace fs = std::filesystem;
+
+// ---------------------------------------------------------------------------------------------
+// StudyError
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+std::string format_error(const std::string& file, int line, int column, const std::string& key,
+                         const std::string& what) {
+  std::string out = file;
+  if (line > 0) {
+    out += ":" + std::to_string(line);
+    if (column > 0) out += ":" + std::to_string(column);
+  }
+  out += ": ";
+  if (!key.empty()) out += "key '" + key + "': ";
+  return out + what;
+}
+
+}  // namespace
+
+StudyError::StudyError(std::string file, int line, int column, std::string key,
+                       const std::string& what)
+    : std::runtime_error(format_error(file, line, column, key, what)),
+      file_(std::move(file)),
+      line_(line),
+      column_(column),
+      key_(std::move(key)) {}
+
+namespace {
+
+constexpr const char* kEmbeddedPath = "<embedded default>";
+constexpr std::size_t kMaxRuns = 100000;  // a larger Cartesian product is almost surely a typo
+constexpr int kMaxIncludeDepth = 16;
+constexpr double kMetricGrid = 1e-3;     // s: metrics are evaluated on a 1 ms grid (MODEL.md)
+constexpr double kUnitTolerance = 1e-6;  // | |s_i| - 1 | allowed for a rail direction
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// ---------------------------------------------------------------------------------------------
+// Small text and path helpers
+// ---------------------------------------------------------------------------------------------
+
+/// Shortest text that reads back to v ("0.1", "1e-06", "400").
+std::string num(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+
+/// As num(), but a float always looks like one ("400.0"): the TOML spelling of the value.
+std::string float_text(double v) {
+  std::string s = num(v);
+  if (std::isfinite(v) && s.find_first_of(".e") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string join(std::string_view parent, std::string_view key) {
+  if (parent.empty()) return std::string(key);
+  std::string out(parent);
+  out += '.';
+  out += key;
+  return out;
+}
+
+std::string indexed(std::string_view parent, std::size_t i) {
+  return std::string(parent) + "[" + std::to_string(i) + "]";
+}
+
+/// "geometry.rail[1].origin" -> "geometry.rail[1]" -> "geometry.rail" -> "geometry" -> "".
+std::string parent_of(std::string_view path) {
+  const auto p = path.find_last_of(".[");
+  return p == std::string_view::npos ? std::string() : std::string(path.substr(0, p));
+}
+
+std::string_view leaf_of(std::string_view path) {
+  const auto p = path.find_last_of('.');
+  return p == std::string_view::npos ? path : path.substr(p + 1);
+}
+
+/// The schema name of a path: array indices removed ("geometry.rail[1].origin" ->
+/// "geometry.rail.origin").
+std::string schema_name(std::string_view path) {
+  std::string out;
+  bool in_index = false;
+  for (char ch : path) {
+    if (ch == '[') in_index = true;
+    if (!in_index) out += ch;
+    if (ch == ']') in_index = false;
+  }
+  return out;
+}
+
+/// Whether `path` is `prefix` or lies under it.
+bool covers(std::string_view prefix, std::string_view path) {
+  if (path.size() < prefix.size() || path.substr(0, prefix.size()) != prefix) return false;
+  return path.size() == prefix.size() || path[prefix.size()] == '.' || path[prefix.size()] == '[';
+}
+
+std::string ordinal(std::size_t i, std::size_t n) {  // "element 2 of 6"
+  return std::to_string(i + 1) + " of " + std::to_string(n);
+}
+
+std::string plural(std::size_t n, std::string_view one, std::string_view many) {
+  return std::to_string(n) + " " + std::string(n == 1 ? one : many);
+}
+
+/// Optimal-string-alignment edit distance (Levenshtein plus adjacent transpositions).
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  const std::size_t n = a.size(), m = b.size();
+  std::vector<std::vector<std::size_t>> d(n + 1, std::vector<std::size_t>(m + 1));
+  for (std::size_t i = 0; i <= n; ++i) d[i][0] = i;
+  for (std::size_t j = 0; j <= m; ++j) d[0][j] = j;
+  for (std::size_t i = 1; i <= n; ++i) {
+    for (std::size_t j = 1; j <= m; ++j) {
+      const std::size_t cost = a[i - 1] == b[j - 1] ? 0 : 1;
+      d[i][j] = std::min({d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + cost});
+      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1])
+        d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
+    }
+  }
+  return d[n][m];
+}
+
+std::optional<std::string> read_text_file(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return std::nullopt;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+std::string_view type_name(const toml::node& n) {
+  switch (n.type()) {
+    case toml::node_type::table:
+      return "a table";
+    case toml::node_type::array:
+      return "an array";
+    case toml::node_type::string:
+      return "a string";
+    case toml::node_type::integer:
+      return "an integer";
+    case toml::node_type::floating_point:
+      return "a floating-point number";
+    case toml::node_type::boolean:
+      return "a boolean";
+    case toml::node_type::date:
+      return "a date";
+    case toml::node_type::time:
+      return "a time";
+    case toml::node_type::date_time:
+      return "a date-time";
+    default:
+      return "nothing";
+  }
+}
+
+/// A value as text for RunSpec::swept: strings bare, numbers in their TOML spelling.
+std::string value_text(const toml::node& n, bool quote_strings = false) {
+  if (const auto* s = n.as_string()) return quote_strings ? "\"" + s->get() + "\"" : s->get();
+  if (const auto* b = n.as_boolean()) return b->get() ? "true" : "false";
+  if (const auto* i = n.as_integer()) return std::to_string(i->get());
+  if (const auto* f = n.as_floating_point()) return float_text(f->get());
+  if (const auto* a = n.as_array()) {
+    std::string out = "[";
+    for (std::size_t i = 0; i < a->size(); ++i) out += (i ? ", " : "") + value_text((*a)[i], true);
+    return out + "]";
+  }
+  if (const auto* t = n.as_table()) {
+    std::string out = "{";
+    bool first = true;
+    for (const auto& [k, v] : *t) {
+      out += (first ? " " : ", ") + std::string(k.str()) + " = " + value_text(v, true);
+      first = false;
+    }
+    return out + " }";
+  }
+  std::ostringstream out;
+  n.visit([&](const auto& v) { out << v; });
+  return out.str();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Source positions
+// ---------------------------------------------------------------------------------------------
+
+/// Source region of every key, table and array element, by dotted path ("" is the document).
+using Sources = std::map<std::string, toml::source_region, std::less<>>;
+
+/// Records a table's keys: a [header] table at its header, anything else at its key.
+void record_sources(const toml::node& node, const std::string& path, Sources& out) {
+  if (const toml::table* t = node.as_table()) {
+    for (const auto& [k, v] : *t) {
+      const std::string p = join(path, k.str());
+      const bool header = v.is_table() && !v.as_table()->is_inline() && v.source().begin.line > 0;
+      out.emplace(p, header ? v.source() : k.source());
+      record_sources(v, p, out);
+    }
+  } else if (const toml::array* a = node.as_array()) {
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      const std::string p = indexed(path, i);
+      out.emplace(p, (*a)[i].source());
+      record_sources((*a)[i], p, out);
+    }
+  }
+}
+
+Sources sources_of(const toml::table& doc, const std::string& file) {
+  Sources out;
+  toml::source_region root = doc.source();
+  if (root.begin.line == 0) root.begin = {1, 1};
+  if (!root.path) root.path = std::make_shared<const std::string>(file);
+  out.emplace("", root);
+  record_sources(doc, "", out);
+  return out;
+}
+
+/// A value written into a run's table by a sweep, and where it came from.
+struct Injected {
+  std::string path;
+  toml::source_region where;
+  std::string note;      ///< "swept by sweep[0]: value 2 of 3, run-00001"
+  bool created = false;  ///< a table the sweep had to create (absent from the study)
+};
+
+/// Finds the source of a dotted path (or of its nearest enclosing table) and raises errors there.
+class Locator {
+ public:
+  Locator(const Sources& sources, std::string file) : sources_(&sources), file_(std::move(file)) {}
+
+  void inject(Injected value) { injected_.push_back(std::move(value)); }
+
+  struct Place {
+    const toml::source_region* region = nullptr;
+    const std::string* note = nullptr;  ///< set for a swept value
+  };
+
+  Place at(std::string_view path) const {
+    const Injected* best = nullptr;
+    for (const Injected& i : injected_)
+      if (covers(i.path, path) && (!best || i.path.size() > best->path.size())) best = &i;
+    if (best) return {&best->where, &best->note};
+    std::string p(path);
+    for (;;) {
+      if (const auto it = sources_->find(p); it != sources_->end()) return {&it->second, nullptr};
+      if (p.empty()) return {};
+      p = parent_of(p);
+    }
+  }
+
+  std::string file_of(const Place& place) const {
+    return place.region && place.region->path ? *place.region->path : file_;
+  }
+
+  /// Throws "FILE:LINE:COL: key 'key': what", located at `path`.
+  [[noreturn]] void fail(std::string_view key, std::string_view path, std::string what) const {
+    const Place place = at(path);
+    if (place.note) what += " (" + *place.note + ")";
+    const int line = place.region ? static_cast<int>(place.region->begin.line) : 0;
+    const int column = place.region ? static_cast<int>(place.region->begin.column) : 0;
+    throw StudyError(file_of(place), line, column, std::string(key), what);
+  }
+
+  /// A file name given at `path`, relative to the directory of the file that holds `path`.
+  fs::path resolve(std::string_view path, const std::string& name) const {
+    const fs::path p(name);
+    if (p.is_absolute()) return p.lexically_normal();
+    return (fs::path(file_of(at(path))).parent_path() / p).lexically_normal();
+  }
+
+  /// Whether the table at `path` exists only because a sweep wrote a key into it.
+  bool created_by_sweep(std::string_view path) const {
+    return std::any_of(injected_.begin(), injected_.end(),
+                       [&](const Injected& i) { return i.created && i.path == path; });
+  }
+
+ private:
+  const Sources* sources_;
+  std::string file_;
+  std::vector<Injected> injected_;
+};
+
+/// Caches shared by every run of one study (files named by the study are read once).
+struct Context {
+  std::map<std::string, Geometry> rail_files;
+  std::map<std::string, std::vector<LoadSample>> load_tables;
+};
+
+/// A node being read: the key named in messages and the path that locates it.
+struct Cursor {
+  const Locator& loc;
+  Context* ctx;
+  std::string key;     ///< dotted key named in messages
+  std::string at;      ///< locates the node: the key, or key[i] for an array element
+  std::string prefix;  ///< "element 2 of 6: " for an array element
+
+  [[noreturn]] void fail(const std::string& what) const { loc.fail(key, at, prefix + what); }
+  Cursor element(std::size_t i, std::size_t n) const {
+    return {loc, ctx, key, indexed(at, i), prefix + "element " + ordinal(i, n) + ": "};
+  }
+  Cursor member(std::string_view name) const {
+    return {loc, ctx, join(key, name), join(at, name), prefix};
+  }
+};
+
+[[noreturn]] void missing(const Cursor& table, std::string_view name, std::string_view hint = "") {
+  const std::string key = join(table.key, name);
+  std::string what = "missing required key '" + key + "'";
+  if (!hint.empty()) what += " " + std::string(hint);
+  table.loc.fail(key, table.at, what);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading typed values (each checks the TOML type, the array length and the range)
+// ---------------------------------------------------------------------------------------------
+
+/// An interval of admissible numbers, with its text for messages ("> 0", "in (0, 0.01]").
+struct Bound {
+  double lo = -kInf;
+  double hi = kInf;
+  bool lo_open = false;
+  bool hi_open = false;
+
+  bool admits(double v) const {
+    return (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
+  }
+  std::string text() const {
+    if (hi == kInf) return (lo_open ? "> " : ">= ") + num(lo);
+    if (lo == -kInf) return (hi_open ? "< " : "<= ") + num(hi);
+    return std::string("in ") + (lo_open ? "(" : "[") + num(lo) + ", " + num(hi) +
+           (hi_open ? ")" : "]");
+  }
+};
+
+constexpr Bound kAnyNumber{};
+constexpr Bound kPositive{0.0, kInf, true, false};
+constexpr Bound kNonNegative{0.0, kInf, false, false};
+
+[[noreturn]] void wrong_type(const toml::node& n, const Cursor& c, std::string_view expected) {
+  c.fail("expected " + std::string(expected) + ", found " + std::string(type_name(n)));
+}
+
+double read_real(const toml::node& n, const Cursor& c) {
+  double v = 0.0;
+  if (const auto* i = n.as_integer())
+    v = static_cast<double>(i->get());  // an integer literal is accepted where a float is
+  else if (const auto* f = n.as_floating_point())
+    v = f->get();
+  else
+    wrong_type(n, c, "a number");
+  if (!std::isfinite(v)) c.fail("expected a finite number, found " + num(v));
+  return v;
+}
+
+double checked(double v, const Bound& b, const Cursor& c) {
+  if (!b.admits(v)) c.fail("must be " + b.text() + ", found " + num(v));
+  return v;
+}
+
+long long read_integer(const toml::node& n, const Cursor& c) {
+  if (const auto* i = n.as_integer()) return i->get();
+  wrong_type(n, c, "an integer");
+}
+
+bool read_flag(const toml::node& n, const Cursor& c) {
+  if (const auto* b = n.as_boolean()) return b->get();
+  wrong_type(n, c, "a boolean (true or false)");
+}
+
+std::string read_text(const toml::node& n, const Cursor& c) {
+  if (const auto* s = n.as_string()) return s->get();
+  wrong_type(n, c, "a string");
+}
+
+template <class E>
+using Choices = std::vector<std::pair<std::string_view, E>>;
+
+template <class E>
+E read_choice(const toml::node& n, const Cursor& c, const Choices<E>& choices) {
+  const std::string s = read_text(n, c);
+  std::string valid;
+  for (const auto& [name, value] : choices) {
+    if (name == s) return value;
+    valid += (valid.empty() ? "" : ", ") + std::string(name);
+  }
+  c.fail("unknown value '" + s + "'; expected one of: " + valid);
+}
+
+const toml::array& read_array(const toml::node& n, const Cursor& c, std::string_view expected) {
+  if (const auto* a = n.as_array()) return *a;
+  wrong_type(n, c, expected);
+}
+
+template <int N>
+Eigen::Matrix<double, N, 1> read_vector(const toml::node& n, const Cursor& c, const Bound& b) {
+  const std::string expected = "an array of " + std::to_string(N) + " numbers";
+  const toml::array& a = read_array(n, c, expected);
+  if (a.size() != static_cast<std::size_t>(N))
+    c.fail("expected " + expected + ", found " + plural(a.size(), "value", "values"));
+  Eigen::Matrix<double, N, 1> v;
+  for (int i = 0; i < N; ++i) {
+    const Cursor e = c.element(static_cast<std::size_t>(i), N);
+    v[i] = checked(read_real(a[static_cast<std::size_t>(i)], e), b, e);
+  }
+  return v;
+}
+
+/// A Vec6 gain: a scalar (all six), [6], or { position = ., attitude = . } (a key left out
+/// keeps its current value).
+Vec6 read_axes(const toml::node& n, const Cursor& c, const Bound& b, Vec6 current) {
+  if (n.is_number()) return Vec6::Constant(checked(read_real(n, c), b, c));
+  if (n.is_array()) return read_vector<6>(n, c, b);
+  if (const auto* t = n.as_table()) {
+    if (const auto* p = t->get("position")) {
+      const Cursor pc = c.member("position");
+      current.head<3>().setConstant(checked(read_real(*p, pc), b, pc));
+    }
+    if (const auto* a = t->get("attitude")) {
+      const Cursor ac = c.member("attitude");
+      current.tail<3>().setConstant(checked(read_real(*a, ac), b, ac));
+    }
+    return current;
+  }
+  wrong_type(n, c, "a number, an array of 6 numbers or a table { position, attitude }");
+}
+
+/// A per-axis group value: a scalar (all three) or [3].
+Vec3 read_group(const toml::node& n, const Cursor& c, const Bound& b) {
+  if (n.is_number()) return Vec3::Constant(checked(read_real(n, c), b, c));
+  if (n.is_array()) return read_vector<3>(n, c, b);
+  wrong_type(n, c, "a number or an array of 3 numbers");
+}
+
+/// [min, max] with min < max.
+std::pair<double, double> read_interval(const toml::node& n, const Cursor& c) {
+  const Eigen::Vector2d v = read_vector<2>(n, c, kAnyNumber);
+  if (!(v[0] < v[1]))
+    c.fail("expected [min, max] with min < max, found [" + num(v[0]) + ", " + num(v[1]) + "]");
+  return {v[0], v[1]};
+}
+
+Vec3 read_unit_vector(const toml::node& n, const Cursor& c) {
+  const Vec3 v = read_vector<3>(n, c, kAnyNumber);
+  const double norm = v.norm();
+  if (!(std::abs(norm - 1.0) <= kUnitTolerance))
+    c.fail("not a unit vector (|s| = " + num(norm) + ")");
+  return v;  // used as given (within 1e-6 of unit length)
+}
+
+/// J0: its diagonal [3] (entries > 0), or a 3x3 array of arrays, symmetric positive definite.
+Mat3 read_inertia(const toml::node& n, const Cursor& c) {
+  const std::string expected = "an array of 3 numbers (the diagonal) or of 3 rows of 3 numbers";
+  const toml::array& a = read_array(n, c, expected);
+  if (a.size() != 3)
+    c.fail("expected " + expected + ", found " + plural(a.size(), "value", "values"));
+  if (!a[0].is_array()) return read_vector<3>(n, c, kPositive).asDiagonal();
+  Mat3 j;
+  for (std::size_t i = 0; i < 3; ++i)
+    j.row(static_cast<Eigen::Index>(i)) = read_vector<3>(a[i], c.element(i, 3), kAnyNumber);
+  const double scale = j.cwiseAbs().maxCoeff();
+  for (int r = 0; r < 3; ++r)
+    for (int k = r + 1; k < 3; ++k)
+      if (std::abs(j(r, k) - j(k, r)) > 1e-12 * scale)
+        c.fail("the inertia matrix is not symmetric: row " + std::to_string(r + 1) + " column " +
+               std::to_string(k + 1) + " is " + num(j(r, k)) + " but row " + std::to_string(k + 1) +
+               " column " + std::to_string(r + 1) + " is " + num(j(k, r)));
+  const double smallest =
+      Eigen::SelfAdjointEigenSolver<Mat3>(j, Eigen::EigenvaluesOnly).eigenvalues().minCoeff();
+  if (!(smallest > 0.0))
+    c.fail("the inertia matrix is not positive definite (smallest eigenvalue " + num(smallest) +
+           " kg m^2)");
+  return j;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The schema: every key, its shape, and how it is read into the Scenario
+// ---------------------------------------------------------------------------------------------
+
+enum class Shape {
+  table,    ///< a table of further keys
+  tables,   ///< an array of tables
+  real,     ///< a number (an integer literal is accepted)
+  integer,  ///< an integer literal
+  flag,     ///< a boolean
+  text,     ///< a string (possibly one of a fixed set)
+  texts,    ///< an array of strings
+  vector,   ///< an array of numbers of fixed length
+  axes6,    ///< scalar | [6] | { position, attitude }
+  group3,   ///< scalar | [3]
+  inertia,  ///< [3] diagonal | 3x3
+  any,      ///< checked by the sweep reader
+};
+
+enum class Need {
+  optional,
+  required,  ///< required when its enclosing table is given
+  always,    ///< required in every study
+};
+
+using Apply = std::function<void(const toml::node&, const Cursor&, Scenario&)>;
+
+struct Field {
+  std::string_view key;  ///< dotted, without array indices
+  Shape shape;
+  Apply apply;  ///< null: read by the enclosing key's Apply, or by the loader
+  Need need = Need::optional;
+  bool sweepable = true;
+};
+
+// Shorthand for "this member of the Scenario" in the table below.
+#define WIRESIM_MEMBER(path) \
+  [](Scenario & s) -> auto& { return s.path; }
+
+Field table(std::string_view key, bool sweepable = true) {
+  return {key, Shape::table, nullptr, Need::optional, sweepable};
+}
+
+/// A key read by its parent (or by the loader).
+Field part(std::string_view key, Shape shape, bool sweepable = true) {
+  return {key, shape, nullptr, Need::optional, sweepable};
+}
+
+template <class Member>
+Field real(std::string_view key, Bound bound, Member member) {
+  return {key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s) = checked(read_real(n, c), bound, c);
+          }};
+}
+
+template <class Member>
+Field integer(std::string_view key, long long min, Member member) {
+  return {key, Shape::integer, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            using T = std::remove_reference_t<decltype(member(s))>;
+            const long long v = read_integer(n, c);
+            if (v < min)
+              c.fail("must be >= " + std::to_string(min) + ", found " + std::to_string(v));
+            if (v > static_cast<long long>(std::numeric_limits<T>::max()))
+              c.fail("must be <= " + std::to_string(std::numeric_limits<T>::max()) + ", found " +
+                     std::to_string(v));
+            member(s) = static_cast<T>(v);
+          }};
+}
+
+template <class Member>
+Field flag(std::string_view key, Member member) {
+  return {key, Shape::flag,
+          [=](const toml::node& n, const Cursor& c, Scenario& s) { member(s) = read_flag(n, c); }};
+}
+
+template <class E, class Member>
+Field choice(std::string_view key, Choices<E> choices, Member member) {
+  return {key, Shape::text, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s) = read_choice(n, c, choices);
+          }};
+}
+
+template <int N, class Member>
+Field vector(std::string_view key, Bound bound, Member member, Need need = Need::optional) {
+  return {key, Shape::vector,
+          [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s) = read_vector<N>(n, c, bound);
+          },
+          need};
+}
+
+template <class Member>
+Field axes6(std::string_view key, Bound bound, Member member) {
+  return {key, Shape::axes6, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s) = read_axes(n, c, bound, member(s));
+          }};
+}
+
+template <class Member>
+Field group3(std::string_view key, Bound bound, Member member) {
+  return {key, Shape::group3, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s) = read_group(n, c, bound);
+          }};
+}
+
+Geometry read_rails(const toml::node& n, const Cursor& c);
+Geometry read_rail_file(const std::string& name, const Cursor& c);
+
+/// [geometry]: `file` (a [[rail]] file) or three inline [[geometry.rail]] tables.
+void apply_geometry(const toml::node& n, const Cursor& c, Scenario& s) {
+  const toml::table& g = *n.as_table();
+  const toml::node* file = g.get("file");
+  const toml::node* rails = g.get("rail");
+  if (file && rails)
+    c.member("file").fail("give either geometry.file or [[geometry.rail]] tables, not both");
+  if (!file && !rails)
+    c.fail("[geometry] needs either file = \"...\" or three [[geometry.rail]] tables");
+  if (file) {
+    const Cursor fc = c.member("file");
+    s.geometry = read_rail_file(read_text(*file, fc), fc);
+  } else {
+    s.geometry = read_rails(*rails, c.member("rail"));
+  }
+}
+
+void apply_study_name(const toml::node& n, const Cursor& c, Scenario& s) {
+  s.name = read_text(n, c);
+  if (s.name.empty()) c.fail("must not be empty");
+}
+
+void apply_load_table(const toml::node& n, const Cursor& c, Scenario& s) {
+  s.loads.table_file = c.loc.resolve(c.at, read_text(n, c)).string();  // read in finish()
+}
+
+void apply_output_interval(const toml::node& n, const Cursor& c, Scenario& s) {
+  const double v = checked(read_real(n, c), kPositive, c);
+  const double steps = v / kMetricGrid;
+  const double k = std::round(steps);
+  if (k < 1.0 || std::abs(steps - k) > 1e-9 * k)
+    c.fail("must be a positive integer multiple of 0.001 s (the 1 ms metric grid), found " +
+           num(v));
+  s.output.interval = v;
+}
+
+void apply_projection(const toml::node& n, const Cursor& c, Scenario& s) {
+  s.controller.projection = read_flag(n, c);
+  s.controller.projection_set = true;
+}
+
+/// robust_groups: names from kParameterGroups, each at most once.
+void apply_robust_groups(const toml::node& n, const Cursor& c, Scenario& s) {
+  static const Choices<std::size_t> groups{
+      {"mass", 0}, {"force", 1}, {"torque", 2}, {"inertia", 3}};
+  const toml::array& a = read_array(n, c, "an array of group names");
+  std::array<bool, 4> robust{};
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const Cursor e = c.element(i, a.size());
+    const std::size_t g = read_choice(a[i], e, groups);
+    if (robust[g]) e.fail("'" + std::string(groups[g].first) + "' is listed twice");
+    robust[g] = true;
+  }
+  s.controller.robust_groups = robust;
+}
+
+void apply_inertia(const toml::node& n, const Cursor& c, Scenario& s) {
+  s.body.inertia = read_inertia(n, c);
+}
+
+void apply_description(const toml::node& n, const Cursor& c, Scenario&) { read_text(n, c); }
+
+/// Every key of a study file, in the order it is applied. Keys not listed are errors.
+const std::vector<Field>& schema() {
+  static const Choices<LoadModel> load_models{{"paper", LoadModel::paper},
+                                              {"gait", LoadModel::gait},
+                                              {"passive", LoadModel::passive},
+                                              {"material", LoadModel::material},
+                                              {"table", LoadModel::table}};
+  static const Choices<ControllerKind> kinds{{"adaptive", ControllerKind::adaptive},
+                                             {"robust", ControllerKind::robust}};
+  static const Choices<ParameterLayout> layouts{{"paper18", ParameterLayout::paper18},
+                                                {"minimal13", ParameterLayout::minimal13}};
+  static const Choices<SwitchRealisation> realisations{
+      {"filippov", SwitchRealisation::filippov},
+      {"boundary_layer", SwitchRealisation::boundary_layer},
+      {"sampled", SwitchRealisation::sampled}};
+  static const Choices<RobustBoundsSource> bound_sources{
+      {"explicit", RobustBoundsSource::explicit_}, {"envelope", RobustBoundsSource::envelope}};
+  static const Choices<IntegratorMethod> methods{{"bdf", IntegratorMethod::bdf},
+                                                 {"adams", IntegratorMethod::adams}};
+  const Bound cadence{0.0, 5.0, true, false};
+  const Bound unit_interval{0.0, 1.0, false, false};
+  const Bound rtol{0.0, 1e-2, true, false};
+
+  static const std::vector<Field> fields = {
+      part("include", Shape::texts, false),
+
+      table("study", false),
+      {"study.name", Shape::text, apply_study_name, Need::always, false},
+      {"study.description", Shape::text, apply_description, Need::optional, false},
+
+      {"geometry", Shape::table, apply_geometry},
+      part("geometry.file", Shape::text),
+      part("geometry.rail", Shape::tables, false),
+      part("geometry.rail.origin", Shape::vector, false),
+      part("geometry.rail.direction", Shape::vector, false),
+      part("geometry.rail.travel", Shape::vector, false),
+      part("geometry.rail.attachment", Shape::vector, false),
+
+      table("body"),
+      real("body.mass", kPositive, WIRESIM_MEMBER(body.mass)),
+      {"body.inertia", Shape::inertia, apply_inertia},
+
+      table("reference"),
+      vector<6>("reference.start", kAnyNumber, WIRESIM_MEMBER(reference.start), Need::required),
+      vector<6>("reference.goal", kAnyNumber, WIRESIM_MEMBER(reference.goal), Need::required),
+      real("reference.duration", kPositive, WIRESIM_MEMBER(reference.duration)),
+
+      table("loads"),
+      choice("loads.model", load_models, WIRESIM_MEMBER(loads.model)),
+      real("loads.body_weight", kPositive, WIRESIM_MEMBER(loads.body_weight)),
+      real("loads.cadence", cadence, WIRESIM_MEMBER(loads.cadence)),
+      real("loads.level", unit_interval, WIRESIM_MEMBER(loads.level)),
+      vector<3>("loads.foot_lever", kAnyNumber, WIRESIM_MEMBER(loads.foot_lever)),
+      {"loads.table", Shape::text, apply_load_table},
+
+      table("controller"),
+      choice("controller.kind", kinds, WIRESIM_MEMBER(controller.kind)),
+      choice("controller.layout", layouts, WIRESIM_MEMBER(controller.layout)),
+      choice("controller.sgn", realisations, WIRESIM_MEMBER(controller.realisation)),
+      axes6("controller.lambda", kPositive, WIRESIM_MEMBER(controller.lambda)),
+      part("controller.lambda.position", Shape::real),
+      part("controller.lambda.attitude", Shape::real),
+      axes6("controller.kd", kNonNegative, WIRESIM_MEMBER(controller.kd)),
+      part("controller.kd.position", Shape::real),
+      part("controller.kd.attitude", Shape::real),
+      axes6("controller.eta", kNonNegative, WIRESIM_MEMBER(controller.eta)),
+      part("controller.eta.position", Shape::real),
+      part("controller.eta.attitude", Shape::real),
+      axes6("controller.boundary_layer", kPositive, WIRESIM_MEMBER(controller.boundary_layer)),
+      part("controller.boundary_layer.position", Shape::real),
+      part("controller.boundary_layer.attitude", Shape::real),
+      real("controller.sample_rate", kPositive, WIRESIM_MEMBER(controller.sample_rate)),
+      real("controller.gain_smoothing", kNonNegative, WIRESIM_MEMBER(controller.gain_smoothing)),
+      real("controller.sliding_stabilisation", kNonNegative,
+           WIRESIM_MEMBER(controller.sliding_stabilisation)),
+      {"controller.projection", Shape::flag, apply_projection},
+      {"controller.robust_groups", Shape::texts, apply_robust_groups},
+
+      table("controller.adaptation_rate"),
+      real("controller.adaptation_rate.mass", kPositive,
+           WIRESIM_MEMBER(controller.adaptation_rate.mass)),
+      group3("controller.adaptation_rate.force", kPositive,
+             WIRESIM_MEMBER(controller.adaptation_rate.force)),
+      group3("controller.adaptation_rate.torque", kPositive,
+             WIRESIM_MEMBER(controller.adaptation_rate.torque)),
+      real("controller.adaptation_rate.inertia", kPositive,
+           WIRESIM_MEMBER(controller.adaptation_rate.inertia)),
+
+      table("controller.initial_estimate"),
+      real("controller.initial_estimate.mass", kAnyNumber,
+           WIRESIM_MEMBER(controller.initial_estimate.mass)),
+      group3("controller.initial_estimate.force", kAnyNumber,
+             WIRESIM_MEMBER(controller.initial_estimate.force)),
+      group3("controller.initial_estimate.torque", kAnyNumber,
+             WIRESIM_MEMBER(controller.initial_estimate.torque)),
+      real("controller.initial_estimate.inertia_fraction", kPositive,
+           WIRESIM_MEMBER(controller.initial_estimate.inertia)),
+
+      table("controller.robust_bounds"),
+      choice("controller.robust_bounds.source", bound_sources,
+             WIRESIM_MEMBER(controller.bounds_source)),
+      table("controller.robust_bounds.nominal"),
+      real("controller.robust_bounds.nominal.mass", kAnyNumber,
+           WIRESIM_MEMBER(controller.nominal.mass)),
+      group3("controller.robust_bounds.nominal.force", kAnyNumber,
+             WIRESIM_MEMBER(controller.nominal.force)),
+      group3("controller.robust_bounds.nominal.torque", kAnyNumber,
+             WIRESIM_MEMBER(controller.nominal.torque)),
+      real("controller.robust_bounds.nominal.inertia", kAnyNumber,
+           WIRESIM_MEMBER(controller.nominal.inertia)),
+      table("controller.robust_bounds.bound"),
+      real("controller.robust_bounds.bound.mass", kNonNegative,
+           WIRESIM_MEMBER(controller.bound.mass)),
+      group3("controller.robust_bounds.bound.force", kNonNegative,
+             WIRESIM_MEMBER(controller.bound.force)),
+      group3("controller.robust_bounds.bound.torque", kNonNegative,
+             WIRESIM_MEMBER(controller.bound.torque)),
+      real("controller.robust_bounds.bound.inertia", kNonNegative,
+           WIRESIM_MEMBER(controller.bound.inertia)),
+
+      table("solver"),
+      choice("solver.method", methods, WIRESIM_MEMBER(solver.method)),
+      real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)),
+      real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)),
+      real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon)),
+      integer("solver.max_steps", 1, WIRESIM_MEMBER(solver.max_steps)),
+      real("solver.max_step", kNonNegative, WIRESIM_MEMBER(solver.max_step)),
+      flag("solver.sliding", WIRESIM_MEMBER(solver.sliding)),
+      real("solver.sliding_tolerance", kPositive, WIRESIM_MEMBER(solver.sliding_tolerance)),
+      integer("solver.max_events_at_instant", 1, WIRESIM_MEMBER(solver.max_events_at_instant)),
+      real("solver.chattering_window", kPositive, WIRESIM_MEMBER(solver.chattering_window)),
+      integer("solver.chattering_events", 1, WIRESIM_MEMBER(solver.chattering_events)),
+
+      table("output"),
+      {"output.interval", Shape::real, apply_output_interval},
+
+      table("initial"),
+      vector<6>("initial.pose_offset", kAnyNumber, WIRESIM_MEMBER(initial.pose_offset)),
+      vector<6>("initial.twist", kAnyNumber, WIRESIM_MEMBER(initial.twist)),
+
+      part("sweep", Shape::tables, false),
+      part("sweep.key", Shape::text, false),
+      part("sweep.keys", Shape::texts, false),
+      part("sweep.values", Shape::any, false),
+      part("sweep.range", Shape::vector, false),
+  };
+  return fields;
+}
+
+#undef WIRESIM_MEMBER
+
+const Field* find_field(std::string_view key) {
+  for (const Field& f : schema())
+    if (f.key == key) return &f;
+  return nullptr;
+}
+
+bool is_sweepable(const Field& f) {
+  return f.sweepable && f.shape != Shape::table && f.shape != Shape::tables;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Unknown keys
+// ---------------------------------------------------------------------------------------------
+
+/// The nearest valid key to an unknown one, by edit distance among the keys valid at its level
+/// (a typo) and among all full dotted names (a typo, or a key put in the wrong table: there the
+/// distance is that of the last segments plus one, so '[body] duration' finds
+/// 'reference.duration'). Ties go to the key at the same level. `rest` extends the unknown key
+/// into an unknown table (".kd" for "[controler] kd = ...").
+std::string suggestion(std::string_view display_parent, std::string_view schema_parent,
+                       std::string_view segment, std::string_view rest,
+                       const std::function<bool(const Field&)>& allowed) {
+  std::string best;
+  std::size_t best_distance = std::numeric_limits<std::size_t>::max();
+  for (const Field& f : schema()) {
+    if (!allowed(f) || parent_of(f.key) != schema_parent) continue;
+    const std::size_t d = edit_distance(segment, leaf_of(f.key));
+    if (d < best_distance) {
+      best_distance = d;
+      const bool extends = find_field(std::string(f.key) + std::string(rest)) != nullptr;
+      best = join(display_parent, leaf_of(f.key)) + (extends ? std::string(rest) : "");
+    }
+  }
+  const std::string full = join(schema_name(display_parent), segment) + std::string(rest);
+  for (const Field& f : schema()) {
+    if (!allowed(f)) continue;
+    const std::size_t d =
+        std::min(edit_distance(full, f.key), edit_distance(segment, leaf_of(f.key)) + 1);
+    if (d < best_distance) {
+      best_distance = d;
+      best = std::string(f.key);
+    }
+  }
+  return best;
+}
+
+struct UnknownKey {
+  std::string parent;   ///< display path of the enclosing table
+  std::string segment;  ///< the unknown key at that level
+  const toml::node* node;
+};
+
+void collect_unknown(const toml::table& t, const std::string& at, std::vector<UnknownKey>& out) {
+  for (const auto& [k, v] : t) {
+    const std::string path = join(at, k.str());
+    const Field* f = find_field(schema_name(path));
+    if (!f) {
+      out.push_back({at, std::string(k.str()), &v});
+      continue;
+    }
+    if (const auto* sub = v.as_table();
+        sub && (f->shape == Shape::table || f->shape == Shape::axes6))
+      collect_unknown(*sub, path, out);
+    if (const auto* a = v.as_array(); a && f->shape == Shape::tables)
+      for (std::size_t i = 0; i < a->size(); ++i)
+        if (const auto* e = (*a)[i].as_table()) collect_unknown(*e, indexed(path, i), out);
+  }
+}
+
+/// The first key of a table in document order.
+std::optional<std::pair<std::string, const toml::node*>> first_key(const toml::table& t) {
+  std::optional<std::pair<std::string, const toml::node*>> first;
+  toml::source_position pos{};
+  for (const auto& [k, v] : t) {
+    const auto& b = k.source().begin;
+    if (!first || b.line < pos.line || (b.line == pos.line && b.column < pos.column)) {
+      first.emplace(std::string(k.str()), &v);
+      pos = b;
+    }
+  }
+  return first;
+}
+
+/// Throws for the first unknown key (in document order) of `t`, whose path is `at`.
+void check_keys(const toml::table& t, const std::string& at, const Locator& loc) {
+  std::vector<UnknownKey> unknown;
+  collect_unknown(t, at, unknown);
+  if (unknown.empty()) return;
+  auto line_of = [&](const UnknownKey& u) {
+    const Locator::Place p = loc.at(join(u.parent, u.segment));
+    return p.region ? std::pair(p.region->begin.line, p.region->begin.column)
+                    : std::pair<toml::source_index, toml::source_index>(0, 0);
+  };
+  const UnknownKey& u = *std::min_element(
+      unknown.begin(), unknown.end(),
+      [&](const UnknownKey& a, const UnknownKey& b) { return line_of(a) < line_of(b); });
+  // An unknown table is named by its first key: "[controler] kd = ..." is 'controler.kd'.
+  std::string rest;
+  for (const toml::node* n = u.node; n && n->is_table();) {
+    const auto first = first_key(*n->as_table());
+    if (!first) break;
+    rest += "." + first->first;
+    n = first->second;
+  }
+  const std::string key = join(u.parent, u.segment) + rest;
+  const std::string hint = suggestion(u.parent, schema_name(u.parent), u.segment, rest,
+                                      [](const Field&) { return true; });
+  loc.fail(key, join(u.parent, u.segment),
+           "unknown key '" + key + "'; did you mean '" + hint + "'?");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Documents, includes and rail files
+// ---------------------------------------------------------------------------------------------
+
+toml::table parse_document(const std::string& text, const std::string& path) {
+  try {
+    return toml::parse(std::string_view(text), std::string_view(path));
+  } catch (const toml::parse_error& e) {
+    throw StudyError(path, static_cast<int>(e.source().begin.line),
+                     static_cast<int>(e.source().begin.column), "", std::string(e.description()));
+  }
+}
+
+std::string place_text(const Locator& loc, std::string_view path) {
+  const Locator::Place p = loc.at(path);
+  std::string out = loc.file_of(p);
+  if (p.region)
+    out +=
+        ":" + std::to_string(p.region->begin.line) + ":" + std::to_string(p.region->begin.column);
+  return out;
+}
+
+/// Merges an included document into `dst`; a key set in both is an error naming both places.
+void merge(toml::table& dst, toml::table& src, const std::string& at, const Locator& dst_loc,
+           const Locator& src_loc) {
+  for (auto&& [k, v] : src) {
+    const std::string path = join(at, k.str());
+    toml::node* d = dst.get(k.str());
+    if (!d) {
+      dst.insert(k, std::move(v));
+    } else if (d->is_table() && v.is_table()) {
+      merge(*d->as_table(), *v.as_table(), path, dst_loc, src_loc);
+    } else {
+      dst_loc.fail(path, path, "set both here and in " + place_text(src_loc, path));
+    }
+  }
+}
+
+/// Parses a document and, recursively, its includes (relative to it), merged into one table.
+/// `sources` receives the positions of every key, each in its own file.
+toml::table read_document(const std::string& text, const std::string& path, Sources& sources,
+                          std::vector<std::string>& chain) {
+  toml::table doc = parse_document(text, path);
+  for (const auto& entry : sources_of(doc, path)) sources.insert(entry);
+  const toml::node* include = doc.get("include");
+  if (!include) return doc;
+
+  const Locator loc(sources, path);  // sees this file and, as they merge, its includes
+  const Cursor c{loc, nullptr, "include", "include", ""};
+  std::vector<std::pair<std::string, std::string>> names;  // (file name, path locating it)
+  if (include->is_string()) {
+    names.emplace_back(read_text(*include, c), "include");
+  } else {
+    const toml::array& a = read_array(*include, c, "a file name or an array of file names");
+    for (std::size_t i = 0; i < a.size(); ++i)
+      names.emplace_back(read_text(a[i], c.element(i, a.size())), indexed("include", i));
+  }
+  for (const auto& [name, at] : names) {
+    const fs::path file = loc.resolve(at, name);
+    const std::string display = file.string();
+    std::error_code ec;
+    const std::string id = fs::weakly_canonical(file, ec).string();
+    if (std::find(chain.begin(), chain.end(), id) != chain.end())
+      loc.fail("include", at,
+               "'" + name + "' includes itself (directly or through other includes)");
+    if (chain.size() >= static_cast<std::size_t>(kMaxIncludeDepth))
+      loc.fail("include", at,
+               "includes are nested more than " + std::to_string(kMaxIncludeDepth) + " deep");
+    const auto included_text = read_text_file(file);
+    if (!included_text) loc.fail("include", at, "cannot read '" + name + "' (" + display + ")");
+    chain.push_back(id);
+    Sources included_sources;
+    toml::table included = read_document(*included_text, display, included_sources, chain);
+    chain.pop_back();
+    included.erase("include");
+    merge(doc, included, "", loc, Locator(included_sources, display));
+    for (const auto& entry : included_sources) sources.insert(entry);  // keeps the first position
+  }
+  doc.erase("include");
+  return doc;
+}
+
+/// Three [[rail]]-style tables, at `c` ("geometry.rail" in a study, "rail" in a rail file).
+Geometry read_rails(const toml::node& n, const Cursor& c) {
+  const toml::array& a = read_array(n, c, "an array of tables ([[rail]])");
+  if (a.size() != 3) c.fail("expected exactly 3 rails, found " + std::to_string(a.size()));
+  Geometry g;
+  for (std::size_t i = 0; i < 3; ++i) {
+    const Cursor rc{c.loc, c.ctx, indexed(c.key, i), indexed(c.at, i), ""};
+    const toml::table* t = a[i].as_table();
+    if (!t) wrong_type(a[i], rc, "a table ([[rail]])");
+    auto need = [&](std::string_view name) -> const toml::node& {
+      if (const toml::node* v = t->get(name)) return *v;
+      missing(rc, name, "(every rail needs origin, direction, travel and attachment)");
+    };
+    Rail& rail = g.rails[i];
+    rail.origin = read_vector<3>(need("origin"), rc.member("origin"), kAnyNumber);
+    rail.direction = read_unit_vector(need("direction"), rc.member("direction"));
+    std::tie(rail.travel_min, rail.travel_max) = read_interval(need("travel"), rc.member("travel"));
+    g.attachments[i] = read_vector<3>(need("attachment"), rc.member("attachment"), kAnyNumber);
+  }
+  return g;
+}
+
+/// geometry.file: a TOML file holding exactly three [[rail]] tables.
+Geometry read_rail_file(const std::string& name, const Cursor& c) {
+  const fs::path file = c.loc.resolve(c.at, name);
+  const std::string display = file.string();
+  if (const auto it = c.ctx->rail_files.find(display); it != c.ctx->rail_files.end())
+    return it->second;
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec))
+    c.fail("cannot read the rail file '" + name + "' (" + display + ")");
+  toml::table doc;
+  try {
+    doc = toml::parse_file(display);
+  } catch (const toml::parse_error& e) {
+    throw StudyError(display, static_cast<int>(e.source().begin.line),
+                     static_cast<int>(e.source().begin.column), "", std::string(e.description()));
+  }
+  const Sources sources = sources_of(doc, display);
+  const Locator loc(sources, display);
+  for (const auto& [k, v] : doc)
+    if (k.str() != "rail")
+      loc.fail(
+          k.str(), k.str(),
+          "unknown key '" + std::string(k.str()) + "'; a rail file holds only [[rail]] tables");
+  const toml::node* rails = doc.get("rail");
+  const Cursor root{loc, c.ctx, "", "", ""};
+  if (!rails) missing(root, "rail", "(a rail file holds three [[rail]] tables)");
+  if (const auto* a = rails->as_array()) {
+    const auto is_rail_key = [](const Field& f) { return parent_of(f.key) == "geometry.rail"; };
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      const auto* t = (*a)[i].as_table();
+      if (!t) continue;  // read_rails reports it
+      for (const auto& [k, v] : *t) {
+        if (find_field("geometry.rail." + std::string(k.str()))) continue;
+        const std::string parent = indexed("rail", i);
+        const std::string key = join(parent, k.str());
+        const std::string hint = suggestion(parent, "geometry.rail", k.str(), "", is_rail_key);
+        loc.fail(key, key, "unknown key '" + key + "'; did you mean '" + hint + "'?");
+      }
+    }
+  }
+  Geometry g = read_rails(*rails, Cursor{loc, c.ctx, "rail", "rail", ""});
+  c.ctx->rail_files.emplace(display, g);
+  return g;
+}
+
+// ---------------------------------------------------------------------------------------------
+// One run's scenario
+// ---------------------------------------------------------------------------------------------
+
+/// Checks that relate several keys, and reads files named by the study.
+void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario& s) {
+  // The horizon must cover the manoeuvre; blame whichever of the two keys the study set.
+  if (s.solver.horizon < s.reference.duration) {
+    const bool horizon_set = static_cast<bool>(root.at_path("solver.horizon"));
+    const std::string what = "the horizon (" + num(s.solver.horizon) +
+                             " s) must be >= reference.duration (" + num(s.reference.duration) +
+                             " s)";
+    if (horizon_set) loc.fail("solver.horizon", "solver.horizon", what);
+    loc.fail("reference.duration", "reference.duration", what + "; set solver.horizon");
+  }
+
+  // Roll-pitch-yaw is singular at pitch = +-90 deg (MODEL.md §1). The quintic's pitch is
+  // monotone between start and goal, so checking both ends (and the perturbed start) suffices.
+  auto guard = [&](double pitch, const char* key, const char* what) {
+    if (std::abs(pitch) < s.pitch_guard) return;
+    char deg[32];
+    std::snprintf(deg, sizeof deg, "%.1f", pitch * 180.0 / 3.14159265358979323846);
+    char limit[32];
+    std::snprintf(limit, sizeof limit, "%.0f", s.pitch_guard * 180.0 / 3.14159265358979323846);
+    loc.fail(key, key,
+             std::string(what) + " pitch " + num(pitch) + " rad (" + deg +
+                 " deg) is at or beyond "
+                 "the pitch guard |pitch| < " +
+                 limit +
+                 " deg: roll-pitch-yaw angles are singular at "
+                 "+-90 deg pitch (MODEL.md §1)");
+  };
+  guard(s.reference.start[4], "reference.start", "the start");
+  guard(s.reference.goal[4], "reference.goal", "the goal");
+  guard(s.reference.start[4] + s.initial.pose_offset[4], "initial.pose_offset",
+        "the initial (start + pose_offset)");
+
+  if (s.loads.model == LoadModel::table) {
+    if (s.loads.table_file.empty())
+      loc.fail(
+          "loads.table", "loads",
+          "missing required key 'loads.table': model 'table' needs a CSV file of load samples");
+    auto it = ctx.load_tables.find(s.loads.table_file);
+    if (it == ctx.load_tables.end()) {
+      try {
+        it = ctx.load_tables.emplace(s.loads.table_file, read_load_table(s.loads.table_file)).first;
+      } catch (const std::exception& e) {
+        loc.fail("loads.table", "loads.table",
+                 std::string("cannot use the load table: ") + e.what());
+      }
+    }
+    s.loads.table = it->second;
+  }
+}
+
+/// The one function that turns a study table into a Scenario; every key is validated here.
+Scenario build_scenario(const toml::table& root, const Locator& loc, Context& ctx) {
+  check_keys(root, "", loc);
+  Scenario s = paper_scenario();
+  for (const Field& f : schema()) {
+    const Cursor c{loc, &ctx, std::string(f.key), std::string(f.key), ""};
+    const toml::node* n = root.at_path(f.key).node();
+    if (!n) {
+      if (f.need == Need::optional) continue;
+      const std::string parent = parent_of(f.key);
+      const toml::node* table = parent.empty() ? &root : root.at_path(parent).node();
+      // An absent table keeps its defaults, also when a sweep creates it to set one key.
+      if (f.need == Need::required && (!table || loc.created_by_sweep(parent))) continue;
+      loc.fail(f.key, table ? parent : "", "missing required key '" + std::string(f.key) + "'");
+    }
+    if (f.shape == Shape::table && !n->is_table()) wrong_type(*n, c, "a table");
+    if (f.apply) f.apply(*n, c, s);
+  }
+  finish(root, loc, ctx, s);
+  return s;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sweeps
+// ---------------------------------------------------------------------------------------------
+
+/// One swept key's value in one point of an axis.
+struct Setting {
+  std::string key;
+  const toml::node* value;
+  std::string at;  ///< path of the value in the study (its source)
+};
+
+struct Axis {
+  std::string name;  ///< "sweep[0]"
+  std::vector<std::string> keys;
+  std::vector<std::vector<Setting>> points;  ///< points[j][k]: value of keys[k] at point j
+};
+
+struct Sweeps {
+  std::vector<Axis> axes;
+  std::vector<std::unique_ptr<toml::node>> generated;  ///< values made from `range`
+};
+
+/// A sweep key must be a schema key that holds a value, not swept twice.
+void check_sweep_key(const std::string& key, const Cursor& c, const std::vector<Axis>& axes,
+                     const std::vector<std::string>& zipped) {
+  const Field* f = key.find('[') == std::string::npos ? find_field(key) : nullptr;
+  if (!f) {
+    const std::string hint = suggestion("", "", key, "", is_sweepable);
+    c.fail("'" + key + "' is not a study key; did you mean '" + hint + "'?");
+  }
+  if (!is_sweepable(*f))
+    c.fail("'" + key +
+           "' cannot be swept: a sweep sets a key holding a value (number, string, "
+           "boolean or array) outside [study], include, [[geometry.rail]] and [[sweep]]");
+  for (const Axis& a : axes)
+    for (const std::string& k : a.keys)
+      if (covers(k, key) || covers(key, k))
+        c.fail("'" + key + "' is already swept by " + a.name + (k == key ? "" : " ('" + k + "')"));
+  for (const std::string& k : zipped)
+    if (covers(k, key) || covers(key, k))
+      c.fail(k == key ? "'" + key + "' is listed twice" : "'" + key + "' overlaps '" + k + "'");
+}
+
+Sweeps read_sweeps(const toml::table& root, const Locator& loc) {
+  Sweeps out;
+  const toml::node* node = root.get("sweep");
+  if (!node) return out;
+  const Cursor top{loc, nullptr, "sweep", "sweep", ""};
+  const toml::array& entries = read_array(*node, top, "an array of tables ([[sweep]])");
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    Axis axis;
+    axis.name = indexed("sweep", i);
+    const Cursor c{loc, nullptr, axis.name, axis.name, ""};
+    const toml::table* e = entries[i].as_table();
+    if (!e) wrong_type(entries[i], c, "a table ([[sweep]])");
+
+    const toml::node* key = e->get("key");
+    const toml::node* keys = e->get("keys");
+    if (key && keys)
+      c.member("keys").fail("give either 'key' (one key) or 'keys' (a zipped axis), not both");
+    if (!key && !keys) missing(c, "key", "(or 'keys' for a zipped axis)");
+    if (key) {
+      const Cursor kc = c.member("key");
+      axis.keys.push_back(read_text(*key, kc));
+      check_sweep_key(axis.keys.back(), kc, out.axes, {});
+    } else {
+      const Cursor kc = c.member("keys");
+      const toml::array& a = read_array(*keys, kc, "an array of keys");
+      if (a.empty()) kc.fail("is empty: a zipped axis needs at least one key");
+      for (std::size_t k = 0; k < a.size(); ++k) {
+        const Cursor ec = kc.element(k, a.size());
+        std::string name = read_text(a[k], ec);
+        check_sweep_key(name, ec, out.axes, axis.keys);
+        axis.keys.push_back(std::move(name));
+      }
+    }
+
+    const toml::node* values = e->get("values");
+    const toml::node* range = e->get("range");
+    if (values && range) c.member("range").fail("give either 'values' or 'range', not both");
+    if (!values && !range) missing(c, "values", "(or 'range = [start, stop, count]')");
+    if (values) {
+      const Cursor vc = c.member("values");
+      const toml::array& a = read_array(*values, vc, "an array of values");
+      if (a.empty()) vc.fail("is empty: a sweep axis needs at least one value");
+      for (std::size_t j = 0; j < a.size(); ++j) {
+        const std::string at = indexed(vc.at, j);
+        if (!keys) {
+          axis.points.push_back({{axis.keys[0], &a[j], at}});
+          continue;
+        }
+        const Cursor tc = vc.element(j, a.size());
+        const toml::array* tuple = a[j].as_array();
+        if (!tuple) wrong_type(a[j], tc, "a tuple (an array with one value per key)");
+        if (tuple->size() != axis.keys.size())
+          tc.fail("the tuple has " + plural(tuple->size(), "value", "values") + "; expected " +
+                  std::to_string(axis.keys.size()) + " (one per key)");
+        std::vector<Setting> point;
+        for (std::size_t k = 0; k < tuple->size(); ++k)
+          point.push_back({axis.keys[k], &(*tuple)[k], indexed(at, k)});
+        axis.points.push_back(std::move(point));
+      }
+    } else {
+      const Cursor rc = c.member("range");
+      if (keys) rc.fail("a range sweeps one key; give a zipped axis as 'values' tuples");
+      const toml::array& a = read_array(*range, rc, "an array [start, stop, count]");
+      if (a.size() != 3)
+        rc.fail("expected [start, stop, count], found " + plural(a.size(), "value", "values"));
+      const double start = read_real(a[0], rc.element(0, 3));
+      const double stop = read_real(a[1], rc.element(1, 3));
+      const long long count = read_integer(a[2], rc.element(2, 3));
+      if (count < 1)
+        rc.element(2, 3).fail("the count must be >= 1, found " + std::to_string(count));
+      if (static_cast<unsigned long long>(count) > kMaxRuns)
+        rc.element(2, 3).fail("the count must be <= " + std::to_string(kMaxRuns));
+      // Integer endpoints give integer values where the steps allow (for integer keys).
+      const bool integral =
+          a[0].is_integer() && a[1].is_integer() &&
+          (count == 1 || (a[1].as_integer()->get() - a[0].as_integer()->get()) % (count - 1) == 0);
+      for (long long j = 0; j < count; ++j) {
+        const double v = count == 1       ? start
+                         : j == count - 1 ? stop
+                                          : start + (stop - start) * static_cast<double>(j) /
+                                                        static_cast<double>(count - 1);
+        if (integral)
+          out.generated.push_back(std::make_unique<toml::value<int64_t>>(std::llround(v)));
+        else
+          out.generated.push_back(std::make_unique<toml::value<double>>(v));
+        axis.points.push_back({{axis.keys[0], out.generated.back().get(), rc.at}});
+      }
+    }
+    out.axes.push_back(std::move(axis));
+  }
+  return out;
+}
+
+/// Writes `value` at the dotted `key` of `t`, creating tables; returns the tables created.
+std::vector<std::string> write_at(toml::table& t, const std::string& key, const toml::node& value,
+                                  const Locator& loc, const std::string& at) {
+  std::vector<std::string> created;
+  toml::table* table = &t;
+  std::string path;
+  std::string_view rest = key;
+  for (auto dot = rest.find('.'); dot != std::string_view::npos; dot = rest.find('.')) {
+    const std::string segment(rest.substr(0, dot));
+    rest.remove_prefix(dot + 1);
+    path = join(path, segment);
+    toml::node* n = table->get(segment);
+    if (!n) {
+      n = &table->insert(segment, toml::table{}).first->second;
+      created.push_back(path);
+    }
+    if (!n->is_table())
+      loc.fail(key, at,
+               "cannot sweep '" + key + "': '" + path + "' is " + std::string(type_name(*n)) +
+                   " in the study, not a table");
+    table = n->as_table();
+  }
+  table->insert_or_assign(std::string(rest), value);
+  return created;
+}
+
+std::string run_id(std::size_t index) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "run-%05zu", index);
+  return buf;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The embedded default study (MODEL.md §9): the paper's scenario, both controllers.
+// ---------------------------------------------------------------------------------------------
+
+constexpr const char* kDefaultStudy =
+    R"toml(# The paper's scenario (MODEL.md §9), both controllers: the embedded default study.
+# Units are SI: m, rad, s, kg, N, N m. Same content as studies/paper.toml, except that the
+# rail layout is the built-in default (no [geometry] table: data/paper_rails.toml's layout).
+
+[study]
+name = "paper"
+description = "Paper scenario (MODEL.md §9): adaptive vs robust-adaptive under the paper's loads"
+
+[body]
+mass = 10.0                          # kg
+inertia = [0.225, 0.225, 0.45]       # J0 diagonal, kg m^2
+
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]   # q1 = (x, y, z, roll, pitch, yaw): m, rad
+goal = [5.0, 6.0, 1.0, 0.1, 0.3, 0.7]    # q2
+duration = 8.0                           # T_f, s
+
+[loads]
+model = "paper"              # f_d = (250, 25, 1050 + 350 sin(pi t)) N, tau_d = (250, 25, 0) N m
+body_weight = 1000.0         # W, N
+cadence = 1.0                # steps per second (gait, passive)
+level = 1.0                  # gait-force level, [0, 1]
+foot_lever = [0.0, 0.3, 1.0] # m, walking frame (anterior, lateral, down)
+# table = "loads.csv"        # model = "table" only: CSV t,fx,fy,fz,tx,ty,tz (s, N, N m)
+
+[controller]
+kind = "adaptive"            # adaptive | robust (swept below)
+layout = "paper18"           # paper18 | minimal13
+sgn = "filippov"             # filippov | boundary_layer | sampled
+lambda = 10.0                # Lambda, 1/s (all six axes)
+kd = { position = 2000.0, attitude = 50.0 }    # K_D: N s/m, N m s/rad
+eta = { position = 5.0, attitude = 1.0 }       # eta: N, N m
+boundary_layer = 0.01        # phi: m/s, rad/s (boundary_layer only)
+sample_rate = 1000.0         # f_c, Hz (sampled only)
+gain_smoothing = 1e-3        # eps of sqrt(y^2 + eps^2) >= |y| in k_i
+sliding_stabilisation = 20.0 # alpha, 1/s
+robust_groups = ["mass", "force", "torque"]    # held robust; inertia adapted
+# projection = true          # p_hat onto the physical box; unset: on for sgn = "sampled" only
+
+[controller.adaptation_rate] # Gamma^-1 per group
+mass = 1e3
+force = 1e5
+torque = 2e3
+inertia = 10.0
+
+[controller.initial_estimate]
+mass = 8.0                   # kg, every mass entry
+force = [25.0, 0.0, 1050.0]  # N
+torque = [25.0, 0.0, 0.0]    # N m
+inertia_fraction = 0.5       # J0 estimate = 0.5 * true J0
+
+[controller.robust_bounds]
+source = "explicit"          # explicit | envelope
+nominal = { mass = 8.0, force = [25.0, 0.0, 1050.0], torque = [25.0, 0.0, 0.0] }    # kg, N, N m
+bound = { mass = 3.0, force = [225.0, 25.0, 350.0], torque = [225.0, 25.0, 25.0] }  # kg, N, N m
+
+[solver]
+method = "bdf"               # bdf | adams
+rtol = 1e-6
+atol = 1e-9
+horizon = 10.0               # s
+max_steps = 500000
+max_step = 0.0               # s, 0 = no limit
+sliding = true
+sliding_tolerance = 1e-8     # m/s, rad/s
+max_events_at_instant = 20
+chattering_window = 0.05     # s
+chattering_events = 200
+
+[output]
+interval = 0.01              # s, a multiple of the 1 ms metric grid
+
+[initial]
+pose_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # q(0) - q_d(0): m, rad
+twist = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]         # nu(0) = (v, omega): m/s, rad/s
+
+[[sweep]]
+key = "controller.kind"
+values = ["adaptive", "robust"]
+)toml";
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Public interface
+// ---------------------------------------------------------------------------------------------
+
+int Study::line_of(const std::string& key) const {
+  std::string k = key;
+  while (!k.empty()) {
+    if (const auto it = key_lines.find(k); it != key_lines.end()) return it->second;
+    k = parent_of(k);
+  }
+  return 0;
+}
+
+const char* default_study_text() { return kDefaultStudy; }
+
+Study load_study(const std::string& path) {
+  const auto text = read_text_file(path);
+  if (!text) throw StudyError(path, 0, 0, "", "cannot read the study file");
+  return load_study_text(*text, path);
+}
+
+Study load_study_text(const std::string& text, const std::string& path) {
+  Study study;
+  study.path = path;
+  study.text = text;
+
+  Sources sources;
+  std::vector<std::string> chain;
+  if (path != kEmbeddedPath) {
+    std::error_code ec;
+    chain.push_back(fs::weakly_canonical(path, ec).string());
+  }
+  const toml::table root = read_document(text, path, sources, chain);
+  const Locator loc(sources, path);
+  check_keys(root, "", loc);
+  const Sweeps sweeps = read_sweeps(root, loc);  // points into `root`, which stays intact
+  toml::table base = root;
+  base.erase("sweep");
+
+  for (const auto& [key, region] : sources)
+    if (!key.empty() && region.path && *region.path == path) {
+      const int line = static_cast<int>(region.begin.line);
+      study.key_lines.emplace(key, line);
+      const std::string name = schema_name(key);  // "geometry.rail": its first table
+      if (const auto [it, added] = study.key_lines.emplace(name, line); !added)
+        it->second = std::min(it->second, line);
+    }
+
+  Context ctx;
+  study.base = build_scenario(base, loc, ctx);
+  study.name = study.base.name;
+
+  std::size_t count = 1;
+  for (const Axis& axis : sweeps.axes) {
+    for (const std::string& key : axis.keys) {
+      study.swept_keys.push_back(key);
+      study.key_lines.emplace(key, study.line_of(axis.name));
+    }
+    if (axis.points.size() > kMaxRuns / count)
+      loc.fail(axis.name, axis.name,
+               "the sweep has more than " + std::to_string(kMaxRuns) +
+                   " runs (the Cartesian product of its axes)");
+    count *= axis.points.size();
+  }
+
+  study.runs.reserve(count);
+  for (std::size_t r = 0; r < count; ++r) {
+    RunSpec run;
+    run.index = static_cast<int>(r);
+    run.id = run_id(r);
+    toml::table table = base;  // copy: toml++ drops source regions, `sources` keeps them
+    Locator run_loc(sources, path);
+    // Cartesian index: the first axis varies slowest.
+    std::vector<std::size_t> point(sweeps.axes.size());
+    for (std::size_t a = sweeps.axes.size(), rest = r; a-- > 0;) {
+      point[a] = rest % sweeps.axes[a].points.size();
+      rest /= sweeps.axes[a].points.size();
+    }
+    for (std::size_t a = 0; a < sweeps.axes.size(); ++a) {
+      const Axis& axis = sweeps.axes[a];
+      const std::string note = "swept by " + axis.name + ": value " +
+                               ordinal(point[a], axis.points.size()) + ", " + run.id;
+      for (const Setting& set : axis.points[point[a]]) {
+        const Locator::Place where = loc.at(set.at);
+        const toml::source_region region = where.region ? *where.region : toml::source_region{};
+        for (const std::string& created : write_at(table, set.key, *set.value, loc, set.at))
+          run_loc.inject({created, region, note, true});
+        run_loc.inject({set.key, region, note});
+        run.swept.emplace_back(set.key, value_text(*set.value));
+      }
+    }
+    run.scenario = sweeps.axes.empty() ? study.base : build_scenario(table, run_loc, ctx);
+    run.scenario.name = sweeps.axes.empty() ? study.name : study.name + "/" + run.id;
+    study.runs.push_back(std::move(run));
+  }
+  return study;
+}
+
+}  // namespace wiresim
