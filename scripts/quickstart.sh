@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# README's first command: install what is missing, build wiresim, run the embedded default
+# study (the paper's scenario under both controllers): prints the summary, writes HDF5.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build -j"$(nproc)" --target wiresim
+build/wiresim check
+build/wiresim run -o results/paper.h5 "$@"
