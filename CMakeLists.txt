@@ -81,3 +81,7 @@ endif()
 if(WIRESIM_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# GCC 12 reports false -Wmaybe-uninitialized inside Eigen's fixed-size SVD and rcond estimator
+# (diagnosed after inlining, where a #pragma cannot reach); only this file instantiates them.
+set_source_files_properties(src/geometry.cpp PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized")

@@ -90,4 +90,13 @@ double condition_number(const Mat9& b) {
   return sv(0) / sv(8);
 }
 
+// GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's rcond estimator.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+double condition_estimate(const Mat9& b) {
+  const Eigen::PartialPivLU<Mat9> lu(b);
+  return 1.0 / lu.rcond();
+}
+#pragma GCC diagnostic pop
+
 }  // namespace wiresim

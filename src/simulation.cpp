@@ -612,12 +612,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     if (!output) return;
     const Evaluation ev = sys.evaluate(t, y, true);
     const WireFrame frame = wire_frame(s.geometry, q.head<3>(), ev.ts.rotation);
-    const Eigen::PartialPivLU<Mat9> lu(distribution_matrix(frame));
-    // GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's rcond estimator.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-    const double cond = 1.0 / lu.rcond();
-#pragma GCC diagnostic pop
+    const double cond = condition_estimate(distribution_matrix(frame));
     as.worst_condition = std::max(as.worst_condition, cond);
     const auto wires = solve_wires(s.geometry, frame, ev.u);
     Vec3 ten, lam, len;

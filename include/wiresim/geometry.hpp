@@ -65,6 +65,10 @@ std::array<WireState, 3> solve_wires(const Geometry& geometry, const WireFrame& 
 /// 2-norm condition number of B (singular values).
 double condition_number(const Mat9& b);
 
+/// 1-norm condition estimate of B from its LU factors (LAPACK-style rcond): cheap, for
+/// monitoring along a run.
+double condition_estimate(const Mat9& b);
+
 /// Largest |lambda| a trolley may take before it is reported as "off any sensible rail".
 inline constexpr double kTrolleyFar = 1.0e6;
 
