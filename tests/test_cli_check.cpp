@@ -1,0 +1,67 @@
+// `wiresim check` end to end: the verdict on the paper scenario, and bad geometry reported
+// with file, key and line.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <sys/wait.h>
+
+namespace {
+
+struct Output {
+  int status = -1;
+  std::string text;
+};
+
+Output run(const std::string& args) {
+  const std::string cmd = std::string(WIRESIM_BINARY) + " " + args + " 2>&1";
+  Output out;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return out;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, p)) out.text += buf;
+  const int st = pclose(p);
+  out.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return out;
+}
+
+TEST(CliCheck, PaperStudyIsFeasibleWithItsFigures) {
+  const Output o = run(std::string("check ") + WIRESIM_SOURCE_DIR + "/studies/paper.toml");
+  EXPECT_EQ(o.status, 0) << o.text;
+  EXPECT_NE(o.text.find("verdict: FEASIBLE"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("289.5"), std::string::npos) << o.text;  // min tension, wire 3
+  EXPECT_NE(o.text.find("worst cond(B) 14.5"), std::string::npos) << o.text;
+}
+
+TEST(CliCheck, SingularGeometryNamesFileKeyAndLine) {
+  const std::string path = ::testing::TempDir() + "/singular.toml";
+  {
+    std::ofstream f(path);
+    f << "[study]\nname = \"singular\"\n\n[geometry]\n";
+    for (int i = 0; i < 3; ++i)
+      f << "[[geometry.rail]]\norigin = [0.0, 0.0, -1.5]\ndirection = [1.0, 0.0, 0.0]\n"
+           "travel = [-3.0, 10.0]\nattachment = [0.0, 0.0, 0.3]\n";
+  }
+  const Output o = run("check " + path);
+  EXPECT_EQ(o.status, 2) << o.text;
+  EXPECT_NE(o.text.find("singular.toml:4"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("key 'geometry'"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("singular"), std::string::npos) << o.text;
+}
+
+TEST(CliCheck, InfeasibleLoadSaysWhichWirePushes) {
+  const std::string dir = ::testing::TempDir();
+  {
+    std::ofstream f(dir + "/up.csv");
+    f << "t,fx,fy,fz,tx,ty,tz\n0,0,0,-500,0,0,0\n10,0,0,-500,0,0,0\n";
+    std::ofstream s(dir + "/up.toml");
+    s << "[study]\nname = \"up\"\n[loads]\nmodel = \"table\"\ntable = \"up.csv\"\n";
+  }
+  const Output o = run("check " + dir + "/up.toml");
+  EXPECT_EQ(o.status, 1) << o.text;
+  EXPECT_NE(o.text.find("INFEASIBLE"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("would have to push"), std::string::npos) << o.text;
+}
+
+}  // namespace
