@@ -12,7 +12,7 @@ packages=(
   libtomlplusplus-dev  # toml++
   libcli11-dev         # CLI11
   libgtest-dev libbenchmark-dev
-  python3-h5py python3-numpy python3-matplotlib  # scripts/ (Debian's /usr/bin/python3)
+  python3-h5py python3-numpy python3-matplotlib python3-pandas  # scripts/, docs examples (Debian's /usr/bin/python3)
 )
 
 missing=()

@@ -8,7 +8,9 @@
 // these from one writer thread.
 #include "wiresim/results_file.hpp"
 
+#include <fcntl.h>
 #include <hdf5.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -937,12 +939,25 @@ class PartFile {
   hid_t file() const { return file_; }
 
   /// Closes the file (every object in it must be closed by now), then renames it into place.
+  /// The data reach the disk before the rename, and the rename before we go on, so a power
+  /// loss leaves either no file or a complete one.
   void commit() {
     io_.check(file_.close(), "closing the file");
+    sync_path(part_, O_RDONLY);
     if (std::rename(part_.c_str(), path_.c_str()) != 0)
       throw std::runtime_error("results file '" + part_ + "': cannot rename it to '" + path_ +
                                "': " + std::strerror(errno));
+    const std::size_t slash = path_.find_last_of('/');
+    sync_path(slash == std::string::npos ? std::string(".") : path_.substr(0, slash),
+              O_RDONLY | O_DIRECTORY);
     committed_ = true;
+  }
+
+  static void sync_path(const std::string& p, int flags) {
+    const int fd = ::open(p.c_str(), flags);
+    if (fd < 0) return;  // best effort: the rename itself is what makes the file visible
+    ::fsync(fd);
+    ::close(fd);
   }
 
  private:
@@ -1115,8 +1130,13 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
                     const Provenance& provenance) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   ErrorPrintingOff quiet;
-  const RunSummary& summary = result.summary;
-  if (summary.id.empty() || summary.id.find('/') != std::string::npos)
+  RunSummary summary = result.summary;
+  if (summary.id.empty()) summary.id = spec.id;
+  if (!spec.id.empty() && summary.id != spec.id)
+    throw std::runtime_error("results file '" + path + "': the result of run '" + summary.id +
+                             "' was given with the spec of run '" + spec.id + "'");
+  if (summary.id.empty() || summary.id.find('/') != std::string::npos || summary.id == "." ||
+      summary.id == "..")
     throw std::runtime_error("results file '" + path + "': invalid run id '" + summary.id + "'");
   PartFile part(path);
   const Io& io = part.io();

@@ -533,6 +533,50 @@ TEST(ResultsFile, SummaryTableHasOneRowPerRunWithSweptValuesAndMetrics) {
   H5Fclose(file);
 }
 
+TEST(ResultsFile, LongTextsAreWholeInAttributesAndCutAtACharacterInTheSummary) {
+  TempDir dir;
+  Study study = make_study();
+  study.text = std::string(200000, '#') + "\n";  // larger than an object header (64 KiB)
+  const RunSpec spec = make_spec(0, 800.0, "adaptive");
+  RunResult result = make_result(spec, 11, 1.0);
+  // 15 + 7 * 21 bytes, then a 2-byte character at bytes 159 and 160: the cut must drop it.
+  std::string message = "chattering at: ";
+  while (message.size() < 300) message += "|theta| = 1.4 rad \u03b8 ";  // 21 bytes each
+  ASSERT_EQ(message.compare(159, 2, "\u03b8"), 0);
+  result.summary.message = message;
+  const std::string run = dir.file("run.h5"), out = dir.file("study.h5");
+  const Provenance provenance = make_provenance(study, "");
+  write_run_file(run, spec, result, provenance);
+  EXPECT_EQ(read_run_summary(run).message, message);
+  assemble_study_file(out, study, {run}, provenance);
+
+  const hid_t file = H5Fopen(out.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  EXPECT_EQ(read_string_attribute(file, "study_text"), study.text);
+  const hid_t group = H5Gopen2(file, "/runs/run-00000", H5P_DEFAULT);
+  EXPECT_EQ(read_string_attribute(group, "message"), message);
+  H5Gclose(group);
+  struct Row {
+    char message[161];
+  };
+  const hid_t s161 = H5Tcopy(H5T_C_S1);
+  H5Tset_size(s161, 161);
+  H5Tset_cset(s161, H5T_CSET_UTF8);
+  const hid_t type = H5Tcreate(H5T_COMPOUND, sizeof(Row));
+  H5Tinsert(type, "message", HOFFSET(Row, message), s161);
+  const hid_t summary = H5Dopen2(file, "summary", H5P_DEFAULT);
+  Row row{};
+  ASSERT_GE(H5Dread(summary, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, &row), 0);
+  const std::string cut(row.message);
+  EXPECT_EQ(cut.size(), 159u);
+  EXPECT_EQ(message.compare(0, cut.size(), cut), 0);
+  EXPECT_NE(static_cast<unsigned char>(message[cut.size()]) & 0xC0, 0x80);  // at a boundary
+  H5Dclose(summary);
+  H5Tclose(type);
+  H5Tclose(s161);
+  H5Fclose(file);
+}
+
 TEST(ResultsFile, AssembleRefusesARunFileOfAnotherStudy) {
   TempDir dir;
   const Study study = make_study();
