@@ -3,6 +3,7 @@
 #include <omp.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
@@ -11,6 +12,7 @@
 #include <fstream>
 #include <mutex>
 #include <optional>
+#include <stdexcept>
 #include <thread>
 
 #include "wiresim/results_file.hpp"
@@ -74,6 +76,18 @@ std::string format_duration(double s) {
   return buf;
 }
 
+// Writes `text` to `path + ".part"`, then renames it: readers see the whole file or none.
+void write_text_atomically(const std::string& path, const std::string& text) {
+  const std::string part = path + ".part";
+  {
+    std::ofstream f(part, std::ios::binary | std::ios::trunc);
+    f << text;
+    f.flush();
+    if (!f) throw std::runtime_error("cannot write " + part);
+  }
+  fs::rename(part, path);
+}
+
 }  // namespace
 
 BatchReport run_study(const Study& study, const BatchOptions& opt) {
@@ -87,7 +101,9 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   const fs::path out_parent = fs::path(opt.output).parent_path();
   if (!out_parent.empty()) fs::create_directories(out_parent);
   const std::string hash_file = rep.work_dir + "/study.hash";
-  if (fs::exists(rep.work_dir)) {
+  // study.hash is written (atomically) before any run starts, so a work directory without it
+  // holds no run file: one killed right after it was created. It is simply taken over.
+  if (fs::exists(rep.work_dir) && fs::exists(hash_file)) {
     std::ifstream h(hash_file);
     std::string old;
     std::getline(h, old);
@@ -101,10 +117,8 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
                                "): remove it to start again");
   } else {
     fs::create_directories(rep.work_dir);
-    std::ofstream h(hash_file);
-    h << prov.study_hash << "\n";
-    std::ofstream t(rep.work_dir + "/study.toml");
-    t << study.text;
+    write_text_atomically(rep.work_dir + "/study.toml", study.text);
+    write_text_atomically(hash_file, prov.study_hash + "\n");
   }
 
   // What is already done (a run file exists only once it was closed and renamed).
@@ -131,7 +145,8 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   std::atomic<int> finished{0}, failures{0};
   for (const auto& s : summaries)
     if (s && s->status != RunStatus::ok) ++failures;
-  std::string writer_error;
+  std::string writer_error;               // written by the writer thread, read after join
+  std::atomic<bool> writer_failed{false};  // the workers stop taking runs once it is set
   const bool tty = isatty(STDERR_FILENO);
 
   // The one thread that touches HDF5.
@@ -148,7 +163,12 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
         done[i] = 1;
       } catch (const std::exception& e) {
         if (writer_error.empty()) writer_error = e.what();
+        writer_failed.store(true);
       }
+    }
+    if (!manifest && writer_error.empty()) {
+      writer_error = "cannot write " + rep.work_dir + "/manifest.txt";
+      writer_failed.store(true);
     }
   });
 
@@ -158,7 +178,7 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   const int n_todo = static_cast<int>(todo.size());
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
   for (int k = 0; k < n_todo; ++k) {
-    if (opt.stop && opt.stop->load()) continue;
+    if ((opt.stop && opt.stop->load()) || writer_failed.load()) continue;
     const RunSpec& spec = study.runs[todo[k]];
     RunResult r;
     try {
@@ -166,9 +186,15 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
       ro.id = spec.id;
       r = simulate(spec.scenario, ro);
     } catch (const std::exception& e) {
+      r = RunResult{};
       r.summary.id = spec.id;
       r.summary.status = RunStatus::invalid;
       r.summary.message = e.what();
+    } catch (...) {  // nothing may leave the OpenMP region
+      r = RunResult{};
+      r.summary.id = spec.id;
+      r.summary.status = RunStatus::invalid;
+      r.summary.message = "unknown exception";
     }
     if (r.summary.status != RunStatus::ok) ++failures;
     queue.push({todo[k], std::move(r)});

@@ -21,7 +21,12 @@ using namespace wiresim;
 
 std::atomic<bool> g_stop{false};
 
-extern "C" void on_sigint(int) { g_stop.store(true); }
+// The first SIGINT stops the study after the runs in flight (the work directory stays
+// resumable); a second one kills at once (SIG_DFL), which is just as safe for the run files.
+extern "C" void on_sigint(int) {
+  g_stop.store(true);
+  std::signal(SIGINT, SIG_DFL);
+}
 
 Study load(const std::string& path) {
   return path.empty() ? load_study_text(default_study_text(), "<embedded default>")
