@@ -71,8 +71,19 @@ target_link_libraries(wiresim_lib PUBLIC
   hdf5::hdf5
   OpenMP::OpenMP_CXX)
 
+# The offline gain tuner (Ceres Solver over the closed-loop simulation; docs/tuning.md).
+if(WIRESIM_BUILD_TUNER)
+  find_package(Ceres 2.1 REQUIRED)
+  add_library(wiresim_tune src/tuner.cpp)
+  target_link_libraries(wiresim_tune PUBLIC wiresim_lib Ceres::ceres)
+  target_compile_definitions(wiresim_tune PUBLIC WIRESIM_HAVE_TUNER=1)
+endif()
+
 add_executable(wiresim src/cli/main.cpp)
 target_link_libraries(wiresim PRIVATE wiresim_lib CLI11::CLI11)
+if(WIRESIM_BUILD_TUNER)
+  target_link_libraries(wiresim PRIVATE wiresim_tune)
+endif()
 
 if(WIRESIM_BUILD_TESTS)
   enable_testing()

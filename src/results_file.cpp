@@ -64,7 +64,7 @@ namespace {
 constexpr const char* kStudyFormat = "wiresim-study-1";
 constexpr const char* kRunFormat = "wiresim-run-1";
 constexpr hsize_t kSeriesChunkRows = 1024;
-constexpr unsigned kDeflateLevel = 4;
+constexpr unsigned kDeflateLevel = 1;  // doubles barely compress: favour speed
 constexpr std::size_t kEventKindLength = 24;  // longest kind, "surface_crossing", fits
 constexpr std::size_t kStatusLength = 16;
 constexpr std::size_t kMessageLength = 160;

@@ -485,8 +485,9 @@ struct Recorder {
 };
 
 template <typename V>
-void append(Channel& c, const V& v) {
-  for (int i = 0; i < v.size(); ++i) c.data.push_back(v(i));
+void append(Channel* c, const V& v) {
+  if (!c) return;
+  for (int i = 0; i < v.size(); ++i) c->data.push_back(v(i));
 }
 
 struct MetricAccumulator {
@@ -564,25 +565,30 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   Channel *c_t = nullptr, *c_q = nullptr, *c_qd = nullptr, *c_e = nullptr, *c_s = nullptr,
           *c_p = nullptr, *c_u = nullptr, *c_ten = nullptr, *c_lam = nullptr, *c_len = nullptr,
           *c_sig = nullptr, *c_k = nullptr, *c_cond = nullptr;
+  auto want = [&](const char* name) {
+    for (std::size_t i = 0; i < kChannelNames.size(); ++i)
+      if (std::string_view(kChannelNames[i]) == name) return (s.output.channels >> i) & 1u;
+    return 0u;
+  };
   if (opt.record_series) {
     rec.channels.reserve(16);
-    c_t = rec.add("t", "s", "time", 1, n_out);
-    c_q = rec.add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n_out);
-    c_qd = rec.add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n_out);
-    c_e = rec.add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n_out);
-    c_s = rec.add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s", "sliding variable nu - nu_r", 6,
-                  n_out);
-    c_p = rec.add("p_hat", "layout order (kg, N, N m, kg m^2)",
+    c_t = rec.add("t", "s", "time", 1, n_out);  // always
+    c_q = want("q") ? rec.add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n_out) : nullptr;
+    c_qd = want("q_d") ? rec.add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n_out) : nullptr;
+    c_e = want("e") ? rec.add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n_out) : nullptr;
+    c_s = want("s") ? rec.add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s", "sliding variable nu - nu_r", 6,
+                  n_out) : nullptr;
+    c_p = want("p_hat") ? rec.add("p_hat", "layout order (kg, N, N m, kg m^2)",
                   "parameters used by the controller (adapted estimates, robust nominals)",
-                  law.n_params, n_out);
-    c_u = rec.add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n_out);
-    c_ten = rec.add("tension", "N", "signed wire tensions (negative: the wire would push)", 3,
-                    n_out);
-    c_lam = rec.add("trolley", "m", "trolley positions lambda_i along their rails", 3, n_out);
-    c_len = rec.add("length", "m", "wire lengths", 3, n_out);
-    c_sig = rec.add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n_out);
-    c_k = rec.add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n_out);
-    c_cond = rec.add("cond_B", "1", "1-norm condition estimate of B", 1, n_out);
+                  law.n_params, n_out) : nullptr;
+    c_u = want("u") ? rec.add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n_out) : nullptr;
+    c_ten = want("tension") ? rec.add("tension", "N", "signed wire tensions (negative: the wire would push)", 3,
+                    n_out) : nullptr;
+    c_lam = want("trolley") ? rec.add("trolley", "m", "trolley positions lambda_i along their rails", 3, n_out) : nullptr;
+    c_len = want("length") ? rec.add("length", "m", "wire lengths", 3, n_out) : nullptr;
+    c_sig = want("sigma") ? rec.add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n_out) : nullptr;
+    c_k = want("k") ? rec.add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n_out) : nullptr;
+    c_cond = want("cond_B") ? rec.add("cond_B", "1", "1-norm condition estimate of B", 1, n_out) : nullptr;
   }
 
   MetricAccumulator acc;
@@ -634,18 +640,18 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     }
     if (!opt.record_series) return;
     c_t->data.push_back(t);
-    append(*c_q, q);
-    append(*c_qd, ev.ts.ref.q);
-    append(*c_e, ev.ts.e);
-    append(*c_s, ev.ts.s);
-    append(*c_p, used_parameters(law, sys.adapted_estimates(y)));
-    append(*c_u, ev.u);
-    append(*c_ten, ten);
-    append(*c_lam, lam);
-    append(*c_len, len);
-    append(*c_sig, ev.sigma);
-    append(*c_k, ev.ctrl.k);
-    c_cond->data.push_back(cond);
+    append(c_q, q);
+    append(c_qd, ev.ts.ref.q);
+    append(c_e, ev.ts.e);
+    append(c_s, ev.ts.s);
+    if (c_p) append(c_p, used_parameters(law, sys.adapted_estimates(y)));
+    append(c_u, ev.u);
+    append(c_ten, ten);
+    append(c_lam, lam);
+    append(c_len, len);
+    append(c_sig, ev.sigma);
+    append(c_k, ev.ctrl.k);
+    if (c_cond) c_cond->data.push_back(cond);
     (void)nu;
   };
 

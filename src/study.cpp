@@ -654,6 +654,24 @@ void apply_output_interval(const toml::node& n, const Cursor& c, Scenario& s) {
   s.output.interval = v;
 }
 
+/// output.channels: names from kChannelNames, each at most once; "t" is always stored.
+void apply_output_channels(const toml::node& n, const Cursor& c, Scenario& s) {
+  static const Choices<std::size_t> names = [] {
+    Choices<std::size_t> v;
+    for (std::size_t i = 0; i < kChannelNames.size(); ++i) v.push_back({kChannelNames[i], i});
+    return v;
+  }();
+  const toml::array& a = read_array(n, c, "an array of channel names");
+  unsigned mask = 1u;  // t
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const Cursor e = c.element(i, a.size());
+    const std::size_t k = read_choice(a[i], e, names);
+    if (k != 0 && (mask & (1u << k))) e.fail("'" + std::string(names[k].first) + "' is listed twice");
+    mask |= 1u << k;
+  }
+  s.output.channels = mask;
+}
+
 void apply_projection(const toml::node& n, const Cursor& c, Scenario& s) {
   s.controller.projection = read_flag(n, c);
   s.controller.projection_set = true;
@@ -815,6 +833,7 @@ const std::vector<Field>& schema() {
 
       table("output"),
       {"output.interval", Shape::real, apply_output_interval},
+      {"output.channels", Shape::texts, apply_output_channels},
 
       table("initial"),
       vector<6>("initial.pose_offset", kAnyNumber, WIRESIM_MEMBER(initial.pose_offset)),
@@ -1487,6 +1506,20 @@ Study load_study_text(const std::string& text, const std::string& path) {
                "the sweep has more than " + std::to_string(kMaxRuns) +
                    " runs (the Cartesian product of its axes)");
     count *= axis.points.size();
+  }
+
+  // A sweep stores a coarse grid (50 Hz) and the compact channel set unless the study says
+  // otherwise (set in the file, an include, or by an axis).
+  if (count > 1) {
+    if (!base.contains("output")) base.insert("output", toml::table{});
+    toml::table& out = *base["output"].as_table();
+    if (!out.contains("interval")) out.insert("interval", 0.02);
+    if (!out.contains("channels")) {
+      toml::array names;
+      for (std::size_t i = 0; i < kChannelNames.size(); ++i)
+        if (kSweepChannels & (1u << i)) names.push_back(kChannelNames[i]);
+      out.insert("channels", names);
+    }
   }
 
   study.runs.reserve(count);

@@ -64,7 +64,9 @@ fs::path write_study(const fs::path& dir, const std::string& name, const std::st
     << "[loads]\nmodel = \"gait\"\nbody_weight = 800.0\ncadence = 1.8\nlevel = 0.5\n\n"
     << "[controller.robust_bounds]\nsource = \"envelope\"\n\n"
     << "[solver]\nhorizon = 2.0\n" << extra << "\n"
-    << "[output]\ninterval = 0.02\n\n"
+    << "[output]\ninterval = 0.02\n"
+    << "channels = [\"q\", \"q_d\", \"e\", \"s\", \"p_hat\", \"u\", \"tension\", \"trolley\", "
+       "\"length\", \"sigma\", \"k\", \"cond_B\"]  # every channel\n\n"
     << sweeps;
   const fs::path p = dir / (name + ".toml");
   std::ofstream(p) << t.str();

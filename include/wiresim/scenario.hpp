@@ -86,8 +86,15 @@ struct SolverSpec {
   int chattering_events = 200;
 };
 
+/// Names of the time-series channels a run can store (results.hpp describes each).
+inline constexpr std::array<const char*, 13> kChannelNames{
+    "t", "q", "q_d", "e", "s", "p_hat", "u", "tension", "trolley", "length", "sigma", "k", "cond_B"};
+/// The compact set sweeps store by default: t, e, tension, trolley.
+inline constexpr unsigned kSweepChannels = 1u << 0 | 1u << 3 | 1u << 7 | 1u << 8;
+
 struct OutputSpec {
   double interval = 0.01;  ///< stored time-series grid, s (a multiple of the 1 ms metric grid)
+  unsigned channels = (1u << kChannelNames.size()) - 1;  ///< bit i: store kChannelNames[i]
 };
 
 /// Initial state: pose and twist; by default at rest on the reference start.

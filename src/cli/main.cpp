@@ -14,6 +14,11 @@
 #include "wiresim/results.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/version.hpp"
+#ifdef WIRESIM_HAVE_TUNER
+#include <fstream>
+
+#include "wiresim/tuner.hpp"
+#endif
 
 namespace {
 
@@ -135,6 +140,43 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   return rep.failed > 0 ? 3 : 0;
 }
 
+#ifdef WIRESIM_HAVE_TUNER
+// wiresim tune: the gain tuner (docs/tuning.md). --gradient-check only compares the gradient
+// at the two steps of the tuning file, at the starting gains, without solving.
+int cmd_tune(const std::string& path, int threads, bool gradient_only, bool progress,
+             std::string results) {
+  const TuneSpec spec = load_tune(path);
+  const int n = threads > 0 ? threads : 1;
+  if (gradient_only) {
+    std::vector<double> start;
+    for (const TuneVariable& v : spec.variables) start.push_back(v.start);
+    const GradientComparison g =
+        compare_gradients(spec, start, spec.relative_step, spec.check_step, n);
+    std::printf("gradient dF/dx at the start, rtol %g, relative steps %g and %g (%.1f s):\n",
+                spec.rtol, g.step_a, g.step_b, g.wall_time);
+    for (std::size_t i = 0; i < g.gradient_a.size(); ++i)
+      std::printf("  %-34s %s%14.6e %14.6e\n", spec.variables[i].key.c_str(),
+                  spec.variables[i].log ? "(log) " : "      ", g.gradient_a[i], g.gradient_b[i]);
+    std::printf("|g_a - g_b| / |g| = %.3e\n", g.relative_difference);
+    return 0;
+  }
+  TuneOptions opt;
+  opt.threads = n;
+  opt.progress = progress;
+  const TuneReport rep = tune(spec, opt);
+  std::fputs(rep.text(spec).c_str(), stdout);
+  {
+    std::ofstream out(spec.output, std::ios::binary | std::ios::trunc);
+    out << gains_fragment(spec, rep.tuned);
+    if (!out) throw std::runtime_error("cannot write " + spec.output);
+  }
+  if (results.empty()) results = spec.results;
+  write_tune_file(results, spec, rep);
+  std::printf("\ntuned gains: %s\nreport: %s\n", spec.output.c_str(), results.c_str());
+  return 0;
+}
+#endif
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -161,9 +203,26 @@ int main(int argc, char** argv) {
   auto* check = app.add_subcommand("check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
   check->add_option("study", check_path, "study file (TOML)")->check(CLI::ExistingFile);
 
+#ifdef WIRESIM_HAVE_TUNER
+  std::string tune_path, tune_results;
+  int tune_threads = 1;
+  bool gradient_only = false, tune_progress = false;
+  auto* tune = app.add_subcommand("tune", "fit controller gains over training scenarios (Ceres)");
+  tune->add_option("tuning", tune_path, "tuning file (TOML)")->required()->check(CLI::ExistingFile);
+  tune->add_option("-j,--threads", tune_threads, "threads for the residual evaluations (default 1)")
+      ->check(CLI::PositiveNumber);
+  tune->add_option("-o,--output", tune_results, "HDF5 report (default: tune.results)");
+  tune->add_flag("--gradient-check", gradient_only,
+                 "only compare the gradient at the two relative steps at the start");
+  tune->add_flag("--progress", tune_progress, "Ceres' per-iteration log");
+#endif
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (*check) return cmd_check(check_path);
+#ifdef WIRESIM_HAVE_TUNER
+    if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
+#endif
     return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, command_line);
   } catch (const wiresim::StudyError& e) {
     std::fprintf(stderr, "wiresim: error: %s\n", e.what());

@@ -1,0 +1,168 @@
+// Offline gain tuning (issue 5): fit controller gains x to minimise the weighted, time-sampled
+// tracking errors and penalties of a set of training scenarios, with Ceres Solver.
+//
+//   minimise  F(x) = sum over scenarios j of 1/2 |r_j(x)|^2,   lower <= x <= upper
+//
+// r_j are the residuals of scenario j's closed-loop run (tuner.cpp: `score_run`). x holds one
+// entry per decision variable: the gain itself, or log(gain) when the variable says `log`.
+// The derivative is Ceres' central difference; docs/tuning.md explains the choice of step and
+// integrator tolerance (the derivative of a simulation is only as good as the simulation).
+//
+// Data flow: tuning file -> TuneSpec (training and validation studies, variables, objective)
+// -> tune() (Ceres) -> TuneReport -> text, TOML fragment, HDF5.
+#pragma once
+
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "wiresim/results.hpp"
+#include "wiresim/scenario.hpp"
+#include "wiresim/study.hpp"
+
+namespace wiresim {
+
+/// One decision variable: a gain key of the study schema and its bounds.
+struct TuneVariable {
+  std::string key;     ///< "controller.kd.position"
+  double lower = 0.0;  ///< bounds on the gain itself (not its log)
+  double upper = 0.0;
+  bool log = false;    ///< optimise log(gain): the gain stays positive, steps are relative
+  double start = 0.0;  ///< the starting gain: `start` in the file, else the training base's value
+  int line = 0;        ///< of the [[tune.variable]] entry in the tuning file
+};
+
+/// The objective's weights and penalties. Per sample t_k = k * sample_interval on
+/// [0, horizon] (N samples), each residual is divided by sqrt(N), so a scenario's cost is
+///   1/2 [ w_x^2 mean|e_x|^2 + w_th^2 mean|e_th|^2
+///         + w_t^2 mean sum_i (max(0, t_i - t_max) + max(0, t_min - t_i))^2
+///         + w_u^2 mean |t|^2 ]
+/// (|e_x| in m, |e_th| in rad, t_i the signed wire tensions in N, |t| their Euclidean norm).
+struct TuneObjective {
+  double position_weight = 1.0;
+  double attitude_weight = 1.0;
+  double sample_interval = 0.02;  ///< s; a multiple of every scenario's output.interval
+  double tension_max = std::numeric_limits<double>::infinity();  ///< N; inf: no peak penalty
+  double tension_min = -std::numeric_limits<double>::infinity(); ///< N; -inf: no slack penalty
+  double tension_weight = 0.0;    ///< 1/N
+  double effort_weight = 0.0;     ///< 1/N, on the norm of the three wire tensions
+  /// A run that fails (status != ok) gets every residual = failure_penalty / sqrt(count): its
+  /// cost is failure_penalty^2 / 2, large and finite, so Ceres rejects the step.
+  double failure_penalty = 1e3;
+};
+
+struct TuneSpec {
+  std::string path;  ///< the tuning file, as given
+  std::string text;  ///< its text, verbatim (provenance)
+  std::string name;
+  Study training;    ///< its runs are the training scenarios (one residual block each)
+  Study validation;  ///< held-out scenarios, evaluated before and after only
+  std::vector<TuneVariable> variables;
+  TuneObjective objective;
+  double rtol = 1e-10;           ///< integrator rtol while tuning (atol = rtol * 1e-3)
+  double relative_step = 1e-3;   ///< NumericDiffOptions::relative_step_size
+  double check_step = 1e-2;      ///< the second step of the gradient comparison
+  int max_iterations = 20;
+  double function_tolerance = 1e-4;  ///< Ceres: stop when |dF| / F < this
+  std::string output;   ///< TOML fragment with the tuned gains (resolved path)
+  std::string results;  ///< HDF5 report (resolved path; empty: results/<name>_tune.h5)
+};
+
+/// Parses and validates a tuning file and the two studies it names, then evaluates nothing.
+/// Throws StudyError ("FILE:LINE:COL: key 'tune.x': ...").
+TuneSpec load_tune(const std::string& path);
+TuneSpec load_tune_text(const std::string& text, const std::string& path);
+
+/// The gain keys a decision variable may name.
+const std::vector<std::string>& tunable_keys();
+
+/// The value of a tunable key in a scenario. Throws std::invalid_argument for a key that is
+/// not tunable or a value that differs between the axes it covers (kd.position on x, y, z).
+double gain_of(const Scenario& scenario, const std::string& key);
+
+/// The runs of `study` with the gains set to `values` (one per variable) and solver.rtol =
+/// rtol, solver.atol = rtol * 1e-3, through the study loader (the values are written into the
+/// study as one more single-valued sweep axis and validated like any study value).
+std::vector<RunSpec> resolve_runs(const Study& study, const std::vector<TuneVariable>& variables,
+                                  const std::vector<double>& values, double rtol);
+
+/// How one scenario scored.
+struct ScenarioScore {
+  std::string id;
+  RunStatus status = RunStatus::ok;
+  std::string message;
+  double cost = 0.0;            ///< 1/2 |r|^2
+  double rms_position = 0.0;    ///< m, over the samples
+  double rms_attitude = 0.0;    ///< rad
+  double max_tension = 0.0;     ///< N
+  double min_tension = 0.0;     ///< N
+  double penalty_cost = 0.0;    ///< the tension and effort part of `cost`
+  double wall_time = 0.0;       ///< s, of the simulation
+};
+
+/// The number of residuals of a scenario (6 per sample: |e_x|, |e_th|, 3 tension, effort).
+int residual_count(const Scenario& scenario, const TuneObjective& objective);
+
+/// Residuals of one run (`residuals` may be null) and its score.
+ScenarioScore score_run(const Scenario& scenario, const RunResult& result,
+                        const TuneObjective& objective, double* residuals);
+
+/// Simulates and scores every run of `study` at `values` on `threads` threads (OpenMP).
+std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
+                                    const std::vector<double>& values, int threads);
+
+/// Sum of the costs.
+double total_cost(const std::vector<ScenarioScore>& scores);
+
+/// The gradient dF/dx that Ceres computes (Problem::Evaluate, J^T r), at `values` (gains),
+/// with the given relative step, in x coordinates (log gain where `log`).
+std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<double>& values,
+                                   double relative_step, int threads, double* cost = nullptr);
+
+struct GradientComparison {
+  double step_a = 0.0, step_b = 0.0;
+  std::vector<double> gradient_a, gradient_b;  ///< dF/dx at the two relative steps
+  double relative_difference = 0.0;            ///< |g_a - g_b| / max(|g_a|, |g_b|)
+  double wall_time = 0.0;
+};
+
+GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<double>& values,
+                                     double step_a, double step_b, int threads);
+
+struct TuneOptions {
+  int threads = 1;               ///< Solver::Options::num_threads and the before/after runs
+  bool progress = false;         ///< Ceres' per-iteration log on stdout
+  bool compare_gradients = true; ///< at the start, relative_step vs check_step
+};
+
+struct TuneReport {
+  std::vector<double> start, tuned;  ///< gains
+  std::vector<int> on_bound;         ///< per variable: -1 lower, +1 upper, 0 interior
+  std::vector<ScenarioScore> training_before, training_after;
+  std::vector<ScenarioScore> validation_before, validation_after;
+  double training_before_cost = 0.0, training_after_cost = 0.0;
+  double validation_before_cost = 0.0, validation_after_cost = 0.0;
+  GradientComparison gradient;       ///< empty steps if not compared
+  std::string ceres_report;          ///< Solver::Summary::FullReport()
+  bool converged = false;            ///< Ceres' termination type is CONVERGENCE
+  long evaluations = 0;              ///< simulations run by the cost functions
+  double seconds_per_evaluation = 0.0;  ///< wall time of one simulation, mean
+  double objective_time = 0.0;       ///< s, one objective evaluation (all training runs)
+  double solve_time = 0.0;           ///< s, Ceres' solve
+  double wall_time = 0.0;            ///< s, everything
+  std::vector<std::string> failures; ///< runs that failed during the search (penalised)
+  /// The whole report as text.
+  std::string text(const TuneSpec& spec) const;
+};
+
+/// Runs the tuning. Throws StudyError if a scenario fails at the starting gains.
+TuneReport tune(const TuneSpec& spec, const TuneOptions& options);
+
+/// The tuned gains as a TOML fragment for a study's `include`: only the tuned keys, as dotted
+/// keys at top level (`controller.kd.position = 1234.5`), values round-tripping exactly.
+std::string gains_fragment(const TuneSpec& spec, const std::vector<double>& values);
+
+/// The report (text, numbers) in a small HDF5 file; written to a temporary and renamed.
+void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneReport& report);
+
+}  // namespace wiresim

@@ -1,0 +1,1019 @@
+// Offline gain tuning with Ceres Solver (tuner.hpp, docs/tuning.md).
+//
+//   1. load_tune: the tuning file (toml++) -> TuneSpec; the training and validation studies are
+//      ordinary study files (load_study); the start values are checked by resolving every run.
+//   2. resolve_runs: gains -> scenarios, by writing the gains (and the tuning rtol) into the
+//      study as one more single-valued, zipped sweep axis and reloading it, so a tuned value is
+//      validated and applied by exactly the code that `wiresim run` uses on the fragment.
+//   3. tune: one Ceres residual block per training run, a DynamicNumericDiffCostFunction
+//      (CENTRAL) around simulate(); bounds on x; Solver::Options::num_threads.
+#include "wiresim/tuner.hpp"
+
+#include <ceres/ceres.h>
+#include <hdf5.h>
+#include <toml++/toml.h>
+
+#include <algorithm>
+#include <atomic>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+
+#include "wiresim/simulation.hpp"
+#include "wiresim/version.hpp"
+
+namespace wiresim {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+/// Shortest text that reads back to v, always spelled as a TOML float ("400.0", "1e-06").
+std::string float_text(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  std::string s(buf, r.ptr);
+  if (s.find_first_of(".e") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string fmt(const char* format, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, v);
+  return buf;
+}
+
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string nearest(std::string_view key, const std::vector<std::string>& valid) {
+  std::string best;
+  std::size_t best_d = std::string::npos;
+  for (const std::string& v : valid) {
+    const std::size_t d = edit_distance(key, v);
+    if (d < best_d) best_d = d, best = v;
+  }
+  return best;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tunable keys: read the current value of a gain from a Scenario (the start point). Setting a
+// gain goes through the study loader (resolve_runs), never through this table.
+// ---------------------------------------------------------------------------------------------
+
+using Getter = std::function<std::vector<double>(const Scenario&)>;
+
+std::vector<double> slice(const Vec6& v, int from, int n) {
+  std::vector<double> out;
+  for (int i = from; i < from + n; ++i) out.push_back(v[i]);
+  return out;
+}
+
+const std::vector<std::pair<std::string, Getter>>& getters() {
+  static const std::vector<std::pair<std::string, Getter>> table = [] {
+    std::vector<std::pair<std::string, Getter>> t;
+    using M = Vec6 ControllerSpec::*;
+    const std::pair<const char*, M> six[] = {{"lambda", &ControllerSpec::lambda},
+                                             {"kd", &ControllerSpec::kd},
+                                             {"eta", &ControllerSpec::eta},
+                                             {"boundary_layer", &ControllerSpec::boundary_layer}};
+    for (const auto& [name, m] : six) {
+      const std::string base = std::string("controller.") + name;
+      t.emplace_back(base, [m](const Scenario& s) { return slice(s.controller.*m, 0, 6); });
+      t.emplace_back(base + ".position",
+                     [m](const Scenario& s) { return slice(s.controller.*m, 0, 3); });
+      t.emplace_back(base + ".attitude",
+                     [m](const Scenario& s) { return slice(s.controller.*m, 3, 3); });
+    }
+    const std::string ar = "controller.adaptation_rate.";
+    t.emplace_back(ar + "mass", [](const Scenario& s) {
+      return std::vector<double>{s.controller.adaptation_rate.mass};
+    });
+    t.emplace_back(ar + "force", [](const Scenario& s) {
+      const Vec3& v = s.controller.adaptation_rate.force;
+      return std::vector<double>{v[0], v[1], v[2]};
+    });
+    t.emplace_back(ar + "torque", [](const Scenario& s) {
+      const Vec3& v = s.controller.adaptation_rate.torque;
+      return std::vector<double>{v[0], v[1], v[2]};
+    });
+    t.emplace_back(ar + "inertia", [](const Scenario& s) {
+      return std::vector<double>{s.controller.adaptation_rate.inertia};
+    });
+    return t;
+  }();
+  return table;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The tuning file
+// ---------------------------------------------------------------------------------------------
+
+/// Error helpers bound to one tuning file.
+struct Reader {
+  std::string path;
+
+  [[noreturn]] void fail(const toml::node* at, const std::string& key,
+                         const std::string& what) const {
+    int line = 0, col = 0;
+    if (at) {
+      line = static_cast<int>(at->source().begin.line);
+      col = static_cast<int>(at->source().begin.column);
+    }
+    throw StudyError(path, line, col, key, what);
+  }
+
+  void check_keys(const toml::table& t, const std::string& at,
+                  const std::vector<std::string>& valid) const {
+    for (const auto& [k, node] : t) {
+      const std::string key(k.str());
+      if (std::find(valid.begin(), valid.end(), key) != valid.end()) continue;
+      const std::string full = at.empty() ? key : at + "." + key;
+      fail(&node, full,
+           "unknown key '" + full + "'; did you mean '" +
+               (at.empty() ? "" : at + ".") + nearest(key, valid) + "'?");
+    }
+  }
+
+  double real(const toml::table& t, const std::string& at, const char* key, double fallback,
+              bool allow_infinite = false) const {
+    const toml::node* n = t.get(key);
+    if (!n) return fallback;
+    const std::string full = at + "." + key;
+    double v = 0.0;
+    if (const auto* f = n->as_floating_point())
+      v = f->get();
+    else if (const auto* i = n->as_integer())
+      v = static_cast<double>(i->get());
+    else
+      fail(n, full, "expected a number");
+    if (std::isnan(v) || (!allow_infinite && std::isinf(v)))
+      fail(n, full, "must be finite, found " + float_text(v));
+    return v;
+  }
+
+  std::optional<std::string> text(const toml::table& t, const std::string& at,
+                                  const char* key) const {
+    const toml::node* n = t.get(key);
+    if (!n) return std::nullopt;
+    const auto* s = n->as_string();
+    if (!s) fail(n, at + "." + key, "expected a string");
+    if (s->get().empty()) fail(n, at + "." + key, "must not be empty");
+    return s->get();
+  }
+
+  const toml::node* node(const toml::table& t, const char* key) const { return t.get(key); }
+};
+
+fs::path relative_to(const std::string& file, const std::string& name) {
+  const fs::path p(name);
+  if (p.is_absolute()) return p;
+  return fs::path(file).parent_path() / p;
+}
+
+std::vector<double> encode(const std::vector<TuneVariable>& vars, const std::vector<double>& g) {
+  std::vector<double> x(g.size());
+  for (std::size_t i = 0; i < g.size(); ++i) x[i] = vars[i].log ? std::log(g[i]) : g[i];
+  return x;
+}
+
+std::vector<double> decode(const std::vector<TuneVariable>& vars, const double* x) {
+  std::vector<double> g(vars.size());
+  for (std::size_t i = 0; i < vars.size(); ++i) g[i] = vars[i].log ? std::exp(x[i]) : x[i];
+  return g;
+}
+
+std::vector<double> starts(const TuneSpec& spec) {
+  std::vector<double> v;
+  for (const TuneVariable& var : spec.variables) v.push_back(var.start);
+  return v;
+}
+
+}  // namespace
+
+const std::vector<std::string>& tunable_keys() {
+  static const std::vector<std::string> keys = [] {
+    std::vector<std::string> k;
+    for (const auto& [name, get] : getters()) k.push_back(name);
+    return k;
+  }();
+  return keys;
+}
+
+double gain_of(const Scenario& scenario, const std::string& key) {
+  for (const auto& [name, get] : getters()) {
+    if (name != key) continue;
+    const std::vector<double> v = get(scenario);
+    for (double x : v)
+      if (x != v[0])
+        throw std::invalid_argument("'" + key +
+                                    "' differs between the axes it covers; give the "
+                                    "variable a 'start'");
+    return v[0];
+  }
+  throw std::invalid_argument("'" + key + "' is not a tunable gain");
+}
+
+std::vector<RunSpec> resolve_runs(const Study& study, const std::vector<TuneVariable>& variables,
+                                  const std::vector<double>& values, double rtol) {
+  // One more zipped axis with a single tuple: it keeps the run count and every run's
+  // Cartesian index (and so its id), and overrides whatever the study sets for these keys.
+  std::string keys = "keys = [", tuple = "values = [[";
+  for (std::size_t i = 0; i < variables.size(); ++i) {
+    keys += "\"" + variables[i].key + "\", ";
+    tuple += float_text(values[i]) + ", ";
+  }
+  keys += "\"solver.rtol\", \"solver.atol\"]";
+  tuple += float_text(rtol) + ", " + float_text(rtol * 1e-3) + "]]";
+  const std::string text = study.text + "\n\n# wiresim tune: the decision variables\n[[sweep]]\n" +
+                           keys + "\n" + tuple + "\n";
+  Study s = load_study_text(text, study.path);
+  return std::move(s.runs);
+}
+
+TuneSpec load_tune(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw StudyError(path, 0, 0, "", "cannot read the tuning file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return load_tune_text(ss.str(), path);
+}
+
+TuneSpec load_tune_text(const std::string& text, const std::string& path) {
+  const Reader rd{path};
+  toml::table root;
+  try {
+    root = toml::parse(std::string_view(text), std::string_view(path));
+  } catch (const toml::parse_error& e) {
+    throw StudyError(path, static_cast<int>(e.source().begin.line),
+                     static_cast<int>(e.source().begin.column), "", std::string(e.description()));
+  }
+  rd.check_keys(root, "", {"tune"});
+  const toml::table* tune = root["tune"].as_table();
+  if (!tune) {
+    if (const toml::node* n = root.get("tune")) rd.fail(n, "tune", "expected a table [tune]");
+    throw StudyError(path, 1, 0, "tune", "missing table [tune]");
+  }
+  rd.check_keys(*tune, "tune",
+                {"name", "description", "study", "validation", "rtol", "relative_step",
+                 "check_step", "max_iterations", "function_tolerance", "output", "results",
+                 "variable", "objective"});
+  const auto missing = [&](const char* key, const std::string& why) {
+    throw StudyError(path, static_cast<int>(tune->source().begin.line), 0,
+                     std::string("tune.") + key, "missing required key" + why);
+  };
+
+  TuneSpec spec;
+  spec.path = path;
+  spec.text = text;
+  const auto name = rd.text(*tune, "tune", "name");
+  if (!name) missing("name", "");
+  spec.name = *name;
+  rd.text(*tune, "tune", "description");
+
+  spec.rtol = rd.real(*tune, "tune", "rtol", spec.rtol);
+  if (!(spec.rtol > 0 && spec.rtol <= 1e-2))
+    rd.fail(tune->get("rtol"), "tune.rtol", "must be in (0, 1e-2], found " + float_text(spec.rtol));
+  spec.relative_step = rd.real(*tune, "tune", "relative_step", spec.relative_step);
+  spec.check_step = rd.real(*tune, "tune", "check_step", spec.check_step);
+  for (const char* k : {"relative_step", "check_step"}) {
+    const double v = std::string(k) == "relative_step" ? spec.relative_step : spec.check_step;
+    if (!(v > 0 && v < 1))
+      rd.fail(tune->get(k), std::string("tune.") + k, "must be in (0, 1), found " + float_text(v));
+  }
+  spec.function_tolerance = rd.real(*tune, "tune", "function_tolerance", spec.function_tolerance);
+  if (!(spec.function_tolerance > 0))
+    rd.fail(tune->get("function_tolerance"), "tune.function_tolerance", "must be > 0");
+  if (const toml::node* n = tune->get("max_iterations")) {
+    const auto* i = n->as_integer();
+    if (!i || i->get() < 0 || i->get() > 10000)
+      rd.fail(n, "tune.max_iterations", "expected an integer in [0, 10000]");
+    spec.max_iterations = static_cast<int>(i->get());
+  }
+  spec.output = relative_to(path, rd.text(*tune, "tune", "output").value_or(spec.name + "_gains.toml"))
+                    .string();
+  if (const auto r = rd.text(*tune, "tune", "results")) spec.results = relative_to(path, *r).string();
+
+  // The objective.
+  TuneObjective& ob = spec.objective;
+  if (const toml::node* n = tune->get("objective")) {
+    const toml::table* o = n->as_table();
+    if (!o) rd.fail(n, "tune.objective", "expected a table [tune.objective]");
+    const std::string at = "tune.objective";
+    rd.check_keys(*o, at,
+                  {"position_weight", "attitude_weight", "sample_interval", "tension_max",
+                   "tension_min", "tension_weight", "effort_weight", "failure_penalty"});
+    ob.position_weight = rd.real(*o, at, "position_weight", ob.position_weight);
+    ob.attitude_weight = rd.real(*o, at, "attitude_weight", ob.attitude_weight);
+    ob.sample_interval = rd.real(*o, at, "sample_interval", ob.sample_interval);
+    ob.tension_max = rd.real(*o, at, "tension_max", ob.tension_max, true);
+    ob.tension_min = rd.real(*o, at, "tension_min", ob.tension_min, true);
+    ob.tension_weight = rd.real(*o, at, "tension_weight", ob.tension_weight);
+    ob.effort_weight = rd.real(*o, at, "effort_weight", ob.effort_weight);
+    ob.failure_penalty = rd.real(*o, at, "failure_penalty", ob.failure_penalty);
+    for (const char* k : {"position_weight", "attitude_weight", "tension_weight", "effort_weight"})
+      if (rd.real(*o, at, k, 0.0) < 0) rd.fail(o->get(k), at + "." + k, "must be >= 0");
+    if (!(ob.sample_interval > 0))
+      rd.fail(o->get("sample_interval"), at + ".sample_interval", "must be > 0");
+    if (!(ob.failure_penalty > 0))
+      rd.fail(o->get("failure_penalty"), at + ".failure_penalty", "must be > 0");
+    if (!(ob.tension_min < ob.tension_max))
+      rd.fail(o->get("tension_min"), at + ".tension_min",
+              "must be < tension_max (" + float_text(ob.tension_max) + "), found " +
+                  float_text(ob.tension_min));
+  }
+
+  // The training and validation studies.
+  const auto study_of = [&](const char* key) {
+    const auto file = rd.text(*tune, "tune", key);
+    if (!file)
+      missing(key, std::string(": a study file whose runs are the ") +
+                       (std::string(key) == "study" ? "training" : "validation") + " scenarios");
+    return load_study(relative_to(path, *file).string());
+  };
+  spec.training = study_of("study");
+  spec.validation = study_of("validation");
+  if (spec.training.runs.empty())
+    rd.fail(tune->get("study"), "tune.study", "the training set is empty");
+  if (spec.validation.runs.empty())
+    rd.fail(tune->get("validation"), "tune.validation", "the validation set is empty");
+
+  // The decision variables.
+  const toml::node* vnode = tune->get("variable");
+  if (!vnode) missing("variable", ": at least one [[tune.variable]]");
+  const toml::array* vars = vnode->as_array();
+  if (!vars || !vars->is_array_of_tables())
+    rd.fail(vnode, "tune.variable", "expected an array of tables ([[tune.variable]])");
+  if (vars->empty()) rd.fail(vnode, "tune.variable", "is empty: name at least one gain");
+  for (std::size_t i = 0; i < vars->size(); ++i) {
+    const toml::table& v = *(*vars)[i].as_table();
+    const std::string at = "tune.variable[" + std::to_string(i) + "]";
+    rd.check_keys(v, at, {"key", "lower", "upper", "log", "start"});
+    TuneVariable var;
+    var.line = static_cast<int>(v.source().begin.line);
+    const auto key = rd.text(v, at, "key");
+    if (!key) rd.fail(&v, at + ".key", "missing required key");
+    var.key = *key;
+    const std::vector<std::string>& valid = tunable_keys();
+    if (std::find(valid.begin(), valid.end(), var.key) == valid.end())
+      rd.fail(v.get("key"), at + ".key",
+              "'" + var.key + "' names no tunable gain; did you mean '" + nearest(var.key, valid) +
+                  "'? (tunable: controller.{lambda,kd,eta,boundary_layer}[.position|.attitude], "
+                  "controller.adaptation_rate.{mass,force,torque,inertia})");
+    for (const TuneVariable& other : spec.variables)
+      if (other.key == var.key) rd.fail(v.get("key"), at + ".key", "'" + var.key + "' is tuned twice");
+    if (!v.get("lower")) rd.fail(&v, at + ".lower", "missing required key");
+    if (!v.get("upper")) rd.fail(&v, at + ".upper", "missing required key");
+    var.lower = rd.real(v, at, "lower", 0.0);
+    var.upper = rd.real(v, at, "upper", 0.0);
+    if (!(var.lower < var.upper))
+      rd.fail(v.get("upper"), at + ".upper",
+              "the bounds are inverted or empty: lower " + float_text(var.lower) +
+                  " must be < upper " + float_text(var.upper));
+    if (const toml::node* n = v.get("log")) {
+      const auto* b = n->as_boolean();
+      if (!b) rd.fail(n, at + ".log", "expected true or false");
+      var.log = b->get();
+    }
+    if (var.log && !(var.lower > 0))
+      rd.fail(v.get("lower"), at + ".lower",
+              "a log variable needs lower > 0, found " + float_text(var.lower));
+    if (v.get("start")) {
+      var.start = rd.real(v, at, "start", 0.0);
+    } else {
+      try {
+        var.start = gain_of(spec.training.base, var.key);
+      } catch (const std::invalid_argument& e) {
+        rd.fail(v.get("key"), at + ".key", e.what());
+      }
+    }
+    if (!(var.start >= var.lower && var.start <= var.upper))
+      rd.fail(v.get("start") ? v.get("start") : v.get("key"), at + (v.get("start") ? ".start" : ".key"),
+              "the start value " + float_text(var.start) + " is outside [" + float_text(var.lower) +
+                  ", " + float_text(var.upper) + "]");
+    spec.variables.push_back(var);
+  }
+
+  // Every run must resolve at the start values and store what the objective samples.
+  for (const Study* st : {&spec.training, &spec.validation}) {
+    const char* key = st == &spec.training ? "tune.study" : "tune.validation";
+    std::vector<RunSpec> runs;
+    try {
+      runs = resolve_runs(*st, spec.variables, starts(spec), spec.rtol);
+    } catch (const StudyError& e) {
+      rd.fail(tune->get(st == &spec.training ? "study" : "validation"), key,
+              std::string("setting the decision variables in this study fails: ") + e.what());
+    }
+    for (const RunSpec& r : runs) {
+      const double ratio = ob.sample_interval / r.scenario.output.interval;
+      if (std::abs(ratio - std::round(ratio)) > 1e-9 || std::round(ratio) < 1)
+        rd.fail(tune->get("objective"), "tune.objective.sample_interval",
+                "must be a multiple of output.interval (" +
+                    float_text(r.scenario.output.interval) + " s in " + st->path + ", " + r.id +
+                    "), found " + float_text(ob.sample_interval));
+    }
+  }
+  if (spec.results.empty()) spec.results = "results/" + spec.name + "_tune.h5";
+  return spec;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The objective
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+constexpr int kPerSample = 6;  // |e_x|, |e_th|, three tension hinges, effort
+
+int sample_count(const Scenario& s, const TuneObjective& ob) {
+  return static_cast<int>(std::floor(s.solver.horizon / ob.sample_interval + 1e-9)) + 1;
+}
+}  // namespace
+
+int residual_count(const Scenario& scenario, const TuneObjective& objective) {
+  return kPerSample * sample_count(scenario, objective);
+}
+
+ScenarioScore score_run(const Scenario& scenario, const RunResult& result,
+                        const TuneObjective& ob, double* residuals) {
+  ScenarioScore sc;
+  sc.id = result.summary.id;
+  sc.status = result.summary.status;
+  sc.message = result.summary.message;
+  sc.wall_time = result.summary.wall_time;
+  const int n = sample_count(scenario, ob);
+  const int m = kPerSample * n;
+  const long stride = std::lround(ob.sample_interval / scenario.output.interval);
+  const Channel* e = result.find("e");
+  const Channel* ten = result.find("tension");
+  const bool complete = e && ten && e->samples() > static_cast<std::size_t>((n - 1) * stride) &&
+                        ten->samples() > static_cast<std::size_t>((n - 1) * stride);
+  if (sc.status != RunStatus::ok || !complete) {
+    if (sc.status == RunStatus::ok) {
+      sc.status = RunStatus::invalid;
+      sc.message = "the run did not store the 'e' and 'tension' channels on the sample grid";
+    }
+    const double r = ob.failure_penalty / std::sqrt(static_cast<double>(m));
+    if (residuals) std::fill(residuals, residuals + m, r);
+    sc.cost = sc.penalty_cost = 0.5 * ob.failure_penalty * ob.failure_penalty;
+    return sc;
+  }
+  const double scale = 1.0 / std::sqrt(static_cast<double>(n));
+  double sp = 0.0, sa = 0.0, cost = 0.0, pen = 0.0;
+  sc.max_tension = -1e300;
+  sc.min_tension = 1e300;
+  for (int k = 0; k < n; ++k) {
+    const double* ek = e->data.data() + k * stride * 6;
+    const double* tk = ten->data.data() + k * stride * 3;
+    const double ex = std::sqrt(ek[0] * ek[0] + ek[1] * ek[1] + ek[2] * ek[2]);
+    const double eth = std::sqrt(ek[3] * ek[3] + ek[4] * ek[4] + ek[5] * ek[5]);
+    double r[kPerSample];
+    r[0] = ob.position_weight * ex * scale;
+    r[1] = ob.attitude_weight * eth * scale;
+    double t2 = 0.0;
+    for (int i = 0; i < 3; ++i) {
+      const double t = tk[i];
+      sc.max_tension = std::max(sc.max_tension, t);
+      sc.min_tension = std::min(sc.min_tension, t);
+      const double over = std::isfinite(ob.tension_max) ? std::max(0.0, t - ob.tension_max) : 0.0;
+      const double under = std::isfinite(ob.tension_min) ? std::max(0.0, ob.tension_min - t) : 0.0;
+      r[2 + i] = ob.tension_weight * (over + under) * scale;
+      t2 += t * t;
+    }
+    r[5] = ob.effort_weight * std::sqrt(t2) * scale;
+    sp += ex * ex;
+    sa += eth * eth;
+    for (int i = 0; i < kPerSample; ++i) {
+      cost += 0.5 * r[i] * r[i];
+      if (i >= 2) pen += 0.5 * r[i] * r[i];
+    }
+    if (residuals) std::copy(r, r + kPerSample, residuals + k * kPerSample);
+  }
+  sc.rms_position = std::sqrt(sp / n);
+  sc.rms_attitude = std::sqrt(sa / n);
+  sc.cost = cost;
+  sc.penalty_cost = pen;
+  return sc;
+}
+
+double total_cost(const std::vector<ScenarioScore>& scores) {
+  double c = 0.0;
+  for (const ScenarioScore& s : scores) c += s.cost;
+  return c;
+}
+
+std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
+                                    const std::vector<double>& values, int threads) {
+  const std::vector<RunSpec> runs = resolve_runs(study, spec.variables, values, spec.rtol);
+  std::vector<ScenarioScore> out(runs.size());
+  const int n = static_cast<int>(runs.size());
+#pragma omp parallel for schedule(dynamic) num_threads(std::max(1, threads))
+  for (int i = 0; i < n; ++i) {
+    RunOptions opt;
+    opt.id = runs[i].id;
+    opt.record_series = true;
+    try {
+      const RunResult res = simulate(runs[i].scenario, opt);
+      out[i] = score_run(runs[i].scenario, res, spec.objective, nullptr);
+    } catch (const std::exception& e) {
+      RunResult failed;
+      failed.summary.id = runs[i].id;
+      failed.summary.status = RunStatus::invalid;
+      failed.summary.message = e.what();
+      out[i] = score_run(runs[i].scenario, failed, spec.objective, nullptr);
+    }
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The Ceres problem
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+/// Shared by the residual blocks: counters and the failures met during the search.
+struct SearchLog {
+  std::atomic<long> simulations{0};
+  std::mutex mutex;
+  double simulation_time = 0.0;
+  std::vector<std::string> failures;
+  void add(double seconds, const std::string* failure) {
+    simulations.fetch_add(1);
+    const std::lock_guard<std::mutex> lock(mutex);
+    simulation_time += seconds;
+    if (failure && failures.size() < 1000) failures.push_back(*failure);
+  }
+};
+
+/// r_j(x) of training run `run`: resolve the run at the gains x, simulate, sample (score_run).
+struct ScenarioResidual {
+  const TuneSpec* spec;
+  int run;
+  SearchLog* log;
+
+  bool operator()(double const* const* parameters, double* residuals) const {
+    const std::vector<double> gains = decode(spec->variables, parameters[0]);
+    const auto t0 = Clock::now();
+    RunResult res;
+    Scenario scenario;
+    try {
+      std::vector<RunSpec> runs = resolve_runs(spec->training, spec->variables, gains, spec->rtol);
+      scenario = runs[run].scenario;
+      RunOptions opt;
+      opt.id = runs[run].id;
+      opt.record_series = true;
+      res = simulate(scenario, opt);
+    } catch (const std::exception& e) {
+      scenario = spec->training.runs[run].scenario;
+      res.summary.id = spec->training.runs[run].id;
+      res.summary.status = RunStatus::invalid;
+      res.summary.message = e.what();
+    }
+    const ScenarioScore sc = score_run(scenario, res, spec->objective, residuals);
+    std::string failure;
+    if (sc.status != RunStatus::ok) {
+      failure = sc.id + " at";
+      for (std::size_t i = 0; i < gains.size(); ++i)
+        failure += " " + spec->variables[i].key + "=" + fmt("%.6g", gains[i]);
+      failure += ": " + std::string(to_string(sc.status)) + ": " + sc.message +
+                 " (penalised with cost " + fmt("%.3g", sc.cost) + ")";
+    }
+    log->add(seconds_since(t0), sc.status != RunStatus::ok ? &failure : nullptr);
+    return true;  // always finite: a failed run is a penalty, not an evaluation error
+  }
+};
+
+/// Adds one residual block per training run to `problem`, on the parameter block x.
+void build_problem(const TuneSpec& spec, double relative_step, SearchLog& log, double* x,
+                   ceres::Problem& problem, bool bounds) {
+  ceres::NumericDiffOptions nd;
+  nd.relative_step_size = relative_step;
+  const int n = static_cast<int>(spec.variables.size());
+  for (std::size_t r = 0; r < spec.training.runs.size(); ++r) {
+    auto* cost = new ceres::DynamicNumericDiffCostFunction<ScenarioResidual, ceres::CENTRAL>(
+        new ScenarioResidual{&spec, static_cast<int>(r), &log}, ceres::TAKE_OWNERSHIP, nd);
+    cost->AddParameterBlock(n);
+    cost->SetNumResiduals(residual_count(spec.training.runs[r].scenario, spec.objective));
+    problem.AddResidualBlock(cost, nullptr, x);
+  }
+  if (!bounds) return;
+  for (int i = 0; i < n; ++i) {
+    const TuneVariable& v = spec.variables[i];
+    problem.SetParameterLowerBound(x, i, v.log ? std::log(v.lower) : v.lower);
+    problem.SetParameterUpperBound(x, i, v.log ? std::log(v.upper) : v.upper);
+  }
+}
+
+}  // namespace
+
+std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<double>& values,
+                                   double relative_step, int threads, double* cost) {
+  std::vector<double> x = encode(spec.variables, values);
+  SearchLog log;
+  ceres::Problem problem;
+  build_problem(spec, relative_step, log, x.data(), problem, false);
+  ceres::Problem::EvaluateOptions eo;
+  eo.num_threads = std::max(1, threads);
+  double c = 0.0;
+  std::vector<double> gradient;
+  if (!problem.Evaluate(eo, &c, nullptr, &gradient, nullptr))
+    throw std::runtime_error("ceres::Problem::Evaluate failed");
+  if (cost) *cost = c;
+  return gradient;
+}
+
+GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<double>& values,
+                                     double step_a, double step_b, int threads) {
+  const auto t0 = Clock::now();
+  GradientComparison g;
+  g.step_a = step_a;
+  g.step_b = step_b;
+  g.gradient_a = ceres_gradient(spec, values, step_a, threads);
+  g.gradient_b = ceres_gradient(spec, values, step_b, threads);
+  double diff = 0.0, na = 0.0, nb = 0.0;
+  for (std::size_t i = 0; i < g.gradient_a.size(); ++i) {
+    diff += std::pow(g.gradient_a[i] - g.gradient_b[i], 2);
+    na += g.gradient_a[i] * g.gradient_a[i];
+    nb += g.gradient_b[i] * g.gradient_b[i];
+  }
+  g.relative_difference = std::sqrt(diff) / std::max(std::sqrt(std::max(na, nb)), 1e-300);
+  g.wall_time = seconds_since(t0);
+  return g;
+}
+
+TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
+  const auto t0 = Clock::now();
+  TuneReport rep;
+  rep.start = starts(spec);
+  const int threads = std::max(1, options.threads);
+
+  const auto t_eval = Clock::now();
+  rep.training_before = evaluate(spec, spec.training, rep.start, threads);
+  const double objective_time = seconds_since(t_eval);
+  rep.validation_before = evaluate(spec, spec.validation, rep.start, threads);
+  for (const auto* set : {&rep.training_before, &rep.validation_before})
+    for (const ScenarioScore& s : *set)
+      if (s.status != RunStatus::ok) {
+        const bool training = set == &rep.training_before;
+        const Study& st = training ? spec.training : spec.validation;
+        throw StudyError(spec.path, 0, 0, training ? "tune.study" : "tune.validation",
+                         "run " + s.id + " of " + st.path + " fails at the starting gains (" +
+                             to_string(s.status) + ": " + s.message +
+                             "); the tuner needs a start where every scenario runs");
+      }
+  rep.training_before_cost = total_cost(rep.training_before);
+  rep.validation_before_cost = total_cost(rep.validation_before);
+
+  if (options.compare_gradients)
+    rep.gradient = compare_gradients(spec, rep.start, spec.relative_step, spec.check_step, threads);
+
+  std::vector<double> x = encode(spec.variables, rep.start);
+  SearchLog log;
+  ceres::Problem problem;
+  build_problem(spec, spec.relative_step, log, x.data(), problem, true);
+  ceres::Solver::Options so;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = spec.max_iterations;
+  so.function_tolerance = spec.function_tolerance;
+  so.num_threads = threads;
+  so.minimizer_progress_to_stdout = options.progress;
+  so.logging_type = options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+  ceres::Solver::Summary summary;
+  const auto t_solve = Clock::now();
+  ceres::Solve(so, &problem, &summary);
+  rep.solve_time = seconds_since(t_solve);
+  rep.ceres_report = summary.FullReport();
+  rep.converged = summary.termination_type == ceres::CONVERGENCE;
+
+  rep.tuned = decode(spec.variables, x.data());
+  for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+    const TuneVariable& v = spec.variables[i];
+    const double lo = v.log ? std::log(v.lower) : v.lower, hi = v.log ? std::log(v.upper) : v.upper;
+    const double tol = 1e-6 * (hi - lo);
+    rep.on_bound.push_back(x[i] <= lo + tol ? -1 : x[i] >= hi - tol ? 1 : 0);
+  }
+  rep.training_after = evaluate(spec, spec.training, rep.tuned, threads);
+  rep.validation_after = evaluate(spec, spec.validation, rep.tuned, threads);
+  rep.training_after_cost = total_cost(rep.training_after);
+  rep.validation_after_cost = total_cost(rep.validation_after);
+
+  rep.evaluations = log.simulations.load();
+  rep.seconds_per_evaluation = rep.evaluations ? log.simulation_time / rep.evaluations : 0.0;
+  rep.failures = log.failures;
+  rep.wall_time = seconds_since(t0);
+  // The measured wall time of one objective evaluation (all training runs, `threads` threads).
+  rep.objective_time = objective_time;
+  return rep;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Output: text, TOML fragment, HDF5
+// ---------------------------------------------------------------------------------------------
+
+std::string TuneReport::text(const TuneSpec& spec) const {
+  std::ostringstream o;
+  char line[512];
+  o << "tuning '" << spec.name << "' (" << spec.path << "): " << spec.variables.size()
+    << " variables, " << spec.training.runs.size() << " training and "
+    << spec.validation.runs.size() << " validation scenarios, rtol " << float_text(spec.rtol)
+    << ", relative step " << float_text(spec.relative_step) << "\n\n";
+  std::snprintf(line, sizeof line, "%-34s %12s %12s %12s %12s %4s  %s\n", "variable", "start",
+                "tuned", "lower", "upper", "log", "bound");
+  o << line;
+  for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+    const TuneVariable& v = spec.variables[i];
+    const int b = i < on_bound.size() ? on_bound[i] : 0;
+    std::snprintf(line, sizeof line, "%-34s %12.6g %12.6g %12.6g %12.6g %4s  %s\n", v.key.c_str(),
+                  start[i], i < tuned.size() ? tuned[i] : start[i], v.lower, v.upper,
+                  v.log ? "yes" : "no", b < 0 ? "ON LOWER BOUND" : b > 0 ? "ON UPPER BOUND" : "-");
+    o << line;
+  }
+  const auto table = [&](const char* title, const Study& st, const std::vector<ScenarioScore>& a,
+                         const std::vector<ScenarioScore>& b) {
+    o << "\n" << title << " (" << st.path << ")\n";
+    std::snprintf(line, sizeof line, "%-10s %-34s %11s %11s %10s %10s %10s %10s %9s %9s\n", "run",
+                  "swept", "cost", "after", "rms|e_x|", "after", "rms|e_th|", "after", "min t",
+                  "after");
+    o << line;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      std::string swept;
+      for (const auto& [k, v] : st.runs[i].swept) {
+        const auto dot = k.rfind('.');
+        if (!swept.empty()) swept += ' ';
+        swept.append(k, dot == std::string::npos ? 0 : dot + 1, std::string::npos);
+        swept += '=';
+        swept += v;
+      }
+      const ScenarioScore& s = a[i];
+      const ScenarioScore* t = i < b.size() ? &b[i] : nullptr;
+      std::snprintf(line, sizeof line,
+                    "%-10s %-34s %11.4e %11.4e %10.3e %10.3e %10.3e %10.3e %9.1f %9.1f\n",
+                    s.id.c_str(), swept.c_str(), s.cost, t ? t->cost : 0.0, s.rms_position,
+                    t ? t->rms_position : 0.0, s.rms_attitude, t ? t->rms_attitude : 0.0,
+                    s.min_tension, t ? t->min_tension : 0.0);
+      o << line;
+      if (t && t->status != RunStatus::ok)
+        o << "  after: " << to_string(t->status) << ": " << t->message << "\n";
+    }
+  };
+  table("training", spec.training, training_before, training_after);
+  table("validation", spec.validation, validation_before, validation_after);
+  std::snprintf(line, sizeof line,
+                "\nobjective (sum of 1/2 |r|^2):  training %.6e -> %.6e (%+.1f %%)   validation "
+                "%.6e -> %.6e (%+.1f %%)\n",
+                training_before_cost, training_after_cost,
+                100.0 * (training_after_cost / training_before_cost - 1.0), validation_before_cost,
+                validation_after_cost,
+                100.0 * (validation_after_cost / validation_before_cost - 1.0));
+  o << line;
+  if (!gradient.gradient_a.empty()) {
+    o << "\ngradient dF/dx at the start (Ceres, Problem::Evaluate = J^T r), two relative steps:\n";
+    std::snprintf(line, sizeof line, "%-34s %14s %14s %10s\n", "variable (x)",
+                  ("h=" + float_text(gradient.step_a)).c_str(),
+                  ("h=" + float_text(gradient.step_b)).c_str(), "rel.diff");
+    o << line;
+    for (std::size_t i = 0; i < gradient.gradient_a.size(); ++i) {
+      const double a = gradient.gradient_a[i], b = gradient.gradient_b[i];
+      const std::string name =
+          (spec.variables[i].log ? "log " : "") + spec.variables[i].key;
+      std::snprintf(line, sizeof line, "%-34s %14.6e %14.6e %10.2e\n", name.c_str(), a, b,
+                    std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}));
+      o << line;
+    }
+    std::snprintf(line, sizeof line, "|g_a - g_b| / |g| = %.3e  (%.1f s)\n",
+                  gradient.relative_difference, gradient.wall_time);
+    o << line;
+  }
+  std::snprintf(line, sizeof line,
+                "\ntime: %.1f s in all, Ceres solve %.1f s; %ld simulations in the search, %.3f s "
+                "each (mean); one objective evaluation (all %zu training runs) %.2f s\n",
+                wall_time, solve_time, evaluations, seconds_per_evaluation,
+                spec.training.runs.size(), objective_time);
+  o << line;
+  o << "Ceres: " << (converged ? "converged" : "did not report convergence") << "\n";
+  if (!failures.empty()) {
+    o << "\n" << failures.size() << " penalised run failures during the search:\n";
+    for (std::size_t i = 0; i < failures.size() && i < 20; ++i) o << "  " << failures[i] << "\n";
+  }
+  o << "\n" << ceres_report << "\n";
+  return o.str();
+}
+
+std::string gains_fragment(const TuneSpec& spec, const std::vector<double>& values) {
+  std::string out =
+      "# Gains tuned by 'wiresim tune " + spec.path + "' (tuning '" + spec.name +
+      "').\n# Use from a study with include = [\"" + fs::path(spec.output).filename().string() +
+      "\"]; the study must not set these keys itself.\n";
+  for (std::size_t i = 0; i < spec.variables.size(); ++i)
+    out += spec.variables[i].key + " = " + float_text(values[i]) + "\n";
+  return out;
+}
+
+namespace {
+
+/// A few HDF5 C API calls, each checked; every handle closed on scope exit.
+class H5Writer {
+ public:
+  explicit H5Writer(const std::string& path) : path_(path) {
+    file_ = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    check(file_, "H5Fcreate");
+  }
+  ~H5Writer() {
+    for (auto it = groups_.rbegin(); it != groups_.rend(); ++it) H5Gclose(*it);
+    if (file_ >= 0) H5Fclose(file_);
+  }
+  H5Writer(const H5Writer&) = delete;
+  H5Writer& operator=(const H5Writer&) = delete;
+
+  hid_t group(const char* name) {
+    const hid_t g = H5Gcreate2(file_, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    check(g, "H5Gcreate2");
+    groups_.push_back(g);
+    return g;
+  }
+  hid_t root() const { return file_; }
+
+  void doubles(hid_t at, const char* name, const std::vector<double>& v) {
+    const hsize_t dims[1] = {v.size()};
+    const hid_t space = H5Screate_simple(1, dims, nullptr);
+    check(space, "H5Screate_simple");
+    const hid_t ds = H5Dcreate2(at, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT,
+                                H5P_DEFAULT);
+    H5Sclose(space);
+    check(ds, "H5Dcreate2");
+    const herr_t rc = v.empty() ? 0 : H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Dclose(ds);
+    check(rc, "H5Dwrite");
+  }
+
+  void strings(hid_t at, const char* name, const std::vector<std::string>& v) {
+    std::vector<const char*> ptrs;
+    for (const auto& s : v) ptrs.push_back(s.c_str());
+    const hsize_t dims[1] = {v.size()};
+    const hid_t type = string_type();
+    const hid_t space = H5Screate_simple(1, dims, nullptr);
+    const hid_t ds = H5Dcreate2(at, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Sclose(space);
+    if (ds < 0) H5Tclose(type);
+    check(ds, "H5Dcreate2");
+    const herr_t rc = ptrs.empty() ? 0 : H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data());
+    H5Dclose(ds);
+    H5Tclose(type);
+    check(rc, "H5Dwrite");
+  }
+
+  void attribute(hid_t at, const char* name, const std::string& value) {
+    const hid_t type = string_type();
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(at, name, type, space, H5P_DEFAULT, H5P_DEFAULT);
+    H5Sclose(space);
+    if (a < 0) H5Tclose(type);
+    check(a, "H5Acreate2");
+    const char* p = value.c_str();
+    const herr_t rc = H5Awrite(a, type, &p);
+    H5Aclose(a);
+    H5Tclose(type);
+    check(rc, "H5Awrite");
+  }
+
+  void attribute(hid_t at, const char* name, double value) {
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(at, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT);
+    H5Sclose(space);
+    check(a, "H5Acreate2");
+    const herr_t rc = H5Awrite(a, H5T_NATIVE_DOUBLE, &value);
+    H5Aclose(a);
+    check(rc, "H5Awrite");
+  }
+
+ private:
+  hid_t string_type() {
+    const hid_t t = H5Tcopy(H5T_C_S1);
+    check(t, "H5Tcopy");
+    H5Tset_size(t, H5T_VARIABLE);
+    H5Tset_cset(t, H5T_CSET_UTF8);
+    return t;
+  }
+  void check(long long rc, const char* call) const {
+    if (rc < 0) throw std::runtime_error(path_ + ": HDF5 call " + call + " failed");
+  }
+  std::string path_;
+  hid_t file_ = -1;
+  std::vector<hid_t> groups_;
+};
+
+void write_scores(H5Writer& h, hid_t g, const char* prefix, const std::vector<ScenarioScore>& s) {
+  std::vector<double> cost, rx, rth, tmin, tmax, ok;
+  for (const ScenarioScore& x : s) {
+    cost.push_back(x.cost);
+    rx.push_back(x.rms_position);
+    rth.push_back(x.rms_attitude);
+    tmin.push_back(x.min_tension);
+    tmax.push_back(x.max_tension);
+    ok.push_back(x.status == RunStatus::ok ? 1.0 : 0.0);
+  }
+  const std::string p(prefix);
+  h.doubles(g, (p + "cost").c_str(), cost);
+  h.doubles(g, (p + "rms_position").c_str(), rx);
+  h.doubles(g, (p + "rms_attitude").c_str(), rth);
+  h.doubles(g, (p + "min_tension").c_str(), tmin);
+  h.doubles(g, (p + "max_tension").c_str(), tmax);
+  h.doubles(g, (p + "ok").c_str(), ok);
+}
+
+}  // namespace
+
+void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneReport& rep) {
+  const fs::path target(path);
+  if (target.has_parent_path()) fs::create_directories(target.parent_path());
+  const std::string part = path + ".part";
+  {
+    H5Writer h(part);
+    const hid_t root = h.root();
+    h.attribute(root, "format", std::string("wiresim-tune 1"));
+    h.attribute(root, "engine_version", std::string(kVersion));
+    h.attribute(root, "git_revision", std::string(kGitRevision));
+    h.attribute(root, "name", spec.name);
+    h.attribute(root, "tuning_file", spec.path);
+    h.attribute(root, "tuning_text", spec.text);
+    h.attribute(root, "report", rep.text(spec));
+    h.attribute(root, "ceres_report", rep.ceres_report);
+    h.attribute(root, "gains_fragment", gains_fragment(spec, rep.tuned));
+    h.attribute(root, "rtol", spec.rtol);
+    h.attribute(root, "relative_step", spec.relative_step);
+    h.attribute(root, "training_cost_before", rep.training_before_cost);
+    h.attribute(root, "training_cost_after", rep.training_after_cost);
+    h.attribute(root, "validation_cost_before", rep.validation_before_cost);
+    h.attribute(root, "validation_cost_after", rep.validation_after_cost);
+    h.attribute(root, "seconds_per_simulation", rep.seconds_per_evaluation);
+    h.attribute(root, "seconds_per_objective", rep.objective_time);
+    h.attribute(root, "simulations", static_cast<double>(rep.evaluations));
+    h.attribute(root, "wall_time", rep.wall_time);
+
+    const hid_t vars = h.group("variables");
+    std::vector<std::string> keys;
+    std::vector<double> lower, upper, log, bound;
+    for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+      keys.push_back(spec.variables[i].key);
+      lower.push_back(spec.variables[i].lower);
+      upper.push_back(spec.variables[i].upper);
+      log.push_back(spec.variables[i].log ? 1.0 : 0.0);
+      bound.push_back(i < rep.on_bound.size() ? rep.on_bound[i] : 0);
+    }
+    h.strings(vars, "key", keys);
+    h.doubles(vars, "start", rep.start);
+    h.doubles(vars, "tuned", rep.tuned);
+    h.doubles(vars, "lower", lower);
+    h.doubles(vars, "upper", upper);
+    h.doubles(vars, "log", log);
+    h.doubles(vars, "on_bound", bound);
+
+    for (const bool training : {true, false}) {
+      const Study& st = training ? spec.training : spec.validation;
+      const hid_t g = h.group(training ? "training" : "validation");
+      h.attribute(g, "study", st.path);
+      std::vector<std::string> ids;
+      for (const RunSpec& r : st.runs) ids.push_back(r.id);
+      h.strings(g, "id", ids);
+      write_scores(h, g, "before_", training ? rep.training_before : rep.validation_before);
+      write_scores(h, g, "after_", training ? rep.training_after : rep.validation_after);
+    }
+    const hid_t g = h.group("gradient_check");
+    h.attribute(g, "step_a", rep.gradient.step_a);
+    h.attribute(g, "step_b", rep.gradient.step_b);
+    h.attribute(g, "relative_difference", rep.gradient.relative_difference);
+    h.doubles(g, "gradient_a", rep.gradient.gradient_a);
+    h.doubles(g, "gradient_b", rep.gradient.gradient_b);
+  }
+  fs::rename(part, target);
+}
+
+}  // namespace wiresim
