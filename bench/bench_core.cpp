@@ -3,6 +3,7 @@
 //   build/bench/wiresim_bench
 #include <benchmark/benchmark.h>
 
+#include "wiresim/closed_loop.hpp"
 #include "wiresim/controller.hpp"
 #include "wiresim/geometry.hpp"
 #include "wiresim/regressor.hpp"
@@ -51,6 +52,37 @@ void BM_ControlLaw(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_ControlLaw);
+
+// One right-hand-side evaluation of the closed loop (what CVODE calls), per realisation.
+void rhs_eval(benchmark::State& state, ControllerKind kind, SwitchRealisation r) {
+  Scenario s = paper_scenario();
+  s.controller.kind = kind;
+  s.controller.realisation = r;
+  ClosedLoop sys(s);
+  std::array<double, 32> y{}, ydot{};
+  sys.initial_state(y.data());
+  ClosedLoop::ModeChange ch[6];
+  sys.decide_modes(0.0, y.data(), 0, true, ch);
+  if (sys.sampled()) sys.sample(0.0, y.data(), 1e-3);
+  y[6] = 0.1;  // some velocity
+  double t = 1.0;
+  for (auto _ : state) {
+    sys.rhs(t, y.data(), ydot.data());
+    benchmark::DoNotOptimize(ydot);
+  }
+}
+void BM_RhsAdaptive(benchmark::State& st) {
+  rhs_eval(st, ControllerKind::adaptive, SwitchRealisation::filippov);
+}
+void BM_RhsRobustSliding(benchmark::State& st) {
+  rhs_eval(st, ControllerKind::robust, SwitchRealisation::filippov);
+}
+void BM_RhsRobustSampled(benchmark::State& st) {
+  rhs_eval(st, ControllerKind::robust, SwitchRealisation::sampled);
+}
+BENCHMARK(BM_RhsAdaptive);
+BENCHMARK(BM_RhsRobustSliding);
+BENCHMARK(BM_RhsRobustSampled);
 
 void paper_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series) {
   Scenario s = paper_scenario();
