@@ -92,6 +92,9 @@ void write_text_atomically(const std::string& path, const std::string& text) {
 
 BatchReport run_study(const Study& study, const BatchOptions& opt) {
   const auto wall0 = std::chrono::steady_clock::now();
+  if (opt.shard_count < 1 || opt.shard_index < 0 || opt.shard_index >= opt.shard_count)
+    throw std::runtime_error("shard " + std::to_string(opt.shard_index) + "/" +
+                             std::to_string(opt.shard_count) + " is not a shard (0 <= K < N)");
   BatchReport rep;
   rep.total = static_cast<int>(study.runs.size());
   rep.work_dir = work_directory(opt.output);
@@ -137,9 +140,11 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
     }
     fs::remove(f + ".part");  // a writer killed mid-file
   }
+  rep.sharded = opt.shard_count > 1;
   std::vector<int> todo;
   for (std::size_t i = 0; i < study.runs.size(); ++i)
-    if (!done[i]) todo.push_back(static_cast<int>(i));
+    if (!done[i] && static_cast<int>(i) % opt.shard_count == opt.shard_index)
+      todo.push_back(static_cast<int>(i));
 
   ResultQueue queue(8);
   std::atomic<int> finished{0}, failures{0};
@@ -221,8 +226,18 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
       ++rep.completed;
     }
   rep.failed = failures.load();
-  rep.interrupted = rep.completed < rep.total;
-  if (!rep.interrupted) {
+  if (rep.sharded) {
+    int mine = 0, mine_done = 0;
+    for (std::size_t i = 0; i < study.runs.size(); ++i)
+      if (static_cast<int>(i) % opt.shard_count == opt.shard_index) {
+        ++mine;
+        mine_done += summaries[i] ? 1 : 0;
+      }
+    rep.interrupted = mine_done < mine;
+  } else {
+    rep.interrupted = rep.completed < rep.total;
+  }
+  if (!rep.interrupted && !rep.sharded) {
     std::vector<std::string> files;
     for (const auto& spec : study.runs) files.push_back(run_file(rep.work_dir, spec));
     assemble_study_file(opt.output, study, files, prov);

@@ -18,6 +18,11 @@ struct BatchOptions {
   bool resume = false;         ///< reuse completed run files in the work directory
   bool progress = false;       ///< progress lines on stderr
   std::string command_line;
+  /// Shard k of n (0 <= k < n): run only the runs whose index % n == k, keep their run files
+  /// in the work directory and assemble nothing. Gather every shard's OUTPUT.d/run-*.h5 into
+  /// one OUTPUT.d (with its study.hash) and `--resume` assembles the study file.
+  int shard_index = 0;
+  int shard_count = 1;
   std::atomic<bool>* stop = nullptr;  ///< set (e.g. by SIGINT) to stop after the runs in flight
 };
 
@@ -27,6 +32,7 @@ struct BatchReport {
   int reused = 0;          ///< completed before, taken from the work directory (--resume)
   int failed = 0;          ///< finished with a status other than ok
   bool interrupted = false;
+  bool sharded = false;    ///< a shard: its runs are in the work directory, nothing assembled
   double wall_time = 0.0;
   std::string output;      ///< the assembled study file ("" if interrupted)
   std::string work_dir;
