@@ -466,6 +466,8 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result,
   sc.status = result.summary.status;
   sc.message = result.summary.message;
   sc.wall_time = result.summary.wall_time;
+  sc.run_rms_position = result.summary.metrics.rms_position;
+  sc.run_rms_attitude = result.summary.metrics.rms_attitude;
   const int n = sample_count(scenario, ob);
   const int m = kPerSample * n;
   const long stride = std::lround(ob.sample_interval / scenario.output.interval);
@@ -780,6 +782,14 @@ std::string TuneReport::text(const TuneSpec& spec) const {
                     t ? t->rms_position : 0.0, s.rms_attitude, t ? t->rms_attitude : 0.0,
                     s.min_tension, t ? t->min_tension : 0.0);
       o << line;
+      if (t) {
+        std::snprintf(line, sizeof line,
+                      "%-10s 1 ms grid, as 'wiresim run' prints: rms|e_x| %.3e -> %.3e m, "
+                      "rms|e_th| %.3e -> %.3e rad\n",
+                      "", s.run_rms_position, t->run_rms_position, s.run_rms_attitude,
+                      t->run_rms_attitude);
+        o << line;
+      }
       if (t && t->status != RunStatus::ok)
         o << "  after: " << to_string(t->status) << ": " << t->message << "\n";
     }

@@ -98,6 +98,8 @@ struct ScenarioScore {
   double min_tension = 0.0;     ///< N
   double penalty_cost = 0.0;    ///< the tension and effort part of `cost`
   double wall_time = 0.0;       ///< s, of the simulation
+  /// The run summary's metrics on the 1 ms grid over [0, horizon], as `wiresim run` prints.
+  double run_rms_position = 0.0, run_rms_attitude = 0.0;
 };
 
 /// The number of residuals of a scenario (6 per sample: |e_x|, |e_th|, 3 tension, effort).

@@ -105,8 +105,15 @@ void print_summary_table(const Study& study, const BatchReport& rep) {
 }
 
 int cmd_run(const std::string& path, std::string output, bool dry_run, bool resume, int threads,
-            bool quiet, bool progress, const std::string& command_line) {
+            bool quiet, bool progress, const std::string& shard, const std::string& command_line) {
   const Study study = load(path);
+  int shard_index = 0, shard_count = 1;
+  if (!shard.empty()) {
+    char rest = 0;
+    if (std::sscanf(shard.c_str(), "%d/%d%c", &shard_index, &shard_count, &rest) != 2 ||
+        shard_count < 1 || shard_index < 0 || shard_index >= shard_count)
+      throw std::runtime_error("--shard " + shard + ": expected K/N with 0 <= K < N (e.g. 0/4)");
+  }
   if (dry_run) {
     std::printf("study '%s': %zu runs\n", study.name.c_str(), study.runs.size());
     for (const RunSpec& r : study.runs) {
@@ -124,6 +131,8 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.progress = !quiet && (progress || isatty(STDERR_FILENO));
   opt.command_line = command_line;
   opt.stop = &g_stop;
+  opt.shard_index = shard_index;
+  opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
   const BatchReport rep = run_study(study, opt);
   if (!quiet || rep.failed > 0) print_summary_table(study, rep);
@@ -134,6 +143,14 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
                  rep.completed, rep.total, rep.work_dir.c_str(),
                  path.empty() ? "" : path.c_str(), output.c_str());
     return 130;
+  }
+  if (rep.sharded) {
+    std::printf(
+        "\nshard %d/%d: its runs are done (%d of %d in %s, %d failed), %.2f s. Gather every "
+        "shard's %s/run-*.h5 into one %s/ and run 'wiresim run %s --resume -o %s' to assemble.\n",
+        shard_index, shard_count, rep.completed, rep.total, rep.work_dir.c_str(), rep.failed,
+        rep.wall_time, rep.work_dir.c_str(), rep.work_dir.c_str(), path.c_str(), output.c_str());
+    return rep.failed > 0 ? 3 : 0;
   }
   std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
               rep.failed, rep.wall_time, rep.output.c_str());
@@ -198,6 +215,9 @@ int main(int argc, char** argv) {
   run->add_option("-j,--threads", threads, "threads (default: all cores)")->check(CLI::NonNegativeNumber);
   run->add_flag("-q,--quiet", quiet, "no progress and no table (errors still print)");
   run->add_flag("--progress", progress, "progress on stderr even when it is not a terminal");
+  std::string shard;
+  run->add_option("--shard", shard,
+                  "K/N: run only runs with index % N == K (one machine of N); --resume assembles");
 
   std::string check_path;
   auto* check = app.add_subcommand("check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
@@ -223,7 +243,8 @@ int main(int argc, char** argv) {
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
 #endif
-    return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, command_line);
+    return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, shard,
+                   command_line);
   } catch (const wiresim::StudyError& e) {
     std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;

@@ -1,0 +1,296 @@
+// The gain tuner (tuner.hpp, docs/tuning.md): Ceres reduces the objective, independently of
+// the thread count; the gradient Ceres uses matches an independent central difference; the
+// tuned gains, included by a study, reproduce the reported objective; bad input is an error.
+// Built only with the tuner (WIRESIM_HAVE_TUNER). Cheap problem: robust controller with a
+// boundary layer, a 1.5 s manoeuvre over a 2 s horizon, two gait scenarios, two gains.
+#ifdef WIRESIM_HAVE_TUNER
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "wiresim/simulation.hpp"
+#include "wiresim/study.hpp"
+#include "wiresim/tuner.hpp"
+
+namespace wiresim {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kTrainStudy = R"(
+[study]
+name = "tiny_train"
+[geometry]
+file = ")" WIRESIM_SOURCE_DIR R"(/data/paper_rails.toml"
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [1.5, 2.0, 1.0, 0.02, 0.05, 0.1]
+duration = 1.5
+[loads]
+model = "gait"
+cadence = 1.8
+[controller]
+kind = "robust"
+sgn = "boundary_layer"
+[controller.robust_bounds]
+source = "envelope"
+[solver]
+horizon = 2.0
+rtol = 1e-10
+atol = 1e-13
+[output]
+interval = 0.02
+[[sweep]]
+key = "loads.body_weight"
+values = [600.0, 1000.0]
+)";
+
+const char* kValidStudy = R"(
+[study]
+name = "tiny_valid"
+[geometry]
+file = ")" WIRESIM_SOURCE_DIR R"(/data/paper_rails.toml"
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [1.5, 2.0, 1.0, 0.02, 0.05, 0.1]
+duration = 1.5
+[loads]
+model = "gait"
+cadence = 1.8
+[controller]
+kind = "robust"
+sgn = "boundary_layer"
+[controller.robust_bounds]
+source = "envelope"
+[solver]
+horizon = 2.0
+[output]
+interval = 0.02
+[[sweep]]
+key = "loads.body_weight"
+values = [800.0]
+)";
+
+// Low starting gains, so there is something to gain; an effort penalty so that the upper
+// bound is not free.
+const char* kTune = R"([tune]
+name = "tiny"
+study = "train.toml"
+validation = "valid.toml"
+rtol = 1e-10
+relative_step = 1e-3
+check_step = 1e-2
+max_iterations = 6
+output = "tuned.toml"
+
+[[tune.variable]]
+key = "controller.kd.position"
+lower = 50.0
+upper = 20000.0
+log = true
+start = 200.0
+
+[[tune.variable]]
+key = "controller.kd.attitude"
+lower = 1.0
+upper = 500.0
+log = true
+start = 5.0
+
+[tune.objective]
+position_weight = 10.0
+attitude_weight = 1.0
+sample_interval = 0.02
+tension_min = 20.0
+tension_weight = 1e-3
+effort_weight = 1e-6
+)";
+
+/// A scratch directory holding train.toml, valid.toml and the tuning file.
+fs::path scratch(const std::string& name, const std::string& tune = kTune,
+                 const std::string& train = kTrainStudy) {
+  const fs::path dir = fs::temp_directory_path() / ("wiresim_tuner_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "train.toml") << train;
+  std::ofstream(dir / "valid.toml") << kValidStudy;
+  std::ofstream(dir / "tune.toml") << tune;
+  return dir;
+}
+
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) s.replace(at, from.size(), to);
+  return s;
+}
+
+std::string load_error(const std::string& name, const std::string& tune,
+                       const std::string& train = kTrainStudy) {
+  const fs::path dir = scratch(name, tune, train);
+  try {
+    load_tune((dir / "tune.toml").string());
+  } catch (const StudyError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// One tuning shared by the tests below (the expensive part: ~30 simulations per thread count).
+struct Tuned {
+  TuneSpec spec;
+  TuneReport one, two;
+};
+
+const Tuned& tuned() {
+  static const Tuned t = [] {
+    Tuned r;
+    r.spec = load_tune((scratch("shared") / "tune.toml").string());
+    TuneOptions opt;
+    opt.compare_gradients = false;
+    opt.threads = 1;
+    r.one = tune(r.spec, opt);
+    opt.threads = 2;
+    r.two = tune(r.spec, opt);
+    return r;
+  }();
+  return t;
+}
+
+TEST(Tuner, CeresLowersTheTrainingObjectiveByAQuarterAndTheThreadCountDoesNotMatter) {
+  const Tuned& t = tuned();
+  // Margin: at least 25 % lower than at the start (measured: see docs/tuning.md).
+  EXPECT_LT(t.one.training_after_cost, 0.75 * t.one.training_before_cost) << t.one.text(t.spec);
+  if (std::getenv("WIRESIM_TUNER_PRINT")) std::puts(t.one.text(t.spec).c_str());
+  EXPECT_LT(t.one.validation_after_cost, t.one.validation_before_cost);
+  // Ceres sums per-thread partial costs in no fixed order: agree to 1e-8 relative.
+  ASSERT_EQ(t.one.tuned.size(), t.two.tuned.size());
+  for (std::size_t i = 0; i < t.one.tuned.size(); ++i)
+    EXPECT_NEAR(t.one.tuned[i], t.two.tuned[i], 1e-8 * std::abs(t.one.tuned[i]));
+  EXPECT_NEAR(t.one.training_after_cost, t.two.training_after_cost,
+              1e-8 * t.one.training_after_cost);
+  EXPECT_FALSE(t.one.ceres_report.empty());
+  EXPECT_GT(t.one.evaluations, 0);
+}
+
+TEST(Tuner, CeresGradientMatchesAnIndependentCentralDifferenceOfTheObjective) {
+  const TuneSpec spec = load_tune((scratch("gradient") / "tune.toml").string());
+  std::vector<double> gains;
+  for (const TuneVariable& v : spec.variables) gains.push_back(v.start);
+  double cost = 0.0;
+  const std::vector<double> g = ceres_gradient(spec, gains, spec.relative_step, 2, &cost);
+  // Not bit-equal: Ceres sees exp(log(gain)), and sums in its own order.
+  EXPECT_NEAR(cost, total_cost(evaluate(spec, spec.training, gains, 2)), 1e-8 * cost);
+  // Independent: dF/dx_i = (F(x + h e_i) - F(x - h e_i)) / 2h in x = log(gain), own step.
+  double norm = 0.0;
+  for (double v : g) norm += v * v;
+  norm = std::sqrt(norm);
+  for (std::size_t i = 0; i < gains.size(); ++i) {
+    const double x = std::log(gains[i]), h = 2e-3;
+    std::vector<double> up = gains, down = gains;
+    up[i] = std::exp(x + h);
+    down[i] = std::exp(x - h);
+    const double fd = (total_cost(evaluate(spec, spec.training, up, 2)) -
+                       total_cost(evaluate(spec, spec.training, down, 2))) /
+                      (2 * h);
+    // Tolerance: 1 % of |grad F| (steps differ by 2x/|x|; the objective is smooth here).
+    EXPECT_NEAR(g[i], fd, 1e-2 * norm) << spec.variables[i].key;
+  }
+}
+
+TEST(Tuner, TunedGainsIncludedByAStudyReproduceTheReportedObjective) {
+  const Tuned& t = tuned();
+  const fs::path dir = scratch("include");
+  std::ofstream(dir / "tuned.toml") << gains_fragment(t.spec, t.one.tuned);
+  // The training study with the fragment included: the same runs, the tuned gains.
+  std::ofstream(dir / "check.toml") << "include = [\"tuned.toml\"]\n" << kTrainStudy;
+  const Study check = load_study((dir / "check.toml").string());
+  ASSERT_EQ(check.runs.size(), t.spec.training.runs.size());
+  double cost = 0.0;
+  for (const RunSpec& r : check.runs) {
+    EXPECT_DOUBLE_EQ(r.scenario.controller.kd[0], t.one.tuned[0]);
+    EXPECT_DOUBLE_EQ(r.scenario.controller.kd[3], t.one.tuned[1]);
+    RunOptions opt;
+    opt.id = r.id;
+    const RunResult res = simulate(r.scenario, opt);
+    cost += score_run(r.scenario, res, t.spec.objective, nullptr).cost;
+  }
+  // Same scenarios, same values (the fragment round-trips doubles exactly): same cost.
+  EXPECT_NEAR(cost, t.one.training_after_cost, 1e-12 * cost);
+}
+
+TEST(Tuner, VariableNamingNoGainIsAnErrorWithTheNearestGain) {
+  const std::string e =
+      load_error("badkey", replace(kTune, "\"controller.kd.position\"", "\"controller.kd.postion\""));
+  EXPECT_NE(e.find("tune.toml:12:7: key 'tune.variable[0].key'"), std::string::npos) << e;
+  EXPECT_NE(e.find("did you mean 'controller.kd.position'"), std::string::npos) << e;
+}
+
+TEST(Tuner, UnknownKeyInTheTuningFileIsAnErrorWithTheNearestKey) {
+  const std::string e = load_error("unknown", replace(kTune, "rtol = 1e-10", "rtool = 1e-10"));
+  EXPECT_NE(e.find("key 'tune.rtool'"), std::string::npos) << e;
+  EXPECT_NE(e.find("did you mean 'tune.rtol'"), std::string::npos) << e;
+}
+
+TEST(Tuner, InvertedOrInfiniteBoundsAreErrors) {
+  std::string e = load_error("inverted", replace(kTune, "upper = 20000.0", "upper = 10.0"));
+  EXPECT_NE(e.find("key 'tune.variable[0].upper'"), std::string::npos) << e;
+  EXPECT_NE(e.find("inverted"), std::string::npos) << e;
+  e = load_error("infinite", replace(kTune, "upper = 20000.0", "upper = inf"));
+  EXPECT_NE(e.find("key 'tune.variable[0].upper'"), std::string::npos) << e;
+  EXPECT_NE(e.find("must be finite"), std::string::npos) << e;
+  e = load_error("logzero", replace(kTune, "lower = 50.0", "lower = 0.0"));
+  EXPECT_NE(e.find("log variable needs lower > 0"), std::string::npos) << e;
+}
+
+TEST(Tuner, EmptyOrMissingTrainingSetIsAnError) {
+  std::string e = load_error("nostudy", replace(kTune, "study = \"train.toml\"\n", ""));
+  EXPECT_NE(e.find("key 'tune.study': missing required key"), std::string::npos) << e;
+  // A training study whose sweep has no values: the study loader's error, naming its file.
+  e = load_error("emptysweep", kTune, replace(kTrainStudy, "[600.0, 1000.0]", "[]"));
+  EXPECT_NE(e.find("train.toml"), std::string::npos) << e;
+  EXPECT_NE(e.find("sweep[0].values"), std::string::npos) << e;
+  EXPECT_NE(e.find("empty"), std::string::npos) << e;
+}
+
+TEST(Tuner, ScenarioFailingAtTheStartingGainsIsAnError) {
+  // A step budget of 50 steps: the run fails (solver_failure) before the horizon.
+  const fs::path dir =
+      scratch("failstart", kTune, replace(kTrainStudy, "horizon = 2.0", "horizon = 2.0\nmax_steps = 50"));
+  const TuneSpec spec = load_tune((dir / "tune.toml").string());
+  TuneOptions opt;
+  opt.compare_gradients = false;
+  try {
+    tune(spec, opt);
+    FAIL() << "expected an error";
+  } catch (const StudyError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("key 'tune.study'"), std::string::npos) << m;
+    EXPECT_NE(m.find("fails at the starting gains"), std::string::npos) << m;
+  }
+}
+
+TEST(Tuner, RunFailingDuringTheSearchGetsALargeFinitePenalty) {
+  const TuneSpec spec = load_tune((scratch("penalty") / "tune.toml").string());
+  const Scenario& s = spec.training.runs[0].scenario;
+  RunResult failed;
+  failed.summary.id = "run-00000";
+  failed.summary.status = RunStatus::solver_failure;
+  failed.summary.message = "CVode: CV_TOO_MUCH_WORK";
+  std::vector<double> r(residual_count(s, spec.objective));
+  const ScenarioScore sc = score_run(s, failed, spec.objective, r.data());
+  for (double v : r) ASSERT_TRUE(std::isfinite(v));
+  EXPECT_DOUBLE_EQ(sc.cost, 0.5 * spec.objective.failure_penalty * spec.objective.failure_penalty);
+  EXPECT_EQ(sc.status, RunStatus::solver_failure);
+}
+
+}  // namespace
+}  // namespace wiresim
+
+#endif  // WIRESIM_HAVE_TUNER
