@@ -10,6 +10,7 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
@@ -154,14 +155,28 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   std::atomic<bool> writer_failed{false};  // the workers stop taking runs once it is set
   const bool tty = isatty(STDERR_FILENO);
 
-  // The one thread that touches HDF5.
+  // The one thread that touches HDF5. Besides each run file it builds the study file run by
+  // run (OUTPUT.part), so that nothing serial is left to do when the last run completes.
+  std::unique_ptr<StudyFileAssembler> assembler;
   std::thread writer([&] {
     std::ofstream manifest(rep.work_dir + "/manifest.txt", std::ios::app);
+    try {
+      if (!rep.sharded) {
+        assembler = std::make_unique<StudyFileAssembler>(opt.output, prov);
+        for (std::size_t i = 0; i < study.runs.size(); ++i)
+          if (done[i]) assembler->add_run(run_file(rep.work_dir, study.runs[i]));
+      }
+    } catch (const std::exception& e) {
+      writer_error = e.what();
+      writer_failed.store(true);
+    }
     while (auto item = queue.pop()) {
       const int i = item->first;
       const RunSpec& spec = study.runs[i];
+      if (writer_failed.load()) continue;
       try {
         write_run_file(run_file(rep.work_dir, spec), spec, item->second, prov);
+        if (assembler) assembler->add_run(run_file(rep.work_dir, spec));
         manifest << spec.id << " " << to_string(item->second.summary.status) << "\n";
         manifest.flush();
         summaries[i] = std::move(item->second.summary);
@@ -238,12 +253,11 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
     rep.interrupted = rep.completed < rep.total;
   }
   if (!rep.interrupted && !rep.sharded) {
-    std::vector<std::string> files;
-    for (const auto& spec : study.runs) files.push_back(run_file(rep.work_dir, spec));
-    assemble_study_file(opt.output, study, files, prov);
+    assembler->finish(study);
     fs::remove_all(rep.work_dir);
     rep.output = opt.output;
   }
+  assembler.reset();  // unfinished (interrupted, failed): its .part is removed
   rep.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return rep;
 }

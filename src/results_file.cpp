@@ -21,6 +21,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
+#include <map>
+#include <memory>
 #include <mutex>
 #include <set>
 #include <stdexcept>
@@ -1167,44 +1169,83 @@ RunSummary read_run_summary(const std::string& path) {
   return read_run_record(io, file, true).summary;
 }
 
-void assemble_study_file(const std::string& output, const Study& study,
-                         const std::vector<std::string>& run_files, const Provenance& provenance) {
+// The study file being assembled: open as OUTPUT.part while runs arrive, committed by finish().
+struct StudyFileAssembler::Impl {
+  Impl(const std::string& output, const Provenance& p) : part(output), provenance(p) {
+    runs = create_group(part.io(), part.file(), "runs");
+  }
+  PartFile part;
+  Provenance provenance;
+  Handle runs;
+  std::vector<RunRecord> records;
+  std::set<std::string> ids;
+};
+
+StudyFileAssembler::StudyFileAssembler(const std::string& output, const Provenance& provenance) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   ErrorPrintingOff quiet;
-  PartFile part(output);
-  const Io& io = part.io();
-  std::vector<RunRecord> records;
-  {
-    Handle runs = create_group(io, part.file(), "runs");
-    std::set<std::string> ids;
-    for (const auto& path : run_files) {
-      const Io src_io(path);
-      Handle src = open_file(src_io);
-      RunRecord rec = read_run_record(src_io, src, false);
-      if (!provenance.study_hash.empty() && !rec.study_hash.empty() &&
-          rec.study_hash != provenance.study_hash)
-        throw std::runtime_error("results file '" + path + "': written for another study (hash " +
-                                 rec.study_hash + ", this study's is " + provenance.study_hash +
-                                 ")");
-      if (!ids.insert(rec.summary.id).second)
-        throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
-                                 "' is already in the study file");
-      const std::string source = "/runs/" + rec.summary.id;
-      io.check(H5Ocopy(src, source.c_str(), runs, rec.summary.id.c_str(), H5P_DEFAULT,
-                       H5P_DEFAULT),
-               "copying run '" + rec.summary.id + "' from '" + path + "'");
-      records.push_back(std::move(rec));
-    }
-  }
+  impl_ = std::make_unique<Impl>(output, provenance);
+}
+
+StudyFileAssembler::~StudyFileAssembler() {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  impl_.reset();  // not finished: the .part file is removed
+}
+
+void StudyFileAssembler::add_run(const std::string& path) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  Impl& m = *impl_;
+  const Io& io = m.part.io();
+  const Io src_io(path);
+  Handle src = open_file(src_io);
+  RunRecord rec = read_run_record(src_io, src, false);
+  if (!m.provenance.study_hash.empty() && !rec.study_hash.empty() &&
+      rec.study_hash != m.provenance.study_hash)
+    throw std::runtime_error("results file '" + path + "': written for another study (hash " +
+                             rec.study_hash + ", this study's is " + m.provenance.study_hash +
+                             ")");
+  if (!m.ids.insert(rec.summary.id).second)
+    throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
+                             "' is already in the study file");
+  const std::string source = "/runs/" + rec.summary.id;
+  io.check(H5Ocopy(src, source.c_str(), m.runs, rec.summary.id.c_str(), H5P_DEFAULT, H5P_DEFAULT),
+           "copying run '" + rec.summary.id + "' from '" + path + "'");
+  m.records.push_back(std::move(rec));
+}
+
+void StudyFileAssembler::finish(const Study& study) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  Impl& m = *impl_;
+  // The summary lists the runs in the study's order, whatever order they arrived in.
+  std::map<std::string, std::size_t> order;
+  for (std::size_t i = 0; i < study.runs.size(); ++i) order[study.runs[i].id] = i;
+  std::stable_sort(m.records.begin(), m.records.end(), [&](const RunRecord& x, const RunRecord& y) {
+    const auto ix = order.find(x.summary.id), iy = order.find(y.summary.id);
+    const std::size_t a = ix == order.end() ? order.size() : ix->second;
+    const std::size_t b = iy == order.end() ? order.size() : iy->second;
+    return a < b;
+  });
   // Columns of the swept keys: the study's axes in order, then any other key a run file has.
   std::vector<std::string> keys = study.swept_keys;
-  for (const auto& rec : records)
+  for (const auto& rec : m.records)
     for (const auto& kv : rec.swept)
       if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
-  write_summary(io, part.file(), keys, records);
-  write_provenance(io, part.file(), provenance, kStudyFormat,
-                   static_cast<long long>(records.size()));
-  part.commit();
+  const Io& io = m.part.io();
+  m.runs = Handle();
+  write_summary(io, m.part.file(), keys, m.records);
+  write_provenance(io, m.part.file(), m.provenance, kStudyFormat,
+                   static_cast<long long>(m.records.size()));
+  m.part.commit();
+}
+
+void assemble_study_file(const std::string& output, const Study& study,
+                         const std::vector<std::string>& run_files, const Provenance& provenance) {
+  StudyFileAssembler assembler(output, provenance);
+  for (const auto& path : run_files) assembler.add_run(path);
+  assembler.finish(study);
 }
 
 }  // namespace wiresim

@@ -7,6 +7,7 @@
 // readable run files; `--resume` assembles from them and runs only what is missing.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,24 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
 
 /// Reads back the summary of a run file (for resume and for assembling the summary table).
 RunSummary read_run_summary(const std::string& path);
+
+/// The study file assembled run by run while a study runs (so no serial tail at the end): it
+/// is `output + ".part"` until finish() commits it; destroyed unfinished, the .part is removed.
+class StudyFileAssembler {
+ public:
+  StudyFileAssembler(const std::string& output, const Provenance& provenance);
+  ~StudyFileAssembler();
+  StudyFileAssembler(const StudyFileAssembler&) = delete;
+  StudyFileAssembler& operator=(const StudyFileAssembler&) = delete;
+  /// Copies the run group of a (closed) run file into the study file.
+  void add_run(const std::string& run_file);
+  /// Writes /summary (in the study's run order) and the root attributes; renames into place.
+  void finish(const Study& study);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /// Assembles the study file at `output` from run files (in run order): root attributes from
 /// `provenance`, one group /runs/<id> per run (copied whole from its run file), and the
