@@ -162,7 +162,7 @@ def main(argv=None):
                 sys.exit(f"{args.results}: no run(s) {', '.join(missing)}")
             ids = args.runs
         curves = []
-        legend_keys = []
+        all_pairs = []
         for run_id in ids:
             run = f["runs"][run_id]
             te = errors_of(run)
@@ -173,10 +173,15 @@ def main(argv=None):
             path = os.path.join(outdir, f"{stem}-{run_id}-errors.png")
             plot_run(run_id, title, te[0], te[1], path)
             written.append(path)
-            pairs = swept_pairs(run)
-            legend_keys = legend_keys or [k for k, _ in pairs]
-            label = run_id + (": " + ", ".join(v for _, v in pairs) if pairs else "")
-            curves.append((label, te[0], te[1]))
+            all_pairs.append(swept_pairs(run))
+            curves.append((run_id, te[0], te[1]))
+        # Label the overlay with the swept keys whose values differ among the plotted runs.
+        keys = [k for k, _ in all_pairs[0]] if all_pairs else []
+        varying = [k for k in keys
+                   if len({dict(p).get(k) for p in all_pairs}) > 1]
+        legend_keys = varying
+        curves = [(rid + (": " + ", ".join(dict(p)[k] for k in varying) if varying else ""), t, e)
+                  for (rid, t, e), p in zip(curves, all_pairs)]
         if curves:
             path = os.path.join(outdir, f"{stem}-errors-overlay.png")
             legend_title = "run: " + ", ".join(legend_keys) if legend_keys else "run"
