@@ -1,6 +1,6 @@
 // Google Benchmark: hot paths of the model and one full paper run per controller.
-//   cmake -S . -B build -DWIRESIM_BUILD_BENCHMARKS=ON && cmake --build build -j2 --target wiresim_bench
-//   build/bench/wiresim_bench
+//   cmake -S . -B build -DWIRESIM_BUILD_BENCHMARKS=ON && cmake --build build -j2 --target
+//   wiresim_bench build/bench/wiresim_bench
 #include <benchmark/benchmark.h>
 
 #include "wiresim/closed_loop.hpp"
@@ -21,7 +21,8 @@ void BM_Regressor(benchmark::State& state) {
   Vec6 nu_r, nu_r_dot;
   nu_r << 0.3, 0.2, 0.1, 0.1, -0.2, 0.3;
   nu_r_dot << 1, 2, 3, 0.4, 0.5, 0.6;
-  for (auto _ : state) benchmark::DoNotOptimize(regressor(ParameterLayout::paper18, r, w, nu_r, nu_r_dot));
+  for (auto _ : state)
+    benchmark::DoNotOptimize(regressor(ParameterLayout::paper18, r, w, nu_r, nu_r_dot));
 }
 BENCHMARK(BM_Regressor);
 

@@ -10,10 +10,14 @@ namespace {
 
 double group_value(const GroupValues& g, ParameterGroup group, int axis) {
   switch (group) {
-    case ParameterGroup::mass: return g.mass;
-    case ParameterGroup::force: return g.force(axis);
-    case ParameterGroup::torque: return g.torque(axis);
-    case ParameterGroup::inertia: return g.inertia;
+    case ParameterGroup::mass:
+      return g.mass;
+    case ParameterGroup::force:
+      return g.force(axis);
+    case ParameterGroup::torque:
+      return g.torque(axis);
+    case ParameterGroup::inertia:
+      return g.inertia;
   }
   return 0.0;
 }

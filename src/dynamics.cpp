@@ -29,8 +29,8 @@ Vec6 gravity_load_vector(const Body& body, const Wrench& load) {
   return g;
 }
 
-Vec6 body_acceleration(const Body& body, const Mat3& rotation, const Vec6& nu,
-                       const Wrench& load, const Vec6& wire_wrench) {
+Vec6 body_acceleration(const Body& body, const Mat3& rotation, const Vec6& nu, const Wrench& load,
+                       const Vec6& wire_wrench) {
   const Mat3 j = world_inertia(body, rotation);
   const Vec3 omega = nu.tail<3>();
   Vec6 acc;
@@ -39,10 +39,10 @@ Vec6 body_acceleration(const Body& body, const Mat3& rotation, const Vec6& nu,
   return acc;
 }
 
-Vec6 inverse_dynamics(const Body& body, const Mat3& rotation, const Vec6& nu,
-                      const Vec6& nu_dot, const Wrench& load) {
-  return mass_matrix(body, rotation) * nu_dot +
-         coriolis_matrix(body, rotation, nu.tail<3>()) * nu + gravity_load_vector(body, load);
+Vec6 inverse_dynamics(const Body& body, const Mat3& rotation, const Vec6& nu, const Vec6& nu_dot,
+                      const Wrench& load) {
+  return mass_matrix(body, rotation) * nu_dot + coriolis_matrix(body, rotation, nu.tail<3>()) * nu +
+         gravity_load_vector(body, load);
 }
 
 }  // namespace wiresim

@@ -78,11 +78,14 @@ FeasibilityReport check_feasibility(const Scenario& s, double step, double horiz
     if (e.min_tension <= 0.0 || e.degenerate) {
       r.every_wire_taut = false;
       if (e.degenerate)
-        std::snprintf(buf, sizeof buf, "wire %d has no defined direction (T ~ 0 or T parallel to its rail) from t = %.3f s", i + 1,
-                      e.degenerate_time);
+        std::snprintf(
+            buf, sizeof buf,
+            "wire %d has no defined direction (T ~ 0 or T parallel to its rail) from t = %.3f s",
+            i + 1, e.degenerate_time);
       else
-        std::snprintf(buf, sizeof buf, "wire %d would have to push (signed tension %.1f N at t = %.3f s)",
-                      i + 1, e.min_tension, e.min_tension_time);
+        std::snprintf(buf, sizeof buf,
+                      "wire %d would have to push (signed tension %.1f N at t = %.3f s)", i + 1,
+                      e.min_tension, e.min_tension_time);
       r.violations.emplace_back(buf);
     }
     if (e.trolley_min < rail.travel_min || e.trolley_max > rail.travel_max) {
@@ -104,8 +107,9 @@ std::string format_report(const Scenario& s, const FeasibilityReport& r) {
                 "[0, %.2f] s\n",
                 s.name.c_str(), r.step * 1e3, r.horizon);
   out += buf;
-  out += "wire  min tension [N] (at t)     max tension [N] (at t)     trolley used [m]   travel "
-         "[m]        wire length [m]\n";
+  out +=
+      "wire  min tension [N] (at t)     max tension [N] (at t)     trolley used [m]   travel "
+      "[m]        wire length [m]\n";
   for (int i = 0; i < 3; ++i) {
     const WireExtremes& e = r.wires[i];
     const Rail& rail = s.geometry.rails[i];

@@ -16,8 +16,8 @@ namespace {
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 
 // Raw harmonic shapes (one step period = phase 0..1), before normalisation to [-1, 1].
-// Vertical: the dynamic-load-factor form of walking loads, F = G (1 + sum a_n sin(2 pi n f t - phi_n))
-// with a = (0.4, 0.1, 0.1), phi = (0, pi/2, pi/2).
+// Vertical: the dynamic-load-factor form of walking loads, F = G (1 + sum a_n sin(2 pi n f t -
+// phi_n)) with a = (0.4, 0.1, 0.1), phi = (0, pi/2, pi/2).
 double raw_vertical(double ph) {
   return 0.4 * std::sin(kTwoPi * ph) + 0.1 * std::sin(2.0 * kTwoPi * ph - std::numbers::pi / 2) +
          0.1 * std::sin(3.0 * kTwoPi * ph - std::numbers::pi / 2);
@@ -82,8 +82,7 @@ WalkingBox walking_box(const LoadSpec& s) {
   const double w = s.body_weight;
   switch (s.model) {
     case LoadModel::gait:
-      return {Vec3(0.025 * w, 0.0, 1.05 * w),
-              s.level * Vec3(0.225 * w, 0.025 * w, 0.35 * w)};
+      return {Vec3(0.025 * w, 0.0, 1.05 * w), s.level * Vec3(0.225 * w, 0.025 * w, 0.35 * w)};
     case LoadModel::passive:
       return {Vec3(0.0, 0.0, w), s.level * Vec3(0.02 * w, 0.01 * w, 0.0)};
     default:
@@ -234,8 +233,7 @@ std::vector<LoadSample> read_load_table(const std::string& path) {
       const auto rest = cell.find_first_not_of(" \t\r", used);
       if (used == 0 || rest != std::string::npos || !std::isfinite(v[n]))
         throw std::runtime_error(path + ":" + std::to_string(lineno) + ": column " +
-                                 std::to_string(n + 1) + " is not a finite number: '" + cell +
-                                 "'");
+                                 std::to_string(n + 1) + " is not a finite number: '" + cell + "'");
       ++n;
     }
     if (n != 7 || ss.rdbuf()->in_avail() > 0)

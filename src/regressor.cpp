@@ -25,17 +25,19 @@ std::string_view to_string(ParameterLayout layout) {
 
 std::string_view to_string(ParameterGroup group) {
   switch (group) {
-    case ParameterGroup::mass: return "mass";
-    case ParameterGroup::force: return "force";
-    case ParameterGroup::torque: return "torque";
-    case ParameterGroup::inertia: return "inertia";
+    case ParameterGroup::mass:
+      return "mass";
+    case ParameterGroup::force:
+      return "force";
+    case ParameterGroup::torque:
+      return "torque";
+    case ParameterGroup::inertia:
+      return "inertia";
   }
   return "?";
 }
 
-int parameter_count(ParameterLayout layout) {
-  return layout == ParameterLayout::paper18 ? 18 : 13;
-}
+int parameter_count(ParameterLayout layout) { return layout == ParameterLayout::paper18 ? 18 : 13; }
 
 ParameterGroup parameter_group(ParameterLayout layout, int j) {
   if (layout == ParameterLayout::paper18) {
@@ -57,11 +59,11 @@ ParamVec parameter_vector(ParameterLayout layout, const Body& body, const Wrench
   const Vec3& f = load.force;
   const Vec3& tau = load.torque;
   if (layout == ParameterLayout::paper18) {
-    p << body.mass, f.x(), body.mass, f.y(), body.mass, f.z(), tau.x(), tau.y(), tau.z(),
-        j0(0, 0), j0(0, 1), j0(0, 2), j0(1, 0), j0(1, 1), j0(1, 2), j0(2, 0), j0(2, 1), j0(2, 2);
+    p << body.mass, f.x(), body.mass, f.y(), body.mass, f.z(), tau.x(), tau.y(), tau.z(), j0(0, 0),
+        j0(0, 1), j0(0, 2), j0(1, 0), j0(1, 1), j0(1, 2), j0(2, 0), j0(2, 1), j0(2, 2);
   } else {
-    p << body.mass, j0(0, 0), j0(1, 1), j0(2, 2), j0(0, 1), j0(0, 2), j0(1, 2), f.x(), f.y(),
-        f.z(), tau.x(), tau.y(), tau.z();
+    p << body.mass, j0(0, 0), j0(1, 1), j0(2, 2), j0(0, 1), j0(0, 2), j0(1, 2), f.x(), f.y(), f.z(),
+        tau.x(), tau.y(), tau.z();
   }
   return p;
 }

@@ -1,7 +1,5 @@
 #include "wiresim/simulation.hpp"
 
-#include "wiresim/closed_loop.hpp"
-
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
@@ -15,6 +13,7 @@
 #include <deque>
 #include <stdexcept>
 
+#include "wiresim/closed_loop.hpp"
 #include "wiresim/controller.hpp"
 #include "wiresim/geometry.hpp"
 #include "wiresim/rotation.hpp"
@@ -266,22 +265,38 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   if (opt.record_series) {
     rec.channels.reserve(16);
     c_t = rec.add("t", "s", "time", 1, n_out);  // always
-    c_q = want("q") ? rec.add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n_out) : nullptr;
-    c_qd = want("q_d") ? rec.add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n_out) : nullptr;
-    c_e = want("e") ? rec.add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n_out) : nullptr;
-    c_s = want("s") ? rec.add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s", "sliding variable nu - nu_r", 6,
-                  n_out) : nullptr;
-    c_p = want("p_hat") ? rec.add("p_hat", "layout order (kg, N, N m, kg m^2)",
-                  "parameters used by the controller (adapted estimates, robust nominals)",
-                  law.n_params, n_out) : nullptr;
-    c_u = want("u") ? rec.add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n_out) : nullptr;
-    c_ten = want("tension") ? rec.add("tension", "N", "signed wire tensions (negative: the wire would push)", 3,
-                    n_out) : nullptr;
-    c_lam = want("trolley") ? rec.add("trolley", "m", "trolley positions lambda_i along their rails", 3, n_out) : nullptr;
+    c_q = want("q")
+              ? rec.add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n_out)
+              : nullptr;
+    c_qd = want("q_d") ? rec.add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n_out)
+                       : nullptr;
+    c_e = want("e") ? rec.add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n_out)
+                    : nullptr;
+    c_s = want("s") ? rec.add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s",
+                              "sliding variable nu - nu_r", 6, n_out)
+                    : nullptr;
+    c_p = want("p_hat")
+              ? rec.add("p_hat", "layout order (kg, N, N m, kg m^2)",
+                        "parameters used by the controller (adapted estimates, robust nominals)",
+                        law.n_params, n_out)
+              : nullptr;
+    c_u = want("u")
+              ? rec.add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n_out)
+              : nullptr;
+    c_ten = want("tension")
+                ? rec.add("tension", "N", "signed wire tensions (negative: the wire would push)", 3,
+                          n_out)
+                : nullptr;
+    c_lam = want("trolley")
+                ? rec.add("trolley", "m", "trolley positions lambda_i along their rails", 3, n_out)
+                : nullptr;
     c_len = want("length") ? rec.add("length", "m", "wire lengths", 3, n_out) : nullptr;
-    c_sig = want("sigma") ? rec.add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n_out) : nullptr;
-    c_k = want("k") ? rec.add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n_out) : nullptr;
-    c_cond = want("cond_B") ? rec.add("cond_B", "1", "1-norm condition estimate of B", 1, n_out) : nullptr;
+    c_sig = want("sigma") ? rec.add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n_out)
+                          : nullptr;
+    c_k = want("k") ? rec.add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n_out)
+                    : nullptr;
+    c_cond = want("cond_B") ? rec.add("cond_B", "1", "1-norm condition estimate of B", 1, n_out)
+                            : nullptr;
   }
 
   MetricAccumulator acc;
@@ -292,7 +307,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   // commanded tensions, the wire solution and cond(B) as well; sign changes of the tensions
   // and trolleys leaving their travel are located exactly by root finding in between.
   auto record_point = [&](double t, long k, const double* y) {
-    const Eigen::Map<const Vec6> q(y), nu(y + 6);
+    const Eigen::Map<const Vec6> q(y);
     const bool output = k % out_every == 0;
     const ReferencePoint ref = reference_at(s.reference, t);
     const Vec6 e = q - ref.q;
@@ -345,7 +360,6 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     append(c_sig, ev.sigma);
     append(c_k, ev.ctrl.k);
     if (c_cond) c_cond->data.push_back(cond);
-    (void)nu;
   };
 
   auto add_event = [&](double t, EventKind kind, int index, double value) {
@@ -389,7 +403,8 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     sun.ls = SUNLinSol_Dense(sun.y, sun.jac, sun.ctx);
     if (!sun.jac || !sun.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(CVodeSetLinearSolver(sun.mem, sun.ls, sun.jac), "CVodeSetLinearSolver");
-    if (s.solver.max_step > 0) check(CVodeSetMaxStep(sun.mem, s.solver.max_step), "CVodeSetMaxStep");
+    if (s.solver.max_step > 0)
+      check(CVodeSetMaxStep(sun.mem, s.solver.max_step), "CVodeSetMaxStep");
     check(CVodeRootInit(sun.mem, kRoots, root_callback), "CVodeRootInit");
     check(CVodeSetNoInactiveRootWarn(sun.mem), "CVodeSetNoInactiveRootWarn");
     int dir[kRoots];
@@ -453,7 +468,8 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
           break;
         }
         double tstop = horizon;
-        if (sys.sampled()) tstop = std::min(horizon, static_cast<double>(sample_k + 1) / s.controller.sample_rate);
+        if (sys.sampled())
+          tstop = std::min(horizon, static_cast<double>(sample_k + 1) / s.controller.sample_rate);
         check(CVodeSetStopTime(sun.mem, tstop), "CVodeSetStopTime");
         double tret = t;
         const int flag = CVode(sun.mem, horizon, sun.y, &tret, CV_ONE_STEP);
@@ -573,7 +589,8 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
           restart(t);
           // The held input is smooth between samples: start from the step the last segment
           // reached rather than CVODE's cautious first-step estimate.
-          if (h_last > 0.0) check(CVodeSetInitStep(sun.mem, std::min(h_last, sample_dt)), "CVodeSetInitStep");
+          if (h_last > 0.0)
+            check(CVodeSetInitStep(sun.mem, std::min(h_last, sample_dt)), "CVodeSetInitStep");
           record_at(t);
           continue;
         }
@@ -595,8 +612,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   as.projection_active = as.projection_clips > 0;
   if (as.min_tension > 1e299) as.min_tension = 0.0;
   result.series = std::move(rec.channels);
-  sum.wall_time =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  sum.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return result;
 }
 

@@ -1,11 +1,11 @@
 // `wiresim check` end to end: the verdict on the paper scenario, and bad geometry reported
 // with file, key and line.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <cstdio>
 #include <fstream>
 #include <string>
-#include <sys/wait.h>
 
 namespace {
 

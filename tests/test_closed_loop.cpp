@@ -199,7 +199,8 @@ TEST(ClosedLoop, BoundaryLayerIsInvariantOnceReached) {
       }
     ASSERT_LT(k0, sv.samples()) << "component " << i << " never reached its layer";
     double worst = 0.0;
-    for (std::size_t k = k0; k < sv.samples(); ++k) worst = std::max(worst, std::abs(row6(sv, k)(i)));
+    for (std::size_t k = k0; k < sv.samples(); ++k)
+      worst = std::max(worst, std::abs(row6(sv, k)(i)));
     EXPECT_LE(worst, phi * (1.0 + 1e-6)) << "component " << i;
   }
 }
@@ -225,8 +226,6 @@ TEST_P(Convergence, ErrorAgainstTightSolutionFallsWithTolerance) {
     const RunResult r = simulate(t);
     EXPECT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
     const Channel& q = channel(r, "q");
-    double err = 0;
-    (void)err;
     return std::vector<double>(q.data.begin(), q.data.end());
   };
   const std::vector<double> ref = final_pose(1e-11);
@@ -243,15 +242,16 @@ TEST_P(Convergence, ErrorAgainstTightSolutionFallsWithTolerance) {
   EXPECT_LT(errors[2], 0.1 * errors[1]) << errors[1] << " " << errors[2];
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    EveryRealisation, Convergence,
-    ::testing::Values(
-        ConvergenceCase{"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov},
-        ConvergenceCase{"filippov", ControllerKind::robust, SwitchRealisation::filippov},
-        ConvergenceCase{"boundary_layer", ControllerKind::robust,
-                        SwitchRealisation::boundary_layer},
-        ConvergenceCase{"sampled", ControllerKind::robust, SwitchRealisation::sampled}),
-    [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(EveryRealisation, Convergence,
+                         ::testing::Values(ConvergenceCase{"adaptive", ControllerKind::adaptive,
+                                                           SwitchRealisation::filippov},
+                                           ConvergenceCase{"filippov", ControllerKind::robust,
+                                                           SwitchRealisation::filippov},
+                                           ConvergenceCase{"boundary_layer", ControllerKind::robust,
+                                                           SwitchRealisation::boundary_layer},
+                                           ConvergenceCase{"sampled", ControllerKind::robust,
+                                                           SwitchRealisation::sampled}),
+                         [](const auto& info) { return std::string(info.param.name); });
 
 TEST(ClosedLoop, PushingWireIsReportedWithTimeAndWire) {
   // An upward load growing past the body's weight: from some instant the commanded tensions

@@ -73,10 +73,12 @@ TEST(GaitLoads, EnvelopeHoldsEverySample) {
   const auto env = load.envelope();
   for (int k = 0; k < 5000; ++k) {
     const Wrench w = load.at(k * 1e-3);
-    EXPECT_TRUE(((w.force - env.centre.force).cwiseAbs().array() <=
-                 env.half_width.force.array() + 1e-6).all());
-    EXPECT_TRUE(((w.torque - env.centre.torque).cwiseAbs().array() <=
-                 env.half_width.torque.array() + 1e-6).all());
+    EXPECT_TRUE(
+        ((w.force - env.centre.force).cwiseAbs().array() <= env.half_width.force.array() + 1e-6)
+            .all());
+    EXPECT_TRUE(
+        ((w.torque - env.centre.torque).cwiseAbs().array() <= env.half_width.torque.array() + 1e-6)
+            .all());
   }
 }
 

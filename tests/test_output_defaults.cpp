@@ -17,8 +17,7 @@ TEST(OutputDefaults, SingleRunKeepsEveryChannelAt100Hz) {
 }
 
 TEST(OutputDefaults, SweepKeepsTheCompactSetAt50HzUnlessTheStudySaysOtherwise) {
-  const std::string sweep =
-      "[[sweep]]\nkey = \"loads.body_weight\"\nvalues = [600.0, 900.0]\n";
+  const std::string sweep = "[[sweep]]\nkey = \"loads.body_weight\"\nvalues = [600.0, 900.0]\n";
   const Study s = load_study_text("[study]\nname = \"sw\"\n" + sweep, "sw.toml");
   ASSERT_EQ(s.runs.size(), 2u);
   for (const auto& r : s.runs) {

@@ -249,7 +249,8 @@ TEST(Feasibility, UpwardLoadBeyondTheWeightNeedsPushingWires) {
   // that push: every tension must come out negative somewhere and be reported.
   Scenario s = paper_scenario();
   s.loads.model = LoadModel::table;
-  s.loads.table = {{0.0, Vec3(0, 0, -500.0), Vec3::Zero()}, {10.0, Vec3(0, 0, -500.0), Vec3::Zero()}};
+  s.loads.table = {{0.0, Vec3(0, 0, -500.0), Vec3::Zero()},
+                   {10.0, Vec3(0, 0, -500.0), Vec3::Zero()}};
   const FeasibilityReport r = check_feasibility(s, 1e-2, 10.0);
   EXPECT_FALSE(r.every_wire_taut);
   EXPECT_FALSE(r.feasible());

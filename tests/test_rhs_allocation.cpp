@@ -37,7 +37,11 @@ long allocations_during(const std::function<void()>& f) {
 
 TEST(RhsAllocation, CounterSeesAnAllocation) {
   // The counter works: a vector growing allocates.
-  EXPECT_GT(allocations_during([] { std::vector<double> v(100, 1.0); (void)v; }), 0);
+  EXPECT_GT(allocations_during([] {
+              std::vector<double> v(100, 1.0);
+              (void)v;
+            }),
+            0);
 }
 
 class RhsAllocation : public ::testing::TestWithParam<SwitchRealisation> {};
@@ -72,9 +76,12 @@ INSTANTIATE_TEST_SUITE_P(EveryRealisation, RhsAllocation,
                                            SwitchRealisation::sampled),
                          [](const auto& info) {
                            switch (info.param) {
-                             case SwitchRealisation::filippov: return std::string("filippov");
-                             case SwitchRealisation::boundary_layer: return std::string("layer");
-                             default: return std::string("sampled");
+                             case SwitchRealisation::filippov:
+                               return std::string("filippov");
+                             case SwitchRealisation::boundary_layer:
+                               return std::string("layer");
+                             default:
+                               return std::string("sampled");
                            }
                          });
 

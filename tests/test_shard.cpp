@@ -1,9 +1,9 @@
 // A study split over machines: shards K/N run disjoint subsets; their run files gathered in
 // one work directory and --resume assemble the same study file as one uninterrupted run.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
-#include <unistd.h>
 
 #include "wiresim/batch.hpp"
 #include "wiresim/study.hpp"
@@ -31,7 +31,8 @@ values = ["adaptive", "robust"]
 )";
 
 TEST(Shards, GatheredShardsAssembleTheSameRunsAsOneMachine) {
-  const fs::path dir = fs::path(::testing::TempDir()) / ("wiresim_shards_" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::path(::testing::TempDir()) / ("wiresim_shards_" + std::to_string(getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir / "a");
   fs::create_directories(dir / "b");

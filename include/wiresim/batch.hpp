@@ -13,10 +13,10 @@
 namespace wiresim {
 
 struct BatchOptions {
-  std::string output;          ///< the study file users open (e.g. results/paper.h5)
-  int threads = 0;             ///< 0: OpenMP's default (all cores)
-  bool resume = false;         ///< reuse completed run files in the work directory
-  bool progress = false;       ///< progress lines on stderr
+  std::string output;     ///< the study file users open (e.g. results/paper.h5)
+  int threads = 0;        ///< 0: OpenMP's default (all cores)
+  bool resume = false;    ///< reuse completed run files in the work directory
+  bool progress = false;  ///< progress lines on stderr
   std::string command_line;
   /// Shard k of n (0 <= k < n): run only the runs whose index % n == k, keep their run files
   /// in the work directory and assemble nothing. Gather every shard's OUTPUT.d/run-*.h5 into
@@ -28,13 +28,13 @@ struct BatchOptions {
 
 struct BatchReport {
   int total = 0;
-  int completed = 0;       ///< finished (any status) and written, this time or before
-  int reused = 0;          ///< completed before, taken from the work directory (--resume)
-  int failed = 0;          ///< finished with a status other than ok
+  int completed = 0;  ///< finished (any status) and written, this time or before
+  int reused = 0;     ///< completed before, taken from the work directory (--resume)
+  int failed = 0;     ///< finished with a status other than ok
   bool interrupted = false;
-  bool sharded = false;    ///< a shard: its runs are in the work directory, nothing assembled
+  bool sharded = false;  ///< a shard: its runs are in the work directory, nothing assembled
   double wall_time = 0.0;
-  std::string output;      ///< the assembled study file ("" if interrupted)
+  std::string output;  ///< the assembled study file ("" if interrupted)
   std::string work_dir;
   std::vector<RunSummary> summaries;  ///< in run order (those completed)
 };

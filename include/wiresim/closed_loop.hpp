@@ -19,21 +19,20 @@
 namespace wiresim {
 
 // Root function slots.
-constexpr int kRootComponents = 0;   // 0..5: switching surfaces / sliding exits / layer corners
-constexpr int kRootTension = 6;      // 6..8: signed tension of wire i
-constexpr int kRootTrolleyLow = 9;   // 9..11: lambda_i - lambda_min
-constexpr int kRootTrolleyHigh = 12; // 12..14: lambda_max - lambda_i
-constexpr int kRootPitch = 15;       // pitch guard - |pitch|
+constexpr int kRootComponents = 0;    // 0..5: switching surfaces / sliding exits / layer corners
+constexpr int kRootTension = 6;       // 6..8: signed tension of wire i
+constexpr int kRootTrolleyLow = 9;    // 9..11: lambda_i - lambda_min
+constexpr int kRootTrolleyHigh = 12;  // 12..14: lambda_max - lambda_i
+constexpr int kRootPitch = 15;        // pitch guard - |pitch|
 constexpr int kRoots = 16;
-
 
 struct Evaluation {
   TrackingState ts;
   ControlOutput ctrl;
-  Vec6 sigma;       ///< switching values used (sgn, sigma_eq, sat)
-  Vec6 wrench;      ///< wrench applied to the body
+  Vec6 sigma;   ///< switching values used (sgn, sigma_eq, sat)
+  Vec6 wrench;  ///< wrench applied to the body
   Vec6 nu_dot;
-  Vec9 u;           ///< commanded tension vectors
+  Vec9 u;  ///< commanded tension vectors
   Wrench load;
 };
 
@@ -215,13 +214,12 @@ class ClosedLoop {
 
   /// Re-decides the modes at (t, y) after the component roots in `fired` (bit mask). Returns
   /// the changes. `initial`: decide every component at t = 0.
-  int decide_modes(double t, const double* y, unsigned fired, bool initial,
-                   ModeChange* changes) {
+  int decide_modes(double t, const double* y, unsigned fired, bool initial, ModeChange* changes) {
     int n = 0;
     const Eigen::Map<const Vec6> nu(y + 6);
     if (!switching_ || sampled_) return 0;
-    const TrackingState ts = tracking_state(s_.reference, law_.lambda, t,
-                                            Eigen::Map<const Vec6>(y), nu);
+    const TrackingState ts =
+        tracking_state(s_.reference, law_.lambda, t, Eigen::Map<const Vec6>(y), nu);
     if (realisation_ == SwitchRealisation::boundary_layer) {
       for (int i = 0; i < 6; ++i) {
         const unsigned bit = 1u << i;
@@ -317,12 +315,11 @@ class ClosedLoop {
   SwitchRealisation realisation_ = SwitchRealisation::filippov;
   bool switching_ = false, sampled_ = false, adapt_in_state_ = true, projection_ = false;
   int n_state_ = 12;
-  ParamVec p_hat_;   // sampled: the controller's discrete estimates
-  Vec6 sigma_;       // frozen switching modes (+-1), or held sgn (sampled)
+  ParamVec p_hat_;        // sampled: the controller's discrete estimates
+  Vec6 sigma_;            // frozen switching modes (+-1), or held sgn (sampled)
   unsigned sliding_ = 0;  // Filippov sliding set
   unsigned inside_ = 0;   // boundary-layer: components with |s_i| < phi_i
   Vec9 held_u_;
 };
-
 
 }  // namespace wiresim

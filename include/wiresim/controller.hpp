@@ -25,12 +25,12 @@ struct ControlLaw {
   int n_adapted = 0;
   std::array<int, kMaxParameters> adapted{};  ///< entry indices of p_E, in layout order
   int n_robust = 0;
-  std::array<int, kMaxParameters> robust{};   ///< entry indices of p_R
-  ParamVec nominal;   ///< p used for robust entries (p_bar_R); full length
-  ParamVec bound;     ///< P_j for robust entries, 0 elsewhere; full length
-  ParamVec rate;      ///< Gamma^{-1} diagonal; full length
-  ParamVec initial;   ///< p_hat(0); full length
-  ParamVec lower;     ///< projection box (sampled realisation), full length
+  std::array<int, kMaxParameters> robust{};  ///< entry indices of p_R
+  ParamVec nominal;                          ///< p used for robust entries (p_bar_R); full length
+  ParamVec bound;                            ///< P_j for robust entries, 0 elsewhere; full length
+  ParamVec rate;                             ///< Gamma^{-1} diagonal; full length
+  ParamVec initial;                          ///< p_hat(0); full length
+  ParamVec lower;                            ///< projection box (sampled realisation), full length
   ParamVec upper;
   Vec6 lambda, kd, eta, phi;
   double smoothing = 0.0;

@@ -9,8 +9,8 @@ namespace wiresim {
 
 /// Mass and body-frame inertia J0 about the centre of mass.
 struct Body {
-  double mass = 10.0;                                            ///< m, kg
-  Mat3 inertia = Vec3(0.225, 0.225, 0.45).asDiagonal();          ///< J0, kg m^2
+  double mass = 10.0;                                    ///< m, kg
+  Mat3 inertia = Vec3(0.225, 0.225, 0.45).asDiagonal();  ///< J0, kg m^2
 };
 
 /// External load on the body at one instant (world frame).
@@ -28,11 +28,11 @@ Vec6 gravity_load_vector(const Body& body, const Wrench& load);
 
 /// nu_dot = M^{-1} (w - C nu - G) for the body under wrench w = [sum T_i; sum r_i x T_i].
 /// nu = (v, omega).
-Vec6 body_acceleration(const Body& body, const Mat3& rotation, const Vec6& nu,
-                       const Wrench& load, const Vec6& wire_wrench);
+Vec6 body_acceleration(const Body& body, const Mat3& rotation, const Vec6& nu, const Wrench& load,
+                       const Vec6& wire_wrench);
 
 /// Wire wrench that produces acceleration nu_dot: M nu_dot + C nu + G (inverse dynamics).
-Vec6 inverse_dynamics(const Body& body, const Mat3& rotation, const Vec6& nu,
-                      const Vec6& nu_dot, const Wrench& load);
+Vec6 inverse_dynamics(const Body& body, const Mat3& rotation, const Vec6& nu, const Vec6& nu_dot,
+                      const Wrench& load);
 
 }  // namespace wiresim

@@ -21,7 +21,7 @@ struct WireExtremes {
   double trolley_max = -1e300;
   double length_min = 1e300;  ///< wire length range, m
   double length_max = -1e300;
-  bool degenerate = false;         ///< T ~ 0 or T parallel to the rail somewhere
+  bool degenerate = false;  ///< T ~ 0 or T parallel to the rail somewhere
   double degenerate_time = 0.0;
 };
 
@@ -31,7 +31,7 @@ struct FeasibilityReport {
   std::array<WireExtremes, 3> wires;
   double worst_condition = 0.0;  ///< max cond(B) along the trajectory
   double worst_condition_time = 0.0;
-  double max_pitch = 0.0;        ///< max |pitch| of the reference, rad
+  double max_pitch = 0.0;  ///< max |pitch| of the reference, rad
   bool every_wire_taut = true;
   bool every_trolley_on_rail = true;
   bool feasible() const { return every_wire_taut && every_trolley_on_rail; }

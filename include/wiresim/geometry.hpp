@@ -1,4 +1,5 @@
-// Rails, trolleys, wires and the 9x9 distribution matrix B (MODEL.md §2 and §4, paper eqs. 3-6, 27).
+// Rails, trolleys, wires and the 9x9 distribution matrix B (MODEL.md §2 and §4, paper eqs. 3-6,
+// 27).
 #pragma once
 
 #include <array>
@@ -9,10 +10,10 @@ namespace wiresim {
 
 /// Rail i: the line b + lambda s (|s| = 1), trolley travel lambda in [travel_min, travel_max].
 struct Rail {
-  Vec3 origin = Vec3::Zero();     ///< b_i, m (world frame, z down)
-  Vec3 direction = Vec3::UnitX(); ///< s_i, unit vector
-  double travel_min = -3.0;       ///< lambda_min, m
-  double travel_max = 10.0;       ///< lambda_max, m
+  Vec3 origin = Vec3::Zero();      ///< b_i, m (world frame, z down)
+  Vec3 direction = Vec3::UnitX();  ///< s_i, unit vector
+  double travel_min = -3.0;        ///< lambda_min, m
+  double travel_max = 10.0;        ///< lambda_max, m
 };
 
 /// The three rails and the wire attachment points rho_i (body frame, m).
@@ -42,8 +43,8 @@ Vec6 applied_wrench(const WireFrame& frame, const Vec9& u);
 /// Why a wire's trolley/length solution is degenerate (MODEL.md §4).
 enum class WireDegeneracy {
   none,
-  zero_tension,        ///< |T_i| ~ 0: no wire direction is defined
-  parallel_to_rail,    ///< T_i parallel to s_i: the wire never meets the rail
+  zero_tension,      ///< |T_i| ~ 0: no wire direction is defined
+  parallel_to_rail,  ///< T_i parallel to s_i: the wire never meets the rail
 };
 
 /// Solution of c_i + mu_i T_i = b_i + lambda_i s_i for one wire.

@@ -25,8 +25,8 @@ struct LoadSpec {
   double level = 1.0;           ///< gait-force level in [0, 1]: fraction of the envelope used
   /// Foot lever arm in the walking frame (anterior, lateral, down), m: tau_d = r_foot x f_d.
   Vec3 foot_lever = Vec3(0.0, 0.3, 1.0);
-  std::string table_file;           ///< CSV file, for `table`
-  std::vector<LoadSample> table;    ///< the file's samples, sorted by t
+  std::string table_file;         ///< CSV file, for `table`
+  std::vector<LoadSample> table;  ///< the file's samples, sorted by t
 };
 
 /// Horizontal unit vectors of the walking frame: anterior (along the reference's horizontal

@@ -20,14 +20,14 @@ struct Channel {
 };
 
 enum class EventKind {
-  surface_crossing,   ///< s_i changed sign (mode flipped without sliding)
-  sliding_entry,      ///< component i started sliding
-  sliding_exit,       ///< |sigma_eq,i| reached 1: component i left its surface
-  boundary_layer,     ///< |s_i| crossed phi_i
-  wire_push,          ///< wire i's signed tension went negative: it would have to push
-  wire_pull,          ///< wire i pulls again
-  trolley_limit,      ///< trolley i left its travel
-  trolley_back,       ///< trolley i back within its travel
+  surface_crossing,  ///< s_i changed sign (mode flipped without sliding)
+  sliding_entry,     ///< component i started sliding
+  sliding_exit,      ///< |sigma_eq,i| reached 1: component i left its surface
+  boundary_layer,    ///< |s_i| crossed phi_i
+  wire_push,         ///< wire i's signed tension went negative: it would have to push
+  wire_pull,         ///< wire i pulls again
+  trolley_limit,     ///< trolley i left its travel
+  trolley_back,      ///< trolley i back within its travel
 };
 
 const char* to_string(EventKind kind);
@@ -42,16 +42,16 @@ struct Event {
 /// CVODE's counters (CVodeGetNum*), summed over every restart of the run.
 struct SolverStatistics {
   long steps = 0;
-  long rhs_evals = 0;           ///< including those for difference-quotient Jacobians
+  long rhs_evals = 0;  ///< including those for difference-quotient Jacobians
   long jac_evals = 0;
   long lin_setups = 0;
   long nonlin_iters = 0;
   long nonlin_conv_fails = 0;
   long err_test_fails = 0;
   long root_evals = 0;
-  long restarts = 0;            ///< CVodeReInit calls (events and controller samples)
-  long events = 0;              ///< mode changes (switching, sliding entry/exit, layer)
-  long recorded_events = 0;     ///< everything in the event list (incl. wire/trolley)
+  long restarts = 0;         ///< CVodeReInit calls (events and controller samples)
+  long events = 0;           ///< mode changes (switching, sliding entry/exit, layer)
+  long recorded_events = 0;  ///< everything in the event list (incl. wire/trolley)
   double last_step = 0.0;
 };
 
@@ -59,7 +59,7 @@ struct SolverStatistics {
 struct TrackingMetrics {
   double rms_position_manoeuvre = 0.0;  ///< m, over [0, T_f]
   double max_position_manoeuvre = 0.0;
-  double rms_position = 0.0;            ///< m, over [0, horizon]
+  double rms_position = 0.0;  ///< m, over [0, horizon]
   double max_position = 0.0;
   double final_position = 0.0;
   double rms_attitude_manoeuvre = 0.0;  ///< rad
@@ -80,9 +80,9 @@ struct Assumptions {
   bool trolleys_on_rails = true;
   Vec3 trolley_min = Vec3::Constant(1e300);
   Vec3 trolley_max = Vec3::Constant(-1e300);
-  bool pitch_ok = true;             ///< |pitch| below the guard throughout
-  double worst_condition = 0.0;     ///< max 1-norm condition estimate of B (LU rcond)
-  bool projection_active = false;   ///< p_hat projection clipped some entry
+  bool pitch_ok = true;            ///< |pitch| below the guard throughout
+  double worst_condition = 0.0;    ///< max 1-norm condition estimate of B (LU rcond)
+  bool projection_active = false;  ///< p_hat projection clipped some entry
   long projection_clips = 0;
 };
 
@@ -93,19 +93,19 @@ const char* to_string(RunStatus status);
 struct RunSummary {
   std::string id;
   RunStatus status = RunStatus::ok;
-  std::string message;            ///< why it failed; empty when ok
-  double t_end = 0.0;             ///< simulated time reached, s
+  std::string message;  ///< why it failed; empty when ok
+  double t_end = 0.0;   ///< simulated time reached, s
   TrackingMetrics metrics;
   Assumptions assumptions;
   SolverStatistics stats;
   std::vector<double> sliding_time = std::vector<double>(6, 0.0);  ///< s per component
-  double wall_time = 0.0;         ///< s
-  std::vector<Event> events;      ///< at most RunOptions::max_recorded_events
+  double wall_time = 0.0;                                          ///< s
+  std::vector<Event> events;  ///< at most RunOptions::max_recorded_events
 };
 
 struct RunResult {
   RunSummary summary;
-  std::vector<Channel> series;    ///< on the output grid
+  std::vector<Channel> series;  ///< on the output grid
   const Channel* find(const std::string& name) const {
     for (const auto& c : series)
       if (c.name == name) return &c;

@@ -19,11 +19,11 @@ namespace wiresim {
 /// Provenance stored as attributes on the study file's root group.
 struct Provenance {
   std::string study_path;
-  std::string study_text;       ///< the study file's text, verbatim
-  std::string study_hash;       ///< hex FNV-1a 64 of study_text: resume refuses another study
-  std::string engine_version;   ///< kVersion
-  std::string git_revision;     ///< kGitRevision
-  std::string created;          ///< ISO 8601 UTC
+  std::string study_text;      ///< the study file's text, verbatim
+  std::string study_hash;      ///< hex FNV-1a 64 of study_text: resume refuses another study
+  std::string engine_version;  ///< kVersion
+  std::string git_revision;    ///< kGitRevision
+  std::string created;         ///< ISO 8601 UTC
   std::string command_line;
 };
 

@@ -34,15 +34,15 @@ struct GroupValues {
 
 /// How the robust nominals p_bar_R and bounds P are set (MODEL.md §6).
 enum class RobustBoundsSource {
-  envelope,  ///< mass from `bound.mass`; force and torque from the load envelope (loads.hpp)
-  explicit_, ///< exactly the study's `nominal` and `bound` tables
+  envelope,   ///< mass from `bound.mass`; force and torque from the load envelope (loads.hpp)
+  explicit_,  ///< exactly the study's `nominal` and `bound` tables
 };
 
 struct ControllerSpec {
   ControllerKind kind = ControllerKind::adaptive;
   ParameterLayout layout = ParameterLayout::paper18;
   SwitchRealisation realisation = SwitchRealisation::filippov;
-  Vec6 lambda = Vec6::Constant(10.0);                        ///< Lambda, 1/s
+  Vec6 lambda = Vec6::Constant(10.0);                             ///< Lambda, 1/s
   Vec6 kd = (Vec6() << 2000, 2000, 2000, 50, 50, 50).finished();  ///< K_D: N s/m, N m s/rad
   Vec6 eta = (Vec6() << 5, 5, 5, 1, 1, 1).finished();             ///< eta: N, N m
   Vec6 boundary_layer = Vec6::Constant(0.01);  ///< phi: m/s (position), rad/s (attitude)
@@ -67,7 +67,7 @@ struct ControllerSpec {
   double projection_mass_min = 0.1;
   double projection_mass_max = 1000.0;
   double projection_inertia_max = 1.0;  ///< |J0_ij| bound, kg m^2; diagonal kept >= 1e-6 max J0
-  double sliding_stabilisation = 20.0;    ///< alpha, 1/s: ds_S/dt = -alpha s_S while sliding
+  double sliding_stabilisation = 20.0;  ///< alpha, 1/s: ds_S/dt = -alpha s_S while sliding
 };
 
 enum class IntegratorMethod { bdf, adams };
@@ -76,19 +76,20 @@ struct SolverSpec {
   IntegratorMethod method = IntegratorMethod::bdf;
   double rtol = 1e-6;
   double atol = 1e-9;
-  double horizon = 10.0;         ///< s
-  long max_steps = 500000;       ///< integrator steps allowed in one run (CV_TOO_MUCH_WORK past it)
-  double max_step = 0.0;         ///< s, 0 = no limit
-  int max_events_at_instant = 20;  ///< restarts allowed at one instant before a chattering error
-  double sliding_tolerance = 1e-8; ///< |s_i| below which a component is tested for sliding
-  bool sliding = true;             ///< Filippov sliding on (off: plain switching, chatters)
-  double chattering_window = 0.05; ///< s; more than chattering_events events in it is chattering
+  double horizon = 10.0;    ///< s
+  long max_steps = 500000;  ///< integrator steps allowed in one run (CV_TOO_MUCH_WORK past it)
+  double max_step = 0.0;    ///< s, 0 = no limit
+  int max_events_at_instant = 20;   ///< restarts allowed at one instant before a chattering error
+  double sliding_tolerance = 1e-8;  ///< |s_i| below which a component is tested for sliding
+  bool sliding = true;              ///< Filippov sliding on (off: plain switching, chatters)
+  double chattering_window = 0.05;  ///< s; more than chattering_events events in it is chattering
   int chattering_events = 200;
 };
 
 /// Names of the time-series channels a run can store (results.hpp describes each).
 inline constexpr std::array<const char*, 13> kChannelNames{
-    "t", "q", "q_d", "e", "s", "p_hat", "u", "tension", "trolley", "length", "sigma", "k", "cond_B"};
+    "t",       "q",       "q_d",    "e",     "s", "p_hat", "u",
+    "tension", "trolley", "length", "sigma", "k", "cond_B"};
 /// The compact set sweeps store by default: t, e, tension, trolley.
 inline constexpr unsigned kSweepChannels = 1u << 0 | 1u << 3 | 1u << 7 | 1u << 8;
 

@@ -18,7 +18,7 @@ namespace wiresim {
 
 struct RunOptions {
   std::string id = "run";
-  bool record_series = true;      ///< false: summary only (tuning)
+  bool record_series = true;  ///< false: summary only (tuning)
   int max_recorded_events = 10000;
 };
 
@@ -32,7 +32,7 @@ RunResult simulate(const Scenario& scenario, const RunOptions& options = {});
 /// d_i = 0, over the components in `candidates`; the others keep `sigma`'s values.
 /// Returns the sliding set as a bit mask; `sigma` is updated. Tie rule: a component whose
 /// equivalent value reaches |sigma| >= 1 - tie is clamped (it leaves its surface).
-unsigned solve_switching_lcp(const Mat6& a_matrix, const Vec6& a, unsigned candidates,
-                             Vec6& sigma, double tie = 1e-9);
+unsigned solve_switching_lcp(const Mat6& a_matrix, const Vec6& a, unsigned candidates, Vec6& sigma,
+                             double tie = 1e-9);
 
 }  // namespace wiresim

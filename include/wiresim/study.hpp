@@ -30,7 +30,7 @@ class StudyError : public std::runtime_error {
 
 /// One run of a study: its stable id, the values of the swept keys, the resolved scenario.
 struct RunSpec {
-  std::string id;                                          ///< "run-00042": Cartesian index
+  std::string id;  ///< "run-00042": Cartesian index
   int index = 0;
   std::vector<std::pair<std::string, std::string>> swept;  ///< (dotted key, value as text)
   Scenario scenario;

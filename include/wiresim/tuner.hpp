@@ -42,10 +42,10 @@ struct TuneObjective {
   double position_weight = 1.0;
   double attitude_weight = 1.0;
   double sample_interval = 0.02;  ///< s; a multiple of every scenario's output.interval
-  double tension_max = std::numeric_limits<double>::infinity();  ///< N; inf: no peak penalty
-  double tension_min = -std::numeric_limits<double>::infinity(); ///< N; -inf: no slack penalty
-  double tension_weight = 0.0;    ///< 1/N
-  double effort_weight = 0.0;     ///< 1/N, on the norm of the three wire tensions
+  double tension_max = std::numeric_limits<double>::infinity();   ///< N; inf: no peak penalty
+  double tension_min = -std::numeric_limits<double>::infinity();  ///< N; -inf: no slack penalty
+  double tension_weight = 0.0;                                    ///< 1/N
+  double effort_weight = 0.0;  ///< 1/N, on the norm of the three wire tensions
   /// A run that fails (status != ok) gets every residual = failure_penalty / sqrt(count): its
   /// cost is failure_penalty^2 / 2, large and finite, so Ceres rejects the step.
   double failure_penalty = 1e3;
@@ -59,13 +59,13 @@ struct TuneSpec {
   Study validation;  ///< held-out scenarios, evaluated before and after only
   std::vector<TuneVariable> variables;
   TuneObjective objective;
-  double rtol = 1e-10;           ///< integrator rtol while tuning (atol = rtol * 1e-3)
-  double relative_step = 1e-3;   ///< NumericDiffOptions::relative_step_size
-  double check_step = 1e-2;      ///< the second step of the gradient comparison
+  double rtol = 1e-10;          ///< integrator rtol while tuning (atol = rtol * 1e-3)
+  double relative_step = 1e-3;  ///< NumericDiffOptions::relative_step_size
+  double check_step = 1e-2;     ///< the second step of the gradient comparison
   int max_iterations = 20;
   double function_tolerance = 1e-4;  ///< Ceres: stop when |dF| / F < this
-  std::string output;   ///< TOML fragment with the tuned gains (resolved path)
-  std::string results;  ///< HDF5 report (resolved path; empty: results/<name>_tune.h5)
+  std::string output;                ///< TOML fragment with the tuned gains (resolved path)
+  std::string results;               ///< HDF5 report (resolved path; empty: results/<name>_tune.h5)
 };
 
 /// Parses and validates a tuning file and the two studies it names, then evaluates nothing.
@@ -91,13 +91,13 @@ struct ScenarioScore {
   std::string id;
   RunStatus status = RunStatus::ok;
   std::string message;
-  double cost = 0.0;            ///< 1/2 |r|^2
-  double rms_position = 0.0;    ///< m, over the samples
-  double rms_attitude = 0.0;    ///< rad
-  double max_tension = 0.0;     ///< N
-  double min_tension = 0.0;     ///< N
-  double penalty_cost = 0.0;    ///< the tension and effort part of `cost`
-  double wall_time = 0.0;       ///< s, of the simulation
+  double cost = 0.0;          ///< 1/2 |r|^2
+  double rms_position = 0.0;  ///< m, over the samples
+  double rms_attitude = 0.0;  ///< rad
+  double max_tension = 0.0;   ///< N
+  double min_tension = 0.0;   ///< N
+  double penalty_cost = 0.0;  ///< the tension and effort part of `cost`
+  double wall_time = 0.0;     ///< s, of the simulation
   /// The run summary's metrics on the 1 ms grid over [0, horizon], as `wiresim run` prints.
   double run_rms_position = 0.0, run_rms_attitude = 0.0;
 };
@@ -132,9 +132,9 @@ GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<dou
                                      double step_a, double step_b, int threads);
 
 struct TuneOptions {
-  int threads = 1;               ///< Solver::Options::num_threads and the before/after runs
-  bool progress = false;         ///< Ceres' per-iteration log on stdout
-  bool compare_gradients = true; ///< at the start, relative_step vs check_step
+  int threads = 1;                ///< Solver::Options::num_threads and the before/after runs
+  bool progress = false;          ///< Ceres' per-iteration log on stdout
+  bool compare_gradients = true;  ///< at the start, relative_step vs check_step
 };
 
 struct TuneReport {
@@ -144,15 +144,15 @@ struct TuneReport {
   std::vector<ScenarioScore> validation_before, validation_after;
   double training_before_cost = 0.0, training_after_cost = 0.0;
   double validation_before_cost = 0.0, validation_after_cost = 0.0;
-  GradientComparison gradient;       ///< empty steps if not compared
-  std::string ceres_report;          ///< Solver::Summary::FullReport()
-  bool converged = false;            ///< Ceres' termination type is CONVERGENCE
-  long evaluations = 0;              ///< simulations run by the cost functions
+  GradientComparison gradient;          ///< empty steps if not compared
+  std::string ceres_report;             ///< Solver::Summary::FullReport()
+  bool converged = false;               ///< Ceres' termination type is CONVERGENCE
+  long evaluations = 0;                 ///< simulations run by the cost functions
   double seconds_per_evaluation = 0.0;  ///< wall time of one simulation, mean
-  double objective_time = 0.0;       ///< s, one objective evaluation (all training runs)
-  double solve_time = 0.0;           ///< s, Ceres' solve
-  double wall_time = 0.0;            ///< s, everything
-  std::vector<std::string> failures; ///< runs that failed during the search (penalised)
+  double objective_time = 0.0;          ///< s, one objective evaluation (all training runs)
+  double solve_time = 0.0;              ///< s, Ceres' solve
+  double wall_time = 0.0;               ///< s, everything
+  std::vector<std::string> failures;    ///< runs that failed during the search (penalised)
   /// The whole report as text.
   std::string text(const TuneSpec& spec) const;
 };

@@ -1,13 +1,13 @@
 // wiresim: the command-line front end. It only parses arguments, calls the library and prints.
-#include <CLI/CLI.hpp>
+#include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <set>
-#include <unistd.h>
 
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
@@ -71,10 +71,9 @@ int cmd_check(const std::string& path) {
 }
 
 void print_summary_table(const Study& study, const BatchReport& rep) {
-  std::printf(
-      "\n%-10s %-17s %-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run", "controller",
-      "status", "rms|e_x|", "max|e_x|", "rms|e_th|", "max|e_th|", "min t[N]", "events",
-      "slide[s]", "steps", "rhs", "wall[ms]");
+  std::printf("\n%-10s %-17s %-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run",
+              "controller", "status", "rms|e_x|", "max|e_x|", "rms|e_th|", "max|e_th|", "min t[N]",
+              "events", "slide[s]", "steps", "rhs", "wall[ms]");
   std::printf("%-10s %-17s %-13s %10s %10s %10s %10s\n", "", "", "", "m", "m", "rad", "rad");
   for (const RunSummary& s : rep.summaries) {
     const RunSpec* spec = nullptr;
@@ -92,8 +91,9 @@ void print_summary_table(const Study& study, const BatchReport& rep) {
     if (s.status != RunStatus::ok) std::printf("  %s: %s\n", s.id.c_str(), s.message.c_str());
     const Assumptions& a = s.assumptions;
     if (!a.wires_pulling)
-      std::printf("  %s: a wire would have to push (min signed tension %.2f N, wire %d, t = %.3f s)\n",
-                  s.id.c_str(), a.min_tension, a.min_tension_wire + 1, a.min_tension_time);
+      std::printf(
+          "  %s: a wire would have to push (min signed tension %.2f N, wire %d, t = %.3f s)\n",
+          s.id.c_str(), a.min_tension, a.min_tension_wire + 1, a.min_tension_time);
     if (!a.trolleys_on_rails) std::printf("  %s: a trolley left its travel\n", s.id.c_str());
     if (!a.loads_within_bounds)
       std::printf("  %s: the true loads left the robust bounds (worst |p - p_bar| / P = %.3f)\n",
@@ -140,8 +140,8 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
     std::fprintf(stderr,
                  "wiresim: interrupted: %d of %d runs done and kept in %s; finish with "
                  "'wiresim run %s --resume -o %s'\n",
-                 rep.completed, rep.total, rep.work_dir.c_str(),
-                 path.empty() ? "" : path.c_str(), output.c_str());
+                 rep.completed, rep.total, rep.work_dir.c_str(), path.empty() ? "" : path.c_str(),
+                 output.c_str());
     return 130;
   }
   if (rep.sharded) {
@@ -198,8 +198,8 @@ int cmd_tune(const std::string& path, int threads, bool gradient_only, bool prog
 
 int main(int argc, char** argv) {
   CLI::App app{"wiresim: stiff-ODE batch simulation of wire-suspended parallel manipulators"};
-  app.set_version_flag("--version", std::string(wiresim::kVersion) + " (" +
-                                        wiresim::kGitRevision + ")");
+  app.set_version_flag("--version",
+                       std::string(wiresim::kVersion) + " (" + wiresim::kGitRevision + ")");
   app.require_subcommand(0, 1);
   std::string command_line;
   for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
@@ -207,12 +207,14 @@ int main(int argc, char** argv) {
   std::string study_path, output;
   bool dry_run = false, resume = false, quiet = false, progress = false;
   int threads = 0;
-  auto* run = app.add_subcommand("run", "run a study (default: the embedded paper scenario, both controllers)");
+  auto* run = app.add_subcommand(
+      "run", "run a study (default: the embedded paper scenario, both controllers)");
   run->add_option("study", study_path, "study file (TOML)")->check(CLI::ExistingFile);
   run->add_option("-o,--output", output, "result file (HDF5); default results/<study name>.h5");
   run->add_flag("--dry-run", dry_run, "list the runs without running them");
   run->add_flag("--resume", resume, "finish an interrupted study, keeping its completed runs");
-  run->add_option("-j,--threads", threads, "threads (default: all cores)")->check(CLI::NonNegativeNumber);
+  run->add_option("-j,--threads", threads, "threads (default: all cores)")
+      ->check(CLI::NonNegativeNumber);
   run->add_flag("-q,--quiet", quiet, "no progress and no table (errors still print)");
   run->add_flag("--progress", progress, "progress on stderr even when it is not a terminal");
   std::string shard;
@@ -220,7 +222,8 @@ int main(int argc, char** argv) {
                   "K/N: run only runs with index % N == K (one machine of N); --resume assembles");
 
   std::string check_path;
-  auto* check = app.add_subcommand("check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
+  auto* check = app.add_subcommand(
+      "check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
   check->add_option("study", check_path, "study file (TOML)")->check(CLI::ExistingFile);
 
 #ifdef WIRESIM_HAVE_TUNER
