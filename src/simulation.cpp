@@ -414,6 +414,41 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     throw std::invalid_argument(std::string("cannot set up CVODE: ") + e.what());
   }
 
+  // The commanded tensions jump where a mode changes or a controller sample is taken; a sign
+  // change across such a jump is not a root CVODE can see (it happens between two
+  // integrations), so the wires and trolleys are checked directly after every restart.
+  std::array<int, 3> wire_sign{0, 0, 0};     // +1 pulling, -1 pushing, 0 not known yet
+  std::array<int, 3> trolley_in{-1, -1, -1}; // 1 within its travel, 0 outside, -1 not known
+  auto check_wires = [&](double t0) {
+    const Evaluation ev = sys.evaluate(t0, y, true);
+    const Eigen::Map<const Vec6> q(y);
+    const auto wires =
+        solve_wires(s.geometry, wire_frame(s.geometry, q.head<3>(), ev.ts.rotation), ev.u);
+    for (int i = 0; i < 3; ++i) {
+      if (wires[i].degeneracy != WireDegeneracy::none) continue;
+      const int sign = wires[i].signed_tension < 0 ? -1 : 1;
+      if (wire_sign[i] != 0 && sign != wire_sign[i])
+        add_event(t0, sign < 0 ? EventKind::wire_push : EventKind::wire_pull, i,
+                  wires[i].signed_tension);
+      wire_sign[i] = sign;
+      if (wires[i].signed_tension < as.min_tension) {
+        as.min_tension = wires[i].signed_tension;
+        as.min_tension_wire = i;
+        as.min_tension_time = t0;
+      }
+      if (sign < 0) as.wires_pulling = false;
+      const Rail& rail = s.geometry.rails[i];
+      const double lam = wires[i].trolley;
+      const int in = lam >= rail.travel_min && lam <= rail.travel_max ? 1 : 0;
+      if (trolley_in[i] >= 0 && in != trolley_in[i])
+        add_event(t0, in ? EventKind::trolley_back : EventKind::trolley_limit, i, lam);
+      trolley_in[i] = in;
+      if (!in) as.trolleys_on_rails = false;
+      as.trolley_min(i) = std::min(as.trolley_min(i), lam);
+      as.trolley_max(i) = std::max(as.trolley_max(i), lam);
+    }
+  };
+
   auto restart = [&](double t0) {
     accumulate_stats(sun.mem, sum.stats);
     check(CVodeReInit(sun.mem, t0, sun.y), "CVodeReInit");
@@ -421,9 +456,11 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     sys.root_directions(dir);
     check(CVodeSetRootDirection(sun.mem, dir), "CVodeSetRootDirection");
     ++sum.stats.restarts;
+    check_wires(t0);
   };
 
   record_point(0.0, 0, y);
+  check_wires(0.0);
   // Dense output on the 1 ms grid (CV_ONE_STEP + CVodeGetDky): root functions are evaluated
   // once per step, not once per grid point as CV_NORMAL's return-time root check would.
   N_Vector ydense = N_VClone(sun.y);
@@ -514,6 +551,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
             if (root_info[kRootTension + i] != 0) {
               const bool push = root_info[kRootTension + i] < 0;
               add_event(t, push ? EventKind::wire_push : EventKind::wire_pull, i, 0.0);
+              wire_sign[i] = push ? -1 : 1;
               if (push) {
                 as.wires_pulling = false;
                 if (0.0 < as.min_tension) {
@@ -526,6 +564,7 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
             const int lo = root_info[kRootTrolleyLow + i], hi = root_info[kRootTrolleyHigh + i];
             if (lo != 0 || hi != 0) {
               const bool leaves = (lo < 0) || (hi < 0);
+              trolley_in[i] = leaves ? 0 : 1;
               if (leaves) as.trolleys_on_rails = false;
               add_event(t, leaves ? EventKind::trolley_limit : EventKind::trolley_back, i,
                         lo != 0 ? s.geometry.rails[i].travel_min : s.geometry.rails[i].travel_max);

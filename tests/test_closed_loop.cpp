@@ -283,6 +283,30 @@ TEST(ClosedLoop, PushingWireIsReportedWithTimeAndWire) {
   EXPECT_NEAR(push->t, t.data[k], s.output.interval + 1e-9);
 }
 
+TEST(ClosedLoop, SampledTensionJumpsToPushingAreRecordedAtTheSample) {
+  // The held tensions jump at samples, where no root can see a sign change: the engine checks
+  // after every restart. The paper's 1 kHz robust run pushes (docs/verdict.md).
+  Scenario s = paper(ControllerKind::robust, SwitchRealisation::sampled);
+  s.solver.horizon = 4.0;
+  const RunResult r = simulate(s);
+  ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+  EXPECT_FALSE(r.summary.assumptions.wires_pulling);
+  int pushes = 0;
+  for (const auto& e : r.summary.events)
+    if (e.kind == EventKind::wire_push) {
+      ++pushes;
+      // at a sample instant t_k = k / 1000
+      EXPECT_NEAR(e.t * 1000.0, std::round(e.t * 1000.0), 1e-6) << e.t;
+    }
+  EXPECT_GT(pushes, 0);
+  // The reported minimum is at least as low as anything on the stored grid.
+  const Channel& ten = channel(r, "tension");
+  double grid_min = 1e300;
+  for (double v : ten.data) grid_min = std::min(grid_min, v);
+  EXPECT_LE(r.summary.assumptions.min_tension, grid_min);
+  EXPECT_LT(r.summary.assumptions.min_tension, 0.0);
+}
+
 TEST(ClosedLoop, PlainSwitchingChattersAndTheRunSaysWhere) {
   Scenario s = paper(ControllerKind::robust);
   s.solver.sliding = false;
