@@ -128,7 +128,11 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   // What is already done (a run file exists only once it was closed and renamed).
   std::vector<char> done(study.runs.size(), 0);
   std::vector<std::optional<RunSummary>> summaries(study.runs.size());
+  // A shard looks only at its own runs: another shard may be writing into the same work
+  // directory (its .part files are not ours to remove).
+  auto mine = [&](std::size_t i) { return static_cast<int>(i) % opt.shard_count == opt.shard_index; };
   for (std::size_t i = 0; i < study.runs.size(); ++i) {
+    if (!mine(i)) continue;
     const std::string f = run_file(rep.work_dir, study.runs[i]);
     if (opt.resume && fs::exists(f)) {
       try {
@@ -144,8 +148,7 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   rep.sharded = opt.shard_count > 1;
   std::vector<int> todo;
   for (std::size_t i = 0; i < study.runs.size(); ++i)
-    if (!done[i] && static_cast<int>(i) % opt.shard_count == opt.shard_index)
-      todo.push_back(static_cast<int>(i));
+    if (!done[i] && mine(i)) todo.push_back(static_cast<int>(i));
 
   ResultQueue queue(8);
   std::atomic<int> finished{0}, failures{0};

@@ -86,8 +86,8 @@ unsigned solve_switching_lcp(const Mat6& am, const Vec6& a, unsigned candidates,
     best_sigma = sg;
   }
   if (!found) {
-    // Cannot happen for a P-matrix; keep the previous modes rather than invent one.
-    return 0;
+    // Cannot happen for a P-matrix away from ties; the caller keeps its previous modes.
+    return kLcpNoSolution;
   }
   sigma = best_sigma;
   return best_set;
@@ -248,7 +248,8 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
 
   constexpr double kMetricRate = 1000.0;  // the fixed 1 ms metric grid
   const double metric_dt = 1.0 / kMetricRate;
-  const long n_metric = std::lround(s.solver.horizon / metric_dt);
+  // Grid points within the horizon (a horizon between two points ends at the one before).
+  const long n_metric = static_cast<long>(std::floor(s.solver.horizon / metric_dt + 1e-9));
   const long out_every = std::max(1L, std::lround(s.output.interval / metric_dt));
   const std::size_t n_out = static_cast<std::size_t>(n_metric / out_every + 1);
 

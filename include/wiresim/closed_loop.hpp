@@ -264,7 +264,9 @@ class ClosedLoop {
       const Vec6 a = nu_dot0 - ts.nu_r_dot;
       const Mat6 am = inverse_mass_times_gain(ts.rotation, ev.ctrl.k);
       Vec6 sg = sigma_;
-      sliding_ = solve_switching_lcp(am, a, candidates, sg);
+      const unsigned set = solve_switching_lcp(am, a, candidates, sg);
+      if (set == kLcpNoSolution) return 0;  // keep the modes: no event is invented
+      sliding_ = set;
       sigma_ = sg;
       for (int i = 0; i < 6; ++i)
         if (!(sliding_ & (1u << i))) sigma_(i) = sigma_(i) >= 0 ? 1.0 : -1.0;

@@ -27,10 +27,14 @@ struct RunOptions {
 /// up to then is kept. Throws std::invalid_argument for a scenario that cannot start.
 RunResult simulate(const Scenario& scenario, const RunOptions& options = {});
 
+/// Returned by solve_switching_lcp when no assignment is consistent (only near ties).
+inline constexpr unsigned kLcpNoSolution = ~0u;
+
 /// Solves the box LCP of MODEL.md §7 for the switching modes: find sigma in [-1, 1]^6 with
 /// d = a - A sigma, sigma_i = +1 => d_i >= 0, sigma_i = -1 => d_i <= 0, |sigma_i| < 1 =>
 /// d_i = 0, over the components in `candidates`; the others keep `sigma`'s values.
-/// Returns the sliding set as a bit mask; `sigma` is updated. Tie rule: a component whose
+/// Returns the sliding set as a bit mask and updates `sigma`, or kLcpNoSolution (sigma
+/// untouched). Tie rule: a component whose
 /// equivalent value reaches |sigma| >= 1 - tie is clamped (it leaves its surface).
 unsigned solve_switching_lcp(const Mat6& a_matrix, const Vec6& a, unsigned candidates, Vec6& sigma,
                              double tie = 1e-9);
