@@ -17,7 +17,6 @@ Layout of the file: docs/results-format.md.
 """
 
 import argparse
-import itertools
 import os
 import sys
 
@@ -128,16 +127,19 @@ def plot_lines(ax, table, keys, xkey, y, ok):
     others = [k for k in keys if k != xkey]
     other_values = [column(table, k) for k in others]
     combos = sorted(set(zip(*other_values))) if others else [()]
-    colours = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
-    for combo in combos:
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    styles = ("-", "--", ":", "-.")
+    for n, combo in enumerate(combos):
         mask = np.ones(len(table), dtype=bool)
         for values, v in zip(other_values, combo):
             mask &= values == v
         order = np.argsort(x[mask])
         xs, ys, oks = x[mask][order], y[mask][order], ok[mask][order]
         label = ", ".join(f"{k}={v}" for k, v in zip(others, combo)) or "all runs"
-        colour = next(colours)
-        ax.plot(xs, np.where(oks, ys, np.nan), "o-", color=colour, label=label)
+        # Past the palette's length, lines differ by style too (no two look alike).
+        colour = palette[n % len(palette)]
+        style = styles[(n // len(palette)) % len(styles)]
+        ax.plot(xs, np.where(oks, ys, np.nan), marker="o", ls=style, color=colour, label=label)
         if not oks.all():
             ax.plot(xs[~oks], ys[~oks], "x", color=colour, markersize=9)
     if not ok.all():
