@@ -830,6 +830,22 @@ struct RunRecord {
   std::string study_hash;
 };
 
+/// Name of entry k of /runs.
+std::string run_name(const Io& io, hid_t runs, hsize_t k) {
+  const ssize_t length =
+      H5Lget_name_by_idx(runs, ".", H5_INDEX_NAME, H5_ITER_INC, k, nullptr, 0, H5P_DEFAULT);
+  if (length < 0) io.fail("reading a run's name in /runs");
+  std::string name(static_cast<std::size_t>(length) + 1, '\0');
+  if (H5Lget_name_by_idx(runs, ".", H5_INDEX_NAME, H5_ITER_INC, k, name.data(), name.size(),
+                         H5P_DEFAULT) < 0)
+    io.fail("reading a run's name in /runs");
+  name.resize(static_cast<std::size_t>(length));
+  return name;
+}
+
+RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string& name,
+                         bool with_events);
+
 RunRecord read_run_record(const Io& io, hid_t file, bool with_events) {
   Handle runs = open_group(io, file, "runs");
   H5G_info_t info;
@@ -837,14 +853,11 @@ RunRecord read_run_record(const Io& io, hid_t file, bool with_events) {
   if (info.nlinks != 1)
     throw std::runtime_error("results file '" + io.file() + "': /runs holds " +
                              std::to_string(info.nlinks) + " entries, not one run");
-  const ssize_t length = H5Lget_name_by_idx(runs, ".", H5_INDEX_NAME, H5_ITER_INC, 0, nullptr, 0,
-                                            H5P_DEFAULT);
-  if (length < 0) io.fail("reading the run's name in /runs");
-  std::string name(static_cast<std::size_t>(length) + 1, '\0');
-  if (H5Lget_name_by_idx(runs, ".", H5_INDEX_NAME, H5_ITER_INC, 0, name.data(), name.size(),
-                         H5P_DEFAULT) < 0)
-    io.fail("reading the run's name in /runs");
-  name.resize(static_cast<std::size_t>(length));
+  return read_run_group(io, file, runs, run_name(io, runs, 0), with_events);
+}
+
+RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string& name,
+                         bool with_events) {
   Handle run = open_group(io, runs, name);
 
   RunRecord rec;
@@ -1159,6 +1172,37 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
     write_events(io, run, summary.events);
   }
   part.commit();
+}
+
+StudyFileContents read_study_file(const std::string& path) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const Io io(path);
+  Handle file = open_file(io);
+  StudyFileContents out;
+  for (auto [field, name] :
+       {std::pair{&out.provenance.study_path, "study_path"},
+        std::pair{&out.provenance.study_text, "study_text"},
+        std::pair{&out.provenance.study_hash, "study_hash"},
+        std::pair{&out.provenance.engine_version, "engine_version"},
+        std::pair{&out.provenance.git_revision, "git_revision"},
+        std::pair{&out.provenance.created, "created"},
+        std::pair{&out.provenance.command_line, "command_line"},
+        std::pair{&out.format, "format"}})
+    *field = read_string(io, file, name);
+  Handle runs = open_group(io, file, "runs");
+  H5G_info_t info;
+  io.check(H5Gget_info(runs, &info), "listing /runs");
+  std::vector<RunRecord> records;
+  for (hsize_t k = 0; k < info.nlinks; ++k)
+    records.push_back(read_run_group(io, file, runs, run_name(io, runs, k), false));
+  std::sort(records.begin(), records.end(),
+            [](const RunRecord& a, const RunRecord& b) { return a.index < b.index; });
+  for (auto& r : records) {
+    out.runs.push_back(std::move(r.summary));
+    out.swept.push_back(std::move(r.swept));
+  }
+  return out;
 }
 
 RunSummary read_run_summary(const std::string& path) {

@@ -64,4 +64,27 @@ TEST(CliCheck, InfeasibleLoadSaysWhichWirePushes) {
   EXPECT_NE(o.text.find("would have to push"), std::string::npos) << o.text;
 }
 
+TEST(CliInspect, ShowsProvenanceAndEveryRunOfAStudyFile) {
+  const std::string dir = ::testing::TempDir();
+  {
+    std::ofstream s(dir + "/insp.toml");
+    s << "[study]\nname = \"insp\"\n[reference]\nstart = [0.5, 1, 1, 0, 0, 0]\n"
+         "goal = [0.7, 1.2, 1, 0, 0, 0.1]\nduration = 0.5\n[solver]\nhorizon = 0.5\n"
+         "[[sweep]]\nkey = \"controller.kind\"\nvalues = [\"adaptive\", \"robust\"]\n";
+  }
+  const std::string out = dir + "/insp.h5";
+  std::remove(out.c_str());
+  const Output r = run("run " + dir + "/insp.toml -o " + out + " -q");
+  ASSERT_EQ(r.status, 0) << r.text;
+  const Output o = run("inspect " + out + " --study");
+  EXPECT_EQ(o.status, 0) << o.text;
+  EXPECT_NE(o.text.find("wiresim-study-1, 2 runs"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("run-00000  adaptive"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("run-00001  robust/filippov"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("name = \"insp\""), std::string::npos) << o.text;  // the study text
+  const Output bad = run("inspect " + dir + "/insp.toml");
+  EXPECT_EQ(bad.status, 2) << bad.text;
+  EXPECT_NE(bad.text.find("insp.toml"), std::string::npos) << bad.text;
+}
+
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "wiresim/results.hpp"
@@ -36,6 +37,16 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
 
 /// Reads back the summary of a run file (for resume and for assembling the summary table).
 RunSummary read_run_summary(const std::string& path);
+
+/// What `wiresim inspect` shows of a study file: its provenance and every run's summary (in
+/// run order) with its swept values. Throws std::runtime_error naming the file.
+struct StudyFileContents {
+  Provenance provenance;
+  std::string format;
+  std::vector<RunSummary> runs;
+  std::vector<std::vector<std::pair<std::string, std::string>>> swept;
+};
+StudyFileContents read_study_file(const std::string& path);
 
 /// The study file assembled run by run while a study runs (so no serial tail at the end): it
 /// is `output + ".part"` until finish() commits it; destroyed unfinished, the .part is removed.

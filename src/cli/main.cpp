@@ -7,11 +7,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <set>
 
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
 #include "wiresim/results.hpp"
+#include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/version.hpp"
 #ifdef WIRESIM_HAVE_TUNER
@@ -70,24 +72,24 @@ int cmd_check(const std::string& path) {
   return all_feasible ? 0 : 1;
 }
 
-void print_summary_table(const Study& study, const BatchReport& rep) {
+/// The summary table; `labels[i]` names run i's controller.
+void print_summary_table(const std::vector<RunSummary>& runs,
+                         const std::vector<std::string>& labels) {
   std::printf("\n%-10s %-17s %-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run",
               "controller", "status", "rms|e_x|", "max|e_x|", "rms|e_th|", "max|e_th|", "min t[N]",
               "events", "slide[s]", "steps", "rhs", "wall[ms]");
   std::printf("%-10s %-17s %-13s %10s %10s %10s %10s\n", "", "", "", "m", "m", "rad", "rad");
-  for (const RunSummary& s : rep.summaries) {
-    const RunSpec* spec = nullptr;
-    for (const auto& r : study.runs)
-      if (r.id == s.id) spec = &r;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const RunSummary& s = runs[i];
     double slide = 0.0;
     for (double v : s.sliding_time) slide += v;
     std::printf("%-10s %-17s %-13s %10.3e %10.3e %10.3e %10.3e %9.2f %6ld %8.2f %7ld %8ld %8.1f\n",
-                s.id.c_str(), spec ? kind_name(spec->scenario) : "?", to_string(s.status),
-                s.metrics.rms_position, s.metrics.max_position, s.metrics.rms_attitude,
-                s.metrics.max_attitude, s.assumptions.min_tension, s.stats.events, slide,
-                s.stats.steps, s.stats.rhs_evals, s.wall_time * 1e3);
+                s.id.c_str(), labels[i].c_str(), to_string(s.status), s.metrics.rms_position,
+                s.metrics.max_position, s.metrics.rms_attitude, s.metrics.max_attitude,
+                s.assumptions.min_tension, s.stats.events, slide, s.stats.steps, s.stats.rhs_evals,
+                s.wall_time * 1e3);
   }
-  for (const RunSummary& s : rep.summaries) {
+  for (const RunSummary& s : runs) {
     if (s.status != RunStatus::ok) std::printf("  %s: %s\n", s.id.c_str(), s.message.c_str());
     const Assumptions& a = s.assumptions;
     if (!a.wires_pulling)
@@ -135,7 +137,16 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
   const BatchReport rep = run_study(study, opt);
-  if (!quiet || rep.failed > 0) print_summary_table(study, rep);
+  if (!quiet || rep.failed > 0) {
+    std::map<std::string, const RunSpec*> by_id;
+    for (const auto& r : study.runs) by_id[r.id] = &r;
+    std::vector<std::string> labels;
+    for (const auto& s : rep.summaries) {
+      const auto it = by_id.find(s.id);
+      labels.emplace_back(it != by_id.end() ? kind_name(it->second->scenario) : "?");
+    }
+    print_summary_table(rep.summaries, labels);
+  }
   if (rep.interrupted) {
     std::fprintf(stderr,
                  "wiresim: interrupted: %d of %d runs done and kept in %s; finish with "
@@ -155,6 +166,34 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
               rep.failed, rep.wall_time, rep.output.c_str());
   return rep.failed > 0 ? 3 : 0;
+}
+
+// wiresim inspect: what a result file holds (provenance, the summary of every run).
+int cmd_inspect(const std::string& path, bool show_study) {
+  const StudyFileContents f = read_study_file(path);
+  const Provenance& p = f.provenance;
+  std::printf("%s: %s, %zu runs\n", path.c_str(), f.format.c_str(), f.runs.size());
+  std::printf("study      %s\nengine     wiresim %s (%s)\ncreated    %s\ncommand    %s\n",
+              p.study_path.c_str(), p.engine_version.c_str(), p.git_revision.c_str(),
+              p.created.c_str(), p.command_line.c_str());
+  std::vector<std::string> labels;
+  for (const auto& swept : f.swept) {
+    std::string kind = "-", sgn;
+    for (const auto& [k, v] : swept) {
+      if (k == "controller.kind") kind = v;
+      if (k == "controller.sgn") sgn = v;
+    }
+    // The same names as `run` prints (kind_name), from the swept values when they were swept.
+    if (sgn == "sampled")
+      labels.push_back(kind + "/sampled");
+    else if (kind == "robust")
+      labels.push_back(sgn == "boundary_layer" ? "robust/layer" : "robust/filippov");
+    else
+      labels.push_back(kind);
+  }
+  print_summary_table(f.runs, labels);
+  if (show_study) std::printf("\n--- study text ---\n%s", p.study_text.c_str());
+  return 0;
 }
 
 #ifdef WIRESIM_HAVE_TUNER
@@ -240,9 +279,18 @@ int main(int argc, char** argv) {
   tune->add_flag("--progress", tune_progress, "Ceres' per-iteration log");
 #endif
 
+  std::string inspect_path;
+  bool show_study = false;
+  auto* inspect = app.add_subcommand("inspect", "show a result file: provenance and run summaries");
+  inspect->add_option("results", inspect_path, "study file (HDF5)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  inspect->add_flag("--study", show_study, "also print the study file's text");
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (*check) return cmd_check(check_path);
+    if (*inspect) return cmd_inspect(inspect_path, show_study);
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
 #endif
