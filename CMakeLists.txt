@@ -32,13 +32,14 @@ if(WIRESIM_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# Engine version and git revision for provenance in every result file.
-execute_process(COMMAND git -C "${CMAKE_SOURCE_DIR}" describe --always --dirty
-                OUTPUT_VARIABLE WIRESIM_GIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT WIRESIM_GIT)
-  set(WIRESIM_GIT "unknown")
-endif()
-configure_file(src/version.hpp.in "${CMAKE_BINARY_DIR}/generated/wiresim/version.hpp" @ONLY)
+# Engine version and git revision for provenance in every result file, refreshed at every
+# build (cmake/version.cmake), so a build after new commits records the right revision.
+set(WIRESIM_VERSION_HEADER "${CMAKE_BINARY_DIR}/generated/wiresim/version.hpp")
+add_custom_target(wiresim_version
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR} -DOUT=${WIRESIM_VERSION_HEADER}
+          -DVERSION=${PROJECT_VERSION} -P ${CMAKE_SOURCE_DIR}/cmake/version.cmake
+  BYPRODUCTS ${WIRESIM_VERSION_HEADER}
+  COMMENT "wiresim version header")
 
 # The model: pure functions of state and parameters (Eigen only; no TOML, no HDF5, no CVODE).
 add_library(wiresim_core
@@ -63,6 +64,7 @@ add_library(wiresim_lib
   src/simulation.cpp
   src/batch.cpp
 )
+add_dependencies(wiresim_lib wiresim_version)
 target_link_libraries(wiresim_lib PUBLIC
   wiresim_core
   tomlplusplus::tomlplusplus
