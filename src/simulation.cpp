@@ -326,10 +326,9 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
     }
     if (!output) return;
     const Evaluation ev = sys.evaluate(t, y, true);
-    const WireFrame frame = wire_frame(s.geometry, q.head<3>(), ev.ts.rotation);
-    const double cond = condition_estimate(distribution_matrix(frame));
+    const double cond = condition_estimate(ev.b);
     as.worst_condition = std::max(as.worst_condition, cond);
-    const auto wires = solve_wires(s.geometry, frame, ev.u);
+    const auto wires = solve_wires(s.geometry, ev.frame, ev.u);
     Vec3 ten, lam, len;
     for (int i = 0; i < 3; ++i) {
       ten(i) = wires[i].signed_tension;
@@ -418,13 +417,11 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
   // The commanded tensions jump where a mode changes or a controller sample is taken; a sign
   // change across such a jump is not a root CVODE can see (it happens between two
   // integrations), so the wires and trolleys are checked directly after every restart.
-  std::array<int, 3> wire_sign{0, 0, 0};     // +1 pulling, -1 pushing, 0 not known yet
-  std::array<int, 3> trolley_in{-1, -1, -1}; // 1 within its travel, 0 outside, -1 not known
+  std::array<int, 3> wire_sign{0, 0, 0};      // +1 pulling, -1 pushing, 0 not known yet
+  std::array<int, 3> trolley_in{-1, -1, -1};  // 1 within its travel, 0 outside, -1 not known
   auto check_wires = [&](double t0) {
     const Evaluation ev = sys.evaluate(t0, y, true);
-    const Eigen::Map<const Vec6> q(y);
-    const auto wires =
-        solve_wires(s.geometry, wire_frame(s.geometry, q.head<3>(), ev.ts.rotation), ev.u);
+    const auto wires = solve_wires(s.geometry, ev.frame, ev.u);
     for (int i = 0; i < 3; ++i) {
       if (wires[i].degeneracy != WireDegeneracy::none) continue;
       const int sign = wires[i].signed_tension < 0 ? -1 : 1;

@@ -34,6 +34,8 @@ struct Evaluation {
   Vec6 nu_dot;
   Vec9 u;  ///< commanded tension vectors
   Wrench load;
+  WireFrame frame;  ///< with_tensions (and sampled): the wires at this pose
+  Mat9 b;           ///< with_tensions: the distribution matrix B at this pose
 };
 
 class ClosedLoop {
@@ -99,9 +101,10 @@ class ClosedLoop {
     ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
     if (sampled_) {
       // Zero-order hold of the tension vectors commanded at the last sample.
-      const WireFrame frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+      ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+      if (with_tensions) ev.b = distribution_matrix(ev.frame);
       ev.u = held_u_;
-      ev.wrench = applied_wrench(frame, held_u_);
+      ev.wrench = applied_wrench(ev.frame, held_u_);
       ev.sigma = sigma_;
       ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
       ev.ctrl.k.setZero();
@@ -112,7 +115,11 @@ class ClosedLoop {
     if (switching_) ev.sigma = switching_values(ev, nu);
     ev.wrench = ev.ctrl.w0 - ev.ctrl.k.cwiseProduct(ev.sigma);
     ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
-    if (with_tensions) ev.u = tensions(q, ev.ts.rotation, ev.wrench);
+    if (with_tensions) {
+      ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+      ev.b = distribution_matrix(ev.frame);
+      ev.u = wire_tension_vectors(ev.b, ev.wrench);
+    }
     return ev;
   }
 
@@ -162,9 +169,7 @@ class ClosedLoop {
   void roots(double t, const double* y, double* g) const {
     const Evaluation ev = evaluate(t, y, true);
     for (int i = 0; i < 6; ++i) g[kRootComponents + i] = component_root(ev, i);
-    const Eigen::Map<const Vec6> q(y);
-    const WireFrame frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
-    const auto wires = solve_wires(s_.geometry, frame, ev.u);
+    const auto wires = solve_wires(s_.geometry, ev.frame, ev.u);
     for (int i = 0; i < 3; ++i) {
       const Rail& rail = s_.geometry.rails[i];
       const bool ok = wires[i].degeneracy == WireDegeneracy::none;
