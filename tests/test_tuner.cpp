@@ -23,9 +23,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const char* kTrainStudy = R"(
+// A small boundary-layer study on the paper rails: the training and validation sets differ
+// in name, tolerance and body weights.
+std::string tiny_study(const std::string& name, const std::string& solver_extra,
+                       const std::string& weights) {
+  return R"(
 [study]
-name = "tiny_train"
+name = ")" +
+         name + R"("
 [geometry]
 file = ")" WIRESIM_SOURCE_DIR R"(/data/paper_rails.toml"
 [reference]
@@ -42,40 +47,18 @@ sgn = "boundary_layer"
 source = "envelope"
 [solver]
 horizon = 2.0
-rtol = 1e-10
-atol = 1e-13
-[output]
+)" + solver_extra +
+         R"([output]
 interval = 0.02
 [[sweep]]
 key = "loads.body_weight"
-values = [600.0, 1000.0]
-)";
+values = )" +
+         weights + "\n";
+}
 
-const char* kValidStudy = R"(
-[study]
-name = "tiny_valid"
-[geometry]
-file = ")" WIRESIM_SOURCE_DIR R"(/data/paper_rails.toml"
-[reference]
-start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
-goal = [1.5, 2.0, 1.0, 0.02, 0.05, 0.1]
-duration = 1.5
-[loads]
-model = "gait"
-cadence = 1.8
-[controller]
-kind = "robust"
-sgn = "boundary_layer"
-[controller.robust_bounds]
-source = "envelope"
-[solver]
-horizon = 2.0
-[output]
-interval = 0.02
-[[sweep]]
-key = "loads.body_weight"
-values = [800.0]
-)";
+const std::string kTrainStudy =
+    tiny_study("tiny_train", "rtol = 1e-10\natol = 1e-13\n", "[600.0, 1000.0]");
+const std::string kValidStudy = tiny_study("tiny_valid", "", "[800.0]");
 
 // Low starting gains, so there is something to gain; an effort penalty so that the upper
 // bound is not free.
@@ -226,8 +209,8 @@ TEST(Tuner, TunedGainsIncludedByAStudyReproduceTheReportedObjective) {
 }
 
 TEST(Tuner, VariableNamingNoGainIsAnErrorWithTheNearestGain) {
-  const std::string e =
-      load_error("badkey", replace(kTune, "\"controller.kd.position\"", "\"controller.kd.postion\""));
+  const std::string e = load_error(
+      "badkey", replace(kTune, "\"controller.kd.position\"", "\"controller.kd.postion\""));
   EXPECT_NE(e.find("tune.toml:12:7: key 'tune.variable[0].key'"), std::string::npos) << e;
   EXPECT_NE(e.find("did you mean 'controller.kd.position'"), std::string::npos) << e;
 }
@@ -261,8 +244,8 @@ TEST(Tuner, EmptyOrMissingTrainingSetIsAnError) {
 
 TEST(Tuner, ScenarioFailingAtTheStartingGainsIsAnError) {
   // A step budget of 50 steps: the run fails (solver_failure) before the horizon.
-  const fs::path dir =
-      scratch("failstart", kTune, replace(kTrainStudy, "horizon = 2.0", "horizon = 2.0\nmax_steps = 50"));
+  const fs::path dir = scratch(
+      "failstart", kTune, replace(kTrainStudy, "horizon = 2.0", "horizon = 2.0\nmax_steps = 50"));
   const TuneSpec spec = load_tune((dir / "tune.toml").string());
   TuneOptions opt;
   opt.compare_gradients = false;
