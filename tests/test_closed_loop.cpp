@@ -219,7 +219,7 @@ TEST_P(Convergence, ErrorAgainstTightSolutionFallsWithTolerance) {
   s.initial.pose_offset << 0.01, 0.0, -0.01, 0.0, 0.01, 0.0;
   s.solver.horizon = 3.0;
   s.output.interval = 0.01;
-  auto final_pose = [&](double rtol) {
+  auto trajectory = [&](double rtol) {
     Scenario t = s;
     t.solver.rtol = rtol;
     t.solver.atol = rtol * 1e-3;
@@ -228,10 +228,10 @@ TEST_P(Convergence, ErrorAgainstTightSolutionFallsWithTolerance) {
     const Channel& q = channel(r, "q");
     return std::vector<double>(q.data.begin(), q.data.end());
   };
-  const std::vector<double> ref = final_pose(1e-11);
+  const std::vector<double> ref = trajectory(1e-11);
   std::vector<double> errors;
   for (double rtol : {1e-4, 1e-6, 1e-8}) {
-    const std::vector<double> q = final_pose(rtol);
+    const std::vector<double> q = trajectory(rtol);
     ASSERT_EQ(q.size(), ref.size());
     double e = 0;
     for (std::size_t k = 0; k < q.size(); ++k) e = std::max(e, std::abs(q[k] - ref[k]));
