@@ -51,6 +51,7 @@ add_library(wiresim_core
   src/loads.cpp
   src/scenario.cpp
   src/feasibility.cpp
+  src/switching.cpp
 )
 target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/generated")
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
@@ -62,6 +63,8 @@ add_library(wiresim_lib
   src/results_file.cpp
   src/controller.cpp
   src/simulation.cpp
+  src/integrator_cvode.cpp
+  src/observers.cpp
   src/batch.cpp
 )
 add_dependencies(wiresim_lib wiresim_version)

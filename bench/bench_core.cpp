@@ -60,15 +60,16 @@ void rhs_eval(benchmark::State& state, ControllerKind kind, SwitchRealisation r)
   s.controller.kind = kind;
   s.controller.realisation = r;
   ClosedLoop sys(s);
+  auto ctx = sys.make_context();
   std::array<double, 32> y{}, ydot{};
-  sys.initial_state(y.data());
-  ClosedLoop::ModeChange ch[6];
-  sys.decide_modes(0.0, y.data(), 0, true, ch);
-  if (sys.sampled()) sys.sample(0.0, y.data(), 1e-3);
+  sys.initial_state(ctx, y.data());
+  ModeChange ch[6];
+  sys.decide_modes(ctx, 0.0, y.data(), 0, true, ch);
+  if (sys.sampled()) sys.sample(ctx, 0.0, y.data(), 1e-3);
   y[6] = 0.1;  // some velocity
   double t = 1.0;
   for (auto _ : state) {
-    sys.rhs(t, y.data(), ydot.data());
+    sys.rhs(ctx, t, y.data(), ydot.data());
     benchmark::DoNotOptimize(ydot);
   }
 }

@@ -67,19 +67,20 @@ TEST_P(RhsAllocation, RightHandSideAndRootsAllocateNothing) {
   s.controller.realisation = GetParam();
   s.loads.model = LoadModel::gait;  // table lookups, walking frame, lever arms
   ClosedLoop sys(s);
+  auto ctx = sys.make_context();
   std::array<double, 32> y{}, ydot{}, g{};
-  sys.initial_state(y.data());
-  ClosedLoop::ModeChange changes[6];
-  sys.decide_modes(0.0, y.data(), 0, true, changes);  // sliding set (Filippov) non-empty
+  sys.initial_state(ctx, y.data());
+  ModeChange changes[6];
+  sys.decide_modes(ctx, 0.0, y.data(), 0, true, changes);  // sliding set (Filippov) non-empty
   if (GetParam() == SwitchRealisation::filippov) {
-    EXPECT_NE(sys.sliding(), 0u);
+    EXPECT_NE(ctx.modes.sliding, 0u);
   }
-  if (sys.sampled()) sys.sample(0.0, y.data(), 1e-3);
-  sys.rhs(0.1, y.data(), ydot.data());  // warm-up: statics
+  if (sys.sampled()) sys.sample(ctx, 0.0, y.data(), 1e-3);
+  sys.rhs(ctx, 0.1, y.data(), ydot.data());  // warm-up: statics
   const long n = allocations_during([&] {
     for (int k = 0; k < 200; ++k) {
-      sys.rhs(0.01 * k, y.data(), ydot.data());
-      sys.roots(0.01 * k, y.data(), g.data());
+      sys.rhs(ctx, 0.01 * k, y.data(), ydot.data());
+      sys.roots(ctx, 0.01 * k, y.data(), g.data());
     }
   });
   EXPECT_EQ(n, 0);

@@ -1,0 +1,219 @@
+// CVODE behind the integrator layer (integrator.hpp), in the shape of the SUNDIALS examples:
+// one SUNContext per integration, every resource owned, every flag checked.
+#include <cvode/cvode.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <cmath>
+
+#include "wiresim/integrator.hpp"
+
+namespace wiresim {
+
+namespace {
+
+void check(int flag, const char* call) {
+  if (flag < 0) throw IntegratorError(call, flag, CVodeGetReturnFlagName(flag));
+}
+
+void error_callback(int, const char* module, const char* function, char* msg, void* data) {
+  auto* out = static_cast<std::string*>(data);
+  *out = std::string(module) + "/" + function + ": " + msg;
+}
+
+int rhs_callback(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  const int r = sys->rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), sys->user);
+  if (r != 0) return r;
+  const double* d = N_VGetArrayPointer(ydot);
+  for (int i = 0; i < sys->size; ++i)
+    if (!std::isfinite(d[i])) return 1;  // recoverable: CVODE retries with a smaller step
+  return 0;
+}
+
+int root_callback(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  const int r = sys->root_values(t, N_VGetArrayPointer(y), g, sys->user);
+  if (r != 0) return r < 0 ? r : -1;
+  for (int i = 0; i < sys->roots; ++i)
+    if (!std::isfinite(g[i])) return -1;  // a NaN in a root function is an error
+  return 0;
+}
+
+int jac_callback(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* user, N_Vector,
+                 N_Vector, N_Vector) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
+                       sys->user);
+}
+
+}  // namespace
+
+struct CvodeIntegrator::Impl {
+  OdeSystem sys;
+  IntegratorOptions opt;
+  SUNContext ctx = nullptr;
+  N_Vector y = nullptr;
+  N_Vector dense = nullptr;
+  N_Vector atol = nullptr;
+  SUNMatrix jac = nullptr;
+  SUNLinearSolver ls = nullptr;
+  void* mem = nullptr;
+  std::string message;    // CVODE's own words for its last error
+  SolverStatistics done;  // counters of the finished segments
+
+  ~Impl() {
+    if (mem) CVodeFree(&mem);
+    if (ls) SUNLinSolFree(ls);
+    if (jac) SUNMatDestroy(jac);
+    if (atol) N_VDestroy(atol);
+    if (dense) N_VDestroy(dense);
+    if (y) N_VDestroy(y);
+    if (ctx) SUNContext_Free(&ctx);
+  }
+
+  // Adds the counters of the present segment (since CVodeInit/CVodeReInit) to `st`.
+  void add_segment(SolverStatistics& st) const {
+    long v = 0;
+    check(CVodeGetNumSteps(mem, &v), "CVodeGetNumSteps"), st.steps += v;
+    check(CVodeGetNumRhsEvals(mem, &v), "CVodeGetNumRhsEvals"), st.rhs_evals += v;
+    check(CVodeGetNumLinRhsEvals(mem, &v), "CVodeGetNumLinRhsEvals"), st.rhs_evals += v;
+    check(CVodeGetNumJacEvals(mem, &v), "CVodeGetNumJacEvals"), st.jac_evals += v;
+    check(CVodeGetNumLinSolvSetups(mem, &v), "CVodeGetNumLinSolvSetups"), st.lin_setups += v;
+    check(CVodeGetNumNonlinSolvIters(mem, &v), "CVodeGetNumNonlinSolvIters"), st.nonlin_iters += v;
+    check(CVodeGetNumNonlinSolvConvFails(mem, &v), "CVodeGetNumNonlinSolvConvFails"),
+        st.nonlin_conv_fails += v;
+    check(CVodeGetNumErrTestFails(mem, &v), "CVodeGetNumErrTestFails"), st.err_test_fails += v;
+    check(CVodeGetNumGEvals(mem, &v), "CVodeGetNumGEvals"), st.root_evals += v;
+    double h = 0;
+    check(CVodeGetLastStep(mem, &h), "CVodeGetLastStep");
+    if (h > 0) st.last_step = h;
+  }
+};
+
+CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  m.sys = system;
+  m.opt = options;
+  if (options.sensitivities)
+    throw std::invalid_argument("forward sensitivities (CVODES) are not available yet");
+  if (options.jacobian == JacobianKind::exact && !system.jacobian)
+    throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
+  if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
+    throw std::invalid_argument("atol_vector does not have one entry per state");
+  if (SUNContext_Create(nullptr, &m.ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
+  m.y = N_VNew_Serial(system.size, m.ctx);
+  m.mem = CVodeCreate(options.method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, m.ctx);
+  if (!m.y || !m.mem) throw std::runtime_error("CVODE allocation failed");
+}
+
+CvodeIntegrator::~CvodeIntegrator() = default;
+
+double* CvodeIntegrator::state() { return N_VGetArrayPointer(impl_->y); }
+int CvodeIntegrator::size() const { return impl_->sys.size; }
+
+void CvodeIntegrator::initialise(double t0) {
+  Impl& m = *impl_;
+  check(CVodeInit(m.mem, rhs_callback, t0, m.y), "CVodeInit");
+  check(CVodeSetUserData(m.mem, &m.sys), "CVodeSetUserData");
+  check(CVodeSetErrHandlerFn(m.mem, error_callback, &m.message), "CVodeSetErrHandlerFn");
+  if (m.opt.atol_vector.empty()) {
+    check(CVodeSStolerances(m.mem, m.opt.rtol, m.opt.atol), "CVodeSStolerances");
+  } else {
+    m.atol = N_VNew_Serial(m.sys.size, m.ctx);
+    if (!m.atol) throw std::runtime_error("N_VNew_Serial failed");
+    for (int i = 0; i < m.sys.size; ++i) N_VGetArrayPointer(m.atol)[i] = m.opt.atol_vector[i];
+    check(CVodeSVtolerances(m.mem, m.opt.rtol, m.atol), "CVodeSVtolerances");
+  }
+  m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
+  m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+  if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
+  check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
+  if (m.opt.jacobian == JacobianKind::exact)
+    check(CVodeSetJacFn(m.mem, jac_callback), "CVodeSetJacFn");
+  if (m.opt.max_step > 0) check(CVodeSetMaxStep(m.mem, m.opt.max_step), "CVodeSetMaxStep");
+  if (m.sys.roots > 0) {
+    check(CVodeRootInit(m.mem, m.sys.roots, root_callback), "CVodeRootInit");
+    check(CVodeSetNoInactiveRootWarn(m.mem), "CVodeSetNoInactiveRootWarn");
+  }
+  m.dense = N_VClone(m.y);
+  if (!m.dense) throw std::runtime_error("N_VClone failed");
+}
+
+void CvodeIntegrator::set_root_directions(const int* directions) {
+  // CVODE takes a non-const array; it copies it.
+  int dir[64];
+  for (int i = 0; i < impl_->sys.roots; ++i) dir[i] = directions[i];
+  check(CVodeSetRootDirection(impl_->mem, dir), "CVodeSetRootDirection");
+}
+
+void CvodeIntegrator::set_stop_time(double t) {
+  check(CVodeSetStopTime(impl_->mem, t), "CVodeSetStopTime");
+}
+
+void CvodeIntegrator::set_initial_step(double h) {
+  check(CVodeSetInitStep(impl_->mem, h), "CVodeSetInitStep");
+}
+
+StepResult CvodeIntegrator::step(double tout, double t_now) {
+  StepResult r;
+  double tret = t_now;
+  const int flag = CVode(impl_->mem, tout, impl_->y, &tret, CV_ONE_STEP);
+  r.t = tret;
+  if (flag < 0) {
+    r.outcome = StepOutcome::failure;
+    r.flag_name = CVodeGetReturnFlagName(flag);
+  } else if (flag == CV_ROOT_RETURN) {
+    r.outcome = StepOutcome::root;
+  } else if (flag == CV_TSTOP_RETURN) {
+    r.outcome = StepOutcome::stop_time;
+  }
+  return r;
+}
+
+void CvodeIntegrator::root_info(int* out) const {
+  check(CVodeGetRootInfo(impl_->mem, out), "CVodeGetRootInfo");
+}
+
+const double* CvodeIntegrator::interpolate(double t) {
+  check(CVodeGetDky(impl_->mem, t, 0, impl_->dense), "CVodeGetDky");
+  return N_VGetArrayPointer(impl_->dense);
+}
+
+void CvodeIntegrator::restart(double t) {
+  impl_->add_segment(impl_->done);
+  check(CVodeReInit(impl_->mem, t, impl_->y), "CVodeReInit");
+}
+
+long CvodeIntegrator::total_steps() const {
+  long v = 0;
+  check(CVodeGetNumSteps(impl_->mem, &v), "CVodeGetNumSteps");
+  return impl_->done.steps + v;
+}
+
+double CvodeIntegrator::last_step() const {
+  double h = 0;
+  check(CVodeGetLastStep(impl_->mem, &h), "CVodeGetLastStep");
+  return h;
+}
+
+void CvodeIntegrator::statistics(SolverStatistics& stats) const {
+  SolverStatistics s = impl_->done;
+  impl_->add_segment(s);
+  stats.steps = s.steps;
+  stats.rhs_evals = s.rhs_evals;
+  stats.jac_evals = s.jac_evals;
+  stats.lin_setups = s.lin_setups;
+  stats.nonlin_iters = s.nonlin_iters;
+  stats.nonlin_conv_fails = s.nonlin_conv_fails;
+  stats.err_test_fails = s.err_test_fails;
+  stats.root_evals = s.root_evals;
+  stats.last_step = s.last_step;
+}
+
+const std::string& CvodeIntegrator::last_message() const { return impl_->message; }
+
+}  // namespace wiresim

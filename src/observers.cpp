@@ -1,0 +1,254 @@
+// The observers of a run (observers.hpp).
+#include "wiresim/observers.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string_view>
+
+namespace wiresim {
+
+// --- MetricAccumulator -------------------------------------------------------------------------
+
+void MetricAccumulator::add(TrackingMetrics& m, double t, double tf, double pos, double att) {
+  sum_pos_ += pos * pos;
+  sum_att_ += att * att;
+  ++n_;
+  m.max_position = std::max(m.max_position, pos);
+  m.max_attitude = std::max(m.max_attitude, att);
+  if (t <= tf + 1e-12) {
+    sum_pos_m_ += pos * pos;
+    sum_att_m_ += att * att;
+    ++n_m_;
+    m.max_position_manoeuvre = std::max(m.max_position_manoeuvre, pos);
+    m.max_attitude_manoeuvre = std::max(m.max_attitude_manoeuvre, att);
+  }
+  m.final_position = pos;
+  m.final_attitude = att;
+}
+
+void MetricAccumulator::finish(TrackingMetrics& m) const {
+  if (n_ > 0) {
+    m.rms_position = std::sqrt(sum_pos_ / n_);
+    m.rms_attitude = std::sqrt(sum_att_ / n_);
+  }
+  if (n_m_ > 0) {
+    m.rms_position_manoeuvre = std::sqrt(sum_pos_m_ / n_m_);
+    m.rms_attitude_manoeuvre = std::sqrt(sum_att_m_ / n_m_);
+  }
+}
+
+// --- WireMonitor -------------------------------------------------------------------------------
+
+void WireMonitor::note_tension(double t, int wire, double tension) {
+  if (tension < as_.min_tension) {
+    as_.min_tension = tension;
+    as_.min_tension_wire = wire;
+    as_.min_tension_time = t;
+  }
+}
+
+void WireMonitor::on_sample(double t, const std::array<WireState, 3>& wires, double cond_b) {
+  as_.worst_condition = std::max(as_.worst_condition, cond_b);
+  for (int i = 0; i < 3; ++i) {
+    const double lam = wires[i].trolley;
+    note_tension(t, i, wires[i].signed_tension);
+    if (wires[i].degeneracy != WireDegeneracy::none || wires[i].signed_tension < 0)
+      as_.wires_pulling = false;
+    const Rail& rail = g_.rails[i];
+    as_.trolley_min(i) = std::min(as_.trolley_min(i), lam);
+    as_.trolley_max(i) = std::max(as_.trolley_max(i), lam);
+    if (lam < rail.travel_min || lam > rail.travel_max) as_.trolleys_on_rails = false;
+  }
+}
+
+void WireMonitor::on_restart(double t, const std::array<WireState, 3>& wires) {
+  for (int i = 0; i < 3; ++i) {
+    if (wires[i].degeneracy != WireDegeneracy::none) continue;
+    const int sign = wires[i].signed_tension < 0 ? -1 : 1;
+    if (wire_sign_[i] != 0 && sign != wire_sign_[i])
+      events_.add(t, sign < 0 ? EventKind::wire_push : EventKind::wire_pull, i,
+                  wires[i].signed_tension);
+    wire_sign_[i] = sign;
+    note_tension(t, i, wires[i].signed_tension);
+    if (sign < 0) as_.wires_pulling = false;
+    const Rail& rail = g_.rails[i];
+    const double lam = wires[i].trolley;
+    const int in = lam >= rail.travel_min && lam <= rail.travel_max ? 1 : 0;
+    if (trolley_in_[i] >= 0 && in != trolley_in_[i])
+      events_.add(t, in ? EventKind::trolley_back : EventKind::trolley_limit, i, lam);
+    trolley_in_[i] = in;
+    if (!in) as_.trolleys_on_rails = false;
+    as_.trolley_min(i) = std::min(as_.trolley_min(i), lam);
+    as_.trolley_max(i) = std::max(as_.trolley_max(i), lam);
+  }
+}
+
+void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
+  if (kind == WitnessKind::wire_tension) {
+    const bool push = sign < 0;
+    events_.add(t, push ? EventKind::wire_push : EventKind::wire_pull, i, 0.0);
+    wire_sign_[i] = push ? -1 : 1;
+    if (push) {
+      as_.wires_pulling = false;
+      note_tension(t, i, 0.0);
+    }
+    return;
+  }
+  if (kind == WitnessKind::trolley_min || kind == WitnessKind::trolley_max) {
+    const bool leaves = sign < 0;  // the distance to the end of the travel falls through 0
+    trolley_in_[i] = leaves ? 0 : 1;
+    if (leaves) as_.trolleys_on_rails = false;
+    const Rail& rail = g_.rails[i];
+    events_.add(t, leaves ? EventKind::trolley_limit : EventKind::trolley_back, i,
+                kind == WitnessKind::trolley_min ? rail.travel_min : rail.travel_max);
+  }
+}
+
+// --- BoundsMonitor -----------------------------------------------------------------------------
+
+void BoundsMonitor::on_grid(double t) {
+  if (law_.n_robust == 0) return;
+  const ParamVec p_true = parameter_vector(law_.layout, s_.body, load_.at(t));
+  for (int r = 0; r < law_.n_robust; ++r) {
+    const int j = law_.robust[r];
+    const double dev = std::abs(p_true(j) - law_.nominal(j));
+    const double ratio = law_.bound(j) > 0 ? dev / law_.bound(j) : (dev > 0 ? 1e300 : 0.0);
+    as_.worst_bound_ratio = std::max(as_.worst_bound_ratio, ratio);
+    if (dev > law_.bound(j) * (1.0 + 1e-9) + 1e-9) as_.loads_within_bounds = false;
+  }
+}
+
+// --- Recorder ----------------------------------------------------------------------------------
+
+int Recorder::add(const char* name, const char* unit, const char* desc, int width, std::size_t n) {
+  Channel c;
+  c.name = name;
+  c.unit = unit;
+  c.description = desc;
+  c.width = width;
+  c.data.reserve(n * width);
+  channels_.push_back(std::move(c));
+  return static_cast<int>(channels_.size()) - 1;
+}
+
+Recorder::Recorder(const Scenario& s, const ControlLaw& law, std::size_t n, bool enabled,
+                   const ChannelSpec* plant_specs, int n_plant)
+    : enabled_(enabled) {
+  if (!enabled) return;
+  auto want = [&](const char* name) {
+    for (std::size_t i = 0; i < kChannelNames.size(); ++i)
+      if (std::string_view(kChannelNames[i]) == name) return ((s.output.channels >> i) & 1u) != 0;
+    return true;  // a plant channel without a selection bit is always stored
+  };
+  channels_.reserve(16 + n_plant);
+  c_t_ = add("t", "s", "time", 1, n);  // always
+  if (want("q"))
+    c_q_ = add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n);
+  if (want("q_d")) c_qd_ = add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n);
+  if (want("e")) c_e_ = add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n);
+  if (want("s"))
+    c_s_ = add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s", "sliding variable nu - nu_r", 6, n);
+  if (want("p_hat"))
+    c_p_ = add("p_hat", "layout order (kg, N, N m, kg m^2)",
+               "parameters used by the controller (adapted estimates, robust nominals)",
+               law.n_params, n);
+  if (want("u")) c_u_ = add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n);
+  if (want("tension"))
+    c_ten_ = add("tension", "N", "signed wire tensions (negative: the wire would push)", 3, n);
+  if (want("trolley"))
+    c_lam_ = add("trolley", "m", "trolley positions lambda_i along their rails", 3, n);
+  if (want("length")) c_len_ = add("length", "m", "wire lengths", 3, n);
+  if (want("sigma")) c_sig_ = add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n);
+  if (want("k")) c_k_ = add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n);
+  if (want("cond_B")) c_cond_ = add("cond_B", "1", "1-norm condition estimate of B", 1, n);
+  int width = 0;
+  first_plant_ = static_cast<int>(channels_.size());
+  for (int p = 0; p < n_plant; ++p) {
+    plant_offset_.push_back(width);
+    width += plant_specs[p].width;
+    if (want(plant_specs[p].name)) {
+      add(plant_specs[p].name, plant_specs[p].unit, plant_specs[p].description,
+          plant_specs[p].width, n);
+    } else {
+      plant_offset_.back() = -1 - plant_offset_.back();  // not stored
+    }
+  }
+  n_plant_ = n_plant;
+  plant_values_.assign(static_cast<std::size_t>(std::max(width, 1)), 0.0);
+}
+
+namespace {
+template <typename V>
+void append(std::vector<Channel>& ch, int c, const V& v) {
+  if (c < 0) return;
+  for (int i = 0; i < v.size(); ++i) ch[c].data.push_back(v(i));
+}
+}  // namespace
+
+void Recorder::record(double t, const Eigen::Map<const Vec6>& q, const Evaluation& ev,
+                      const ParamVec* p_used, const Vec3& ten, const Vec3& lam, const Vec3& len,
+                      double cond) {
+  if (!enabled_) return;
+  channels_[c_t_].data.push_back(t);
+  append(channels_, c_q_, q);
+  append(channels_, c_qd_, ev.ts.ref.q);
+  append(channels_, c_e_, ev.ts.e);
+  append(channels_, c_s_, ev.ts.s);
+  if (c_p_ >= 0 && p_used) append(channels_, c_p_, *p_used);
+  append(channels_, c_u_, ev.u);
+  append(channels_, c_ten_, ten);
+  append(channels_, c_lam_, lam);
+  append(channels_, c_len_, len);
+  append(channels_, c_sig_, ev.sigma);
+  append(channels_, c_k_, ev.ctrl.k);
+  if (c_cond_ >= 0) channels_[c_cond_].data.push_back(cond);
+  int stored = first_plant_;
+  for (int p = 0; p < n_plant_; ++p) {
+    if (plant_offset_[p] < 0) continue;
+    Channel& c = channels_[stored++];
+    const double* v = plant_values_.data() + plant_offset_[p];
+    c.data.insert(c.data.end(), v, v + c.width);
+  }
+}
+
+// --- SlidingClock, ChatteringGuard --------------------------------------------------------------
+
+void SlidingClock::account(unsigned before, unsigned after, double t) {
+  for (int i = 0; i < 6; ++i) {
+    const unsigned bit = 1u << i;
+    if (!(before & bit) && (after & bit)) since_[i] = t;
+    if ((before & bit) && !(after & bit)) time_[i] += t - since_[i];
+  }
+}
+
+bool ChatteringGuard::check(double t, std::string& message) {
+  if (std::abs(t - last_event_t_) <= 1e-12 * std::max(1.0, t)) {
+    ++events_here_;
+  } else {
+    events_here_ = 0;
+    last_event_t_ = t;
+  }
+  while (!recent_.empty() && recent_.front().first < t - solver_.chattering_window)
+    recent_.pop_front();
+  const bool stuck = events_here_ >= solver_.max_events_at_instant;
+  if (!stuck && static_cast<int>(recent_.size()) <= solver_.chattering_events) return false;
+  std::array<int, 6> count{};
+  for (const auto& r : recent_) ++count[r.second];
+  int worst = 0;
+  for (int i = 1; i < 6; ++i)
+    if (count[i] > count[worst]) worst = i;
+  char buf[240];
+  if (stuck)
+    std::snprintf(buf, sizeof buf,
+                  "surface s_%d is stuck: %d restarts at t = %.9g s without progress", worst + 1,
+                  events_here_, t);
+  else
+    std::snprintf(buf, sizeof buf,
+                  "surface s_%d chattered: %d events on it (%zu in all) in [%.6f, %.6f] s",
+                  worst + 1, count[worst], recent_.size(), recent_.front().first, t);
+  message = buf;
+  return true;
+}
+
+}  // namespace wiresim
