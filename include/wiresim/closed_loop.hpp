@@ -100,13 +100,14 @@ class ClosedLoop {
     for (int a = 0; a < layout_.estimates.size; ++a) y[layout_.estimates.offset + a] = c.p_hat(a);
   }
 
-  /// The plant's initial state from the controller's first commands (after the initial modes
-  /// and the first sample are decided): MODEL.md §10, trolleys and winches at rest there.
-  void initialise_plant(const Context& c, double* y) const {
+  /// The plant's initial state and modes from the controller's first commands (after the
+  /// initial switching modes and the first sample are decided): MODEL.md §10, trolleys and
+  /// winches at rest there.
+  void initialise_plant(Context& c, double* y) const {
     if constexpr (Plant::kStates > 0) {
-      Evaluation ev = evaluate(c, 0.0, y, true);
-      const PlantArgs<Plant> a = plant_args(c, ev, 0.0, y, true);
-      plant_.initial_state(a, y + layout_.plant.offset);
+      const Evaluation ev = evaluate(c, 0.0, y, true);
+      plant_.initial_state(plant_args(c, ev, 0.0, y, true), c.plant_modes,
+                           y + layout_.plant.offset);
     } else {
       (void)c, (void)y;
     }
@@ -313,11 +314,27 @@ class ClosedLoop {
     return clips;
   }
 
-  /// A plant-mode witness fired (WitnessAction::plant_mode): the plant changes its modes and
-  /// may reset its states. Returns whether a state was reset.
+  /// A plant-mode witness fired (WitnessAction::plant_mode): the plant changes its modes,
+  /// records its events and may reset its states. Returns whether a state was reset.
   bool plant_event(Context& c, const Witness& w, int root_sign, double t, double* y,
                    EventLog& events) const {
-    return plant_.on_witness(w, root_sign, t, c.plant_modes, y + layout_.plant.offset, events);
+    const Evaluation ev = evaluate(c, t, y, true);
+    return plant_.on_witness(plant_args(c, ev, t, y, true), w, root_sign, c.plant_modes,
+                             y + layout_.plant.offset, events);
+  }
+
+  /// Before every restart (mode change, controller sample, stop time): the plant re-checks its
+  /// modes against the new commands (a trolley at its stop leaves when its servo pulls back).
+  /// Returns whether a state was reset.
+  bool plant_restart(Context& c, double t, double* y, EventLog& events) const {
+    if constexpr (Plant::kStates > 0) {
+      const Evaluation ev = evaluate(c, t, y, true);
+      return plant_.on_restart(plant_args(c, ev, t, y, true), c.plant_modes,
+                               y + layout_.plant.offset, events);
+    } else {
+      (void)c, (void)t, (void)y, (void)events;
+      return false;
+    }
   }
 
   /// The wires as the plant has them at an evaluation made with tensions.

@@ -24,7 +24,7 @@ class IdealPlant {
   explicit IdealPlant(const Scenario& s) : s_(&s), j0_inv_(s.body.inertia.inverse()) {}
 
   Input hold(const PlantArgs<IdealPlant>&, const Vec9&) const { return {}; }
-  void initial_state(const PlantArgs<IdealPlant>&, double*) const {}
+  void initial_state(const PlantArgs<IdealPlant>&, Modes&, double*) const {}
 
   /// The wrench on the body: exactly w (B u = [w; 0]); with held u_k, [sum T_i; sum r_i x T_i]
   /// at the present pose (eq. 5, top rows).
@@ -57,7 +57,17 @@ class IdealPlant {
       g[6 + i] = ok ? rail.travel_max - w[i].trolley : 1.0;
     }
   }
-  bool on_witness(const Witness&, int, double, Modes&, double*, EventLog&) const { return false; }
+  bool on_witness(const PlantArgs<IdealPlant>&, const Witness&, int, Modes&, double*,
+                  EventLog&) const {
+    return false;
+  }
+  bool on_restart(const PlantArgs<IdealPlant>&, Modes&, double*, EventLog&) const { return false; }
+
+  /// Summary figures of its own (none: the wire and trolley figures of Assumptions are the
+  /// ideal plant's).
+  struct Report {};
+  void observe(const PlantArgs<IdealPlant>&, Observation, Report&) const {}
+  void finish(const Report&, RunSummary&) const {}
 
   /// The wires the commanded tension vectors imply (§4's in-plane solve).
   std::array<WireState, 3> wires(const PlantArgs<IdealPlant>& a) const {

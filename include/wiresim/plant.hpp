@@ -20,23 +20,32 @@
 //   struct Input;                             what a sampled controller holds between samples,
 //                                             besides the tension vectors u_k themselves
 //   Input hold(const PlantArgs<Plant>&, const Vec9& u_k) const;   at each controller sample
-//   void initial_state(const PlantArgs<Plant>&, double* yp) const;  after the first command
+//   void initial_state(const PlantArgs<Plant>&, Modes&, double* yp) const;
+//        its states and modes at t = 0, from the controller's first commands (yp: its slice)
 //   Vec6 wire_wrench(const PlantArgs<Plant>&) const;   [sum T_i; sum r_i x T_i] on the body
 //   void derivatives(const PlantArgs<Plant>&, double* yp_dot) const;  its own states
-//   void declare_witnesses(const Modes&, WitnessSet&) const;
+//   void declare_witnesses(const Modes&, WitnessSet&) const;   exactly kWitnesses entries
 //   void witness_values(const PlantArgs<Plant>&, double* g) const;
-//   bool on_witness(const Witness&, int root_sign, double t, Modes&, double* yp,
-//                   EventLog&) const;
+//   bool on_witness(const PlantArgs<Plant>&, const Witness&, int root_sign, Modes&,
+//                   double* yp, EventLog&) const;
 //        a WitnessAction::plant_mode root: change the modes, record the events, possibly reset
-//        the plant's states (yp: its slice of y); returns whether a state was reset
+//        the plant's states; returns whether a state was reset
+//   bool on_restart(const PlantArgs<Plant>&, Modes&, double* yp, EventLog&) const;
+//        before every restart (mode change, sample, stop time): re-decide modes that the new
+//        commands change (a trolley at its stop whose servo now pulls away)
 //   std::array<WireState, 3> wires(const PlantArgs<Plant>&) const;  the wires as measured
 //        (tension, trolley, length) for the assumption monitor and the recorded channels
-//   SurfaceDynamics surface_dynamics(...) const;  only if kFilippovSliding: ds/dt = a - A sigma
+//   SurfaceDynamics surface_dynamics(ts, nu, load, ctrl) const;  only if kFilippovSliding:
+//        ds/dt = a - A sigma
 //   int channels(const ChannelSpec*& specs) const;   extra recorded channels (names must be in
 //        kChannelNames to be selectable by output.channels)
-//   void record(const PlantArgs<Plant>&, double* out) const;   their values, in order
+//   void record(const PlantArgs<Plant>&, double* out) const;   their values, concatenated
 //   void absolute_tolerances(double atol, double* yp_atol) const;  per-state atol of its slice
 //   void stop_times(double horizon, std::vector<double>& t) const;  restarts at known times
+//   struct Report;                            its summary figures, accumulated along the run
+//   void observe(const PlantArgs<Plant>&, Observation, Report&) const;  at every grid sample
+//        (output grid), restart and event
+//   void finish(const Report&, RunSummary&) const;   into the run's summary at the end
 //   template <class Loop> void jacobian(const Loop&, const typename Loop::Context&, double t,
 //        const double* y, double* jac_col_major) const;   only if kExactJacobian
 //
@@ -52,6 +61,13 @@
 #include "wiresim/witness.hpp"
 
 namespace wiresim {
+
+/// Where an observer is fed (observers.hpp, Plant::observe).
+enum class Observation {
+  grid,     ///< an output-grid sample
+  restart,  ///< after a restart (mode change, controller sample, stop time), and at t = 0
+  event,    ///< at a located root, before the restart
+};
 
 /// A recorded time series a plant adds (results.hpp's Channel without the data).
 struct ChannelSpec {

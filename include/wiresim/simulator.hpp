@@ -1,0 +1,444 @@
+// The simulator: one run of a closed loop (closed_loop.hpp) on the integrator layer
+// (integrator.hpp), with the switching unit (switching.hpp) deciding modes at events and the
+// observers (observers.hpp) fed at every grid sample, restart and event. It knows the order of
+// things in a run, not the physics: every equation is in the closed loop and its plant.
+//
+// One run (MODEL.md §7):
+//   t = 0: initial modes (every component with s_i = 0 tested for sliding), the first controller
+//          sample, the plant's state from the first commands, the integrator, the witnesses.
+//   loop:  one integrator step (CV_ONE_STEP) to the next stop time (sample, plant stop,
+//          horizon); the 1 ms grid points inside it from dense output; then by outcome:
+//          root      -> stop witnesses end the run; report witnesses feed the wire monitor;
+//                       plant witnesses change plant modes; switching witnesses re-decide the
+//                       modes (box LCP), check for chattering; restart
+//          stop time -> controller sample (sampled realisation) or plant stop; restart
+//   end:   solver statistics, sliding time, metrics, the plant's report.
+// A header (a template on the plant) so that tests can run it on a plant of their own;
+// simulate() (simulation.cpp) picks the plant from the scenario.
+#pragma once
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "wiresim/closed_loop.hpp"
+#include "wiresim/event_log.hpp"
+#include "wiresim/integrator.hpp"
+#include "wiresim/observers.hpp"
+#include "wiresim/simulation.hpp"
+
+namespace wiresim {
+
+// The closed loop as the integrator sees it (OdeSystem's user data).
+namespace detail {
+struct StopRun {};  // ends a run early; the summary already says why
+
+template <class Loop>
+struct Bound {
+  const Loop* loop;
+  const typename Loop::Context* ctx;
+  static int rhs(double t, const double* y, double* ydot, void* user) {
+    const auto* b = static_cast<const Bound*>(user);
+    b->loop->rhs(*b->ctx, t, y, ydot);
+    return 0;
+  }
+  static int roots(double t, const double* y, double* g, void* user) {
+    const auto* b = static_cast<const Bound*>(user);
+    b->loop->roots(*b->ctx, t, y, g);
+    return 0;
+  }
+  static int jacobian(double t, const double* y, const double*, double* jac, void* user) {
+    const auto* b = static_cast<const Bound*>(user);
+    b->loop->jacobian(*b->ctx, t, y, jac);
+    return 0;
+  }
+};
+}  // namespace detail
+
+/// One run of the closed loop on `Plant`: the order of things (initial modes, samples,
+/// restarts, events, observers), none of the physics.
+template <class Plant>
+class Simulator {
+ public:
+  using Loop = ClosedLoop<Plant>;
+
+  Simulator(const Scenario& s, const RunOptions& opt, Plant plant, RunResult& result)
+      : s_(s),
+        opt_(opt),
+        sum_(result.summary),
+        result_(result),
+        sys_(s, std::move(plant)),
+        ctx_(sys_.make_context()),
+        bound_{&sys_, &ctx_},
+        integ_(ode_system(), integrator_options()),
+        y_(integ_.state()),
+        grid_(s),
+        events_(sum_, opt.max_recorded_events),
+        wires_(s.geometry, sum_.assumptions, events_),
+        bounds_(s, sys_.law(), sys_.load(), sum_.assumptions),
+        recorder_(s, sys_.law(), grid_.n_out, opt.record_series, plant_specs(), plant_count()),
+        sliding_(sum_.sliding_time),
+        chatter_(s.solver),
+        stops_(sys_.stop_times()) {}
+
+  /// Runs to the horizon or to the first failure; the summary and the series are in the
+  /// RunResult given to the constructor.
+  void run() {
+    sys_.initial_state(ctx_, y_);
+    if (std::abs(y_[4]) >= s_.pitch_guard)
+      throw std::invalid_argument("the initial pitch is at or beyond the pitch guard");
+    start();
+    try {
+      while (next_k_ <= grid_.n_metric)
+        if (!advance()) break;
+    } catch (const IntegratorError& e) {
+      fail(std::string(e.what()), t_);
+    } catch (const detail::StopRun&) {
+      // status and message already set
+    }
+    finish();
+  }
+
+ private:
+  // The fixed 1 ms metric grid and the output grid on it (MODEL.md, "Defaults and metrics").
+  struct Grid {
+    static constexpr double kRate = 1000.0;
+    long n_metric, out_every;
+    std::size_t n_out;
+    explicit Grid(const Scenario& s) {
+      const double dt = 1.0 / kRate;
+      // Grid points within the horizon (a horizon between two points ends at the one before).
+      n_metric = static_cast<long>(std::floor(s.solver.horizon / dt + 1e-9));
+      out_every = std::max(1L, std::lround(s.output.interval / dt));
+      n_out = static_cast<std::size_t>(n_metric / out_every + 1);
+    }
+    static double time(long k) { return static_cast<double>(k) / kRate; }
+  };
+
+  // t_k = k / f_c exactly (MODEL.md §7: never floor(t f_c) inside the right-hand side).
+  double sample_time(long k) const { return static_cast<double>(k) / s_.controller.sample_rate; }
+
+  OdeSystem ode_system() {
+    OdeSystem o;
+    o.size = sys_.state_size();
+    o.roots = sys_.witness_count();
+    o.rhs = &detail::Bound<Loop>::rhs;
+    o.root_values = &detail::Bound<Loop>::roots;
+    if constexpr (Loop::kExactJacobian) o.jacobian = &detail::Bound<Loop>::jacobian;
+    o.user = &bound_;
+    return o;
+  }
+
+  IntegratorOptions integrator_options() const {
+    IntegratorOptions o;
+    o.method = s_.solver.method;
+    o.rtol = s_.solver.rtol;
+    o.atol = s_.solver.atol;
+    std::vector<double> atol(sys_.state_size());
+    if (sys_.absolute_tolerances(s_.solver.atol, atol.data())) o.atol_vector = std::move(atol);
+    o.max_step = s_.solver.max_step;
+    o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
+    return o;
+  }
+
+  const ChannelSpec* plant_specs() const {
+    const ChannelSpec* specs = nullptr;
+    sys_.plant().channels(specs);
+    return specs;
+  }
+  int plant_count() const {
+    const ChannelSpec* specs = nullptr;
+    return sys_.plant().channels(specs);
+  }
+
+  // t = 0: the initial modes (every component with s_i = 0 is tested for sliding, MODEL.md
+  // §7), the first controller sample, the plant's state from the first commands, then the
+  // integrator.
+  void start() {
+    ModeChange ch[6];
+    const int nc = sys_.decide_modes(ctx_, 0.0, y_, 0, true, ch);
+    for (int c = 0; c < nc; ++c) events_.add(0.0, ch[c].kind, ch[c].index, ch[c].value);
+    sliding_.account(0, ctx_.modes.sliding, 0.0);
+    if (sys_.sampled()) {
+      sample_dt_ = 1.0 / s_.controller.sample_rate;
+      sum_.assumptions.projection_clips += sys_.sample(ctx_, 0.0, y_, sample_dt_);
+    }
+    sys_.initialise_plant(ctx_, y_);
+    try {
+      integ_.initialise(0.0);
+      declare_witnesses();
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(std::string("cannot set up CVODE: ") + e.what());
+    }
+    observe_grid(0.0, 0, y_);
+    check_wires(0.0);
+  }
+
+  void declare_witnesses() {
+    sys_.declare_witnesses(ctx_, witnesses_);
+    int dir[kMaxWitnesses];
+    for (int i = 0; i < witnesses_.size(); ++i) dir[i] = witnesses_[i].direction;
+    integ_.set_root_directions(dir);
+  }
+
+  // One grid point: metrics and bounds every 1 ms; on the output grid also the wires, cond(B)
+  // and the recorded channels (sign changes in between are located by the witnesses).
+  void observe_grid(double t, long k, const double* y) {
+    const Eigen::Map<const Vec6> q(y + sys_.layout().pose.offset);
+    const ReferencePoint ref = reference_at(s_.reference, t);
+    const Vec6 e = q - ref.q;
+    acc_.add(sum_.metrics, t, s_.reference.duration, e.head<3>().norm(), e.tail<3>().norm());
+    bounds_.on_grid(t);
+    if (k % grid_.out_every != 0) return;
+    const Evaluation ev = sys_.evaluate(ctx_, t, y, true);
+    const double cond = condition_estimate(ev.b);
+    const auto w = sys_.wires(ctx_, ev, t, y);
+    wires_.on_sample(t, w, cond);
+    observe_plant(ev, t, y, Observation::grid);
+    if (!recorder_.enabled()) return;
+    Vec3 ten, lam, len;
+    for (int i = 0; i < 3; ++i) {
+      ten(i) = w[i].signed_tension;
+      lam(i) = w[i].trolley;
+      len(i) = w[i].length;
+    }
+    ParamVec p_used;
+    if (recorder_.wants_parameters())
+      p_used = used_parameters(sys_.law(), sys_.adapted_estimates(ctx_, y));
+    if (recorder_.plant_channels() > 0)
+      sys_.plant().record(sys_.plant_args(ctx_, ev, t, y, true), recorder_.plant_scratch());
+    recorder_.record(t, q, ev, recorder_.wants_parameters() ? &p_used : nullptr, ten, lam, len,
+                     cond);
+  }
+
+  // The commanded tensions jump where a mode changes or a controller sample is taken; a sign
+  // change across such a jump is not a root the integrator can see, so the wires and trolleys
+  // are checked directly after every restart.
+  void check_wires(double t) {
+    const Evaluation ev = sys_.evaluate(ctx_, t, y_, true);
+    wires_.on_restart(t, sys_.wires(ctx_, ev, t, y_));
+    observe_plant(ev, t, y_, Observation::restart);
+  }
+
+  // The plant's own summary figures (Plant::Report); nothing to do for a plant without any.
+  void observe_plant(const Evaluation& ev, double t, const double* y, Observation where) {
+    if constexpr (!std::is_empty_v<typename Plant::Report>)
+      sys_.plant().observe(sys_.plant_args(ctx_, ev, t, y, true), where, report_);
+    else
+      (void)ev, (void)t, (void)y, (void)where;
+  }
+
+  void restart(double t) {
+    sys_.plant_restart(ctx_, t, y_, events_);
+    integ_.restart(t);
+    declare_witnesses();
+    ++sum_.stats.restarts;
+    check_wires(t);
+  }
+
+  static bool on_grid(double a, double b) { return std::abs(a - b) <= 1e-12 * std::max(1.0, b); }
+
+  // Grid points strictly before tlimit, interpolated within the last step (dense output: root
+  // functions are evaluated once per step, not once per grid point).
+  void record_before(double tlimit) {
+    while (next_k_ <= grid_.n_metric) {
+      const double tk = Grid::time(next_k_);
+      if (tk > tlimit || on_grid(tk, tlimit)) break;
+      observe_grid(tk, next_k_, integ_.interpolate(tk));
+      sum_.t_end = tk;
+      ++next_k_;
+    }
+  }
+
+  // The grid point at t itself, if any, from the current state (after the event at t).
+  void record_at(double t) {
+    if (next_k_ <= grid_.n_metric && on_grid(Grid::time(next_k_), t)) {
+      observe_grid(Grid::time(next_k_), next_k_, y_);
+      sum_.t_end = t;
+      ++next_k_;
+    }
+  }
+
+  void fail(const std::string& what, double t) {
+    char buf[240];
+    std::snprintf(buf, sizeof buf, "%s at t = %.9g s", what.c_str(), t);
+    end(RunStatus::solver_failure, buf, t);
+  }
+  [[noreturn]] void stop(RunStatus status, const std::string& message, double t) {
+    end(status, message, t);
+    throw detail::StopRun{};
+  }
+  void end(RunStatus status, const std::string& message, double t) {
+    sum_.status = status;
+    sum_.message = message;
+    sum_.t_end = t;
+  }
+
+  // One integrator step and what follows it. Returns false at the horizon.
+  bool advance() {
+    const double horizon = s_.solver.horizon;
+    // Never ask the integrator to integrate towards the time it is at.
+    if (horizon - t_ <= 1e-13 * std::max(1.0, horizon)) {
+      record_at(horizon);
+      return false;
+    }
+    constexpr double kNever = std::numeric_limits<double>::infinity();
+    const double t_sample = sys_.sampled() ? sample_time(sample_k_ + 1) : kNever;
+    const double t_plant = next_stop_ < stops_.size() ? stops_[next_stop_] : kNever;
+    const double tstop = std::min(horizon, std::min(t_sample, t_plant));
+    integ_.set_stop_time(tstop);
+    const StepResult r = integ_.step(horizon, t_);
+    if (r.outcome == StepOutcome::failure) {
+      std::string msg = std::string("CVode failed with ") + r.flag_name;
+      char buf[80];
+      std::snprintf(buf, sizeof buf, " at t = %.9g s", r.t);
+      msg += buf;
+      if (!integ_.last_message().empty()) msg += " (" + integ_.last_message() + ")";
+      stop(RunStatus::solver_failure, msg, r.t);
+    }
+    if (integ_.total_steps() > s_.solver.max_steps) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "CV_TOO_MUCH_WORK: more than solver.max_steps = %ld steps by t = %.9g s",
+                    s_.solver.max_steps, r.t);
+      stop(RunStatus::solver_failure, buf, r.t);
+    }
+    record_before(r.t);
+    t_ = r.t;
+    if (r.outcome == StepOutcome::root) {
+      on_roots();
+      record_at(t_);
+      return true;
+    }
+    if (r.outcome == StepOutcome::stop_time && t_ < horizon) {
+      if (tstop == t_plant) ++next_stop_;
+      if (tstop == t_sample) {
+        ++sample_k_;
+        t_ = sample_time(sample_k_);
+        sum_.assumptions.projection_clips += sys_.sample(ctx_, t_, y_, sample_dt_);
+        const double h_last = integ_.last_step();
+        restart(t_);
+        // The held input is smooth between samples: start from the step the last segment
+        // reached rather than the integrator's cautious first-step estimate.
+        if (h_last > 0.0) integ_.set_initial_step(std::min(h_last, sample_dt_));
+      } else if (tstop == t_plant) {
+        t_ = t_plant;
+        restart(t_);
+      }
+      record_at(t_);
+      return true;
+    }
+    record_at(t_);  // one step, or the stop time at the horizon
+    return true;
+  }
+
+  // The witnesses that fired at t_, by action: stop, report (in wire order), plant modes,
+  // switching modes (then the chattering guard and a restart).
+  void on_roots() {
+    int info[kMaxWitnesses];
+    integ_.root_info(info);
+    const int n = witnesses_.size();
+    for (int i = 0; i < n; ++i)
+      if (info[i] != 0 && witnesses_[i].action == WitnessAction::stop) {
+        sum_.assumptions.pitch_ok = false;
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "pitch reached the guard |pitch| = %.1f deg at t = %.6f s",
+                      s_.pitch_guard * 180.0 / 3.14159265358979323846, t_);
+        stop(RunStatus::pitch_guard, buf, t_);
+      }
+    int max_index = -1;
+    for (int i = 0; i < n; ++i)
+      if (witnesses_[i].action == WitnessAction::report)
+        max_index = std::max(max_index, witnesses_[i].index);
+    for (int index = 0; index <= max_index; ++index)
+      for (int i = 0; i < n; ++i)
+        if (info[i] != 0 && witnesses_[i].action == WitnessAction::report &&
+            witnesses_[i].index == index)
+          wires_.on_root(t_, witnesses_[i].kind, index, info[i]);
+    if constexpr (!std::is_empty_v<typename Plant::Report>)
+      observe_plant(sys_.evaluate(ctx_, t_, y_, true), t_, y_, Observation::event);
+    bool plant_changed = false;
+    for (int i = 0; i < n; ++i)
+      if (info[i] != 0 && witnesses_[i].action == WitnessAction::plant_mode) {
+        sys_.plant_event(ctx_, witnesses_[i], info[i], t_, y_, events_);
+        plant_changed = true;
+      }
+    unsigned fired = 0;
+    for (int i = 0; i < n; ++i)
+      if (info[i] != 0 && witnesses_[i].action == WitnessAction::decide_modes)
+        fired |= 1u << witnesses_[i].index;
+    if (fired) {
+      ModeChange ch[6];
+      const unsigned before = ctx_.modes.sliding;
+      const int nc = sys_.decide_modes(ctx_, t_, y_, fired, false, ch);
+      sliding_.account(before, ctx_.modes.sliding, t_);
+      for (int c = 0; c < nc; ++c) {
+        events_.add(t_, ch[c].kind, ch[c].index, ch[c].value);
+        ++sum_.stats.events;
+        chatter_.note(t_, ch[c].index);
+      }
+      std::string message;
+      if (chatter_.check(t_, message)) stop(RunStatus::chattering, message, t_);
+    }
+    if (fired || plant_changed) restart(t_);
+  }
+
+  void finish() {
+    try {
+      integ_.statistics(sum_.stats);
+    } catch (const IntegratorError& e) {
+      if (sum_.status == RunStatus::ok) fail(e.what(), t_);
+    }
+    sys_.plant().finish(report_, sum_);
+    sliding_.account(ctx_.modes.sliding, 0, sum_.t_end);
+    acc_.finish(sum_.metrics);
+    Assumptions& as = sum_.assumptions;
+    as.projection_active = as.projection_clips > 0;
+    if (as.min_tension > 1e299) as.min_tension = 0.0;
+    result_.series = recorder_.take();
+  }
+
+  const Scenario& s_;
+  const RunOptions& opt_;
+  RunSummary& sum_;
+  RunResult& result_;
+  Loop sys_;
+  typename Loop::Context ctx_;
+  detail::Bound<Loop> bound_;
+  CvodeIntegrator integ_;
+  double* y_;
+  Grid grid_;
+  EventLog events_;
+  WireMonitor wires_;
+  BoundsMonitor bounds_;
+  MetricAccumulator acc_;
+  Recorder recorder_;
+  SlidingClock sliding_;
+  ChatteringGuard chatter_;
+  WitnessSet witnesses_;
+  typename Plant::Report report_{};
+  std::vector<double> stops_;
+  std::size_t next_stop_ = 0;
+  double t_ = 0.0, sample_dt_ = 0.0;
+  long sample_k_ = 0, next_k_ = 1;
+};
+
+/// Simulates `s` on `plant` (simulate() with a plant chosen by the caller).
+template <class Plant>
+RunResult simulate_on(const Scenario& s, Plant plant, const RunOptions& opt = {}) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  RunResult result;
+  result.summary.id = opt.id;
+  if (s.solver.horizon <= 0.0) throw std::invalid_argument("solver.horizon must be positive");
+  Simulator<Plant>(s, opt, std::move(plant), result).run();
+  result.summary.wall_time =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return result;
+}
+
+}  // namespace wiresim
