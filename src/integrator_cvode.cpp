@@ -104,6 +104,7 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
     throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
   if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
     throw std::invalid_argument("atol_vector does not have one entry per state");
+  if (system.roots > 64) throw std::invalid_argument("more than 64 root functions");
   if (SUNContext_Create(nullptr, &m.ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
   m.y = N_VNew_Serial(system.size, m.ctx);
   m.mem = CVodeCreate(options.method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, m.ctx);
@@ -215,5 +216,15 @@ void CvodeIntegrator::statistics(SolverStatistics& stats) const {
 }
 
 const std::string& CvodeIntegrator::last_message() const { return impl_->message; }
+
+std::unique_ptr<Integrator> make_integrator(const OdeSystem& system,
+                                            const IntegratorOptions& options) {
+  switch (options.method) {
+    case IntegratorMethod::bdf:
+    case IntegratorMethod::adams:
+      return std::make_unique<CvodeIntegrator>(system, options);
+  }
+  throw std::invalid_argument("unknown integrator method");
+}
 
 }  // namespace wiresim

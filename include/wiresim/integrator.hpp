@@ -7,9 +7,9 @@
 // discontinuities, CVodeReInit at restarts (cvRocket_dns, cvDisc_dns).
 //
 // Room left for what is coming (docs/architecture.md):
-// - ARKODE (issue 11): a one-step method reset at each controller sample is a second class with
-//   the same members (initialise, step, interpolate, restart, set_stop_time, ...);
-//   IntegratorOptions::method selects it.
+// - ARKODE (issue 11): a one-step method reset at each controller sample is a second
+//   implementation of Integrator (restart() = ERKStepReset/ARKStepReset); make_integrator picks
+//   it from IntegratorOptions::method.
 // - CVODES forward sensitivities (issue 12): IntegratorOptions::sensitivities; the OdeSystem
 //   then also supplies the sensitivity right-hand side. Not implemented: asking for it throws.
 // - An exact Jacobian (the elastic plant, MODEL.md §10): OdeSystem::jacobian and
@@ -75,49 +75,71 @@ struct StepResult {
   const char* flag_name = "";  ///< CVODE's name for the flag (failure)
 };
 
-/// CVODE with a dense direct linear solver.
-class CvodeIntegrator {
+/// The integrator interface the simulator uses (one virtual call per step or event, never
+/// per right-hand side: the RHS goes through OdeSystem's function pointers).
+class Integrator {
  public:
-  /// Allocates the solver (throws std::runtime_error if SUNDIALS cannot allocate).
+  virtual ~Integrator() = default;
+  /// The state vector the integrator owns: write y(t0) here before initialise.
+  virtual double* state() = 0;
+  virtual int size() const = 0;
+  /// Initialisation at t0 with every option (throws IntegratorError, std::invalid_argument).
+  virtual void initialise(double t0) = 0;
+  virtual void set_root_directions(const int* directions) = 0;
+  virtual void set_stop_time(double t) = 0;
+  virtual void set_initial_step(double h) = 0;
+  /// One internal step towards tout; `t_now` is returned on a failure that reports no time.
+  virtual StepResult step(double tout, double t_now) = 0;
+  /// Which roots were found at the last StepOutcome::root: +1 rising, -1 falling, 0 none.
+  virtual void root_info(int* out) const = 0;
+  /// y(t) within the last step (dense output); the pointer stays valid until the next call.
+  virtual const double* interpolate(double t) = 0;
+  /// Restart from (t, state()) after an event or a sample; the counters of the segment just
+  /// ended are added to the run's statistics first.
+  virtual void restart(double t) = 0;
+  /// Steps over the whole run (finished segments plus the current one).
+  virtual long total_steps() const = 0;
+  /// The last step size the solver used.
+  virtual double last_step() const = 0;
+  /// Every counter summed over the run, into `stats` (restarts and events are the caller's).
+  virtual void statistics(SolverStatistics& stats) const = 0;
+  /// The solver's own words for its last error (empty if none).
+  virtual const std::string& last_message() const = 0;
+};
+
+/// CVODE (BDF or Adams) with a dense direct linear solver (CV_ONE_STEP, CVodeGetDky,
+/// CVodeReInit at restarts); every flag checked, every CVodeGet* statistic flag too.
+class CvodeIntegrator final : public Integrator {
+ public:
+  /// Allocates the solver (throws std::runtime_error if SUNDIALS cannot allocate,
+  /// std::invalid_argument for options it cannot honour).
   CvodeIntegrator(const OdeSystem& system, const IntegratorOptions& options);
-  ~CvodeIntegrator();
+  ~CvodeIntegrator() override;
   CvodeIntegrator(const CvodeIntegrator&) = delete;
   CvodeIntegrator& operator=(const CvodeIntegrator&) = delete;
 
-  /// The state vector the integrator owns: write y(t0) here before initialise.
-  double* state();
-  int size() const;
-
-  /// CVodeInit at t0 and every option (throws IntegratorError, std::invalid_argument).
-  void initialise(double t0);
-  void set_root_directions(const int* directions);
-  void set_stop_time(double t);
-  void set_initial_step(double h);
-
-  /// One internal step towards tout (CV_ONE_STEP); `t_now` is returned on a failure that
-  /// reports no time.
-  StepResult step(double tout, double t_now);
-  /// Which roots were found at the last StepOutcome::root: +1 rising, -1 falling, 0 none.
-  void root_info(int* out) const;
-  /// y(t) within the last step (CVodeGetDky); the pointer stays valid until the next call.
-  const double* interpolate(double t);
-  /// Restart from (t, state()) after an event or a sample (CVodeReInit); the counters of the
-  /// segment just ended are added to the run's statistics first.
-  void restart(double t);
-
-  /// Steps over the whole run (finished segments plus the current one).
-  long total_steps() const;
-  /// The last step size the solver used (CVodeGetLastStep).
-  double last_step() const;
-  /// Every counter (CVodeGetNum*) summed over the run, into `stats` (restarts and events are
-  /// the caller's). Every flag is checked.
-  void statistics(SolverStatistics& stats) const;
-  /// The solver's own words for its last error (empty if none).
-  const std::string& last_message() const;
+  double* state() override;
+  int size() const override;
+  void initialise(double t0) override;
+  void set_root_directions(const int* directions) override;
+  void set_stop_time(double t) override;
+  void set_initial_step(double h) override;
+  StepResult step(double tout, double t_now) override;
+  void root_info(int* out) const override;
+  const double* interpolate(double t) override;
+  void restart(double t) override;
+  long total_steps() const override;
+  double last_step() const override;
+  void statistics(SolverStatistics& stats) const override;
+  const std::string& last_message() const override;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+/// The integrator IntegratorOptions::method asks for (CVODE for bdf and adams today).
+std::unique_ptr<Integrator> make_integrator(const OdeSystem& system,
+                                            const IntegratorOptions& options);
 
 }  // namespace wiresim

@@ -75,8 +75,8 @@ class Simulator {
         sys_(s, std::move(plant)),
         ctx_(sys_.make_context()),
         bound_{&sys_, &ctx_},
-        integ_(ode_system(), integrator_options()),
-        y_(integ_.state()),
+        integ_(make_integrator(ode_system(), integrator_options())),
+        y_(integ_->state()),
         grid_(s),
         events_(sum_, opt.max_recorded_events),
         wires_(s.geometry, sum_.assumptions, events_),
@@ -170,7 +170,7 @@ class Simulator {
     }
     sys_.initialise_plant(ctx_, y_);
     try {
-      integ_.initialise(0.0);
+      integ_->initialise(0.0);
       declare_witnesses();
     } catch (const std::exception& e) {
       throw std::invalid_argument(std::string("cannot set up CVODE: ") + e.what());
@@ -183,7 +183,7 @@ class Simulator {
     sys_.declare_witnesses(ctx_, witnesses_);
     int dir[kMaxWitnesses];
     for (int i = 0; i < witnesses_.size(); ++i) dir[i] = witnesses_[i].direction;
-    integ_.set_root_directions(dir);
+    integ_->set_root_directions(dir);
   }
 
   // One grid point: metrics and bounds every 1 ms; on the output grid also the wires, cond(B)
@@ -235,7 +235,7 @@ class Simulator {
 
   void restart(double t) {
     sys_.plant_restart(ctx_, t, y_, events_);
-    integ_.restart(t);
+    integ_->restart(t);
     declare_witnesses();
     ++sum_.stats.restarts;
     check_wires(t);
@@ -249,7 +249,7 @@ class Simulator {
     while (next_k_ <= grid_.n_metric) {
       const double tk = Grid::time(next_k_);
       if (tk > tlimit || on_grid(tk, tlimit)) break;
-      observe_grid(tk, next_k_, integ_.interpolate(tk));
+      observe_grid(tk, next_k_, integ_->interpolate(tk));
       sum_.t_end = tk;
       ++next_k_;
     }
@@ -291,17 +291,17 @@ class Simulator {
     const double t_sample = sys_.sampled() ? sample_time(sample_k_ + 1) : kNever;
     const double t_plant = next_stop_ < stops_.size() ? stops_[next_stop_] : kNever;
     const double tstop = std::min(horizon, std::min(t_sample, t_plant));
-    integ_.set_stop_time(tstop);
-    const StepResult r = integ_.step(horizon, t_);
+    integ_->set_stop_time(tstop);
+    const StepResult r = integ_->step(horizon, t_);
     if (r.outcome == StepOutcome::failure) {
       std::string msg = std::string("CVode failed with ") + r.flag_name;
       char buf[80];
       std::snprintf(buf, sizeof buf, " at t = %.9g s", r.t);
       msg += buf;
-      if (!integ_.last_message().empty()) msg += " (" + integ_.last_message() + ")";
+      if (!integ_->last_message().empty()) msg += " (" + integ_->last_message() + ")";
       stop(RunStatus::solver_failure, msg, r.t);
     }
-    if (integ_.total_steps() > s_.solver.max_steps) {
+    if (integ_->total_steps() > s_.solver.max_steps) {
       char buf[200];
       std::snprintf(buf, sizeof buf,
                     "CV_TOO_MUCH_WORK: more than solver.max_steps = %ld steps by t = %.9g s",
@@ -321,11 +321,11 @@ class Simulator {
         ++sample_k_;
         t_ = sample_time(sample_k_);
         sum_.assumptions.projection_clips += sys_.sample(ctx_, t_, y_, sample_dt_);
-        const double h_last = integ_.last_step();
+        const double h_last = integ_->last_step();
         restart(t_);
         // The held input is smooth between samples: start from the step the last segment
         // reached rather than the integrator's cautious first-step estimate.
-        if (h_last > 0.0) integ_.set_initial_step(std::min(h_last, sample_dt_));
+        if (h_last > 0.0) integ_->set_initial_step(std::min(h_last, sample_dt_));
       } else if (tstop == t_plant) {
         t_ = t_plant;
         restart(t_);
@@ -341,7 +341,7 @@ class Simulator {
   // switching modes (then the chattering guard and a restart).
   void on_roots() {
     int info[kMaxWitnesses];
-    integ_.root_info(info);
+    integ_->root_info(info);
     const int n = witnesses_.size();
     for (int i = 0; i < n; ++i)
       if (info[i] != 0 && witnesses_[i].action == WitnessAction::stop) {
@@ -390,7 +390,7 @@ class Simulator {
 
   void finish() {
     try {
-      integ_.statistics(sum_.stats);
+      integ_->statistics(sum_.stats);
     } catch (const IntegratorError& e) {
       if (sum_.status == RunStatus::ok) fail(e.what(), t_);
     }
@@ -410,7 +410,7 @@ class Simulator {
   Loop sys_;
   typename Loop::Context ctx_;
   detail::Bound<Loop> bound_;
-  CvodeIntegrator integ_;
+  std::unique_ptr<Integrator> integ_;
   double* y_;
   Grid grid_;
   EventLog events_;
