@@ -15,3 +15,26 @@ if(WIRESIM_BUILD_TUNER)
   target_link_libraries(wiresim_tests PRIVATE wiresim_tune)
 endif()
 gtest_discover_tests(wiresim_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# Python tests (tests/python): the results reader and the plotting scripts, run by Debian's
+# /usr/bin/python3 (h5py, numpy, pandas, matplotlib; scripts/install-deps.sh) with the Agg
+# backend, over a small study each test writes with the wiresim built here. No network.
+set(WIRESIM_PYTHON_ENV
+  "WIRESIM_BINARY=$<TARGET_FILE:wiresim>" "WIRESIM_SOURCE_DIR=${CMAKE_SOURCE_DIR}" "MPLBACKEND=Agg")
+set(WIRESIM_PYTHON_TESTS
+  "results_reader|test_results_reader.py"
+  "plot_errors|test_plots.py PlotErrors"
+  "plot_summary|test_plots.py PlotSummary Palette"
+  "plot_run|test_plots.py PlotRun"
+  "docs_example|test_docs_example.py")
+foreach(entry IN LISTS WIRESIM_PYTHON_TESTS)
+  string(REPLACE "|" ";" parts "${entry}")
+  list(GET parts 0 name)
+  list(GET parts 1 command)
+  separate_arguments(command UNIX_COMMAND "${command}")
+  list(POP_FRONT command script)
+  add_test(NAME python.${name}
+           COMMAND ${CMAKE_COMMAND} -E env ${WIRESIM_PYTHON_ENV}
+                   /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/${script} ${command})
+  set_tests_properties(python.${name} PROPERTIES TIMEOUT 300 LABELS python)
+endforeach()
