@@ -1293,3 +1293,344 @@ void assemble_study_file(const std::string& output, const Study& study,
 }
 
 }  // namespace wiresim
+
+// ---------------------------------------------------------------------------------------------
+// Reading a whole file back: /summary as CSV, and the check that every object is readable
+// (`wiresim inspect --csv`, `--verify`; docs/results-format.md). Self-contained: they read any
+// compound /summary and any tree of groups, datasets and attributes, so new columns and
+// channels need nothing here.
+
+namespace wiresim {
+namespace {
+
+/// Whether values of `type` own heap memory after H5Dread/H5Aread (variable-length data).
+bool has_variable_data(hid_t type) {
+  switch (H5Tget_class(type)) {
+    case H5T_VLEN: return true;
+    case H5T_STRING: return H5Tis_variable_str(type) > 0;
+    case H5T_COMPOUND: {
+      const int n = H5Tget_nmembers(type);
+      for (int i = 0; i < n; ++i) {
+        const hid_t member = H5Tget_member_type(type, static_cast<unsigned>(i));
+        if (member < 0) return true;  // unknown: reclaim to be safe
+        const bool v = has_variable_data(member);
+        H5Tclose(member);
+        if (v) return true;
+      }
+      return false;
+    }
+    case H5T_ARRAY: {
+      const hid_t super = H5Tget_super(type);
+      if (super < 0) return true;
+      const bool v = has_variable_data(super);
+      H5Tclose(super);
+      return v;
+    }
+    default: return false;
+  }
+}
+
+/// One CSV field (RFC 4180): quoted when it holds a comma, a quote or a line break.
+std::string csv_field(std::string_view text) {
+  if (text.find_first_of(",\"\r\n") == std::string_view::npos) return std::string(text);
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + '"';
+}
+
+std::string csv_number(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+/// Reads every element of an open attribute (converted to its native type) and frees it.
+void read_whole_attribute(const Io& io, hid_t attr, const std::string& what) {
+  Handle type = io.own(H5Aget_type(attr), H5Tclose, what);
+  Handle native = io.own(H5Tget_native_type(type, H5T_DIR_ASCEND), H5Tclose, what);
+  Handle space = io.own(H5Aget_space(attr), H5Sclose, what);
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  const std::size_t size = H5Tget_size(native);
+  if (n < 0 || size == 0) io.fail(what);
+  if (n == 0) return;
+  std::vector<unsigned char> buffer(static_cast<std::size_t>(n) * size);
+  io.check(H5Aread(attr, native, buffer.data()), what);
+  if (has_variable_data(native))
+    io.check(H5Dvlen_reclaim(native, space, H5P_DEFAULT, buffer.data()), what);
+}
+
+/// Reads every element of an open dataset, in blocks of rows along the first dimension so
+/// that a large dataset needs little memory; returns the bytes read. A block that cannot be
+/// read (a corrupted chunk) is recorded and the next one tried.
+unsigned long long read_whole_dataset(const Io& io, hid_t set, const std::string& path,
+                                      std::vector<std::string>& problems) {
+  const std::string what = "reading dataset '" + path + "'";
+  Handle type = io.own(H5Dget_type(set), H5Tclose, what);
+  Handle native = io.own(H5Tget_native_type(type, H5T_DIR_ASCEND), H5Tclose, what);
+  Handle space = io.own(H5Dget_space(set), H5Sclose, what);
+  const int rank = H5Sget_simple_extent_ndims(space);
+  if (rank < 0) io.fail(what);
+  const std::size_t size = H5Tget_size(native);
+  if (size == 0) io.fail(what);
+  const bool variable = has_variable_data(native);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+  if (rank > 0 && H5Sget_simple_extent_dims(space, dims.data(), nullptr) < 0) io.fail(what);
+  if (rank == 0) {  // a scalar
+    std::vector<unsigned char> buffer(size);
+    io.check(H5Dread(set, native, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), what);
+    if (variable) io.check(H5Dvlen_reclaim(native, space, H5P_DEFAULT, buffer.data()), what);
+    return size;
+  }
+  hsize_t row_elements = 1;
+  for (int d = 1; d < rank; ++d) row_elements *= dims[static_cast<std::size_t>(d)];
+  const std::size_t row_bytes = std::max<std::size_t>(1, row_elements * size);
+  constexpr std::size_t kBlockBytes = std::size_t{8} << 20;
+  const hsize_t block_rows = std::max<hsize_t>(1, kBlockBytes / row_bytes);
+  unsigned long long bytes = 0;
+  std::vector<unsigned char> buffer;
+  for (hsize_t first = 0; first < dims[0]; first += block_rows) {
+    const hsize_t rows = std::min(block_rows, dims[0] - first);
+    std::vector<hsize_t> start(dims.size(), 0), count = dims;
+    start[0] = first;
+    count[0] = rows;
+    io.check(H5Sselect_hyperslab(space, H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                                 nullptr),
+             what);
+    Handle memory = simple_space(io, count);
+    buffer.assign(static_cast<std::size_t>(rows) * row_bytes, 0);
+    if (H5Dread(set, native, memory, space, H5P_DEFAULT, buffer.data()) < 0) {
+      const std::string detail = hdf5_error_detail();
+      problems.push_back(path + ": rows " + std::to_string(first) + "-" +
+                         std::to_string(first + rows - 1) + " cannot be read" +
+                         (detail.empty() ? "" : " (HDF5: " + detail + ")"));
+      continue;
+    }
+    if (variable) io.check(H5Dvlen_reclaim(native, memory, H5P_DEFAULT, buffer.data()), what);
+    bytes += buffer.size();
+  }
+  return bytes;
+}
+
+struct Verifier {
+  const Io& io;
+  FileCheck& check;
+
+  static herr_t on_attribute(hid_t loc, const char* name, const H5A_info_t*, void* data) {
+    auto* self = static_cast<Verifier*>(data);
+    self->attribute(loc, name);
+    return 0;  // go on with the next attribute whatever happened
+  }
+
+  void attribute(hid_t loc, const char* name) {
+    ++check.attributes;
+    const std::string where = object_path(loc) + "@" + name;
+    try {
+      Handle attr = io.own(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose,
+                           "opening attribute '" + where + "'");
+      read_whole_attribute(io, attr, "reading attribute '" + where + "'");
+    } catch (const std::runtime_error& e) {
+      check.problems.push_back(where + ": " + e.what());
+    }
+  }
+
+  std::string object_path(hid_t obj) const {
+    const ssize_t n = H5Iget_name(obj, nullptr, 0);
+    if (n <= 0) return "?";
+    std::string name(static_cast<std::size_t>(n) + 1, '\0');
+    H5Iget_name(obj, name.data(), name.size());
+    name.resize(static_cast<std::size_t>(n));
+    return name;
+  }
+
+  void attributes_of(hid_t obj, const std::string& path) {
+    hsize_t index = 0;
+    if (H5Aiterate2(obj, H5_INDEX_NAME, H5_ITER_INC, &index, on_attribute, this) < 0)
+      check.problems.push_back(path + ": its attributes cannot be listed (HDF5: " +
+                               hdf5_error_detail() + ")");
+  }
+
+  void group(hid_t g, const std::string& path) {
+    attributes_of(g, path);
+    H5G_info_t info;
+    if (H5Gget_info(g, &info) < 0) {
+      check.problems.push_back(path + ": cannot be listed (HDF5: " + hdf5_error_detail() + ")");
+      return;
+    }
+    for (hsize_t k = 0; k < info.nlinks; ++k) {
+      std::string name;
+      try {
+        name = run_name(io, g, k);
+      } catch (const std::runtime_error& e) {
+        check.problems.push_back(path + ": entry " + std::to_string(k) + ": " + e.what());
+        continue;
+      }
+      const std::string child = (path == "/" ? "/" : path + "/") + name;
+      const hid_t id = H5Oopen(g, name.c_str(), H5P_DEFAULT);
+      if (id < 0) {
+        check.problems.push_back(child + ": cannot be opened (HDF5: " + hdf5_error_detail() +
+                                 ")");
+        continue;
+      }
+      Handle obj(id, H5Oclose);
+      switch (H5Iget_type(obj)) {
+        case H5I_GROUP: group(obj, child); break;
+        case H5I_DATASET:
+          ++check.datasets;
+          attributes_of(obj, child);
+          try {
+            check.bytes += read_whole_dataset(io, obj, child, check.problems);
+          } catch (const std::runtime_error& e) {
+            check.problems.push_back(child + ": " + e.what());
+          }
+          break;
+        default: attributes_of(obj, child); break;  // a named datatype
+      }
+    }
+  }
+};
+
+}  // namespace
+
+FileCheck verify_results_file(const std::string& path) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const Io io(path);
+  Handle file = open_file(io);
+  FileCheck check;
+  Verifier verifier{io, check};
+  Handle root = open_group(io, file, "/");
+  verifier.group(root, "/");
+  // A study file's counts agree: run_count = the run groups = the rows of /summary.
+  if (H5Aexists(file, "run_count") > 0 && H5Lexists(file, "runs", H5P_DEFAULT) > 0) {
+    try {
+      const long long count = read_int64(io, file, "run_count");
+      Handle runs = open_group(io, file, "runs");
+      H5G_info_t info;
+      io.check(H5Gget_info(runs, &info), "listing /runs");
+      if (static_cast<long long>(info.nlinks) != count)
+        check.problems.push_back("/runs holds " + std::to_string(info.nlinks) +
+                                 " runs, but run_count says " + std::to_string(count));
+      if (H5Lexists(file, "summary", H5P_DEFAULT) > 0) {
+        Handle set = io.own(H5Dopen2(file, "summary", H5P_DEFAULT), H5Dclose, "opening /summary");
+        Handle space = io.own(H5Dget_space(set), H5Sclose, "reading the shape of /summary");
+        const hssize_t rows = H5Sget_simple_extent_npoints(space);
+        if (rows != count)
+          check.problems.push_back("/summary has " + std::to_string(rows) +
+                                   " rows, but run_count says " + std::to_string(count));
+      }
+    } catch (const std::runtime_error& e) {
+      check.problems.push_back(e.what());
+    }
+  }
+  H5Eclear2(H5E_DEFAULT);
+  return check;
+}
+
+std::string summary_csv(const std::string& path) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const Io io(path);
+  Handle file = open_file(io);
+  if (H5Lexists(file, "summary", H5P_DEFAULT) <= 0)
+    throw std::runtime_error("results file '" + path +
+                             "': no /summary table (a run file, or not a wiresim study file)");
+  Handle set = io.own(H5Dopen2(file, "summary", H5P_DEFAULT), H5Dclose, "opening /summary");
+  Handle type = io.own(H5Dget_type(set), H5Tclose, "reading the type of /summary");
+  if (H5Tget_class(type) != H5T_COMPOUND)
+    throw std::runtime_error("results file '" + path + "': /summary is not a table");
+  Handle native = io.own(H5Tget_native_type(type, H5T_DIR_ASCEND), H5Tclose,
+                         "reading the type of /summary");
+  Handle space = io.own(H5Dget_space(set), H5Sclose, "reading the shape of /summary");
+  const hssize_t rows = H5Sget_simple_extent_npoints(space);
+  const std::size_t row_size = H5Tget_size(native);
+  const int columns = H5Tget_nmembers(native);
+  if (rows < 0 || row_size == 0 || columns < 0) io.fail("reading the shape of /summary");
+
+  struct Column {
+    std::string name;
+    H5T_class_t cls;
+    std::size_t offset, size;
+    H5T_sign_t sign;
+    bool variable;
+  };
+  std::vector<Column> cols;
+  std::string out;
+  for (int c = 0; c < columns; ++c) {
+    const auto u = static_cast<unsigned>(c);
+    char* name = H5Tget_member_name(native, u);
+    if (name == nullptr) io.fail("reading the column names of /summary");
+    Column col{name, H5T_NO_CLASS, H5Tget_member_offset(native, u), 0, H5T_SGN_NONE, false};
+    H5free_memory(name);
+    Handle member = io.own(H5Tget_member_type(native, u), H5Tclose,
+                           "reading column '" + col.name + "' of /summary");
+    col.cls = H5Tget_class(member);
+    col.size = H5Tget_size(member);
+    if (col.cls == H5T_INTEGER) col.sign = H5Tget_sign(member);
+    if (col.cls == H5T_STRING) col.variable = H5Tis_variable_str(member) > 0;
+    if (c > 0) out += ',';
+    out += csv_field(col.name);
+    cols.push_back(std::move(col));
+  }
+  out += "\r\n";
+  std::vector<unsigned char> buffer(static_cast<std::size_t>(rows) * row_size);
+  if (rows > 0) {
+    io.check(H5Dread(set, native, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()),
+             "reading /summary");
+  }
+  for (hssize_t r = 0; r < rows; ++r) {
+    const unsigned char* row = buffer.data() + static_cast<std::size_t>(r) * row_size;
+    for (std::size_t c = 0; c < cols.size(); ++c) {
+      const Column& col = cols[c];
+      const unsigned char* p = row + col.offset;
+      std::string field;
+      if (col.cls == H5T_FLOAT && col.size == sizeof(double)) {
+        double v;
+        std::memcpy(&v, p, sizeof v);
+        field = csv_number(v);
+      } else if (col.cls == H5T_FLOAT && col.size == sizeof(float)) {
+        float v;
+        std::memcpy(&v, p, sizeof v);
+        field = csv_number(v);
+      } else if (col.cls == H5T_INTEGER && col.size <= 8) {
+        if (col.sign == H5T_SGN_NONE) {
+          unsigned long long v = 0;
+          if (col.size == 1) v = *p;
+          else if (col.size == 2) { std::uint16_t x; std::memcpy(&x, p, 2); v = x; }
+          else if (col.size == 4) { std::uint32_t x; std::memcpy(&x, p, 4); v = x; }
+          else { std::uint64_t x; std::memcpy(&x, p, 8); v = x; }
+          field = std::to_string(v);
+        } else {
+          long long v = 0;
+          if (col.size == 1) v = static_cast<std::int8_t>(*p);
+          else if (col.size == 2) { std::int16_t x; std::memcpy(&x, p, 2); v = x; }
+          else if (col.size == 4) { std::int32_t x; std::memcpy(&x, p, 4); v = x; }
+          else { std::int64_t x; std::memcpy(&x, p, 8); v = x; }
+          field = std::to_string(v);
+        }
+      } else if (col.cls == H5T_STRING && col.variable) {
+        const char* s = nullptr;
+        std::memcpy(&s, p, sizeof s);
+        field = csv_field(s ? s : "");
+      } else if (col.cls == H5T_STRING) {
+        const char* s = reinterpret_cast<const char*>(p);
+        field = csv_field(std::string_view(s, strnlen(s, col.size)));
+      } else {
+        throw std::runtime_error("results file '" + path + "': column '" + col.name +
+                                 "' of /summary has a type CSV cannot show");
+      }
+      if (c > 0) out += ',';
+      out += field;
+    }
+    out += "\r\n";
+  }
+  if (rows > 0 && has_variable_data(native))
+    io.check(H5Dvlen_reclaim(native, space, H5P_DEFAULT, buffer.data()), "reading /summary");
+  return out;
+}
+
+}  // namespace wiresim

@@ -48,6 +48,26 @@ struct StudyFileContents {
 };
 StudyFileContents read_study_file(const std::string& path);
 
+/// /summary of a study file as CSV (RFC 4180, CRLF line ends): a header of the column names,
+/// one line per run; floats with 17 significant digits (they read back exactly), `nan` and
+/// `inf` as such, strings quoted when they hold a comma, a quote or a line break. Any column
+/// the table has is written. Throws std::runtime_error naming the file.
+std::string summary_csv(const std::string& path);
+
+/// What verify_results_file() found: every dataset read in full, every attribute read.
+struct FileCheck {
+  long datasets = 0;
+  long attributes = 0;
+  unsigned long long bytes = 0;       ///< dataset data read (in memory, decompressed)
+  std::vector<std::string> problems;  ///< one per unreadable object or block, naming its path
+  bool ok() const { return problems.empty(); }
+};
+/// Reads every dataset (all its rows, so every compressed chunk is inflated) and every
+/// attribute of a results file, and checks that a study file's run_count, /runs and /summary
+/// agree. Damage is reported in `problems`, not thrown; only a file that cannot be opened
+/// throws std::runtime_error.
+FileCheck verify_results_file(const std::string& path);
+
 /// The study file assembled run by run while a study runs (so no serial tail at the end): it
 /// is `output + ".part"` until finish() commits it; destroyed unfinished, the .part is removed.
 class StudyFileAssembler {

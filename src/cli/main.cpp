@@ -168,8 +168,33 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   return rep.failed > 0 ? 3 : 0;
 }
 
-// wiresim inspect: what a result file holds (provenance, the summary of every run).
-int cmd_inspect(const std::string& path, bool show_study) {
+// wiresim inspect --verify: read every dataset and attribute; a damaged file exits 2 (bad
+// input), naming every object that cannot be read. The report goes to `out`.
+bool verify_file(const std::string& path, std::FILE* out) {
+  const FileCheck c = verify_results_file(path);
+  for (const std::string& p : c.problems)
+    std::fprintf(stderr, "wiresim: error: %s: %s\n", path.c_str(), p.c_str());
+  if (!c.ok()) {
+    std::fprintf(stderr,
+                 "wiresim: error: %s is damaged: %zu problem(s) in %ld datasets and %ld "
+                 "attributes\n",
+                 path.c_str(), c.problems.size(), c.datasets, c.attributes);
+    return false;
+  }
+  std::fprintf(out, "verify: %s: every dataset (%ld, %.1f MB) and attribute (%ld) read back\n",
+               path.c_str(), c.datasets, static_cast<double>(c.bytes) / 1e6, c.attributes);
+  return true;
+}
+
+// wiresim inspect: what a result file holds (provenance, the summary of every run); --csv
+// writes /summary as CSV instead; --verify first reads the whole file.
+int cmd_inspect(const std::string& path, bool show_study, bool csv, bool verify) {
+  if (verify && !verify_file(path, csv ? stderr : stdout)) return 2;
+  if (csv) {
+    const std::string text = summary_csv(path);
+    std::fwrite(text.data(), 1, text.size(), stdout);
+    return std::fflush(stdout) == 0 ? 0 : 2;
+  }
   const StudyFileContents f = read_study_file(path);
   const Provenance& p = f.provenance;
   std::printf("%s: %s, %zu runs\n", path.c_str(), f.format.c_str(), f.runs.size());
@@ -286,11 +311,15 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingFile);
   inspect->add_flag("--study", show_study, "also print the study file's text");
+  bool inspect_csv = false, inspect_verify = false;
+  inspect->add_flag("--csv", inspect_csv, "write /summary as CSV to stdout (nothing else)");
+  inspect->add_flag("--verify", inspect_verify,
+                    "read every dataset and attribute first; a damaged file exits 2");
 
   CLI11_PARSE(app, argc, argv);
   try {
     if (*check) return cmd_check(check_path);
-    if (*inspect) return cmd_inspect(inspect_path, show_study);
+    if (*inspect) return cmd_inspect(inspect_path, show_study, inspect_csv, inspect_verify);
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
 #endif
