@@ -1303,11 +1303,22 @@ void assemble_study_file(const std::string& output, const Study& study,
 namespace wiresim {
 namespace {
 
+/// The message of the innermost function on HDF5's error stack, where the error was found
+/// ("H5Z__filter_deflate: inflate() failed"), then the stack cleared; "" when empty.
+std::string root_cause() {
+  std::string detail;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, innermost_error, &detail);
+  H5Eclear2(H5E_DEFAULT);
+  return detail;
+}
+
 /// Whether values of `type` own heap memory after H5Dread/H5Aread (variable-length data).
 bool has_variable_data(hid_t type) {
   switch (H5Tget_class(type)) {
-    case H5T_VLEN: return true;
-    case H5T_STRING: return H5Tis_variable_str(type) > 0;
+    case H5T_VLEN:
+      return true;
+    case H5T_STRING:
+      return H5Tis_variable_str(type) > 0;
     case H5T_COMPOUND: {
       const int n = H5Tget_nmembers(type);
       for (int i = 0; i < n; ++i) {
@@ -1326,7 +1337,8 @@ bool has_variable_data(hid_t type) {
       H5Tclose(super);
       return v;
     }
-    default: return false;
+    default:
+      return false;
   }
 }
 
@@ -1398,13 +1410,13 @@ unsigned long long read_whole_dataset(const Io& io, hid_t set, const std::string
     std::vector<hsize_t> start(dims.size(), 0), count = dims;
     start[0] = first;
     count[0] = rows;
-    io.check(H5Sselect_hyperslab(space, H5S_SELECT_SET, start.data(), nullptr, count.data(),
-                                 nullptr),
-             what);
+    io.check(
+        H5Sselect_hyperslab(space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+        what);
     Handle memory = simple_space(io, count);
     buffer.assign(static_cast<std::size_t>(rows) * row_bytes, 0);
     if (H5Dread(set, native, memory, space, H5P_DEFAULT, buffer.data()) < 0) {
-      const std::string detail = hdf5_error_detail();
+      const std::string detail = root_cause();
       problems.push_back(path + ": rows " + std::to_string(first) + "-" +
                          std::to_string(first + rows - 1) + " cannot be read" +
                          (detail.empty() ? "" : " (HDF5: " + detail + ")"));
@@ -1430,8 +1442,8 @@ struct Verifier {
     ++check.attributes;
     const std::string where = object_path(loc) + "@" + name;
     try {
-      Handle attr = io.own(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose,
-                           "opening attribute '" + where + "'");
+      Handle attr =
+          io.own(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose, "opening attribute '" + where + "'");
       read_whole_attribute(io, attr, "reading attribute '" + where + "'");
     } catch (const std::runtime_error& e) {
       check.problems.push_back(where + ": " + e.what());
@@ -1450,15 +1462,15 @@ struct Verifier {
   void attributes_of(hid_t obj, const std::string& path) {
     hsize_t index = 0;
     if (H5Aiterate2(obj, H5_INDEX_NAME, H5_ITER_INC, &index, on_attribute, this) < 0)
-      check.problems.push_back(path + ": its attributes cannot be listed (HDF5: " +
-                               hdf5_error_detail() + ")");
+      check.problems.push_back(path + ": its attributes cannot be listed (HDF5: " + root_cause() +
+                               ")");
   }
 
   void group(hid_t g, const std::string& path) {
     attributes_of(g, path);
     H5G_info_t info;
     if (H5Gget_info(g, &info) < 0) {
-      check.problems.push_back(path + ": cannot be listed (HDF5: " + hdf5_error_detail() + ")");
+      check.problems.push_back(path + ": cannot be listed (HDF5: " + root_cause() + ")");
       return;
     }
     for (hsize_t k = 0; k < info.nlinks; ++k) {
@@ -1472,13 +1484,14 @@ struct Verifier {
       const std::string child = (path == "/" ? "/" : path + "/") + name;
       const hid_t id = H5Oopen(g, name.c_str(), H5P_DEFAULT);
       if (id < 0) {
-        check.problems.push_back(child + ": cannot be opened (HDF5: " + hdf5_error_detail() +
-                                 ")");
+        check.problems.push_back(child + ": cannot be opened (HDF5: " + root_cause() + ")");
         continue;
       }
       Handle obj(id, H5Oclose);
       switch (H5Iget_type(obj)) {
-        case H5I_GROUP: group(obj, child); break;
+        case H5I_GROUP:
+          group(obj, child);
+          break;
         case H5I_DATASET:
           ++check.datasets;
           attributes_of(obj, child);
@@ -1488,7 +1501,9 @@ struct Verifier {
             check.problems.push_back(child + ": " + e.what());
           }
           break;
-        default: attributes_of(obj, child); break;  // a named datatype
+        default:
+          attributes_of(obj, child);
+          break;  // a named datatype
       }
     }
   }
@@ -1543,8 +1558,8 @@ std::string summary_csv(const std::string& path) {
   Handle type = io.own(H5Dget_type(set), H5Tclose, "reading the type of /summary");
   if (H5Tget_class(type) != H5T_COMPOUND)
     throw std::runtime_error("results file '" + path + "': /summary is not a table");
-  Handle native = io.own(H5Tget_native_type(type, H5T_DIR_ASCEND), H5Tclose,
-                         "reading the type of /summary");
+  Handle native =
+      io.own(H5Tget_native_type(type, H5T_DIR_ASCEND), H5Tclose, "reading the type of /summary");
   Handle space = io.own(H5Dget_space(set), H5Sclose, "reading the shape of /summary");
   const hssize_t rows = H5Sget_simple_extent_npoints(space);
   const std::size_t row_size = H5Tget_size(native);
@@ -1599,17 +1614,39 @@ std::string summary_csv(const std::string& path) {
       } else if (col.cls == H5T_INTEGER && col.size <= 8) {
         if (col.sign == H5T_SGN_NONE) {
           unsigned long long v = 0;
-          if (col.size == 1) v = *p;
-          else if (col.size == 2) { std::uint16_t x; std::memcpy(&x, p, 2); v = x; }
-          else if (col.size == 4) { std::uint32_t x; std::memcpy(&x, p, 4); v = x; }
-          else { std::uint64_t x; std::memcpy(&x, p, 8); v = x; }
+          if (col.size == 1)
+            v = *p;
+          else if (col.size == 2) {
+            std::uint16_t x;
+            std::memcpy(&x, p, 2);
+            v = x;
+          } else if (col.size == 4) {
+            std::uint32_t x;
+            std::memcpy(&x, p, 4);
+            v = x;
+          } else {
+            std::uint64_t x;
+            std::memcpy(&x, p, 8);
+            v = x;
+          }
           field = std::to_string(v);
         } else {
           long long v = 0;
-          if (col.size == 1) v = static_cast<std::int8_t>(*p);
-          else if (col.size == 2) { std::int16_t x; std::memcpy(&x, p, 2); v = x; }
-          else if (col.size == 4) { std::int32_t x; std::memcpy(&x, p, 4); v = x; }
-          else { std::int64_t x; std::memcpy(&x, p, 8); v = x; }
+          if (col.size == 1)
+            v = static_cast<std::int8_t>(*p);
+          else if (col.size == 2) {
+            std::int16_t x;
+            std::memcpy(&x, p, 2);
+            v = x;
+          } else if (col.size == 4) {
+            std::int32_t x;
+            std::memcpy(&x, p, 4);
+            v = x;
+          } else {
+            std::int64_t x;
+            std::memcpy(&x, p, 8);
+            v = x;
+          }
           field = std::to_string(v);
         }
       } else if (col.cls == H5T_STRING && col.variable) {

@@ -1,8 +1,8 @@
 // `wiresim inspect --csv` (/summary as CSV, every column, floats that read back exactly) and
 // `wiresim inspect --verify` (every dataset read, so a corrupted chunk is found: issue 10,
 // defect 1), end to end with the built binary and through the library.
-#include <hdf5.h>
 #include <gtest/gtest.h>
+#include <hdf5.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -30,8 +30,8 @@ struct Output {
 };
 
 Output run_cli(const std::string& args) {
-  const std::string err_file = fs::temp_directory_path() /
-                               ("wiresim-iv-" + std::to_string(::getpid()) + ".err");
+  const std::string err_file =
+      fs::temp_directory_path() / ("wiresim-iv-" + std::to_string(::getpid()) + ".err");
   const std::string cmd = std::string(WIRESIM_BINARY) + " " + args + " 2>" + err_file;
   Output o;
   FILE* p = popen(cmd.c_str(), "r");
@@ -199,8 +199,7 @@ TEST(InspectCsv, IsTheSummaryWithEveryColumnAndFloatsThatReadBackExactly) {
     EXPECT_EQ(row[column(h, "controller.kind")], i == 0 ? "adaptive" : "robust");
     EXPECT_EQ(row[column(h, "status")], "ok");
     // %.17g: every double is the file's bit for bit.
-    EXPECT_EQ(std::strtod(row[column(h, "rms_position")].c_str(), nullptr),
-              s.metrics.rms_position);
+    EXPECT_EQ(std::strtod(row[column(h, "rms_position")].c_str(), nullptr), s.metrics.rms_position);
     EXPECT_EQ(std::strtod(row[column(h, "max_attitude_manoeuvre")].c_str(), nullptr),
               s.metrics.max_attitude_manoeuvre);
     EXPECT_EQ(std::strtod(row[column(h, "min_tension")].c_str(), nullptr),
@@ -294,6 +293,7 @@ TEST(InspectVerify, FindsACorruptedChunkThatPlainInspectMisses) {
   EXPECT_EQ(o.status, 2);
   EXPECT_NE(o.err.find("/runs/run-00001/series/e"), std::string::npos) << o.err;
   EXPECT_NE(o.err.find("is damaged: 1 problem(s)"), std::string::npos) << o.err;
+  EXPECT_NE(o.err.find("inflate() failed"), std::string::npos) << o.err;  // the root cause
   EXPECT_EQ(o.out.find("run-00000"), std::string::npos) << "no table for a damaged file";
 
   const Output csv = run_cli("inspect " + h5 + " --verify --csv");
