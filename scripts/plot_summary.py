@@ -195,6 +195,7 @@ def bars_figure(df, keys, ykey, y, ok, broken, tension):
     if tension:
         handles["_zero"] = ax.axhline(0.0, color="black", lw=1.0)
     ax.set_xticks(positions, labels, fontsize="small")
+    ax.set_xlabel("run" + (" (below it: " + ", ".join(keys) + ")" if keys else ""))
     legend = [Patch(facecolor=colour[f]) for f in facets]
     if tension:
         legend.append(handles["_zero"])
