@@ -6,6 +6,7 @@ labels beside zero-based indices, and the command line."""
 import os
 import subprocess
 import sys
+import tempfile
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -152,6 +153,40 @@ class Series(unittest.TestCase):
             self.assertTrue(np.all(lam.max(axis=0) <= a["trolley_max"] + 1e-12))
             # The least recorded tension is never below the summary's (root-located) minimum.
             self.assertGreaterEqual(tension.values.min(), a["min_tension"] - 1e-9)
+
+    def test_p_hat_labels_name_the_initial_estimates_of_both_layouts(self):
+        # At t = 0 the adaptive controller's p_hat is the study's initial estimate (defaults,
+        # docs/study-format.md): every mass 8 kg, f_d = (25, 0, 1050) N, tau_d = (25, 0, 0) N m,
+        # J0 = 0.5 x diag(0.225, 0.225, 0.45) kg m^2. The labels must find each one.
+        expected = {"kg": 8.0, "f_dx": 25.0, "f_dy": 0.0, "f_dz": 1050.0, "tau_dx": 25.0,
+                    "tau_dz": 0.0}
+        inertia = {"11": 0.1125, "22": 0.1125, "33": 0.225, "12": 0.0, "23": 0.0}
+        with wr.open(STUDY.path) as res:
+            p = res["run-00000"].series("p_hat")  # paper18
+        for label in ("m_x", "m_y", "m_z"):
+            self.assertEqual((p.unit_of(label), p.column(label)[0]), ("kg", expected["kg"]))
+        for label in ("f_dx", "f_dy", "f_dz"):
+            self.assertEqual((p.unit_of(label), p.column(label)[0]), ("N", expected[label]))
+        self.assertEqual((p.unit_of("tau_dx"), p.column("tau_dx")[0]), ("N m", 25.0))
+        for ij, v in inertia.items():
+            self.assertEqual((p.unit_of("J0_" + ij), p.column("J0_" + ij)[0]), ("kg m^2", v))
+
+        d = tempfile.mkdtemp(dir=STUDY.dir)
+        study = os.path.join(d, "m13.toml")
+        with open(study, "w") as f:
+            f.write('[study]\nname = "m13"\n[reference]\nstart = [0.5, 1, 1, 0, 0, 0]\n'
+                    'goal = [0.7, 1.2, 1, 0, 0, 0.1]\nduration = 0.5\n'
+                    '[controller]\nlayout = "minimal13"\n[solver]\nhorizon = 0.5\n')
+        r = fixture.wiresim("run", study, "-o", os.path.join(d, "m13.h5"), "-q")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        with wr.open(os.path.join(d, "m13.h5")) as res:
+            p = res[0].series("p_hat")
+        self.assertEqual(p.width, 13)
+        self.assertEqual((p.unit_of("m"), p.column("m")[0]), ("kg", 8.0))
+        self.assertEqual((p.unit_of("f_dz"), p.column("f_dz")[0]), ("N", 1050.0))
+        self.assertEqual((p.unit_of("tau_dx"), p.column("tau_dx")[0]), ("N m", 25.0))
+        for label, v in (("J0_xx", 0.1125), ("J0_yy", 0.1125), ("J0_zz", 0.225), ("J0_xy", 0)):
+            self.assertEqual((p.unit_of(label), p.column(label)[0]), ("kg m^2", v))
 
     def test_units_of_either_form_are_split_into_one_per_column(self):
         self.assertEqual(wr.split_units("N", 3), ["N", "N", "N"])
