@@ -267,6 +267,34 @@ class PlotRun(FigureChecks):
         self.assertEqual(r.stdout.split(), [STUDY.file("r/small-run-00006-limits.png")])
 
 
+class TheChecksThemselves(FigureChecks):
+    """The figure checks fail on figures that break the rules (so they can fail at all)."""
+
+    def bad_figure(self, legend_inside=False, same_colour=False, unitless=False):
+        fig, axes, legend_ax = wp.grid_with_legend(6.0, 4.0, 1, 1, ["a", "b"])
+        ax = axes[0][0]
+        a = ax.plot([0, 1], [0, 1], color="C0")
+        b = ax.plot([0, 1], [1, 0], color="C0" if same_colour else "C1")
+        ax.set_xlabel("time" if unitless else "time (s)")
+        ax.set_ylabel("tension (N)")
+        if legend_inside:
+            ax.legend(a + b, ["a", "b"], loc="center")
+        else:
+            wp.put_legend(legend_ax, a + b, ["a", "b"])
+        wp.title(fig, "run-00000: test")
+        return fig
+
+    def test_a_good_figure_passes(self):
+        self.check_figure(self.bad_figure(), "run-00000: test")
+
+    def test_each_broken_rule_is_caught(self):
+        for broken in ("legend_inside", "same_colour", "unitless"):
+            with self.subTest(broken=broken), self.assertRaises(AssertionError):
+                self.check_figure(self.bad_figure(**{broken: True}), "run-00000: test")
+        with self.assertRaises(AssertionError):
+            self.check_figure(self.bad_figure(), "run-00001: test")
+
+
 class Palette(unittest.TestCase):
     def test_distinct_colours_never_repeat(self):
         for n in (1, 7, 10, 11, 15, 20, 21, 60):
