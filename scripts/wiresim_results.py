@@ -451,8 +451,9 @@ class Results:
         if isinstance(run_id, int):
             run_id = f"run-{run_id:05d}"
         if run_id not in self._file["runs"]:
+            more = " ..." if len(self) > 5 else ""
             raise ResultsError(f"{self.path}: no run '{run_id}' "
-                               f"(runs: {', '.join(self.ids[:5])}{' ...' if len(self) > 5 else ''})")
+                               f"(runs: {', '.join(self.ids[:5])}{more})")
         return Run(self, self._file["runs"][run_id])
 
     def resolve_key(self, name):

@@ -21,7 +21,6 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
 
 import plot_errors  # noqa: E402
 import plot_run  # noqa: E402
