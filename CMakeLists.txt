@@ -64,6 +64,7 @@ add_library(wiresim_lib
   src/controller.cpp
   src/simulation.cpp
   src/integrator_cvode.cpp
+  src/integrator_arkode.cpp
   src/observers.cpp
   src/batch.cpp
 )
@@ -71,7 +72,7 @@ add_dependencies(wiresim_lib wiresim_version)
 target_link_libraries(wiresim_lib PUBLIC
   wiresim_core
   tomlplusplus::tomlplusplus
-  SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared
+  SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
   SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared
   hdf5::hdf5
   OpenMP::OpenMP_CXX)

@@ -86,10 +86,20 @@ BENCHMARK(BM_RhsAdaptive);
 BENCHMARK(BM_RhsRobustSliding);
 BENCHMARK(BM_RhsRobustSampled);
 
-void paper_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series) {
+// solver.method by benchmark argument: 0 auto (the default), 1 bdf, 2 adams, 3 erk, 4 dirk.
+IntegratorMethod method_arg(long a) {
+  static constexpr IntegratorMethod m[] = {IntegratorMethod::automatic, IntegratorMethod::bdf,
+                                           IntegratorMethod::adams, IntegratorMethod::erk,
+                                           IntegratorMethod::dirk};
+  return m[a];
+}
+
+void paper_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series,
+               IntegratorMethod method = IntegratorMethod::automatic) {
   Scenario s = paper_scenario();
   s.controller.kind = kind;
   s.controller.realisation = r;
+  s.solver.method = method;
   RunOptions opt;
   opt.record_series = series;
   long steps = 0, rhs = 0;
@@ -115,11 +125,32 @@ void BM_PaperRunRobustLayer(benchmark::State& st) {
 void BM_PaperRunRobustSampled1k(benchmark::State& st) {
   paper_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0));
 }
+// Every realisation by method (first argument: series, second: method_arg).
+void BM_MethodAdaptive(benchmark::State& st) {
+  paper_run(st, ControllerKind::adaptive, SwitchRealisation::filippov, st.range(0),
+            method_arg(st.range(1)));
+}
+void BM_MethodRobustFilippov(benchmark::State& st) {
+  paper_run(st, ControllerKind::robust, SwitchRealisation::filippov, st.range(0),
+            method_arg(st.range(1)));
+}
+void BM_MethodRobustLayer(benchmark::State& st) {
+  paper_run(st, ControllerKind::robust, SwitchRealisation::boundary_layer, st.range(0),
+            method_arg(st.range(1)));
+}
+void BM_MethodRobustSampled1k(benchmark::State& st) {
+  paper_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0),
+            method_arg(st.range(1)));
+}
 // Argument: 1 = store the time series (10 ms grid), 0 = summary only.
 BENCHMARK(BM_PaperRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PaperRunRobustFilippov)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PaperRunRobustLayer)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PaperRunRobustSampled1k)->Arg(0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MethodAdaptive)->ArgsProduct({{0}, {1, 2, 3, 4}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MethodRobustFilippov)->ArgsProduct({{0}, {1, 2, 3, 4}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MethodRobustLayer)->ArgsProduct({{0}, {1, 2, 3, 4}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MethodRobustSampled1k)->ArgsProduct({{0}, {1, 3, 4}})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -98,6 +98,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   Impl& m = *impl_;
   m.sys = system;
   m.opt = options;
+  if (options.method != IntegratorMethod::bdf && options.method != IntegratorMethod::adams)
+    throw std::invalid_argument("CvodeIntegrator runs bdf or adams only");
   if (options.sensitivities)
     throw std::invalid_argument("forward sensitivities (CVODES) are not available yet");
   if (options.jacobian == JacobianKind::exact && !system.jacobian)
@@ -223,6 +225,11 @@ std::unique_ptr<Integrator> make_integrator(const OdeSystem& system,
     case IntegratorMethod::bdf:
     case IntegratorMethod::adams:
       return std::make_unique<CvodeIntegrator>(system, options);
+    case IntegratorMethod::erk:
+    case IntegratorMethod::dirk:
+      return std::make_unique<ArkodeIntegrator>(system, options);
+    case IntegratorMethod::automatic:
+      throw std::invalid_argument("integrator method 'auto' must be resolved by the scenario");
   }
   throw std::invalid_argument("unknown integrator method");
 }

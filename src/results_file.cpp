@@ -97,7 +97,14 @@ const char* name_of(RobustBoundsSource source) {
 }
 
 const char* name_of(IntegratorMethod method) {
-  return method == IntegratorMethod::adams ? "adams" : "bdf";
+  switch (method) {
+    case IntegratorMethod::automatic: return "auto";
+    case IntegratorMethod::bdf: return "bdf";
+    case IntegratorMethod::adams: return "adams";
+    case IntegratorMethod::erk: return "erk";
+    case IntegratorMethod::dirk: return "dirk";
+  }
+  return "bdf";
 }
 
 const char* name_of(LoadModel model) {
@@ -733,7 +740,8 @@ void write_parameters(const Io& io, hid_t run, const RunSpec& spec) {
   {
     const SolverSpec& v = s.solver;
     Handle g = create_group(io, params, "solver");
-    attr_string(io, g, "method", name_of(v.method));
+    // The method the run used (solver.method = "auto" resolved by the realisation).
+    attr_string(io, g, "method", name_of(effective_method(s)));
     attr_double(io, g, "rtol", v.rtol);
     attr_double(io, g, "atol", v.atol);
     attr_double(io, g, "horizon", v.horizon);

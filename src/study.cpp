@@ -715,8 +715,11 @@ const std::vector<Field>& schema() {
       {"sampled", SwitchRealisation::sampled}};
   static const Choices<RobustBoundsSource> bound_sources{
       {"explicit", RobustBoundsSource::explicit_}, {"envelope", RobustBoundsSource::envelope}};
-  static const Choices<IntegratorMethod> methods{{"bdf", IntegratorMethod::bdf},
-                                                 {"adams", IntegratorMethod::adams}};
+  static const Choices<IntegratorMethod> methods{{"auto", IntegratorMethod::automatic},
+                                                 {"bdf", IntegratorMethod::bdf},
+                                                 {"adams", IntegratorMethod::adams},
+                                                 {"erk", IntegratorMethod::erk},
+                                                 {"dirk", IntegratorMethod::dirk}};
   const Bound cadence{0.0, 5.0, true, false};
   const Bound unit_interval{0.0, 1.0, false, false};
   const Bound rtol{0.0, 1e-2, true, false};

@@ -209,13 +209,30 @@ struct ConvergenceCase {
   const char* name;
   ControllerKind kind;
   SwitchRealisation realisation;
+  IntegratorMethod method = IntegratorMethod::automatic;
 };
+
+// Max |q - q_ref| over the output grid: a run at `rtol` (atol = 1e-3 rtol) against `ref`.
+double max_error(const Scenario& s, double rtol, const std::vector<double>& ref) {
+  Scenario t = s;
+  t.solver.rtol = rtol;
+  t.solver.atol = rtol * 1e-3;
+  const RunResult r = simulate(t);
+  EXPECT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+  const Channel& q = channel(r, "q");
+  EXPECT_EQ(q.data.size(), ref.size());
+  double e = 0;
+  for (std::size_t k = 0; k < std::min(ref.size(), q.data.size()); ++k)
+    e = std::max(e, std::abs(q.data[k] - ref[k]));
+  return e;
+}
 
 class Convergence : public ::testing::TestWithParam<ConvergenceCase> {};
 
 TEST_P(Convergence, ErrorAgainstTightSolutionFallsWithTolerance) {
   const ConvergenceCase c = GetParam();
   Scenario s = paper(c.kind, c.realisation);
+  s.solver.method = c.method;
   s.initial.pose_offset << 0.01, 0.0, -0.01, 0.0, 0.01, 0.0;
   s.solver.horizon = 3.0;
   s.output.interval = 0.01;
@@ -249,8 +266,9 @@ INSTANTIATE_TEST_SUITE_P(EveryRealisation, Convergence,
                                                            SwitchRealisation::filippov},
                                            ConvergenceCase{"boundary_layer", ControllerKind::robust,
                                                            SwitchRealisation::boundary_layer},
-                                           ConvergenceCase{"sampled", ControllerKind::robust,
-                                                           SwitchRealisation::sampled}),
+                                           ConvergenceCase{"sampled_bdf", ControllerKind::robust,
+                                                           SwitchRealisation::sampled,
+                                                           IntegratorMethod::bdf}),
                          [](const auto& info) { return std::string(info.param.name); });
 
 TEST(ClosedLoop, PushingWireIsReportedWithTimeAndWire) {
@@ -364,6 +382,35 @@ TEST(SwitchingLcp, CoupledBlockSolutionSatisfiesComplementarity) {
     }
   }
   EXPECT_NE(set, 0x38u);  // this a is large enough that some component clamps
+}
+
+// The sampled realisation's default integrator (ERK reset at every sample, issue 11) is at
+// least as accurate as CVODE BDF at every tolerance, against the same tight reference (BDF at
+// rtol 1e-11): the fast path costs no accuracy. (Its error does not fall with the tolerance as
+// BDF's does: Dormand-Prince accepts the whole 1 ms segment as one step at every rtol here, so
+// its error is already below what rtol 1e-8 asks for at rtol 1e-4.)
+TEST(SampledErk, AtLeastAsAccurateAsBdfAtEveryTolerance) {
+  Scenario s = paper(ControllerKind::robust, SwitchRealisation::sampled);
+  s.initial.pose_offset << 0.01, 0.0, -0.01, 0.0, 0.01, 0.0;
+  s.solver.horizon = 3.0;
+  s.output.interval = 0.01;
+  Scenario bdf = s, erk = s;
+  bdf.solver.method = IntegratorMethod::bdf;
+  erk.solver.method = IntegratorMethod::erk;
+  ASSERT_EQ(effective_method(s), IntegratorMethod::erk);  // the default for sampled runs
+  Scenario tight = bdf;
+  tight.solver.rtol = 1e-11;
+  tight.solver.atol = 1e-14;
+  const RunResult ref = simulate(tight);
+  const Channel& q = channel(ref, "q");
+  const std::vector<double> qref(q.data.begin(), q.data.end());
+  for (double rtol : {1e-4, 1e-6, 1e-8}) {
+    const double e_bdf = max_error(bdf, rtol, qref);
+    const double e_erk = max_error(erk, rtol, qref);
+    EXPECT_LE(e_erk, e_bdf) << "rtol " << rtol;
+    EXPECT_LT(e_erk, 1e3 * rtol * 1e-3) << "rtol " << rtol;  // within 1000 atol of the reference
+    std::printf("rtol %g: max |q - q_ref| bdf %.3g erk %.3g\n", rtol, e_bdf, e_erk);
+  }
 }
 
 }  // namespace

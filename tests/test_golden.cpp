@@ -29,7 +29,12 @@
 namespace {
 
 // Written by when and how the run was made, never compared.
-const std::set<std::string> kIgnoredNames{"wall_time", "created", "command_line", "git_revision"};
+const std::set<std::string> kWhenAndHow{"wall_time", "created", "command_line", "git_revision"};
+// A pinned copy of a study (tests/data/golden/bdf/) also has its own text, path and hash.
+const std::set<std::string> kPinnedCopy{"wall_time",  "created",    "command_line", "git_revision",
+                                        "study_text", "study_path", "study_hash"};
+// What compare_files ignores (kWhenAndHow, or kPinnedCopy for a pinned copy).
+std::set<std::string> kIgnoredNames = kWhenAndHow;
 
 // Regular expressions over keys: "/path" (object), "/path@attr" (attribute),
 // "/path#column" or "/path@attr#column" (compound column).
@@ -330,7 +335,37 @@ void expect_golden(const std::string& name) {
   fs::remove_all(dir);
 }
 
+// Runs tests/data/golden/bdf/NAME.toml (studies/NAME.toml pinned to solver.method = "bdf")
+// and compares it with tests/data/golden/bdf/NAME.h5, the golden file made before the sampled
+// runs' default integrator became ERK (issue 11): every value, the study's text, path and hash
+// excepted.
+void expect_pinned_bdf(const std::string& name) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(::testing::TempDir()) / ("golden-bdf-" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string out = (dir / (name + ".h5")).string();
+  std::string text;
+  const std::string cmd = std::string("cd '") + WIRESIM_SOURCE_DIR + "' && '" + WIRESIM_BINARY +
+                          "' run tests/data/golden/bdf/" + name + ".toml -o '" + out + "' -q -j 2";
+  ASSERT_EQ(run_command(cmd, text), 0) << cmd << "\n" << text;
+  const std::string golden =
+      std::string(WIRESIM_SOURCE_DIR) + "/tests/data/golden/bdf/" + name + ".h5";
+  kIgnoredNames = kPinnedCopy;
+  const Comparison cmp = compare_files(golden, out);
+  kIgnoredNames = kWhenAndHow;
+  std::string report;
+  for (const auto& d : cmp.differences) report += "  " + d + "\n";
+  EXPECT_TRUE(cmp.differences.empty()) << name << " pinned to bdf differs from " << golden << ":\n"
+                                       << report;
+  EXPECT_GT(cmp.compared, 100) << "too little compared: the comparison itself is broken";
+  fs::remove_all(dir);
+}
+
 }  // namespace
+
+// The old path of the sampled runs (CVODE BDF) still gives the old numbers bit for bit.
+TEST(GoldenFiles, SampledBdfPathUnchanged) { expect_pinned_bdf("tune_check"); }
 
 TEST(GoldenFiles, ComparisonDetectsAChangedValue) {
   // The comparison must be able to fail: a copy of a golden file with one series value changed

@@ -119,7 +119,9 @@ void expect_same(const Scenario& a, const Scenario& b, bool direction_ulps = fal
   EXPECT_EQ(ca.sliding_stabilisation, cb.sliding_stabilisation);
   const SolverSpec& sa = a.solver;
   const SolverSpec& sb = b.solver;
-  EXPECT_EQ(sa.method, sb.method);
+  // The integrator each run uses (paper.toml says "bdf"; the embedded default "auto" resolves
+  // to bdf for these continuous realisations).
+  EXPECT_EQ(effective_method(a), effective_method(b));
   EXPECT_EQ(sa.rtol, sb.rtol);
   EXPECT_EQ(sa.atol, sb.atol);
   EXPECT_EQ(sa.horizon, sb.horizon);

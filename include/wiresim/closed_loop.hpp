@@ -153,6 +153,31 @@ class ClosedLoop {
     return ev;
   }
 
+  /// The right-hand side's and the witnesses' evaluation inside a held segment (sampled
+  /// realisation, MODEL.md §7: the controller acts at the samples only): the body under the
+  /// held u_k needs R(theta), the wires' frame and the load, not the tracking state. The same
+  /// arithmetic as evaluate() for what it computes (bit for bit); ts carries only the rotation
+  /// (its other members are zero) and b is not computed (issue 11: about 2x fewer operations
+  /// per right-hand side).
+  Evaluation evaluate_held(const Context& c, double t, const double* y) const {
+    Evaluation ev;
+    const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
+    ev.load = load_.at(t);
+    ev.ts.e.setZero();
+    ev.ts.nu_r.setZero();
+    ev.ts.nu_r_dot.setZero();
+    ev.ts.s.setZero();
+    ev.ts.rotation = rotation_matrix(Vec3(q.tail<3>()));
+    ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+    ev.u = c.held_u;
+    ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
+    ev.command = ev.wrench;
+    ev.sigma = c.modes.sigma;
+    ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+    ev.ctrl.k.setZero();
+    return ev;
+  }
+
   /// The view of one evaluation a plant function reads.
   PlantArgs<Plant> plant_args(const Context& c, const Evaluation& ev, double t, const double* y,
                               bool have_tensions) const {
@@ -201,7 +226,7 @@ class ClosedLoop {
 
   /// dy/dt: qdot = (v, E^{-1} omega), nu_dot (§3), the plant's own states, dp_hat_E/dt (§6).
   void rhs(const Context& c, double t, const double* y, double* ydot) const {
-    const Evaluation ev = evaluate(c, t, y, false);
+    const Evaluation ev = sampled_ ? evaluate_held(c, t, y) : evaluate(c, t, y, false);
     const Eigen::Map<const Vec6> nu(y + layout_.twist.offset);
     const Vec3 theta_dot = euler_rates(Vec3(y[3], y[4], y[5]), nu.tail<3>());
     for (int i = 0; i < 3; ++i) {
@@ -242,7 +267,7 @@ class ClosedLoop {
   }
 
   void roots(const Context& c, double t, const double* y, double* g) const {
-    const Evaluation ev = evaluate(c, t, y, true);
+    const Evaluation ev = sampled_ ? evaluate_held(c, t, y) : evaluate(c, t, y, true);
     for (int i = 0; i < 6; ++i) g[i] = component_root(c, ev, i);
     plant_.witness_values(plant_args(c, ev, t, y, true), g + plant_witness_offset());
     g[pitch_witness()] = s_.pitch_guard - std::abs(y[layout_.pose.offset + 4]);

@@ -1,15 +1,14 @@
 // The integrator layer: advances an ODE with root functions and knows nothing of wires,
 // controllers or modes (STYLE.md: "the integrator loop knows nothing about wires").
 //
-// Today one implementation, CVODE (BDF or Adams, dense direct linear solver), used in the shape
+// Two implementations: CVODE (BDF or Adams, dense direct linear solver), used in the shape
 // of the SUNDIALS examples: every flag checked, resources owned (RAII, one SUNContext per
 // integration), one step at a time (CV_ONE_STEP) with dense output, stop times for known
 // discontinuities, CVodeReInit at restarts (cvRocket_dns, cvDisc_dns).
 //
-// Room left for what is coming (docs/architecture.md):
-// - ARKODE (issue 11): a one-step method reset at each controller sample is a second
-//   implementation of Integrator (restart() = ERKStepReset/ARKStepReset); make_integrator picks
-//   it from IntegratorOptions::method.
+// ARKODE (issue 11, src/integrator_arkode.cpp): a one-step method reset at each controller
+// sample (restart() = ERKStepReset/ARKStepReset); make_integrator picks it from
+// IntegratorOptions::method. Room left for what is coming (docs/architecture.md):
 // - CVODES forward sensitivities (issue 12): IntegratorOptions::sensitivities; the OdeSystem
 //   then also supplies the sensitivity right-hand side. Not implemented: asking for it throws.
 // - An exact Jacobian (the elastic plant, MODEL.md §10): OdeSystem::jacobian and
@@ -138,7 +137,44 @@ class CvodeIntegrator final : public Integrator {
   std::unique_ptr<Impl> impl_;
 };
 
-/// The integrator IntegratorOptions::method asks for (CVODE for bdf and adams today).
+/// ARKODE: ERKStep (erk, Dormand-Prince 5(4)) or ARKStep with an implicit DIRK table and a dense
+/// direct linear solver (dirk); restart() = ERKStepReset / ARKStepReset (a one-step method
+/// loses nothing at a restart). Root finding, stop times and dense output as CvodeIntegrator.
+class ArkodeIntegrator final : public Integrator {
+ public:
+  ArkodeIntegrator(const OdeSystem& system, const IntegratorOptions& options);
+  ~ArkodeIntegrator() override;
+  ArkodeIntegrator(const ArkodeIntegrator&) = delete;
+  ArkodeIntegrator& operator=(const ArkodeIntegrator&) = delete;
+
+  double* state() override;
+  int size() const override;
+  void initialise(double t0) override;
+  void set_root_directions(const int* directions) override;
+  void set_stop_time(double t) override;
+  void set_initial_step(double h) override;
+  StepResult step(double tout, double t_now) override;
+  void root_info(int* out) const override;
+  const double* interpolate(double t) override;
+  void restart(double t) override;
+  long total_steps() const override;
+  double last_step() const override;
+  void statistics(SolverStatistics& stats) const override;
+  const std::string& last_message() const override;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Whether `method` is a one-step method (erk, dirk): it restarts without losing its order, so
+/// a segment between controller samples may start with the whole segment as its first step.
+inline bool is_one_step(IntegratorMethod method) {
+  return method == IntegratorMethod::erk || method == IntegratorMethod::dirk;
+}
+
+/// The integrator IntegratorOptions::method asks for: CVODE for bdf and adams, ARKODE for erk
+/// and dirk (`automatic` must be resolved first: effective_method in scenario.hpp).
 std::unique_ptr<Integrator> make_integrator(const OdeSystem& system,
                                             const IntegratorOptions& options);
 

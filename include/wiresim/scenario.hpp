@@ -70,10 +70,14 @@ struct ControllerSpec {
   double sliding_stabilisation = 20.0;  ///< alpha, 1/s: ds_S/dt = -alpha s_S while sliding
 };
 
-enum class IntegratorMethod { bdf, adams };
+/// The integrator of a run (docs/performance.md): CVODE's BDF or Adams, ARKODE's explicit
+/// Dormand-Prince 5(4) (erk) or implicit DIRK (dirk). `automatic` (the default) is erk for a
+/// sampled-data controller (a one-step method reset at every sample, issue 11) and bdf for
+/// every other realisation; effective_method() resolves it.
+enum class IntegratorMethod { automatic, bdf, adams, erk, dirk };
 
 struct SolverSpec {
-  IntegratorMethod method = IntegratorMethod::bdf;
+  IntegratorMethod method = IntegratorMethod::automatic;
   double rtol = 1e-6;
   double atol = 1e-9;
   double horizon = 10.0;    ///< s
@@ -122,5 +126,14 @@ Scenario paper_scenario();
 
 /// The rail layout of MODEL.md §9 (also data/paper_rails.toml).
 Geometry paper_geometry();
+
+/// The integrator a run of `s` uses: solver.method, with `automatic` resolved to erk for a
+/// sampled-data controller (controller.sgn = "sampled", either law) and bdf otherwise
+/// (docs/performance.md, the work-precision diagrams).
+inline IntegratorMethod effective_method(const Scenario& s) {
+  if (s.solver.method != IntegratorMethod::automatic) return s.solver.method;
+  return s.controller.realisation == SwitchRealisation::sampled ? IntegratorMethod::erk
+                                                                : IntegratorMethod::bdf;
+}
 
 }  // namespace wiresim

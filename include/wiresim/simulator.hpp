@@ -75,6 +75,7 @@ class Simulator {
         sys_(s, std::move(plant)),
         ctx_(sys_.make_context()),
         bound_{&sys_, &ctx_},
+        method_(effective_method(s)),
         integ_(make_integrator(ode_system(), integrator_options())),
         y_(integ_->state()),
         grid_(s),
@@ -136,7 +137,7 @@ class Simulator {
 
   IntegratorOptions integrator_options() const {
     IntegratorOptions o;
-    o.method = s_.solver.method;
+    o.method = effective_method(s_);
     o.rtol = s_.solver.rtol;
     o.atol = s_.solver.atol;
     std::vector<double> atol(sys_.state_size());
@@ -173,7 +174,9 @@ class Simulator {
       integ_->initialise(0.0);
       declare_witnesses();
     } catch (const std::exception& e) {
-      throw std::invalid_argument(std::string("cannot set up CVODE: ") + e.what());
+      throw std::invalid_argument(
+          std::string(is_one_step(method_) ? "cannot set up ARKODE: " : "cannot set up CVODE: ") +
+          e.what());
     }
     observe_grid(0.0, 0, y_);
     check_wires(0.0);
@@ -294,7 +297,9 @@ class Simulator {
     integ_->set_stop_time(tstop);
     const StepResult r = integ_->step(horizon, t_);
     if (r.outcome == StepOutcome::failure) {
-      std::string msg = std::string("CVode failed with ") + r.flag_name;
+      std::string msg =
+          std::string(is_one_step(method_) ? "ARKODE failed with " : "CVode failed with ") +
+          r.flag_name;
       char buf[80];
       std::snprintf(buf, sizeof buf, " at t = %.9g s", r.t);
       msg += buf;
@@ -324,8 +329,12 @@ class Simulator {
         const double h_last = integ_->last_step();
         restart(t_);
         // The held input is smooth between samples: start from the step the last segment
-        // reached rather than the integrator's cautious first-step estimate.
-        if (h_last > 0.0) integ_->set_initial_step(std::min(h_last, sample_dt_));
+        // reached rather than the integrator's cautious first-step estimate; a one-step method
+        // (erk, dirk) tries the whole segment first (fewest steps measured, docs/performance.md).
+        if (is_one_step(method_))
+          integ_->set_initial_step(sample_dt_);
+        else if (h_last > 0.0)
+          integ_->set_initial_step(std::min(h_last, sample_dt_));
       } else if (tstop == t_plant) {
         t_ = t_plant;
         restart(t_);
@@ -410,6 +419,7 @@ class Simulator {
   Loop sys_;
   typename Loop::Context ctx_;
   detail::Bound<Loop> bound_;
+  IntegratorMethod method_;
   std::unique_ptr<Integrator> integ_;
   double* y_;
   Grid grid_;
