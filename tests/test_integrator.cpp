@@ -204,5 +204,196 @@ TEST(Integrator, FailureNamesTheFlag) {
   EXPECT_STREQ(r.flag_name, "CV_RHSFUNC_FAIL");
 }
 
+// --- ARKODE (erk, dirk) behind the same interface: the same closed forms -----------------------
+
+class Arkode : public ::testing::TestWithParam<IntegratorMethod> {
+ protected:
+  IntegratorOptions options() const {
+    IntegratorOptions o = tight();
+    o.method = GetParam();
+    return o;
+  }
+};
+
+double run_any(Integrator& integ, double t, double tend) {
+  integ.set_stop_time(tend);
+  while (t < tend) {
+    const StepResult r = integ.step(tend, t);
+    EXPECT_NE(r.outcome, StepOutcome::failure) << r.flag_name << " " << integ.last_message();
+    if (r.outcome == StepOutcome::failure) return -2.0;
+    t = r.t;
+    if (r.outcome == StepOutcome::root) return t;
+    if (r.outcome == StepOutcome::stop_time) break;
+  }
+  return -1.0;
+}
+
+TEST_P(Arkode, RootOfExponentialDecayIsAtLnTwo) {
+  Decay d;
+  const auto integ = make_integrator(d.system(false), options());
+  integ->state()[0] = integ->state()[1] = 1.0;
+  integ->initialise(0.0);
+  const int dir[1] = {-1};
+  integ->set_root_directions(dir);
+  EXPECT_NEAR(run_any(*integ, 0.0, 5.0), std::log(2.0), 1e-9);
+  int info[1] = {0};
+  integ->root_info(info);
+  EXPECT_EQ(info[0], -1);
+  EXPECT_NEAR(integ->state()[0], 0.5, 1e-9);
+  // Only rising roots: none.
+  Decay d2;
+  const auto rising = make_integrator(d2.system(false), options());
+  rising->state()[0] = rising->state()[1] = 1.0;
+  rising->initialise(0.0);
+  const int up[1] = {+1};
+  rising->set_root_directions(up);
+  EXPECT_EQ(run_any(*rising, 0.0, 2.0), -1.0);
+}
+
+TEST_P(Arkode, StopTimesAreExactAndAResetWithANewStateRestartsFromIt) {
+  // Like a controller sample: stop at t = 0.3 exactly, set y_0 back to 1 (a jump), reset;
+  // then y_0(t) = exp(-(t - 0.3)). The counters run on over the reset.
+  Decay d;
+  const auto integ = make_integrator(d.system(false), options());
+  integ->state()[0] = integ->state()[1] = 1.0;
+  integ->initialise(0.0);
+  const int dir[1] = {0};
+  integ->set_root_directions(dir);
+  double t = 0.0;
+  integ->set_stop_time(0.3);
+  StepResult r;
+  do {
+    r = integ->step(5.0, t);
+    t = r.t;
+  } while (r.outcome == StepOutcome::step);
+  ASSERT_EQ(r.outcome, StepOutcome::stop_time);
+  EXPECT_EQ(r.t, 0.3);
+  EXPECT_NEAR(integ->state()[0], std::exp(-0.3), 1e-9);
+  const long before = integ->total_steps();
+  EXPECT_GT(before, 0);
+  integ->state()[0] = 1.0;
+  integ->restart(0.3);
+  integ->set_initial_step(0.05);  // the whole next segment, as the simulator does
+  EXPECT_EQ(integ->total_steps(), before);
+  run_any(*integ, 0.3, 0.35);
+  EXPECT_NEAR(integ->state()[0], std::exp(-0.05), 1e-9);
+  EXPECT_GT(integ->total_steps(), before);
+  SolverStatistics st;
+  integ->statistics(st);
+  EXPECT_EQ(st.steps, integ->total_steps());
+  EXPECT_GT(st.rhs_evals, st.steps);
+  EXPECT_GT(st.root_evals, 0);
+  EXPECT_GT(st.last_step, 0.0);
+}
+
+TEST_P(Arkode, DenseOutputInterpolatesWithinTheLastStep) {
+  Decay d;
+  d.k[1] = 1.0;  // non-stiff, so that an explicit step is long enough to interpolate within
+  const auto integ = make_integrator(d.system(false), options());
+  integ->state()[0] = integ->state()[1] = 1.0;
+  integ->initialise(0.0);
+  double t = 0.0;
+  while (t < 0.5) t = integ->step(5.0, t).t;
+  const double tm = t - 0.5 * integ->last_step();
+  EXPECT_NEAR(integ->interpolate(tm)[0], std::exp(-tm), 1e-8);
+}
+
+TEST_P(Arkode, BadOptionsAreRefusedAndFailuresNameTheFlag) {
+  Decay d;
+  IntegratorOptions o = options();
+  o.sensitivities = true;
+  EXPECT_THROW(ArkodeIntegrator(d.system(false), o), std::invalid_argument);
+  o.sensitivities = false;
+  o.jacobian = JacobianKind::exact;
+  EXPECT_THROW(ArkodeIntegrator(d.system(false), o), std::invalid_argument);
+  o.jacobian = JacobianKind::difference_quotient;
+  o.atol_vector = {1e-9};
+  EXPECT_THROW(ArkodeIntegrator(d.system(false), o), std::invalid_argument);
+  o.atol_vector.clear();
+  o.method = IntegratorMethod::bdf;
+  EXPECT_THROW(ArkodeIntegrator(d.system(false), o), std::invalid_argument);
+
+  OdeSystem bad;
+  bad.size = 1;
+  bad.rhs = [](double t, const double*, double* yd, void*) {
+    yd[0] = 1.0;
+    return t > 0.1 ? -1 : 0;  // fails unrecoverably past t = 0.1
+  };
+  const auto integ = make_integrator(bad, options());
+  integ->state()[0] = 1.0;
+  integ->initialise(0.0);
+  StepResult r;
+  double t = 0.0;
+  do {
+    r = integ->step(1.0, t);
+    t = r.t;
+  } while (r.outcome == StepOutcome::step);
+  EXPECT_EQ(r.outcome, StepOutcome::failure);
+  EXPECT_STREQ(r.flag_name, "ARK_RHSFUNC_FAIL");
+}
+
+INSTANTIATE_TEST_SUITE_P(ErkAndDirk, Arkode,
+                         ::testing::Values(IntegratorMethod::erk, IntegratorMethod::dirk),
+                         [](const auto& info) {
+                           return std::string(info.param == IntegratorMethod::erk ? "erk" : "dirk");
+                         });
+
+TEST(Arkode, DirkUsesTheExactJacobianInsteadOfDifferenceQuotients) {
+  SolverStatistics dq, exact;
+  for (bool with_jac : {false, true}) {
+    Decay d;
+    IntegratorOptions o = tight();
+    o.method = IntegratorMethod::dirk;
+    o.jacobian = with_jac ? JacobianKind::exact : JacobianKind::difference_quotient;
+    const auto integ = make_integrator(d.system(with_jac), o);
+    integ->state()[0] = integ->state()[1] = 1.0;
+    integ->initialise(0.0);
+    const int dir[1] = {0};
+    integ->set_root_directions(dir);
+    run_any(*integ, 0.0, 0.6);
+    integ->statistics(with_jac ? exact : dq);
+    EXPECT_NEAR(integ->state()[0], std::exp(-0.6), 1e-8);
+    if (with_jac) {
+      EXPECT_EQ(d.jac_calls, exact.jac_evals);
+    }
+  }
+  EXPECT_GT(exact.jac_evals, 0);
+  EXPECT_GT(exact.nonlin_iters, 0);
+  EXPECT_LT(exact.rhs_evals, dq.rhs_evals);  // no RHS spent on difference quotients
+}
+
+TEST(Arkode, ErkTakesFarFewerStepsThanBdfOverSegmentsWithResets) {
+  // 100 segments of 10 ms on a smooth non-stiff problem with a reset at each boundary (a
+  // controller sample): BDF restarts at order 1 each time, the one-step method does not care.
+  long steps[2] = {0, 0};
+  double errors[2] = {0, 0};
+  int m = 0;
+  for (IntegratorMethod method : {IntegratorMethod::bdf, IntegratorMethod::erk}) {
+    Decay d;
+    d.k[1] = 2.0;
+    IntegratorOptions o;
+    o.method = method;
+    o.rtol = 1e-6;
+    o.atol = 1e-9;
+    OdeSystem sys = d.system(false);
+    sys.roots = 0;  // no root to stop at inside a segment
+    const auto integ = make_integrator(sys, o);
+    integ->state()[0] = integ->state()[1] = 1.0;
+    integ->initialise(0.0);
+    for (int k = 0; k < 100; ++k) {
+      run_any(*integ, 0.01 * k, 0.01 * (k + 1));
+      integ->restart(0.01 * (k + 1));
+      if (method == IntegratorMethod::erk) integ->set_initial_step(0.01);
+    }
+    // 100 restarts at rtol 1e-6: the global error of BDF (order 1 after each restart) is
+    // about 2.6e-5 here; the one-step method's must be no larger.
+    errors[m] = std::abs(integ->state()[1] - std::exp(-2.0));
+    EXPECT_LT(errors[m], 1e-4);
+    steps[m++] = integ->total_steps();
+  }
+  EXPECT_LE(errors[1], errors[0]);
+  EXPECT_LT(3 * steps[1], steps[0]) << "bdf " << steps[0] << ", erk " << steps[1];
+}
+
 }  // namespace
 }  // namespace wiresim

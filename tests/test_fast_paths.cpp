@@ -1,0 +1,126 @@
+// Each fast integrator path against the present one (issue 11): smooth realisations pointwise at
+// the study's tolerance, sampled realisations by their metrics within 1 % (a 1e-9 difference
+// legitimately flips some sgn(s_k) of a sampled controller).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "wiresim/scenario.hpp"
+#include "wiresim/simulation.hpp"
+
+namespace wiresim {
+namespace {
+
+Scenario paper(ControllerKind kind, SwitchRealisation r, IntegratorMethod m) {
+  Scenario s = paper_scenario();
+  s.controller.kind = kind;
+  s.controller.realisation = r;
+  s.solver.method = m;
+  return s;
+}
+
+const Channel& channel(const RunResult& r, const char* name) {
+  const Channel* c = r.find(name);
+  if (!c) throw std::runtime_error(std::string("no channel ") + name);
+  return *c;
+}
+
+// max_k |q_a(t_k) - q_b(t_k)| over the output grid (positions in m, angles in rad).
+double max_difference(const RunResult& a, const RunResult& b) {
+  const Channel& qa = channel(a, "q");
+  const Channel& qb = channel(b, "q");
+  EXPECT_EQ(qa.data.size(), qb.data.size());
+  double d = 0.0;
+  for (std::size_t k = 0; k < std::min(qa.data.size(), qb.data.size()); ++k)
+    d = std::max(d, std::abs(qa.data[k] - qb.data[k]));
+  return d;
+}
+
+struct SmoothCase {
+  const char* name;
+  ControllerKind kind;
+  SwitchRealisation realisation;
+  IntegratorMethod method;
+};
+
+class SmoothFastPath : public ::testing::TestWithParam<SmoothCase> {};
+
+// Pointwise at the study's tolerance: the paper's rtol 1e-6 / atol 1e-9 allows a global error
+// of the order of rtol |q| per method; |q| <= 4 m, so the two solutions must agree within
+// 10 rtol max(1, |q|) = 4e-5. A wrong method (a wrong RHS, a missed event) is off by far more.
+TEST_P(SmoothFastPath, MatchesBdfPointwiseAtTheStudyTolerance) {
+  const SmoothCase c = GetParam();
+  Scenario fast = paper(c.kind, c.realisation, c.method);
+  fast.solver.horizon = 4.0;  // the manoeuvre (T_f = 3 s) and a second of hold
+  fast.output.interval = 0.01;
+  Scenario bdf = fast;
+  bdf.solver.method = IntegratorMethod::bdf;
+  const RunResult a = simulate(bdf, {"bdf", true});
+  const RunResult b = simulate(fast, {"fast", true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  const double d = max_difference(a, b);
+  std::printf("%s: max |q_fast - q_bdf| = %.3g (steps bdf %ld, fast %ld)\n", c.name, d,
+              a.summary.stats.steps, b.summary.stats.steps);
+  const double bound = 10.0 * fast.solver.rtol * 4.0;
+  EXPECT_LT(d, bound);
+  // The rms tracking errors differ by no more than the trajectories do (triangle inequality;
+  // the robust runs track to ~1e-7 m, so a relative comparison would only compare noise).
+  EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Methods, SmoothFastPath,
+    ::testing::Values(SmoothCase{"adaptive_erk", ControllerKind::adaptive,
+                                 SwitchRealisation::filippov, IntegratorMethod::erk},
+                      SmoothCase{"adaptive_dirk", ControllerKind::adaptive,
+                                 SwitchRealisation::filippov, IntegratorMethod::dirk},
+                      SmoothCase{"adaptive_adams", ControllerKind::adaptive,
+                                 SwitchRealisation::filippov, IntegratorMethod::adams},
+                      SmoothCase{"filippov_erk", ControllerKind::robust,
+                                 SwitchRealisation::filippov, IntegratorMethod::erk},
+                      SmoothCase{"filippov_dirk", ControllerKind::robust,
+                                 SwitchRealisation::filippov, IntegratorMethod::dirk},
+                      SmoothCase{"layer_dirk", ControllerKind::robust,
+                                 SwitchRealisation::boundary_layer, IntegratorMethod::dirk}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+class SampledFastPath : public ::testing::TestWithParam<IntegratorMethod> {};
+
+// The whole 10 s paper run, sampled at 1 kHz: every metric within 1 % of BDF's, and the same
+// number of controller samples (restarts).
+TEST_P(SampledFastPath, MetricsWithinOnePercentOfBdf) {
+  const Scenario fast = paper(ControllerKind::robust, SwitchRealisation::sampled, GetParam());
+  Scenario bdf = fast;
+  bdf.solver.method = IntegratorMethod::bdf;
+  const RunResult a = simulate(bdf, {"bdf", false});
+  const RunResult b = simulate(fast, {"fast", false});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  const TrackingMetrics& ma = a.summary.metrics;
+  const TrackingMetrics& mb = b.summary.metrics;
+  auto within = [](double fast, double ref, const char* what) {
+    EXPECT_NEAR(fast, ref, 0.01 * std::abs(ref)) << what;
+  };
+  within(mb.rms_position, ma.rms_position, "rms_position");
+  within(mb.max_position, ma.max_position, "max_position");
+  within(mb.rms_attitude, ma.rms_attitude, "rms_attitude");
+  within(mb.max_attitude, ma.max_attitude, "max_attitude");
+  within(mb.final_position, ma.final_position, "final_position");
+  within(b.summary.assumptions.min_tension, a.summary.assumptions.min_tension, "min_tension");
+  EXPECT_EQ(b.summary.stats.restarts, a.summary.stats.restarts);
+  std::printf("rms position bdf %.9g fast %.9g; steps bdf %ld fast %ld\n", ma.rms_position,
+              mb.rms_position, a.summary.stats.steps, b.summary.stats.steps);
+  EXPECT_LT(b.summary.stats.steps, a.summary.stats.steps / 5);  // what the fast path is for
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, SampledFastPath,
+                         ::testing::Values(IntegratorMethod::erk, IntegratorMethod::dirk),
+                         [](const auto& info) {
+                           return std::string(info.param == IntegratorMethod::erk ? "erk" : "dirk");
+                         });
+
+}  // namespace
+}  // namespace wiresim
