@@ -4,3 +4,7 @@ target_link_libraries(wiresim_bench PRIVATE wiresim_lib benchmark::benchmark)
 add_executable(wiresim_study_bench bench_study.cpp)
 target_link_libraries(wiresim_study_bench PRIVATE wiresim_lib)
 target_compile_definitions(wiresim_study_bench PRIVATE WIRESIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+# Work-precision data (docs/performance.md; scripts/plot_work_precision.py draws it).
+add_executable(wiresim_work_precision bench_work_precision.cpp)
+target_link_libraries(wiresim_work_precision PRIVATE wiresim_lib)

@@ -7,6 +7,8 @@
 #include <new>
 
 #include "wiresim/closed_loop.hpp"
+#include "wiresim/integrator.hpp"
+#include "wiresim/simulator.hpp"
 
 // operator delete below frees what operator new below malloc'ed; GCC cannot see the pairing.
 #pragma GCC diagnostic ignored "-Wmismatched-new-delete"
@@ -98,6 +100,77 @@ INSTANTIATE_TEST_SUITE_P(EveryRealisation, RhsAllocation,
                                return std::string("layer");
                              default:
                                return std::string("sampled");
+                           }
+                         });
+
+// The integrator paths of a sampled run (issue 11): steps to the next sample, the sample, the
+// reset, over 200 samples, with every integrator. Nothing on our side of the callbacks (RHS,
+// roots, Jacobian) allocates, nor does the integrator layer's step/restart/interpolate.
+class IntegratorAllocation : public ::testing::TestWithParam<IntegratorMethod> {};
+
+TEST_P(IntegratorAllocation, SampledSegmentsAllocateNothing) {
+  Scenario s = paper_scenario();
+  s.controller.kind = ControllerKind::robust;
+  s.controller.realisation = SwitchRealisation::sampled;
+  s.loads.model = LoadModel::gait;
+  ClosedLoop sys(s);
+  auto ctx = sys.make_context();
+  detail::Bound<ClosedLoop<IdealPlant>> bound{&sys, &ctx};
+  OdeSystem o;
+  o.size = sys.state_size();
+  o.roots = sys.witness_count();
+  o.rhs = &detail::Bound<ClosedLoop<IdealPlant>>::rhs;
+  o.root_values = &detail::Bound<ClosedLoop<IdealPlant>>::roots;
+  o.user = &bound;
+  IntegratorOptions opt;
+  opt.method = GetParam();
+  const auto integ = make_integrator(o, opt);
+  double* y = integ->state();
+  sys.initial_state(ctx, y);
+  ModeChange changes[6];
+  sys.decide_modes(ctx, 0.0, y, 0, true, changes);
+  const double dt = 1e-3;
+  sys.sample(ctx, 0.0, y, dt);
+  integ->initialise(0.0);
+  WitnessSet ws;
+  sys.declare_witnesses(ctx, ws);
+  int dir[kMaxWitnesses];
+  for (int i = 0; i < ws.size(); ++i) dir[i] = ws[i].direction;
+  integ->set_root_directions(dir);
+  double t = 0.0;
+  auto segment = [&](long k) {
+    const double t1 = static_cast<double>(k + 1) * dt;
+    integ->set_stop_time(t1);
+    StepResult r;
+    do {
+      r = integ->step(10.0, t);
+      ASSERT_NE(r.outcome, StepOutcome::failure) << r.flag_name;
+      if (r.outcome == StepOutcome::step) (void)integ->interpolate(0.5 * (t + r.t));
+      t = r.t;
+    } while (r.outcome != StepOutcome::stop_time);
+    sys.sample(ctx, t1, y, dt);
+    integ->restart(t1);
+    if (is_one_step(GetParam())) integ->set_initial_step(dt);
+  };
+  for (long k = 0; k < 5; ++k) segment(k);  // warm-up
+  const long n = allocations_during([&] {
+    for (long k = 5; k < 205; ++k) segment(k);
+  });
+  EXPECT_EQ(n, 0);
+  EXPECT_GT(integ->total_steps(), 200);
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryMethod, IntegratorAllocation,
+                         ::testing::Values(IntegratorMethod::bdf, IntegratorMethod::erk,
+                                           IntegratorMethod::dirk),
+                         [](const auto& info) {
+                           switch (info.param) {
+                             case IntegratorMethod::bdf:
+                               return std::string("bdf");
+                             case IntegratorMethod::erk:
+                               return std::string("erk");
+                             default:
+                               return std::string("dirk");
                            }
                          });
 

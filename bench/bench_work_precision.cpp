@@ -1,0 +1,123 @@
+// Work-precision data (issue 11, as in SciMLBenchmarks): for each realisation of the paper run
+// (ideal plant) and each integrator, the error against a tight reference and the CPU time, over
+// rtol = 1e-3 .. 1e-10 (atol = 1e-3 rtol). Writes CSV (stdout or the file given); drawn by
+// scripts/plot_work_precision.py into docs/img/work_precision_*.png.
+//
+//   build/bench/wiresim_work_precision [out.csv] [horizon_s]
+//
+// Error: max over the 10 ms output grid of |q - q_ref| (m and rad together, as the metrics).
+// Reference: BDF at rtol 1e-12 / atol 1e-15 (continuous realisations); the sampled one ERK at
+// 1e-12 (BDF there costs minutes and agrees to ~1e-10). CPU time: the fastest of repeated runs
+// (at least 3, or 0.3 s of runs), std::clock (process CPU time, one thread).
+// Methods: bdf (CVODE, difference-quotient Jacobian: the ideal plant has no exact one), adams,
+// erk (ARKODE Dormand-Prince 5(4)), dirk (ARKODE, default 4th-order DIRK, difference-quotient
+// Jacobian). A run that fails (or takes more than 20 s) is written with its status.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <string>
+#include <vector>
+
+#include "wiresim/scenario.hpp"
+#include "wiresim/simulation.hpp"
+
+using namespace wiresim;
+
+namespace {
+
+struct Realisation {
+  const char* name;
+  ControllerKind kind;
+  SwitchRealisation r;
+};
+
+const char* method_name(IntegratorMethod m) {
+  switch (m) {
+    case IntegratorMethod::bdf:
+      return "bdf";
+    case IntegratorMethod::adams:
+      return "adams";
+    case IntegratorMethod::erk:
+      return "erk";
+    case IntegratorMethod::dirk:
+      return "dirk";
+    default:
+      return "auto";
+  }
+}
+
+std::vector<double> positions(const RunResult& r) {
+  const Channel* q = r.find("q");
+  return q ? q->data : std::vector<double>{};
+}
+
+double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  FILE* out = argc > 1 ? std::fopen(argv[1], "w") : stdout;
+  if (!out) return 1;
+  const double horizon = argc > 2 ? std::atof(argv[2]) : 10.0;
+  const Realisation realisations[] = {
+      {"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov},
+      {"robust_filippov", ControllerKind::robust, SwitchRealisation::filippov},
+      {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
+      {"robust_sampled_1k", ControllerKind::robust, SwitchRealisation::sampled}};
+  const IntegratorMethod methods[] = {IntegratorMethod::bdf, IntegratorMethod::adams,
+                                      IntegratorMethod::erk, IntegratorMethod::dirk};
+  std::fprintf(out,
+               "plant,realisation,method,rtol,error,cpu_s,steps,rhs_evals,status,rms_position\n");
+  for (const Realisation& re : realisations) {
+    Scenario s = paper_scenario();
+    s.controller.kind = re.kind;
+    s.controller.realisation = re.r;
+    s.solver.horizon = horizon;
+    s.solver.max_steps = 20000000;
+    s.output.interval = 0.01;
+    Scenario ref = s;
+    ref.solver.method =
+        re.r == SwitchRealisation::sampled ? IntegratorMethod::erk : IntegratorMethod::bdf;
+    ref.solver.rtol = 1e-12;
+    ref.solver.atol = 1e-15;
+    const std::vector<double> qref = positions(simulate(ref));
+    for (IntegratorMethod m : methods) {
+      bool too_slow = false;
+      for (int e = 3; e <= 10; ++e) {
+        const double rtol = std::pow(10.0, -e);
+        Scenario t = s;
+        t.solver.method = m;
+        t.solver.rtol = rtol;
+        t.solver.atol = 1e-3 * rtol;
+        if (too_slow) {
+          std::fprintf(out, "ideal,%s,%s,%.0e,,,,,skipped (slower than 20 s at a looser rtol),\n",
+                       re.name, method_name(m), rtol);
+          continue;
+        }
+        RunResult r;
+        double best = 1e300, spent = 0.0;
+        for (int rep = 0; rep < 50 && (rep < 3 || spent < 0.3); ++rep) {
+          const double c0 = cpu_seconds();
+          r = simulate(t);
+          const double c = cpu_seconds() - c0;
+          best = std::min(best, c);
+          spent += c;
+          if (c > 2.0) break;  // one run is enough for a slow one
+        }
+        if (best > 20.0) too_slow = true;
+        const std::vector<double> q = positions(r);
+        double err = 0.0;
+        for (std::size_t k = 0; k < std::min(q.size(), qref.size()); ++k)
+          err = std::max(err, std::abs(q[k] - qref[k]));
+        const bool ok = r.summary.status == RunStatus::ok && q.size() == qref.size();
+        std::fprintf(out, "ideal,%s,%s,%.0e,%.6e,%.6e,%ld,%ld,%s,%.12g\n", re.name, method_name(m),
+                     rtol, err, best, r.summary.stats.steps, r.summary.stats.rhs_evals,
+                     ok ? "ok" : "failed", r.summary.metrics.rms_position);
+        std::fflush(out);
+      }
+    }
+  }
+  if (out != stdout) std::fclose(out);
+  return 0;
+}
