@@ -202,8 +202,8 @@ class ClosedLoop {
   /// dy/dt: qdot = (v, E^{-1} omega), nu_dot (§3), the plant's own states, dp_hat_E/dt (§6).
   void rhs(const Context& c, double t, const double* y, double* ydot) const {
     const Evaluation ev = evaluate(c, t, y, false);
-    const Eigen::Map<const Vec6> nu(y + layout_.twist.offset);
-    const Vec3 theta_dot = euler_rates(Vec3(y[3], y[4], y[5]), nu.tail<3>());
+    const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
+    const Vec3 theta_dot = euler_rates(q.tail<3>(), nu.tail<3>());  // E(theta)^{-1} omega
     for (int i = 0; i < 3; ++i) {
       ydot[layout_.pose.offset + i] = nu(i);
       ydot[layout_.pose.offset + 3 + i] = theta_dot(i);

@@ -69,7 +69,6 @@ class Simulator {
 
   Simulator(const Scenario& s, const RunOptions& opt, Plant plant, RunResult& result)
       : s_(s),
-        opt_(opt),
         sum_(result.summary),
         result_(result),
         sys_(s, std::move(plant)),
@@ -90,7 +89,7 @@ class Simulator {
   /// RunResult given to the constructor.
   void run() {
     sys_.initial_state(ctx_, y_);
-    if (std::abs(y_[4]) >= s_.pitch_guard)
+    if (std::abs(y_[sys_.layout().pose.offset + 4]) >= s_.pitch_guard)  // pitch
       throw std::invalid_argument("the initial pitch is at or beyond the pitch guard");
     start();
     try {
@@ -404,7 +403,6 @@ class Simulator {
   }
 
   const Scenario& s_;
-  const RunOptions& opt_;
   RunSummary& sum_;
   RunResult& result_;
   Loop sys_;
