@@ -2,7 +2,8 @@
 // it (in the shape of Drake's systems: a const system, a mutable context, witness functions):
 // plant (plant.hpp; the ideal one is MODEL.md §3-4), controller (§6), wire distribution (§4),
 // and the switching modes of §7 (frozen between events, kept in the context, re-decided at
-// events by the switching unit, switching.hpp). The simulator is simulation.cpp.
+// events by the switching unit, switching.hpp). The simulator that advances it is
+// simulator.hpp.
 //
 // State y (state_layout.hpp) = [q (6), nu (6), plant states, p_hat_E (n_a, continuous
 // adaptation only)].
