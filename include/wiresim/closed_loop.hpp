@@ -44,6 +44,8 @@ class ClosedLoop {
  public:
   using PlantType = Plant;
   using Context = LoopContext<Plant>;
+  static_assert(6 + Plant::kWitnesses + 1 <= kMaxWitnesses,
+                "raise kMaxWitnesses (witness.hpp) for this plant");
 
   explicit ClosedLoop(const Scenario& s) : ClosedLoop(s, Plant(s)) {}
   ClosedLoop(const Scenario& s, Plant plant)
