@@ -156,8 +156,8 @@ struct Reader {
       if (std::find(valid.begin(), valid.end(), key) != valid.end()) continue;
       const std::string full = at.empty() ? key : at + "." + key;
       fail(&node, full,
-           "unknown key '" + full + "'; did you mean '" +
-               (at.empty() ? "" : at + ".") + nearest(key, valid) + "'?");
+           "unknown key '" + full + "'; did you mean '" + (at.empty() ? "" : at + ".") +
+               nearest(key, valid) + "'?");
     }
   }
 
@@ -280,10 +280,10 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     if (const toml::node* n = root.get("tune")) rd.fail(n, "tune", "expected a table [tune]");
     throw StudyError(path, 1, 0, "tune", "missing table [tune]");
   }
-  rd.check_keys(*tune, "tune",
-                {"name", "description", "study", "validation", "rtol", "relative_step",
-                 "check_step", "max_iterations", "function_tolerance", "output", "results",
-                 "variable", "objective"});
+  rd.check_keys(
+      *tune, "tune",
+      {"name", "description", "study", "validation", "rtol", "relative_step", "check_step",
+       "max_iterations", "function_tolerance", "output", "results", "variable", "objective"});
   const auto missing = [&](const char* key, const std::string& why) {
     throw StudyError(path, static_cast<int>(tune->source().begin.line), 0,
                      std::string("tune.") + key, "missing required key" + why);
@@ -316,9 +316,11 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       rd.fail(n, "tune.max_iterations", "expected an integer in [0, 10000]");
     spec.max_iterations = static_cast<int>(i->get());
   }
-  spec.output = relative_to(path, rd.text(*tune, "tune", "output").value_or(spec.name + "_gains.toml"))
-                    .string();
-  if (const auto r = rd.text(*tune, "tune", "results")) spec.results = relative_to(path, *r).string();
+  spec.output =
+      relative_to(path, rd.text(*tune, "tune", "output").value_or(spec.name + "_gains.toml"))
+          .string();
+  if (const auto r = rd.text(*tune, "tune", "results"))
+    spec.results = relative_to(path, *r).string();
 
   // The objective.
   TuneObjective& ob = spec.objective;
@@ -387,7 +389,8 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
                   "'? (tunable: controller.{lambda,kd,eta,boundary_layer}[.position|.attitude], "
                   "controller.adaptation_rate.{mass,force,torque,inertia})");
     for (const TuneVariable& other : spec.variables)
-      if (other.key == var.key) rd.fail(v.get("key"), at + ".key", "'" + var.key + "' is tuned twice");
+      if (other.key == var.key)
+        rd.fail(v.get("key"), at + ".key", "'" + var.key + "' is tuned twice");
     if (!v.get("lower")) rd.fail(&v, at + ".lower", "missing required key");
     if (!v.get("upper")) rd.fail(&v, at + ".upper", "missing required key");
     var.lower = rd.real(v, at, "lower", 0.0);
@@ -414,7 +417,8 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       }
     }
     if (!(var.start >= var.lower && var.start <= var.upper))
-      rd.fail(v.get("start") ? v.get("start") : v.get("key"), at + (v.get("start") ? ".start" : ".key"),
+      rd.fail(v.get("start") ? v.get("start") : v.get("key"),
+              at + (v.get("start") ? ".start" : ".key"),
               "the start value " + float_text(var.start) + " is outside [" + float_text(var.lower) +
                   ", " + float_text(var.upper) + "]");
     spec.variables.push_back(var);
@@ -434,9 +438,9 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       const double ratio = ob.sample_interval / r.scenario.output.interval;
       if (std::abs(ratio - std::round(ratio)) > 1e-9 || std::round(ratio) < 1)
         rd.fail(tune->get("objective"), "tune.objective.sample_interval",
-                "must be a multiple of output.interval (" +
-                    float_text(r.scenario.output.interval) + " s in " + st->path + ", " + r.id +
-                    "), found " + float_text(ob.sample_interval));
+                "must be a multiple of output.interval (" + float_text(r.scenario.output.interval) +
+                    " s in " + st->path + ", " + r.id + "), found " +
+                    float_text(ob.sample_interval));
     }
   }
   if (spec.results.empty()) spec.results = "results/" + spec.name + "_tune.h5";
@@ -459,8 +463,8 @@ int residual_count(const Scenario& scenario, const TuneObjective& objective) {
   return kPerSample * sample_count(scenario, objective);
 }
 
-ScenarioScore score_run(const Scenario& scenario, const RunResult& result,
-                        const TuneObjective& ob, double* residuals) {
+ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const TuneObjective& ob,
+                        double* residuals) {
   ScenarioScore sc;
   sc.id = result.summary.id;
   sc.status = result.summary.status;
@@ -714,6 +718,8 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.solve_time = seconds_since(t_solve);
   rep.ceres_report = summary.FullReport();
   rep.converged = summary.termination_type == ceres::CONVERGENCE;
+  for (const ceres::IterationSummary& it : summary.iterations)
+    rep.iteration_costs.push_back(it.cost);
 
   rep.tuned = decode(spec.variables, x.data());
   for (std::size_t i = 0; i < spec.variables.size(); ++i) {
@@ -755,7 +761,10 @@ std::string TuneReport::text(const TuneSpec& spec) const {
     const int b = i < on_bound.size() ? on_bound[i] : 0;
     std::snprintf(line, sizeof line, "%-34s %12.6g %12.6g %12.6g %12.6g %4s  %s\n", v.key.c_str(),
                   start[i], i < tuned.size() ? tuned[i] : start[i], v.lower, v.upper,
-                  v.log ? "yes" : "no", b < 0 ? "ON LOWER BOUND" : b > 0 ? "ON UPPER BOUND" : "-");
+                  v.log ? "yes" : "no",
+                  b < 0   ? "ON LOWER BOUND"
+                  : b > 0 ? "ON UPPER BOUND"
+                          : "-");
     o << line;
   }
   const auto table = [&](const char* title, const Study& st, const std::vector<ScenarioScore>& a,
@@ -812,8 +821,7 @@ std::string TuneReport::text(const TuneSpec& spec) const {
     o << line;
     for (std::size_t i = 0; i < gradient.gradient_a.size(); ++i) {
       const double a = gradient.gradient_a[i], b = gradient.gradient_b[i];
-      const std::string name =
-          (spec.variables[i].log ? "log " : "") + spec.variables[i].key;
+      const std::string name = (spec.variables[i].log ? "log " : "") + spec.variables[i].key;
       std::snprintf(line, sizeof line, "%-34s %14.6e %14.6e %10.2e\n", name.c_str(), a, b,
                     std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}));
       o << line;
@@ -838,10 +846,10 @@ std::string TuneReport::text(const TuneSpec& spec) const {
 }
 
 std::string gains_fragment(const TuneSpec& spec, const std::vector<double>& values) {
-  std::string out =
-      "# Gains tuned by 'wiresim tune " + spec.path + "' (tuning '" + spec.name +
-      "').\n# Use from a study with include = [\"" + fs::path(spec.output).filename().string() +
-      "\"]; the study must not set these keys itself.\n";
+  std::string out = "# Gains tuned by 'wiresim tune " + spec.path + "' (tuning '" + spec.name +
+                    "').\n# Use from a study with include = [\"" +
+                    fs::path(spec.output).filename().string() +
+                    "\"]; the study must not set these keys itself.\n";
   for (std::size_t i = 0; i < spec.variables.size(); ++i)
     out += spec.variables[i].key + " = " + float_text(values[i]) + "\n";
   return out;
@@ -875,11 +883,12 @@ class H5Writer {
     const hsize_t dims[1] = {v.size()};
     const hid_t space = H5Screate_simple(1, dims, nullptr);
     check(space, "H5Screate_simple");
-    const hid_t ds = H5Dcreate2(at, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT,
-                                H5P_DEFAULT);
+    const hid_t ds =
+        H5Dcreate2(at, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
     H5Sclose(space);
     check(ds, "H5Dcreate2");
-    const herr_t rc = v.empty() ? 0 : H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    const herr_t rc =
+        v.empty() ? 0 : H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
     H5Dclose(ds);
     check(rc, "H5Dwrite");
   }
@@ -894,7 +903,8 @@ class H5Writer {
     H5Sclose(space);
     if (ds < 0) H5Tclose(type);
     check(ds, "H5Dcreate2");
-    const herr_t rc = ptrs.empty() ? 0 : H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data());
+    const herr_t rc =
+        ptrs.empty() ? 0 : H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data());
     H5Dclose(ds);
     H5Tclose(type);
     check(rc, "H5Dwrite");
@@ -1016,6 +1026,8 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
       write_scores(h, g, "before_", training ? rep.training_before : rep.validation_before);
       write_scores(h, g, "after_", training ? rep.training_after : rep.validation_after);
     }
+    const hid_t iterations = h.group("iterations");
+    h.doubles(iterations, "cost", rep.iteration_costs);
     const hid_t g = h.group("gradient_check");
     h.attribute(g, "step_a", rep.gradient.step_a);
     h.attribute(g, "step_b", rep.gradient.step_b);

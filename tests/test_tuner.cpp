@@ -6,6 +6,7 @@
 #ifdef WIRESIM_HAVE_TUNER
 
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
 #include <cmath>
 #include <cstdio>
@@ -271,6 +272,67 @@ TEST(Tuner, RunFailingDuringTheSearchGetsALargeFinitePenalty) {
   for (double v : r) ASSERT_TRUE(std::isfinite(v));
   EXPECT_DOUBLE_EQ(sc.cost, 0.5 * spec.objective.failure_penalty * spec.objective.failure_penalty);
   EXPECT_EQ(sc.status, RunStatus::solver_failure);
+}
+
+// The golden tuning file (tests/data/tune/tune_golden.h5, written by scripts/make-tune-golden.sh
+// with main's tuner before the tuner set gains through the field table): two Ceres iterations.
+std::vector<double> golden_doubles(hid_t file, const char* dataset) {
+  const hid_t ds = H5Dopen2(file, dataset, H5P_DEFAULT);
+  EXPECT_GE(ds, 0) << dataset;
+  if (ds < 0) return {};
+  const hid_t space = H5Dget_space(ds);
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  std::vector<double> v(static_cast<std::size_t>(n));
+  EXPECT_GE(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+  H5Sclose(space);
+  H5Dclose(ds);
+  return v;
+}
+
+double golden_attribute(hid_t file, const char* name) {
+  double v = 0.0;
+  const hid_t a = H5Aopen(file, name, H5P_DEFAULT);
+  EXPECT_GE(a, 0) << name;
+  if (a < 0) return v;
+  EXPECT_GE(H5Aread(a, H5T_NATIVE_DOUBLE, &v), 0);
+  H5Aclose(a);
+  return v;
+}
+
+TEST(Tuner, GoldenTwoIterationsReproducePerIterationCostsAndFinalGainsTo1e10) {
+  const std::string dir = WIRESIM_SOURCE_DIR "/tests/data/tune/";
+  const TuneSpec spec = load_tune(dir + "tune.toml");
+  ASSERT_EQ(spec.max_iterations, 2);
+  TuneOptions opt;
+  opt.threads = 1;  // Ceres sums per-thread partial costs in no fixed order
+  opt.compare_gradients = false;
+  const TuneReport rep = tune(spec, opt);
+
+  const hid_t file = H5Fopen((dir + "tune_golden.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  const std::vector<double> costs = golden_doubles(file, "iterations/cost");
+  const std::vector<double> gains = golden_doubles(file, "variables/tuned");
+  const std::vector<double> start = golden_doubles(file, "variables/start");
+  const double before = golden_attribute(file, "training_cost_before");
+  const double after = golden_attribute(file, "training_cost_after");
+  const double valid_after = golden_attribute(file, "validation_cost_after");
+  H5Fclose(file);
+
+  // Iteration 0 is the start; two iterations follow (either may be an unsuccessful step).
+  ASSERT_EQ(costs.size(), 3u);
+  ASSERT_EQ(rep.iteration_costs.size(), costs.size());
+  for (std::size_t i = 0; i < costs.size(); ++i)
+    EXPECT_NEAR(rep.iteration_costs[i], costs[i], 1e-10 * costs[i]) << "iteration " << i;
+  ASSERT_EQ(rep.tuned.size(), gains.size());
+  for (std::size_t i = 0; i < gains.size(); ++i) {
+    EXPECT_NEAR(rep.start[i], start[i], 1e-10 * start[i]) << spec.variables[i].key;
+    EXPECT_NEAR(rep.tuned[i], gains[i], 1e-10 * gains[i]) << spec.variables[i].key;
+  }
+  // The tuning moved: the golden gains are not the start (the test could not pass vacuously).
+  EXPECT_GT(std::abs(gains[0] / start[0] - 1.0), 1e-3);
+  EXPECT_NEAR(rep.training_before_cost, before, 1e-10 * before);
+  EXPECT_NEAR(rep.training_after_cost, after, 1e-10 * after);
+  EXPECT_NEAR(rep.validation_after_cost, valid_after, 1e-10 * valid_after);
 }
 
 }  // namespace

@@ -144,8 +144,10 @@ struct TuneReport {
   std::vector<ScenarioScore> validation_before, validation_after;
   double training_before_cost = 0.0, training_after_cost = 0.0;
   double validation_before_cost = 0.0, validation_after_cost = 0.0;
-  GradientComparison gradient;          ///< empty steps if not compared
-  std::string ceres_report;             ///< Solver::Summary::FullReport()
+  GradientComparison gradient;  ///< empty steps if not compared
+  std::string ceres_report;     ///< Solver::Summary::FullReport()
+  /// Ceres' objective F(x) at each iteration (Solver::Summary::iterations; entry 0 is the start).
+  std::vector<double> iteration_costs;
   bool converged = false;               ///< Ceres' termination type is CONVERGENCE
   long evaluations = 0;                 ///< simulations run by the cost functions
   double seconds_per_evaluation = 0.0;  ///< wall time of one simulation, mean
