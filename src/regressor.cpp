@@ -1,5 +1,7 @@
 #include "wiresim/regressor.hpp"
 
+#include "wiresim/enum_names.hpp"
+
 namespace wiresim {
 
 namespace {
@@ -19,23 +21,9 @@ Vec3 inertia_column(const Mat3& r, const Vec3& a, const Vec3& b, const Vec3& c, 
 
 }  // namespace
 
-std::string_view to_string(ParameterLayout layout) {
-  return layout == ParameterLayout::paper18 ? "paper18" : "minimal13";
-}
+std::string_view to_string(ParameterLayout layout) { return enum_name(layout); }
 
-std::string_view to_string(ParameterGroup group) {
-  switch (group) {
-    case ParameterGroup::mass:
-      return "mass";
-    case ParameterGroup::force:
-      return "force";
-    case ParameterGroup::torque:
-      return "torque";
-    case ParameterGroup::inertia:
-      return "inertia";
-  }
-  return "?";
-}
+std::string_view to_string(ParameterGroup group) { return enum_name(group); }
 
 int parameter_count(ParameterLayout layout) { return layout == ParameterLayout::paper18 ? 18 : 13; }
 

@@ -21,6 +21,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -31,6 +32,7 @@
 #include <utility>
 #include <vector>
 
+#include "wiresim/fields.hpp"
 #include "wiresim/regressor.hpp"
 #include "wiresim/version.hpp"
 
@@ -38,25 +40,38 @@ namespace wiresim {
 
 const char* to_string(EventKind kind) {
   switch (kind) {
-    case EventKind::surface_crossing: return "surface_crossing";
-    case EventKind::sliding_entry: return "sliding_entry";
-    case EventKind::sliding_exit: return "sliding_exit";
-    case EventKind::boundary_layer: return "boundary_layer";
-    case EventKind::wire_push: return "wire_push";
-    case EventKind::wire_pull: return "wire_pull";
-    case EventKind::trolley_limit: return "trolley_limit";
-    case EventKind::trolley_back: return "trolley_back";
+    case EventKind::surface_crossing:
+      return "surface_crossing";
+    case EventKind::sliding_entry:
+      return "sliding_entry";
+    case EventKind::sliding_exit:
+      return "sliding_exit";
+    case EventKind::boundary_layer:
+      return "boundary_layer";
+    case EventKind::wire_push:
+      return "wire_push";
+    case EventKind::wire_pull:
+      return "wire_pull";
+    case EventKind::trolley_limit:
+      return "trolley_limit";
+    case EventKind::trolley_back:
+      return "trolley_back";
   }
   return "unknown";
 }
 
 const char* to_string(RunStatus status) {
   switch (status) {
-    case RunStatus::ok: return "ok";
-    case RunStatus::solver_failure: return "solver_failure";
-    case RunStatus::chattering: return "chattering";
-    case RunStatus::pitch_guard: return "pitch_guard";
-    case RunStatus::invalid: return "invalid";
+    case RunStatus::ok:
+      return "ok";
+    case RunStatus::solver_failure:
+      return "solver_failure";
+    case RunStatus::chattering:
+      return "chattering";
+    case RunStatus::pitch_guard:
+      return "pitch_guard";
+    case RunStatus::invalid:
+      return "invalid";
   }
   return "unknown";
 }
@@ -66,7 +81,7 @@ namespace {
 constexpr const char* kStudyFormat = "wiresim-study-1";
 constexpr const char* kRunFormat = "wiresim-run-1";
 constexpr hsize_t kSeriesChunkRows = 1024;
-constexpr unsigned kDeflateLevel = 1;  // doubles barely compress: favour speed
+constexpr unsigned kDeflateLevel = 1;         // doubles barely compress: favour speed
 constexpr std::size_t kEventKindLength = 24;  // longest kind, "surface_crossing", fits
 constexpr std::size_t kStatusLength = 16;
 constexpr std::size_t kMessageLength = 160;
@@ -74,41 +89,6 @@ constexpr std::size_t kMessageLength = 160;
 std::mutex& hdf5_mutex() {
   static std::mutex mutex;
   return mutex;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Names of the scenario's enums as written to the file (the study file's spellings).
-
-const char* name_of(ControllerKind kind) {
-  return kind == ControllerKind::robust ? "robust" : "adaptive";
-}
-
-const char* name_of(SwitchRealisation realisation) {
-  switch (realisation) {
-    case SwitchRealisation::filippov: return "filippov";
-    case SwitchRealisation::boundary_layer: return "boundary_layer";
-    case SwitchRealisation::sampled: return "sampled";
-  }
-  return "unknown";
-}
-
-const char* name_of(RobustBoundsSource source) {
-  return source == RobustBoundsSource::envelope ? "envelope" : "explicit";
-}
-
-const char* name_of(IntegratorMethod method) {
-  return method == IntegratorMethod::adams ? "adams" : "bdf";
-}
-
-const char* name_of(LoadModel model) {
-  switch (model) {
-    case LoadModel::paper: return "paper";
-    case LoadModel::gait: return "gait";
-    case LoadModel::passive: return "passive";
-    case LoadModel::material: return "material";
-    case LoadModel::table: return "table";
-  }
-  return "unknown";
 }
 
 RunStatus parse_status(const std::string& text, const std::string& file) {
@@ -151,8 +131,7 @@ class ErrorPrintingOff {
 herr_t innermost_error(unsigned n, const H5E_error2_t* err, void* client) {
   if (n == 0 && err != nullptr) {
     auto* out = static_cast<std::string*>(client);
-    *out = std::string(err->func_name ? err->func_name : "?") + ": " +
-           (err->desc ? err->desc : "");
+    *out = std::string(err->func_name ? err->func_name : "?") + ": " + (err->desc ? err->desc : "");
   }
   return 0;
 }
@@ -171,8 +150,8 @@ class Handle {
   using Closer = herr_t (*)(hid_t);
   Handle() = default;
   Handle(hid_t id, Closer closer) : id_(id), closer_(closer) {}
-  Handle(Handle&& other) noexcept : id_(std::exchange(other.id_, H5I_INVALID_HID)),
-                                    closer_(other.closer_) {}
+  Handle(Handle&& other) noexcept
+      : id_(std::exchange(other.id_, H5I_INVALID_HID)), closer_(other.closer_) {}
   Handle& operator=(Handle&& other) noexcept {
     if (this != &other) {
       reset();
@@ -256,8 +235,8 @@ Handle simple_space(const Io& io, const std::vector<hsize_t>& dims) {
 void write_attribute(const Io& io, hid_t loc, const char* name, hid_t file_type, hid_t mem_type,
                      hid_t space, const void* data) {
   const std::string what = std::string("attribute '") + name + "'";
-  Handle attr = io.own(H5Acreate2(loc, name, file_type, space, H5P_DEFAULT, H5P_DEFAULT),
-                       H5Aclose, "creating " + what);
+  Handle attr = io.own(H5Acreate2(loc, name, file_type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+                       "creating " + what);
   io.check(H5Awrite(attr, mem_type, data), "writing " + what);
 }
 
@@ -292,10 +271,6 @@ void attr_doubles(const Io& io, hid_t loc, const char* name, const double* data,
 
 void attr_vec3(const Io& io, hid_t loc, const char* name, const Vec3& v) {
   attr_doubles(io, loc, name, v.data(), {3});
-}
-
-void attr_vec6(const Io& io, hid_t loc, const char* name, const Vec6& v) {
-  attr_doubles(io, loc, name, v.data(), {6});
 }
 
 void attr_int64(const Io& io, hid_t loc, const char* name, long long value) {
@@ -415,8 +390,7 @@ Handle create_group(const Io& io, hid_t loc, const std::string& name) {
 }
 
 Handle open_group(const Io& io, hid_t loc, const std::string& name) {
-  return io.own(H5Gopen2(loc, name.c_str(), H5P_DEFAULT), H5Gclose,
-                "opening group '" + name + "'");
+  return io.own(H5Gopen2(loc, name.c_str(), H5P_DEFAULT), H5Gclose, "opening group '" + name + "'");
 }
 
 /// A small contiguous float64 dataset of shape `dims` from row-major `data`.
@@ -424,26 +398,19 @@ void write_matrix(const Io& io, hid_t loc, const char* name, const double* data,
                   const std::vector<hsize_t>& dims) {
   const std::string what = std::string("dataset '") + name + "'";
   Handle space = simple_space(io, dims);
-  Handle set = io.own(H5Dcreate2(loc, name, H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT,
-                                 H5P_DEFAULT),
-                      H5Dclose, "creating " + what);
+  Handle set =
+      io.own(H5Dcreate2(loc, name, H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+             H5Dclose, "creating " + what);
   io.check(H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
            "writing " + what);
-}
-
-/// Rows of three vectors as a row-major 3x3 matrix (one row per rail or wire).
-std::vector<double> rows_of(const std::array<Vec3, 3>& rows) {
-  std::vector<double> out;
-  for (const auto& r : rows) out.insert(out.end(), r.data(), r.data() + 3);
-  return out;
 }
 
 /// series/<name>: float64, shape (samples, width) or (samples,) for width 1, chunked by
 /// kSeriesChunkRows rows, shuffled and deflated at kDeflateLevel; attributes unit, description.
 void write_channel(const Io& io, hid_t series, const Channel& channel) {
   const std::string what = "series '" + channel.name + "'";
-  if (channel.name.empty() || channel.name.find('/') != std::string::npos ||
-      channel.name == "." || channel.name == "..")
+  if (channel.name.empty() || channel.name.find('/') != std::string::npos || channel.name == "." ||
+      channel.name == "..")
     throw std::runtime_error("results file '" + io.file() + "': invalid channel name '" +
                              channel.name + "'");
   if (channel.width <= 0 || channel.data.size() % static_cast<std::size_t>(channel.width) != 0)
@@ -464,12 +431,11 @@ void write_channel(const Io& io, hid_t series, const Channel& channel) {
     io.check(H5Pset_shuffle(dcpl), "setting the shuffle filter of " + what);
     io.check(H5Pset_deflate(dcpl, kDeflateLevel), "setting the deflate filter of " + what);
   }
-  Handle set = io.own(H5Dcreate2(series, channel.name.c_str(), H5T_IEEE_F64LE, space,
-                                 H5P_DEFAULT, dcpl, H5P_DEFAULT),
+  Handle set = io.own(H5Dcreate2(series, channel.name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT,
+                                 dcpl, H5P_DEFAULT),
                       H5Dclose, "creating " + what);
   if (rows > 0)
-    io.check(H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT,
-                      channel.data.data()),
+    io.check(H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, channel.data.data()),
              "writing " + what);
   attr_string(io, set, "unit", channel.unit);
   attr_string(io, set, "description", channel.description);
@@ -486,11 +452,16 @@ struct Field {
   std::size_t offset = 0;
   std::size_t size() const {
     switch (kind) {
-      case Kind::f64: return 8;
-      case Kind::i32: return 4;
-      case Kind::i64: return 8;
-      case Kind::u8: return 1;
-      case Kind::str: return length;
+      case Kind::f64:
+        return 8;
+      case Kind::i32:
+        return 4;
+      case Kind::i64:
+        return 8;
+      case Kind::u8:
+        return 1;
+      case Kind::str:
+        return length;
     }
     return 0;
   }
@@ -502,8 +473,7 @@ class Table {
 
   void add(std::string name, Field::Kind kind, std::size_t length = 0) {
     for (const auto& f : fields_)
-      if (f.name == name)
-        throw std::runtime_error(what_ + ": two columns named '" + name + "'");
+      if (f.name == name) throw std::runtime_error(what_ + ": two columns named '" + name + "'");
     Field f{std::move(name), kind, std::max<std::size_t>(length, 1), row_size_};
     row_size_ += f.size();
     fields_.push_back(std::move(f));
@@ -513,7 +483,9 @@ class Table {
   /// The row-major buffer of `rows` rows, zero-filled.
   void resize(std::size_t rows) { buffer_.assign(rows * row_size_, '\0'); }
 
-  void set(std::size_t row, const std::string& name, double v) { put(row, name, Field::Kind::f64, &v); }
+  void set(std::size_t row, const std::string& name, double v) {
+    put(row, name, Field::Kind::f64, &v);
+  }
   void set_i32(std::size_t row, const std::string& name, int v) {
     const std::int32_t x = v;
     put(row, name, Field::Kind::i32, &x);
@@ -542,10 +514,18 @@ class Table {
       Handle text;
       hid_t member = H5T_NATIVE_DOUBLE;
       switch (f.kind) {
-        case Field::Kind::f64: member = H5T_NATIVE_DOUBLE; break;
-        case Field::Kind::i32: member = H5T_NATIVE_INT32; break;
-        case Field::Kind::i64: member = H5T_NATIVE_INT64; break;
-        case Field::Kind::u8: member = H5T_NATIVE_UINT8; break;
+        case Field::Kind::f64:
+          member = H5T_NATIVE_DOUBLE;
+          break;
+        case Field::Kind::i32:
+          member = H5T_NATIVE_INT32;
+          break;
+        case Field::Kind::i64:
+          member = H5T_NATIVE_INT64;
+          break;
+        case Field::Kind::u8:
+          member = H5T_NATIVE_UINT8;
+          break;
         case Field::Kind::str:
           text = string_type(io, f.length);
           member = text;
@@ -565,8 +545,7 @@ class Table {
     Handle set = io.own(H5Dcreate2(loc, name, t, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                         H5Dclose, "creating " + what_);
     if (rows > 0)
-      io.check(H5Dwrite(set, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer_.data()),
-               "writing " + what_);
+      io.check(H5Dwrite(set, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer_.data()), "writing " + what_);
     return set;
   }
 
@@ -625,134 +604,61 @@ std::vector<Event> read_events(const Io& io, hid_t run) {
            "building the event type");
   std::vector<Row> rows(static_cast<std::size_t>(n));
   if (n > 0)
-    io.check(H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data()),
-             "reading the events");
+    io.check(H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data()), "reading the events");
   std::vector<Event> events;
   for (const auto& r : rows)
-    events.push_back({r.t,
-                      parse_event_kind(std::string(r.kind, strnlen(r.kind, kEventKindLength)),
-                                       io.file()),
-                      r.index, r.value});
+    events.push_back(
+        {r.t, parse_event_kind(std::string(r.kind, strnlen(r.kind, kEventKindLength)), io.file()),
+         r.index, r.value});
   return events;
 }
 
 // ---------------------------------------------------------------------------------------------
 // The run group.
 
-void write_group_values(const Io& io, hid_t loc, const char* name, const GroupValues& v) {
-  Handle g = create_group(io, loc, name);
-  attr_double(io, g, "mass", v.mass);
-  attr_vec3(io, g, "force", v.force);
-  attr_vec3(io, g, "torque", v.torque);
-  attr_double(io, g, "inertia", v.inertia);
-}
-
-/// parameters/: the resolved scenario, one subgroup per scenario section.
+/// parameters/: the resolved scenario, as the field table records it (fields.hpp): one
+/// attribute per recorded study key, plus the derived values (geometry matrices, load table).
 void write_parameters(const Io& io, hid_t run, const RunSpec& spec) {
-  const Scenario& s = spec.scenario;
   Handle params = create_group(io, run, "parameters");
-  attr_string(io, params, "name", s.name);
-  attr_double(io, params, "pitch_guard", s.pitch_guard);
-  std::vector<std::string> swept;
-  for (const auto& [key, value] : spec.swept) swept.push_back(key + "=" + value);
-  attr_strings(io, params, "swept", swept);
-
-  {
-    Handle g = create_group(io, params, "geometry");
-    std::array<Vec3, 3> origin, direction;
-    std::vector<double> travel;
-    for (int i = 0; i < 3; ++i) {
-      origin[i] = s.geometry.rails[i].origin;
-      direction[i] = s.geometry.rails[i].direction;
-      travel.push_back(s.geometry.rails[i].travel_min);
-      travel.push_back(s.geometry.rails[i].travel_max);
+  std::map<std::string, Handle> groups;  // by path under parameters/
+  std::function<hid_t(const std::string&)> group_at = [&](const std::string& path) -> hid_t {
+    if (path.empty()) return params;
+    if (const auto it = groups.find(path); it != groups.end()) return it->second;
+    const auto slash = path.rfind('/');
+    const hid_t parent = group_at(slash == std::string::npos ? "" : path.substr(0, slash));
+    Handle g = create_group(io, parent, slash == std::string::npos ? path : path.substr(slash + 1));
+    return groups.emplace(path, std::move(g)).first->second;
+  };
+  for (const ParameterRecord& r : parameter_records(spec)) {
+    const hid_t g = group_at(r.group);
+    const char* name = r.name.c_str();
+    std::vector<hsize_t> dims(r.dims.begin(), r.dims.end());
+    switch (r.kind) {
+      case ParameterRecord::Kind::real:
+        attr_double(io, g, name, r.reals.at(0));
+        break;
+      case ParameterRecord::Kind::int32:
+        attr_int32(io, g, name, static_cast<int>(r.integer));
+        break;
+      case ParameterRecord::Kind::int64:
+        attr_int64(io, g, name, r.integer);
+        break;
+      case ParameterRecord::Kind::flag:
+        attr_bool(io, g, name, r.flag);
+        break;
+      case ParameterRecord::Kind::text:
+        attr_string(io, g, name, r.text);
+        break;
+      case ParameterRecord::Kind::texts:
+        attr_strings(io, g, name, r.texts);
+        break;
+      case ParameterRecord::Kind::reals:
+        if (r.dataset)
+          write_matrix(io, g, name, r.reals.data(), dims);
+        else
+          attr_doubles(io, g, name, r.reals.data(), dims);
+        break;
     }
-    write_matrix(io, g, "rail_origin", rows_of(origin).data(), {3, 3});
-    write_matrix(io, g, "rail_direction", rows_of(direction).data(), {3, 3});
-    write_matrix(io, g, "rail_travel", travel.data(), {3, 2});
-    write_matrix(io, g, "attachments", rows_of(s.geometry.attachments).data(), {3, 3});
-  }
-  {
-    Handle g = create_group(io, params, "body");
-    attr_double(io, g, "mass", s.body.mass);
-    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> inertia = s.body.inertia;
-    attr_doubles(io, g, "inertia", inertia.data(), {3, 3});
-  }
-  {
-    Handle g = create_group(io, params, "reference");
-    attr_vec6(io, g, "start", s.reference.start);
-    attr_vec6(io, g, "goal", s.reference.goal);
-    attr_double(io, g, "duration", s.reference.duration);
-  }
-  {
-    Handle g = create_group(io, params, "loads");
-    attr_string(io, g, "model", name_of(s.loads.model));
-    attr_double(io, g, "body_weight", s.loads.body_weight);
-    attr_double(io, g, "cadence", s.loads.cadence);
-    attr_double(io, g, "level", s.loads.level);
-    attr_vec3(io, g, "foot_lever", s.loads.foot_lever);
-    attr_string(io, g, "table_file", s.loads.table_file);
-    if (!s.loads.table.empty()) {
-      std::vector<double> rows;
-      for (const auto& r : s.loads.table) {
-        rows.push_back(r.t);
-        rows.insert(rows.end(), r.force.data(), r.force.data() + 3);
-        rows.insert(rows.end(), r.torque.data(), r.torque.data() + 3);
-      }
-      write_matrix(io, g, "table", rows.data(), {s.loads.table.size(), 7});
-    }
-  }
-  {
-    const ControllerSpec& c = s.controller;
-    Handle g = create_group(io, params, "controller");
-    attr_string(io, g, "kind", name_of(c.kind));
-    attr_string(io, g, "layout", std::string(to_string(c.layout)));
-    attr_string(io, g, "realisation", name_of(c.realisation));
-    attr_vec6(io, g, "lambda", c.lambda);
-    attr_vec6(io, g, "kd", c.kd);
-    attr_vec6(io, g, "eta", c.eta);
-    attr_vec6(io, g, "boundary_layer", c.boundary_layer);
-    attr_double(io, g, "sample_rate", c.sample_rate);
-    std::vector<std::string> robust;
-    for (std::size_t k = 0; k < kParameterGroups.size(); ++k)
-      if (c.robust_groups[k]) robust.emplace_back(to_string(kParameterGroups[k]));
-    attr_strings(io, g, "robust_groups", robust);
-    attr_string(io, g, "bounds_source", name_of(c.bounds_source));
-    attr_double(io, g, "gain_smoothing", c.gain_smoothing);
-    attr_bool(io, g, "projection", c.projection);
-    attr_bool(io, g, "projection_set", c.projection_set);
-    attr_double(io, g, "projection_mass_min", c.projection_mass_min);
-    attr_double(io, g, "projection_mass_max", c.projection_mass_max);
-    attr_double(io, g, "projection_inertia_max", c.projection_inertia_max);
-    attr_double(io, g, "sliding_stabilisation", c.sliding_stabilisation);
-    write_group_values(io, g, "adaptation_rate", c.adaptation_rate);
-    write_group_values(io, g, "initial_estimate", c.initial_estimate);
-    write_group_values(io, g, "nominal", c.nominal);
-    write_group_values(io, g, "bound", c.bound);
-  }
-  {
-    const SolverSpec& v = s.solver;
-    Handle g = create_group(io, params, "solver");
-    attr_string(io, g, "method", name_of(v.method));
-    attr_double(io, g, "rtol", v.rtol);
-    attr_double(io, g, "atol", v.atol);
-    attr_double(io, g, "horizon", v.horizon);
-    attr_int64(io, g, "max_steps", v.max_steps);
-    attr_double(io, g, "max_step", v.max_step);
-    attr_int32(io, g, "max_events_at_instant", v.max_events_at_instant);
-    attr_double(io, g, "sliding_tolerance", v.sliding_tolerance);
-    attr_bool(io, g, "sliding", v.sliding);
-    attr_double(io, g, "chattering_window", v.chattering_window);
-    attr_int32(io, g, "chattering_events", v.chattering_events);
-  }
-  {
-    Handle g = create_group(io, params, "output");
-    attr_double(io, g, "interval", s.output.interval);
-  }
-  {
-    Handle g = create_group(io, params, "initial");
-    attr_vec6(io, g, "pose_offset", s.initial.pose_offset);
-    attr_vec6(io, g, "twist", s.initial.twist);
   }
 }
 
@@ -864,8 +770,8 @@ RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string
   RunSummary& r = rec.summary;
   r.id = read_string(io, run, "id");
   if (r.id != name)
-    throw std::runtime_error("results file '" + io.file() + "': run group '" + name +
-                             "' has id '" + r.id + "'");
+    throw std::runtime_error("results file '" + io.file() + "': run group '" + name + "' has id '" +
+                             r.id + "'");
   rec.index = static_cast<int>(read_int64(io, run, "index"));
   r.status = parse_status(read_string(io, run, "status"), io.file());
   r.message = read_string(io, run, "message");
@@ -1187,8 +1093,7 @@ StudyFileContents read_study_file(const std::string& path) {
         std::pair{&out.provenance.engine_version, "engine_version"},
         std::pair{&out.provenance.git_revision, "git_revision"},
         std::pair{&out.provenance.created, "created"},
-        std::pair{&out.provenance.command_line, "command_line"},
-        std::pair{&out.format, "format"}})
+        std::pair{&out.provenance.command_line, "command_line"}, std::pair{&out.format, "format"}})
     *field = read_string(io, file, name);
   Handle runs = open_group(io, file, "runs");
   H5G_info_t info;
@@ -1248,8 +1153,7 @@ void StudyFileAssembler::add_run(const std::string& path) {
   if (!m.provenance.study_hash.empty() && !rec.study_hash.empty() &&
       rec.study_hash != m.provenance.study_hash)
     throw std::runtime_error("results file '" + path + "': written for another study (hash " +
-                             rec.study_hash + ", this study's is " + m.provenance.study_hash +
-                             ")");
+                             rec.study_hash + ", this study's is " + m.provenance.study_hash + ")");
   if (!m.ids.insert(rec.summary.id).second)
     throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
                              "' is already in the study file");

@@ -32,6 +32,9 @@
 #include <tuple>
 #include <type_traits>
 
+#include "wiresim/enum_names.hpp"
+#include "wiresim/fields.hpp"
+
 namespace wiresim {
 
 namespace fs = std::filesystem;
@@ -536,18 +539,162 @@ enum class Need {
 };
 
 using Apply = std::function<void(const toml::node&, const Cursor&, Scenario&)>;
+/// A key's current value in a scenario, as /parameters records it (group and name unset).
+using ValueOf = std::function<ParameterRecord(const Scenario&)>;
 
+/// One study key: how it is read (apply), described (unit, range, doc), read back (value) and
+/// recorded (record_group/record_name). The entries below are the only description of a key.
 struct Field {
+  Field(std::string_view k, Shape sh, Apply a = nullptr, Need n = Need::optional, bool sw = true,
+        ValueOf v = nullptr)
+      : key(k), shape(sh), apply(std::move(a)), need(n), sweepable(sw), value(std::move(v)) {}
+
   std::string_view key;  ///< dotted, without array indices
   Shape shape;
   Apply apply;  ///< null: read by the enclosing key's Apply, or by the loader
   Need need = Need::optional;
   bool sweepable = true;
+  ValueOf value;             ///< null: a table, or a key with no value of its own in the Scenario
+  std::string range;         ///< admissible values, for messages and `wiresim keys`
+  std::string_view unit;     ///< SI unit of the value
+  std::string_view doc;      ///< one line for `wiresim keys`
+  std::string record_group;  ///< where /parameters records the value ("" with record_name: root)
+  std::string record_name;   ///< "" : not recorded
+  bool gain = false;         ///< a controller gain the tuner may vary
+
+  Field&& in(std::string_view u) && {
+    unit = u;
+    return std::move(*this);
+  }
+  Field&& says(std::string_view d) && {
+    doc = d;
+    return std::move(*this);
+  }
+  /// Recorded as /parameters/GROUP/NAME ("body/mass"; a bare name records at the root).
+  Field&& records(std::string_view path) && {
+    const auto slash = path.rfind('/');
+    record_group = slash == std::string_view::npos ? "" : std::string(path.substr(0, slash));
+    record_name = std::string(slash == std::string_view::npos ? path : path.substr(slash + 1));
+    return std::move(*this);
+  }
+  Field&& tunable() && {
+    gain = true;
+    return std::move(*this);
+  }
+  Field&& admits(std::string r) && {
+    range = std::move(r);
+    return std::move(*this);
+  }
 };
+
+// How a Scenario member becomes a ParameterRecord (the record's kind follows the C++ type).
+ParameterRecord record_of(double v) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::real;
+  r.reals = {v};
+  return r;
+}
+ParameterRecord record_of(long v) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::int64;
+  r.integer = v;
+  return r;
+}
+ParameterRecord record_of(int v) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::int32;
+  r.integer = v;
+  return r;
+}
+ParameterRecord record_of(bool v) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::flag;
+  r.flag = v;
+  return r;
+}
+ParameterRecord record_of(const std::string& v) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::text;
+  r.text = v;
+  return r;
+}
+ParameterRecord record_of(const std::vector<std::string>& v) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::texts;
+  r.texts = v;
+  return r;
+}
+ParameterRecord reals_of(const double* data, std::vector<std::uint64_t> dims) {
+  ParameterRecord r;
+  r.kind = ParameterRecord::Kind::reals;
+  std::size_t n = 1;
+  for (auto d : dims) n *= d;
+  r.reals.assign(data, data + n);
+  r.dims = std::move(dims);
+  return r;
+}
+template <int N>
+ParameterRecord record_of(const Eigen::Matrix<double, N, 1>& v) {
+  return reals_of(v.data(), {static_cast<std::uint64_t>(N)});
+}
+ParameterRecord record_of(const Mat3& m) {
+  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rows = m;
+  return reals_of(rows.data(), {3, 3});
+}
+template <class E>
+requires std::is_enum_v<E> ParameterRecord record_of(E v) {
+  return record_of(std::string(enum_name(v)));
+}
+
+/// A recorded value as TOML text (the defaults `wiresim keys` lists).
+std::string toml_text(const ParameterRecord& r) {
+  switch (r.kind) {
+    case ParameterRecord::Kind::real:
+      return float_text(r.reals[0]);
+    case ParameterRecord::Kind::int32:
+    case ParameterRecord::Kind::int64:
+      return std::to_string(r.integer);
+    case ParameterRecord::Kind::flag:
+      return r.flag ? "true" : "false";
+    case ParameterRecord::Kind::text:
+      return "\"" + r.text + "\"";
+    case ParameterRecord::Kind::texts: {
+      std::string out = "[";
+      for (std::size_t i = 0; i < r.texts.size(); ++i)
+        out += (i ? ", \"" : "\"") + r.texts[i] + "\"";
+      return out + "]";
+    }
+    case ParameterRecord::Kind::reals: {
+      const std::size_t cols = r.dims.size() == 2 ? r.dims[1] : r.reals.size();
+      std::string out = "[";
+      for (std::size_t i = 0; i < r.reals.size(); ++i) {
+        if (r.dims.size() == 2 && i % cols == 0)
+          out += (i ? "], [" : "[");
+        else if (i)
+          out += ", ";
+        out += float_text(r.reals[i]);
+      }
+      return out + (r.dims.size() == 2 ? "]]" : "]");
+    }
+  }
+  return "";
+}
+
+template <class E>
+Choices<E> choices_of() {
+  Choices<E> out;
+  for (const EnumName<E>& n : enum_names(E{})) out.push_back({n.name, n.value});
+  return out;
+}
 
 // Shorthand for "this member of the Scenario" in the table below.
 #define WIRESIM_MEMBER(path) \
   [](Scenario & s) -> auto& { return s.path; }
+
+template <class Member>
+ValueOf value_of(Member member) {
+  return [member](const Scenario& s) { return record_of(member(const_cast<Scenario&>(s))); };
+}
 
 Field table(std::string_view key, bool sweepable = true) {
   return {key, Shape::table, nullptr, Need::optional, sweepable};
@@ -558,16 +705,25 @@ Field part(std::string_view key, Shape shape, bool sweepable = true) {
   return {key, shape, nullptr, Need::optional, sweepable};
 }
 
+/// A key read by a function of its own; `value` reads it back (may be null).
+Field custom(std::string_view key, Shape shape, Apply apply, ValueOf value,
+             Need need = Need::optional, bool sweepable = true) {
+  return {key, shape, std::move(apply), need, sweepable, std::move(value)};
+}
+
 template <class Member>
 Field real(std::string_view key, Bound bound, Member member) {
-  return {key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+  Field f{key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
             member(s) = checked(read_real(n, c), bound, c);
           }};
+  f.value = value_of(member);
+  f.range = bound.text();
+  return f;
 }
 
 template <class Member>
 Field integer(std::string_view key, long long min, Member member) {
-  return {key, Shape::integer, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+  Field f{key, Shape::integer, [=](const toml::node& n, const Cursor& c, Scenario& s) {
             using T = std::remove_reference_t<decltype(member(s))>;
             const long long v = read_integer(n, c);
             if (v < min)
@@ -577,42 +733,74 @@ Field integer(std::string_view key, long long min, Member member) {
                      std::to_string(v));
             member(s) = static_cast<T>(v);
           }};
+  f.value = value_of(member);
+  f.range = "integer >= " + std::to_string(min);
+  return f;
 }
 
 template <class Member>
 Field flag(std::string_view key, Member member) {
-  return {key, Shape::flag,
+  Field f{key, Shape::flag,
           [=](const toml::node& n, const Cursor& c, Scenario& s) { member(s) = read_flag(n, c); }};
+  f.value = value_of(member);
+  f.range = "true or false";
+  return f;
 }
 
-template <class E, class Member>
-Field choice(std::string_view key, Choices<E> choices, Member member) {
-  return {key, Shape::text, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+template <class Member>
+Field choice(std::string_view key, Member member) {
+  using E = std::remove_cvref_t<decltype(member(std::declval<Scenario&>()))>;
+  Field f{key, Shape::text, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            static const Choices<E> choices = choices_of<E>();
             member(s) = read_choice(n, c, choices);
           }};
+  f.value = value_of(member);
+  f.range = "one of: " + enum_choices<E>();
+  return f;
 }
 
 template <int N, class Member>
 Field vector(std::string_view key, Bound bound, Member member, Need need = Need::optional) {
-  return {key, Shape::vector,
+  Field f{key, Shape::vector,
           [=](const toml::node& n, const Cursor& c, Scenario& s) {
             member(s) = read_vector<N>(n, c, bound);
           },
           need};
+  f.value = value_of(member);
+  f.range = bound.lo == -kInf && bound.hi == kInf ? "" : "each " + bound.text();
+  return f;
 }
 
 template <class Member>
 Field axes6(std::string_view key, Bound bound, Member member) {
-  return {key, Shape::axes6, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+  Field f{key, Shape::axes6, [=](const toml::node& n, const Cursor& c, Scenario& s) {
             member(s) = read_axes(n, c, bound, member(s));
           }};
+  f.value = value_of(member);
+  f.range = "each " + bound.text();
+  return f;
+}
+
+/// controller.kd.position / .attitude: three entries of a Vec6 gain, read by the parent.
+template <class Member>
+Field axes_part(std::string_view key, Bound bound, Member member, int from) {
+  Field f = part(key, Shape::real);
+  f.value = [member, from](const Scenario& s) {
+    const Vec3 v = member(const_cast<Scenario&>(s)).template segment<3>(from);
+    return record_of(v);
+  };
+  f.range = bound.text();
+  return f;
 }
 
 template <class Member>
 Field group3(std::string_view key, Bound bound, Member member) {
-  return {key, Shape::group3, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+  Field f{key, Shape::group3, [=](const toml::node& n, const Cursor& c, Scenario& s) {
             member(s) = read_group(n, c, bound);
           }};
+  f.value = value_of(member);
+  f.range = bound.lo == -kInf && bound.hi == kInf ? "" : "each " + bound.text();
+  return f;
 }
 
 Geometry read_rails(const toml::node& n, const Cursor& c);
@@ -666,10 +854,18 @@ void apply_output_channels(const toml::node& n, const Cursor& c, Scenario& s) {
   for (std::size_t i = 0; i < a.size(); ++i) {
     const Cursor e = c.element(i, a.size());
     const std::size_t k = read_choice(a[i], e, names);
-    if (k != 0 && (mask & (1u << k))) e.fail("'" + std::string(names[k].first) + "' is listed twice");
+    if (k != 0 && (mask & (1u << k)))
+      e.fail("'" + std::string(names[k].first) + "' is listed twice");
     mask |= 1u << k;
   }
   s.output.channels = mask;
+}
+
+ParameterRecord output_channels_value(const Scenario& s) {
+  std::vector<std::string> names;
+  for (std::size_t i = 0; i < kChannelNames.size(); ++i)
+    if (s.output.channels & (1u << i)) names.emplace_back(kChannelNames[i]);
+  return record_of(names);
 }
 
 void apply_projection(const toml::node& n, const Cursor& c, Scenario& s) {
@@ -677,19 +873,25 @@ void apply_projection(const toml::node& n, const Cursor& c, Scenario& s) {
   s.controller.projection_set = true;
 }
 
-/// robust_groups: names from kParameterGroups, each at most once.
+/// robust_groups: names from the ParameterGroup table, each at most once.
 void apply_robust_groups(const toml::node& n, const Cursor& c, Scenario& s) {
-  static const Choices<std::size_t> groups{
-      {"mass", 0}, {"force", 1}, {"torque", 2}, {"inertia", 3}};
+  static const Choices<ParameterGroup> groups = choices_of<ParameterGroup>();
   const toml::array& a = read_array(n, c, "an array of group names");
   std::array<bool, 4> robust{};
   for (std::size_t i = 0; i < a.size(); ++i) {
     const Cursor e = c.element(i, a.size());
-    const std::size_t g = read_choice(a[i], e, groups);
+    const auto g = static_cast<std::size_t>(read_choice(a[i], e, groups));
     if (robust[g]) e.fail("'" + std::string(groups[g].first) + "' is listed twice");
     robust[g] = true;
   }
   s.controller.robust_groups = robust;
+}
+
+ParameterRecord robust_groups_value(const Scenario& s) {
+  std::vector<std::string> robust;
+  for (std::size_t k = 0; k < kParameterGroups.size(); ++k)
+    if (s.controller.robust_groups[k]) robust.emplace_back(enum_name(kParameterGroups[k]));
+  return record_of(robust);
 }
 
 void apply_inertia(const toml::node& n, const Cursor& c, Scenario& s) {
@@ -699,151 +901,303 @@ void apply_inertia(const toml::node& n, const Cursor& c, Scenario& s) {
 void apply_description(const toml::node& n, const Cursor& c, Scenario&) { read_text(n, c); }
 
 /// Every key of a study file, in the order it is applied. Keys not listed are errors.
+/// Adding a key is one entry here (docs/architecture.md, "Studies, field table, executors").
 const std::vector<Field>& schema() {
-  static const Choices<LoadModel> load_models{{"paper", LoadModel::paper},
-                                              {"gait", LoadModel::gait},
-                                              {"passive", LoadModel::passive},
-                                              {"material", LoadModel::material},
-                                              {"table", LoadModel::table}};
-  static const Choices<ControllerKind> kinds{{"adaptive", ControllerKind::adaptive},
-                                             {"robust", ControllerKind::robust}};
-  static const Choices<ParameterLayout> layouts{{"paper18", ParameterLayout::paper18},
-                                                {"minimal13", ParameterLayout::minimal13}};
-  static const Choices<SwitchRealisation> realisations{
-      {"filippov", SwitchRealisation::filippov},
-      {"boundary_layer", SwitchRealisation::boundary_layer},
-      {"sampled", SwitchRealisation::sampled}};
-  static const Choices<RobustBoundsSource> bound_sources{
-      {"explicit", RobustBoundsSource::explicit_}, {"envelope", RobustBoundsSource::envelope}};
-  static const Choices<IntegratorMethod> methods{{"bdf", IntegratorMethod::bdf},
-                                                 {"adams", IntegratorMethod::adams}};
   const Bound cadence{0.0, 5.0, true, false};
   const Bound unit_interval{0.0, 1.0, false, false};
   const Bound rtol{0.0, 1e-2, true, false};
 
   static const std::vector<Field> fields = {
-      part("include", Shape::texts, false),
+      part("include", Shape::texts, false)
+          .says("study files merged into this one (relative to it)"),
 
       table("study", false),
-      {"study.name", Shape::text, apply_study_name, Need::always, false},
-      {"study.description", Shape::text, apply_description, Need::optional, false},
+      custom(
+          "study.name", Shape::text, apply_study_name,
+          [](const Scenario& s) { return record_of(s.name); }, Need::always, false)
+          .records("name")
+          .admits("non-empty")
+          .says("the study's name (output file results/NAME.h5)"),
+      custom("study.description", Shape::text, apply_description, nullptr, Need::optional, false)
+          .says("free text"),
 
-      {"geometry", Shape::table, apply_geometry},
-      part("geometry.file", Shape::text),
-      part("geometry.rail", Shape::tables, false),
-      part("geometry.rail.origin", Shape::vector, false),
-      part("geometry.rail.direction", Shape::vector, false),
-      part("geometry.rail.travel", Shape::vector, false),
-      part("geometry.rail.attachment", Shape::vector, false),
+      custom("geometry", Shape::table, apply_geometry, nullptr)
+          .says("rail layout: file = \"...\" or three [[geometry.rail]] (default MODEL.md §9)"),
+      part("geometry.file", Shape::text).says("a TOML file of three [[rail]] tables"),
+      part("geometry.rail", Shape::tables, false)
+          .says("three rails, each origin, direction, travel, attachment"),
+      part("geometry.rail.origin", Shape::vector, false)
+          .in("m")
+          .says("rail origin r_i0 (world frame)"),
+      part("geometry.rail.direction", Shape::vector, false)
+          .admits("unit vector (within 1e-6)")
+          .says("rail direction s_i"),
+      part("geometry.rail.travel", Shape::vector, false)
+          .in("m")
+          .admits("[min, max], min < max")
+          .says("trolley travel lambda_i"),
+      part("geometry.rail.attachment", Shape::vector, false)
+          .in("m")
+          .says("attachment p_i in the body frame"),
 
       table("body"),
-      real("body.mass", kPositive, WIRESIM_MEMBER(body.mass)),
-      {"body.inertia", Shape::inertia, apply_inertia},
+      real("body.mass", kPositive, WIRESIM_MEMBER(body.mass))
+          .in("kg")
+          .records("body/mass")
+          .says("body mass m"),
+      custom("body.inertia", Shape::inertia, apply_inertia, value_of(WIRESIM_MEMBER(body.inertia)))
+          .in("kg m^2")
+          .admits("[3] diagonal > 0, or 3x3 symmetric positive definite")
+          .records("body/inertia")
+          .says("J0, body-frame inertia"),
 
       table("reference"),
-      vector<6>("reference.start", kAnyNumber, WIRESIM_MEMBER(reference.start), Need::required),
-      vector<6>("reference.goal", kAnyNumber, WIRESIM_MEMBER(reference.goal), Need::required),
-      real("reference.duration", kPositive, WIRESIM_MEMBER(reference.duration)),
+      vector<6>("reference.start", kAnyNumber, WIRESIM_MEMBER(reference.start), Need::required)
+          .in("m, rad")
+          .records("reference/start")
+          .says("q1 = (x, y, z, roll, pitch, yaw)"),
+      vector<6>("reference.goal", kAnyNumber, WIRESIM_MEMBER(reference.goal), Need::required)
+          .in("m, rad")
+          .records("reference/goal")
+          .says("q2"),
+      real("reference.duration", kPositive, WIRESIM_MEMBER(reference.duration))
+          .in("s")
+          .records("reference/duration")
+          .says("T_f of the quintic"),
 
       table("loads"),
-      choice("loads.model", load_models, WIRESIM_MEMBER(loads.model)),
-      real("loads.body_weight", kPositive, WIRESIM_MEMBER(loads.body_weight)),
-      real("loads.cadence", cadence, WIRESIM_MEMBER(loads.cadence)),
-      real("loads.level", unit_interval, WIRESIM_MEMBER(loads.level)),
-      vector<3>("loads.foot_lever", kAnyNumber, WIRESIM_MEMBER(loads.foot_lever)),
-      {"loads.table", Shape::text, apply_load_table},
+      choice("loads.model", WIRESIM_MEMBER(loads.model))
+          .records("loads/model")
+          .says("load model (MODEL.md §8)"),
+      real("loads.body_weight", kPositive, WIRESIM_MEMBER(loads.body_weight))
+          .in("N")
+          .records("loads/body_weight")
+          .says("W (gait, passive)"),
+      real("loads.cadence", cadence, WIRESIM_MEMBER(loads.cadence))
+          .in("1/s")
+          .records("loads/cadence")
+          .says("steps per second (gait, passive)"),
+      real("loads.level", unit_interval, WIRESIM_MEMBER(loads.level))
+          .records("loads/level")
+          .says("gait-force level"),
+      vector<3>("loads.foot_lever", kAnyNumber, WIRESIM_MEMBER(loads.foot_lever))
+          .in("m")
+          .records("loads/foot_lever")
+          .says("walking frame (anterior, lateral, down)"),
+      custom("loads.table", Shape::text, apply_load_table,
+             [](const Scenario& s) { return record_of(s.loads.table_file); })
+          .records("loads/table_file")
+          .admits("a CSV file t,fx,fy,fz,tx,ty,tz")
+          .says("load samples (model = \"table\")"),
 
       table("controller"),
-      choice("controller.kind", kinds, WIRESIM_MEMBER(controller.kind)),
-      choice("controller.layout", layouts, WIRESIM_MEMBER(controller.layout)),
-      choice("controller.sgn", realisations, WIRESIM_MEMBER(controller.realisation)),
-      axes6("controller.lambda", kPositive, WIRESIM_MEMBER(controller.lambda)),
-      part("controller.lambda.position", Shape::real),
-      part("controller.lambda.attitude", Shape::real),
-      axes6("controller.kd", kNonNegative, WIRESIM_MEMBER(controller.kd)),
-      part("controller.kd.position", Shape::real),
-      part("controller.kd.attitude", Shape::real),
-      axes6("controller.eta", kNonNegative, WIRESIM_MEMBER(controller.eta)),
-      part("controller.eta.position", Shape::real),
-      part("controller.eta.attitude", Shape::real),
-      axes6("controller.boundary_layer", kPositive, WIRESIM_MEMBER(controller.boundary_layer)),
-      part("controller.boundary_layer.position", Shape::real),
-      part("controller.boundary_layer.attitude", Shape::real),
-      real("controller.sample_rate", kPositive, WIRESIM_MEMBER(controller.sample_rate)),
-      real("controller.gain_smoothing", kNonNegative, WIRESIM_MEMBER(controller.gain_smoothing)),
+      choice("controller.kind", WIRESIM_MEMBER(controller.kind)).records("controller/kind"),
+      choice("controller.layout", WIRESIM_MEMBER(controller.layout))
+          .records("controller/layout")
+          .says("parameter layout (MODEL.md §5)"),
+      choice("controller.sgn", WIRESIM_MEMBER(controller.realisation))
+          .records("controller/realisation")
+          .says("realisation of k o sgn(s) (MODEL.md §7)"),
+      axes6("controller.lambda", kPositive, WIRESIM_MEMBER(controller.lambda))
+          .in("1/s")
+          .records("controller/lambda")
+          .tunable()
+          .says("Lambda: scalar, [6] or { position, attitude }"),
+      axes_part("controller.lambda.position", kPositive, WIRESIM_MEMBER(controller.lambda), 0)
+          .in("1/s")
+          .tunable(),
+      axes_part("controller.lambda.attitude", kPositive, WIRESIM_MEMBER(controller.lambda), 3)
+          .in("1/s")
+          .tunable(),
+      axes6("controller.kd", kNonNegative, WIRESIM_MEMBER(controller.kd))
+          .in("N s/m, N m s/rad")
+          .records("controller/kd")
+          .tunable()
+          .says("K_D"),
+      axes_part("controller.kd.position", kNonNegative, WIRESIM_MEMBER(controller.kd), 0)
+          .in("N s/m")
+          .tunable(),
+      axes_part("controller.kd.attitude", kNonNegative, WIRESIM_MEMBER(controller.kd), 3)
+          .in("N m s/rad")
+          .tunable(),
+      axes6("controller.eta", kNonNegative, WIRESIM_MEMBER(controller.eta))
+          .in("N, N m")
+          .records("controller/eta")
+          .tunable()
+          .says("eta, robust margin"),
+      axes_part("controller.eta.position", kNonNegative, WIRESIM_MEMBER(controller.eta), 0)
+          .in("N")
+          .tunable(),
+      axes_part("controller.eta.attitude", kNonNegative, WIRESIM_MEMBER(controller.eta), 3)
+          .in("N m")
+          .tunable(),
+      axes6("controller.boundary_layer", kPositive, WIRESIM_MEMBER(controller.boundary_layer))
+          .in("m/s, rad/s")
+          .records("controller/boundary_layer")
+          .tunable()
+          .says("phi (sgn = boundary_layer)"),
+      axes_part("controller.boundary_layer.position", kPositive,
+                WIRESIM_MEMBER(controller.boundary_layer), 0)
+          .in("m/s")
+          .tunable(),
+      axes_part("controller.boundary_layer.attitude", kPositive,
+                WIRESIM_MEMBER(controller.boundary_layer), 3)
+          .in("rad/s")
+          .tunable(),
+      real("controller.sample_rate", kPositive, WIRESIM_MEMBER(controller.sample_rate))
+          .in("Hz")
+          .records("controller/sample_rate")
+          .says("f_c (sgn = sampled)"),
+      real("controller.gain_smoothing", kNonNegative, WIRESIM_MEMBER(controller.gain_smoothing))
+          .records("controller/gain_smoothing")
+          .says("eps of sqrt(y^2 + eps^2) >= |y| in k_i"),
       real("controller.sliding_stabilisation", kNonNegative,
-           WIRESIM_MEMBER(controller.sliding_stabilisation)),
-      {"controller.projection", Shape::flag, apply_projection},
-      {"controller.robust_groups", Shape::texts, apply_robust_groups},
+           WIRESIM_MEMBER(controller.sliding_stabilisation))
+          .in("1/s")
+          .records("controller/sliding_stabilisation")
+          .says("alpha while sliding"),
+      custom("controller.projection", Shape::flag, apply_projection,
+             value_of(WIRESIM_MEMBER(controller.projection)))
+          .records("controller/projection")
+          .admits("true or false")
+          .says("p_hat onto the physical box; unset: on for sgn = \"sampled\" only"),
+      custom("controller.robust_groups", Shape::texts, apply_robust_groups, robust_groups_value)
+          .records("controller/robust_groups")
+          .admits("each one of: " + enum_choices<ParameterGroup>())
+          .says("groups held robustly (the rest adapted)"),
 
-      table("controller.adaptation_rate"),
+      table("controller.adaptation_rate").says("Gamma^-1 per group"),
       real("controller.adaptation_rate.mass", kPositive,
-           WIRESIM_MEMBER(controller.adaptation_rate.mass)),
+           WIRESIM_MEMBER(controller.adaptation_rate.mass))
+          .records("controller/adaptation_rate/mass")
+          .tunable(),
       group3("controller.adaptation_rate.force", kPositive,
-             WIRESIM_MEMBER(controller.adaptation_rate.force)),
+             WIRESIM_MEMBER(controller.adaptation_rate.force))
+          .records("controller/adaptation_rate/force")
+          .tunable(),
       group3("controller.adaptation_rate.torque", kPositive,
-             WIRESIM_MEMBER(controller.adaptation_rate.torque)),
+             WIRESIM_MEMBER(controller.adaptation_rate.torque))
+          .records("controller/adaptation_rate/torque")
+          .tunable(),
       real("controller.adaptation_rate.inertia", kPositive,
-           WIRESIM_MEMBER(controller.adaptation_rate.inertia)),
+           WIRESIM_MEMBER(controller.adaptation_rate.inertia))
+          .records("controller/adaptation_rate/inertia")
+          .tunable(),
 
       table("controller.initial_estimate"),
       real("controller.initial_estimate.mass", kAnyNumber,
-           WIRESIM_MEMBER(controller.initial_estimate.mass)),
+           WIRESIM_MEMBER(controller.initial_estimate.mass))
+          .in("kg")
+          .records("controller/initial_estimate/mass")
+          .says("every mass entry of p_hat(0)"),
       group3("controller.initial_estimate.force", kAnyNumber,
-             WIRESIM_MEMBER(controller.initial_estimate.force)),
+             WIRESIM_MEMBER(controller.initial_estimate.force))
+          .in("N")
+          .records("controller/initial_estimate/force"),
       group3("controller.initial_estimate.torque", kAnyNumber,
-             WIRESIM_MEMBER(controller.initial_estimate.torque)),
+             WIRESIM_MEMBER(controller.initial_estimate.torque))
+          .in("N m")
+          .records("controller/initial_estimate/torque"),
       real("controller.initial_estimate.inertia_fraction", kPositive,
-           WIRESIM_MEMBER(controller.initial_estimate.inertia)),
+           WIRESIM_MEMBER(controller.initial_estimate.inertia))
+          .records("controller/initial_estimate/inertia")
+          .says("J0 estimate as a fraction of the true J0"),
 
       table("controller.robust_bounds"),
-      choice("controller.robust_bounds.source", bound_sources,
-             WIRESIM_MEMBER(controller.bounds_source)),
+      choice("controller.robust_bounds.source", WIRESIM_MEMBER(controller.bounds_source))
+          .records("controller/bounds_source")
+          .says("nominals and bounds (MODEL.md §6)"),
       table("controller.robust_bounds.nominal"),
       real("controller.robust_bounds.nominal.mass", kAnyNumber,
-           WIRESIM_MEMBER(controller.nominal.mass)),
+           WIRESIM_MEMBER(controller.nominal.mass))
+          .in("kg")
+          .records("controller/nominal/mass"),
       group3("controller.robust_bounds.nominal.force", kAnyNumber,
-             WIRESIM_MEMBER(controller.nominal.force)),
+             WIRESIM_MEMBER(controller.nominal.force))
+          .in("N")
+          .records("controller/nominal/force"),
       group3("controller.robust_bounds.nominal.torque", kAnyNumber,
-             WIRESIM_MEMBER(controller.nominal.torque)),
+             WIRESIM_MEMBER(controller.nominal.torque))
+          .in("N m")
+          .records("controller/nominal/torque"),
       real("controller.robust_bounds.nominal.inertia", kAnyNumber,
-           WIRESIM_MEMBER(controller.nominal.inertia)),
+           WIRESIM_MEMBER(controller.nominal.inertia))
+          .in("kg m^2")
+          .records("controller/nominal/inertia"),
       table("controller.robust_bounds.bound"),
       real("controller.robust_bounds.bound.mass", kNonNegative,
-           WIRESIM_MEMBER(controller.bound.mass)),
+           WIRESIM_MEMBER(controller.bound.mass))
+          .in("kg")
+          .records("controller/bound/mass"),
       group3("controller.robust_bounds.bound.force", kNonNegative,
-             WIRESIM_MEMBER(controller.bound.force)),
+             WIRESIM_MEMBER(controller.bound.force))
+          .in("N")
+          .records("controller/bound/force"),
       group3("controller.robust_bounds.bound.torque", kNonNegative,
-             WIRESIM_MEMBER(controller.bound.torque)),
+             WIRESIM_MEMBER(controller.bound.torque))
+          .in("N m")
+          .records("controller/bound/torque"),
       real("controller.robust_bounds.bound.inertia", kNonNegative,
-           WIRESIM_MEMBER(controller.bound.inertia)),
+           WIRESIM_MEMBER(controller.bound.inertia))
+          .in("kg m^2")
+          .records("controller/bound/inertia"),
 
       table("solver"),
-      choice("solver.method", methods, WIRESIM_MEMBER(solver.method)),
-      real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)),
-      real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)),
-      real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon)),
-      integer("solver.max_steps", 1, WIRESIM_MEMBER(solver.max_steps)),
-      real("solver.max_step", kNonNegative, WIRESIM_MEMBER(solver.max_step)),
-      flag("solver.sliding", WIRESIM_MEMBER(solver.sliding)),
-      real("solver.sliding_tolerance", kPositive, WIRESIM_MEMBER(solver.sliding_tolerance)),
-      integer("solver.max_events_at_instant", 1, WIRESIM_MEMBER(solver.max_events_at_instant)),
-      real("solver.chattering_window", kPositive, WIRESIM_MEMBER(solver.chattering_window)),
-      integer("solver.chattering_events", 1, WIRESIM_MEMBER(solver.chattering_events)),
+      choice("solver.method", WIRESIM_MEMBER(solver.method))
+          .records("solver/method")
+          .says("CVODE linear multistep method"),
+      real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
+      real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
+      real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon))
+          .in("s")
+          .records("solver/horizon")
+          .admits("> 0 and >= reference.duration"),
+      integer("solver.max_steps", 1, WIRESIM_MEMBER(solver.max_steps)).records("solver/max_steps"),
+      real("solver.max_step", kNonNegative, WIRESIM_MEMBER(solver.max_step))
+          .in("s")
+          .records("solver/max_step")
+          .says("0 = no limit"),
+      flag("solver.sliding", WIRESIM_MEMBER(solver.sliding))
+          .records("solver/sliding")
+          .says("Filippov sliding"),
+      real("solver.sliding_tolerance", kPositive, WIRESIM_MEMBER(solver.sliding_tolerance))
+          .in("m/s, rad/s")
+          .records("solver/sliding_tolerance"),
+      integer("solver.max_events_at_instant", 1, WIRESIM_MEMBER(solver.max_events_at_instant))
+          .records("solver/max_events_at_instant"),
+      real("solver.chattering_window", kPositive, WIRESIM_MEMBER(solver.chattering_window))
+          .in("s")
+          .records("solver/chattering_window"),
+      integer("solver.chattering_events", 1, WIRESIM_MEMBER(solver.chattering_events))
+          .records("solver/chattering_events"),
 
       table("output"),
-      {"output.interval", Shape::real, apply_output_interval},
-      {"output.channels", Shape::texts, apply_output_channels},
+      custom("output.interval", Shape::real, apply_output_interval,
+             value_of(WIRESIM_MEMBER(output.interval)))
+          .in("s")
+          .records("output/interval")
+          .admits("a positive multiple of 0.001")
+          .says("stored time-series grid (sweeps: 0.02 unless set)"),
+      custom("output.channels", Shape::texts, apply_output_channels, output_channels_value)
+          .admits(
+              "names from: t, q, q_d, e, s, p_hat, u, tension, trolley, length, sigma, k, cond_B")
+          .says("stored channels (sweeps: t, e, tension, trolley unless set)"),
 
       table("initial"),
-      vector<6>("initial.pose_offset", kAnyNumber, WIRESIM_MEMBER(initial.pose_offset)),
-      vector<6>("initial.twist", kAnyNumber, WIRESIM_MEMBER(initial.twist)),
+      vector<6>("initial.pose_offset", kAnyNumber, WIRESIM_MEMBER(initial.pose_offset))
+          .in("m, rad")
+          .records("initial/pose_offset")
+          .says("q(0) - q_d(0)"),
+      vector<6>("initial.twist", kAnyNumber, WIRESIM_MEMBER(initial.twist))
+          .in("m/s, rad/s")
+          .records("initial/twist")
+          .says("nu(0) = (v, omega)"),
 
-      part("sweep", Shape::tables, false),
+      part("sweep", Shape::tables, false).says("sweep axes: key or keys, values or range"),
       part("sweep.key", Shape::text, false),
       part("sweep.keys", Shape::texts, false),
       part("sweep.values", Shape::any, false),
-      part("sweep.range", Shape::vector, false),
+      part("sweep.range", Shape::vector, false).admits("[start, stop, count]"),
   };
   return fields;
 }
@@ -858,6 +1212,54 @@ const Field* find_field(std::string_view key) {
 
 bool is_sweepable(const Field& f) {
   return f.sweepable && f.shape != Shape::table && f.shape != Shape::tables;
+}
+
+/// /parameters values that no single key sets: the resolved geometry, the load table's
+/// samples, the projection box and the pitch guard (Scenario members without a study key).
+void derived_records(const RunSpec& spec, std::vector<ParameterRecord>& out) {
+  const Scenario& s = spec.scenario;
+  auto add = [&](std::string group, std::string name, ParameterRecord r, bool dataset = false) {
+    r.group = std::move(group);
+    r.name = std::move(name);
+    r.dataset = dataset;
+    out.push_back(std::move(r));
+  };
+  add("", "pitch_guard", record_of(s.pitch_guard));
+  std::vector<std::string> swept;
+  for (const auto& [key, value] : spec.swept) swept.push_back(key + "=" + value);
+  add("", "swept", record_of(swept));
+  {
+    std::array<double, 9> origin{}, direction{}, attachments{};
+    std::array<double, 6> travel{};
+    for (int i = 0; i < 3; ++i)
+      for (int k = 0; k < 3; ++k) {
+        origin[3 * i + k] = s.geometry.rails[i].origin[k];
+        direction[3 * i + k] = s.geometry.rails[i].direction[k];
+        attachments[3 * i + k] = s.geometry.attachments[i][k];
+      }
+    for (int i = 0; i < 3; ++i) {
+      travel[2 * i] = s.geometry.rails[i].travel_min;
+      travel[2 * i + 1] = s.geometry.rails[i].travel_max;
+    }
+    add("geometry", "rail_origin", reals_of(origin.data(), {3, 3}), true);
+    add("geometry", "rail_direction", reals_of(direction.data(), {3, 3}), true);
+    add("geometry", "rail_travel", reals_of(travel.data(), {3, 2}), true);
+    add("geometry", "attachments", reals_of(attachments.data(), {3, 3}), true);
+  }
+  if (!s.loads.table.empty()) {
+    std::vector<double> rows;
+    for (const auto& r : s.loads.table) {
+      rows.push_back(r.t);
+      rows.insert(rows.end(), r.force.data(), r.force.data() + 3);
+      rows.insert(rows.end(), r.torque.data(), r.torque.data() + 3);
+    }
+    add("loads", "table", reals_of(rows.data(), {s.loads.table.size(), 7}), true);
+  }
+  const ControllerSpec& c = s.controller;
+  add("controller", "projection_set", record_of(c.projection_set));
+  add("controller", "projection_mass_min", record_of(c.projection_mass_min));
+  add("controller", "projection_mass_max", record_of(c.projection_mass_max));
+  add("controller", "projection_inertia_max", record_of(c.projection_inertia_max));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1553,6 +1955,167 @@ Study load_study_text(const std::string& text, const std::string& path) {
     study.runs.push_back(std::move(run));
   }
   return study;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The field table, public (fields.hpp)
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+std::string_view shape_text(Shape shape) {
+  switch (shape) {
+    case Shape::table:
+      return "table";
+    case Shape::tables:
+      return "array of tables";
+    case Shape::real:
+      return "number";
+    case Shape::integer:
+      return "integer";
+    case Shape::flag:
+      return "boolean";
+    case Shape::text:
+      return "string";
+    case Shape::texts:
+      return "array of strings";
+    case Shape::vector:
+      return "array of numbers";
+    case Shape::axes6:
+      return "number, [6] or { position, attitude }";
+    case Shape::group3:
+      return "number or [3]";
+    case Shape::inertia:
+      return "[3] or 3x3";
+    case Shape::any:
+      return "array";
+  }
+  return "";
+}
+
+FieldInfo info_of(const Field& f, const Scenario& defaults) {
+  FieldInfo i;
+  i.key = std::string(f.key);
+  i.type = std::string(shape_text(f.shape));
+  if (f.shape == Shape::vector && f.value) {
+    const ParameterRecord r = f.value(defaults);
+    i.type = "[" + std::to_string(r.reals.size()) + " numbers]";
+  }
+  i.unit = std::string(f.unit);
+  i.range = f.range;
+  if (f.value) i.default_value = toml_text(f.value(defaults));
+  i.sweepable = is_sweepable(f);
+  i.required = f.need != Need::optional;
+  i.gain = f.gain;
+  i.description = std::string(f.doc);
+  return i;
+}
+
+const Field& field_or_throw(std::string_view key) {
+  const Field* f = find_field(key);
+  if (!f) throw std::invalid_argument("'" + std::string(key) + "' is not a study key");
+  return *f;
+}
+
+}  // namespace
+
+std::vector<FieldInfo> study_fields(std::string_view prefix) {
+  const Scenario defaults = paper_scenario();
+  std::vector<FieldInfo> out;
+  for (const Field& f : schema())
+    if (prefix.empty() || covers(prefix, f.key)) out.push_back(info_of(f, defaults));
+  return out;
+}
+
+FieldInfo study_field(std::string_view key) {
+  return info_of(field_or_throw(key), paper_scenario());
+}
+
+std::vector<double> field_values(const Scenario& scenario, std::string_view key) {
+  const Field& f = field_or_throw(key);
+  if (f.value) {
+    const ParameterRecord r = f.value(scenario);
+    switch (r.kind) {
+      case ParameterRecord::Kind::real:
+      case ParameterRecord::Kind::reals:
+        return r.reals;
+      case ParameterRecord::Kind::int32:
+      case ParameterRecord::Kind::int64:
+        return {static_cast<double>(r.integer)};
+      default:
+        break;
+    }
+  }
+  throw std::invalid_argument("'" + std::string(key) + "' holds no numbers");
+}
+
+void set_field(Scenario& scenario, std::string_view key, double value) {
+  const Field& f = field_or_throw(key);
+  const Sources none;
+  const Locator loc(none, "<scenario>");
+  Context ctx;
+  const std::string k(key);
+  if (!f.apply) {  // an axis part (controller.kd.position) is read by its parent
+    const Field* parent = find_field(parent_of(key));
+    if (!parent || parent->shape != Shape::axes6 || f.shape != Shape::real)
+      throw std::invalid_argument("'" + k + "' holds no single number");
+    toml::table t;
+    t.insert(std::string(leaf_of(key)), value);
+    const std::string p(parent->key);
+    parent->apply(t, Cursor{loc, &ctx, p, p, ""}, scenario);
+    return;
+  }
+  const Cursor c{loc, &ctx, k, k, ""};
+  switch (f.shape) {
+    case Shape::real:
+    case Shape::axes6:
+    case Shape::group3:
+      f.apply(toml::value<double>(value), c, scenario);
+      return;
+    case Shape::integer:
+      if (value != std::floor(value) || !(std::abs(value) < 9e15))
+        throw std::invalid_argument("'" + k + "' holds an integer, not " + num(value));
+      f.apply(toml::value<int64_t>(static_cast<int64_t>(value)), c, scenario);
+      return;
+    default:
+      throw std::invalid_argument("'" + k + "' holds no single number");
+  }
+}
+
+ParameterVector::ParameterVector(std::vector<std::string> keys) : keys_(std::move(keys)) {
+  const Scenario probe = paper_scenario();
+  for (const std::string& k : keys_) (void)field_values(probe, k);  // throws for a bad key
+}
+
+std::vector<double> ParameterVector::get(const Scenario& scenario) const {
+  std::vector<double> out;
+  for (const std::string& k : keys_) {
+    const std::vector<double> v = field_values(scenario, k);
+    for (double x : v)
+      if (x != v[0]) throw std::invalid_argument("'" + k + "' differs between the axes it covers");
+    out.push_back(v.at(0));
+  }
+  return out;
+}
+
+void ParameterVector::set(Scenario& scenario, const std::vector<double>& values) const {
+  if (values.size() != keys_.size())
+    throw std::invalid_argument("a parameter vector of " + std::to_string(keys_.size()) +
+                                " keys was given " + std::to_string(values.size()) + " values");
+  for (std::size_t i = 0; i < keys_.size(); ++i) set_field(scenario, keys_[i], values[i]);
+}
+
+std::vector<ParameterRecord> parameter_records(const RunSpec& run) {
+  std::vector<ParameterRecord> out;
+  for (const Field& f : schema()) {
+    if (f.record_name.empty() || !f.value) continue;
+    ParameterRecord r = f.value(run.scenario);
+    r.group = f.record_group;
+    r.name = f.record_name;
+    out.push_back(std::move(r));
+  }
+  derived_records(run, out);
+  return out;
 }
 
 }  // namespace wiresim
