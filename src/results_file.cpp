@@ -1196,4 +1196,77 @@ void assemble_study_file(const std::string& output, const Study& study,
   assembler.finish(study);
 }
 
+// ---------------------------------------------------------------------------------------------
+// ReportFile
+
+struct ReportFile::Impl {
+  explicit Impl(const std::string& path) : part(path) {}
+  PartFile part;
+  std::map<std::string, Handle> groups;
+  hid_t group(const std::string& name) {
+    if (name.empty()) return part.file();
+    if (const auto it = groups.find(name); it != groups.end()) return it->second;
+    return groups.emplace(name, create_group(part.io(), part.file(), name)).first->second;
+  }
+};
+
+ReportFile::ReportFile(const std::string& path) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  impl_ = std::make_unique<Impl>(path);
+}
+
+ReportFile::~ReportFile() {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  impl_.reset();
+}
+
+void ReportFile::attribute(const std::string& group, const std::string& name,
+                           const std::string& value) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  attr_string(impl_->part.io(), impl_->group(group), name.c_str(), value);
+}
+
+void ReportFile::attribute(const std::string& group, const std::string& name, double value) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  attr_double(impl_->part.io(), impl_->group(group), name.c_str(), value);
+}
+
+void ReportFile::reals(const std::string& group, const std::string& name,
+                       const std::vector<double>& v) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const double none = 0.0;
+  write_matrix(impl_->part.io(), impl_->group(group), name.c_str(), v.empty() ? &none : v.data(),
+               {v.size()});
+}
+
+void ReportFile::strings(const std::string& group, const std::string& name,
+                         const std::vector<std::string>& v) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  const Io& io = impl_->part.io();
+  const hid_t loc = impl_->group(group);
+  const std::string what = "dataset '" + name + "'";
+  Handle type = string_type(io);
+  Handle space = simple_space(io, {v.size()});
+  Handle set = io.own(
+      H5Dcreate2(loc, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+      H5Dclose, "creating " + what);
+  std::vector<const char*> texts;
+  for (const auto& s : v) texts.push_back(s.c_str());
+  if (!texts.empty())
+    io.check(H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, texts.data()), "writing " + what);
+}
+
+void ReportFile::commit() {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  impl_->groups.clear();
+  impl_->part.commit();
+}
+
 }  // namespace wiresim

@@ -1860,11 +1860,27 @@ int Study::line_of(const std::string& key) const {
 
 const char* default_study_text() { return kDefaultStudy; }
 
-Study load_study(const std::string& path) {
+std::string toml_float_text(double v) { return float_text(v); }
+
+std::string nearest_key(std::string_view key, const std::vector<std::string>& candidates) {
+  constexpr std::size_t kMaxCompared = 256;  // an absurdly long key is compared by its start
+  const std::string_view k = key.substr(0, kMaxCompared);
+  std::string best;
+  std::size_t best_distance = std::numeric_limits<std::size_t>::max();
+  for (const std::string& c : candidates) {
+    const std::size_t d = edit_distance(k, c);
+    if (d < best_distance) best_distance = d, best = c;
+  }
+  return best;
+}
+
+std::string read_study_text(const std::string& path) {
   const auto text = read_text_file(path);
   if (!text) throw StudyError(path, 0, 0, "", "cannot read the study file");
-  return load_study_text(*text, path);
+  return *text;
 }
+
+Study load_study(const std::string& path) { return load_study_text(read_study_text(path), path); }
 
 Study load_study_text(const std::string& text, const std::string& path) {
   Study study;

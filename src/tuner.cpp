@@ -2,15 +2,14 @@
 //
 //   1. load_tune: the tuning file (toml++) -> TuneSpec; the training and validation studies are
 //      ordinary study files (load_study); the start values are checked by resolving every run.
-//   2. resolve_runs: gains -> scenarios, by writing the gains (and the tuning rtol) into the
-//      study as one more single-valued, zipped sweep axis and reloading it, so a tuned value is
-//      validated and applied by exactly the code that `wiresim run` uses on the fragment.
+//   2. resolve_runs: gains -> scenarios, by setting the gains (and the tuning rtol) on each
+//      resolved run through the field table (fields.hpp: set_field, ParameterVector), so a tuned
+//      value is validated and applied by exactly the code that reads the fragment.
 //   3. tune: one Ceres residual block per training run, a DynamicNumericDiffCostFunction
 //      (CENTRAL) around simulate(); bounds on x; Solver::Options::num_threads.
 #include "wiresim/tuner.hpp"
 
 #include <ceres/ceres.h>
-#include <hdf5.h>
 #include <toml++/toml.h>
 
 #include <algorithm>
@@ -27,6 +26,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "wiresim/fields.hpp"
+#include "wiresim/results_file.hpp"
 #include "wiresim/simulation.hpp"
 #include "wiresim/version.hpp"
 
@@ -42,14 +43,7 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-/// Shortest text that reads back to v, always spelled as a TOML float ("400.0", "1e-06").
-std::string float_text(double v) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  std::string s(buf, r.ptr);
-  if (s.find_first_of(".e") == std::string::npos) s += ".0";
-  return s;
-}
+std::string float_text(double v) { return toml_float_text(v); }
 
 std::string fmt(const char* format, double v) {
   char buf[64];
@@ -57,78 +51,8 @@ std::string fmt(const char* format, double v) {
   return buf;
 }
 
-std::size_t edit_distance(std::string_view a, std::string_view b) {
-  std::vector<std::size_t> row(b.size() + 1);
-  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
-  for (std::size_t i = 1; i <= a.size(); ++i) {
-    std::size_t diag = row[0];
-    row[0] = i;
-    for (std::size_t j = 1; j <= b.size(); ++j) {
-      const std::size_t up = row[j];
-      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
-      diag = up;
-    }
-  }
-  return row[b.size()];
-}
-
 std::string nearest(std::string_view key, const std::vector<std::string>& valid) {
-  std::string best;
-  std::size_t best_d = std::string::npos;
-  for (const std::string& v : valid) {
-    const std::size_t d = edit_distance(key, v);
-    if (d < best_d) best_d = d, best = v;
-  }
-  return best;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Tunable keys: read the current value of a gain from a Scenario (the start point). Setting a
-// gain goes through the study loader (resolve_runs), never through this table.
-// ---------------------------------------------------------------------------------------------
-
-using Getter = std::function<std::vector<double>(const Scenario&)>;
-
-std::vector<double> slice(const Vec6& v, int from, int n) {
-  std::vector<double> out;
-  for (int i = from; i < from + n; ++i) out.push_back(v[i]);
-  return out;
-}
-
-const std::vector<std::pair<std::string, Getter>>& getters() {
-  static const std::vector<std::pair<std::string, Getter>> table = [] {
-    std::vector<std::pair<std::string, Getter>> t;
-    using M = Vec6 ControllerSpec::*;
-    const std::pair<const char*, M> six[] = {{"lambda", &ControllerSpec::lambda},
-                                             {"kd", &ControllerSpec::kd},
-                                             {"eta", &ControllerSpec::eta},
-                                             {"boundary_layer", &ControllerSpec::boundary_layer}};
-    for (const auto& [name, m] : six) {
-      const std::string base = std::string("controller.") + name;
-      t.emplace_back(base, [m](const Scenario& s) { return slice(s.controller.*m, 0, 6); });
-      t.emplace_back(base + ".position",
-                     [m](const Scenario& s) { return slice(s.controller.*m, 0, 3); });
-      t.emplace_back(base + ".attitude",
-                     [m](const Scenario& s) { return slice(s.controller.*m, 3, 3); });
-    }
-    const std::string ar = "controller.adaptation_rate.";
-    t.emplace_back(ar + "mass", [](const Scenario& s) {
-      return std::vector<double>{s.controller.adaptation_rate.mass};
-    });
-    t.emplace_back(ar + "force", [](const Scenario& s) {
-      const Vec3& v = s.controller.adaptation_rate.force;
-      return std::vector<double>{v[0], v[1], v[2]};
-    });
-    t.emplace_back(ar + "torque", [](const Scenario& s) {
-      const Vec3& v = s.controller.adaptation_rate.torque;
-      return std::vector<double>{v[0], v[1], v[2]};
-    });
-    t.emplace_back(ar + "inertia", [](const Scenario& s) {
-      return std::vector<double>{s.controller.adaptation_rate.inertia};
-    });
-    return t;
-  }();
-  return table;
+  return nearest_key(key, valid);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -217,52 +141,59 @@ std::vector<double> starts(const TuneSpec& spec) {
 
 }  // namespace
 
+// Tunable keys are the field table's gains (fields.hpp): read with field_values, set with
+// set_field, exactly as the loader reads and checks them.
 const std::vector<std::string>& tunable_keys() {
   static const std::vector<std::string> keys = [] {
     std::vector<std::string> k;
-    for (const auto& [name, get] : getters()) k.push_back(name);
+    for (const FieldInfo& f : study_fields())
+      if (f.gain) k.push_back(f.key);
     return k;
   }();
   return keys;
 }
 
 double gain_of(const Scenario& scenario, const std::string& key) {
-  for (const auto& [name, get] : getters()) {
-    if (name != key) continue;
-    const std::vector<double> v = get(scenario);
-    for (double x : v)
-      if (x != v[0])
-        throw std::invalid_argument("'" + key +
-                                    "' differs between the axes it covers; give the "
-                                    "variable a 'start'");
-    return v[0];
+  const std::vector<std::string>& valid = tunable_keys();
+  if (std::find(valid.begin(), valid.end(), key) == valid.end())
+    throw std::invalid_argument("'" + key + "' is not a tunable gain");
+  try {
+    return ParameterVector({key}).get(scenario)[0];
+  } catch (const std::invalid_argument&) {
+    throw std::invalid_argument("'" + key +
+                                "' differs between the axes it covers; give the "
+                                "variable a 'start'");
   }
-  throw std::invalid_argument("'" + key + "' is not a tunable gain");
+}
+
+ParameterVector TuneSpec::parameters() const {
+  std::vector<std::string> keys;
+  for (const TuneVariable& v : variables) keys.push_back(v.key);
+  return ParameterVector(std::move(keys));
 }
 
 std::vector<RunSpec> resolve_runs(const Study& study, const std::vector<TuneVariable>& variables,
                                   const std::vector<double>& values, double rtol) {
-  // One more zipped axis with a single tuple: it keeps the run count and every run's
-  // Cartesian index (and so its id), and overrides whatever the study sets for these keys.
-  std::string keys = "keys = [", tuple = "values = [[";
-  for (std::size_t i = 0; i < variables.size(); ++i) {
-    keys += "\"" + variables[i].key + "\", ";
-    tuple += float_text(values[i]) + ", ";
+  std::vector<std::string> keys;
+  for (const TuneVariable& v : variables) keys.push_back(v.key);
+  const ParameterVector parameters(std::move(keys));
+  std::vector<RunSpec> runs = study.runs;
+  for (RunSpec& run : runs) {
+    parameters.set(run.scenario, values);
+    set_field(run.scenario, "solver.rtol", rtol);
+    set_field(run.scenario, "solver.atol", rtol * 1e-3);
   }
-  keys += "\"solver.rtol\", \"solver.atol\"]";
-  tuple += float_text(rtol) + ", " + float_text(rtol * 1e-3) + "]]";
-  const std::string text = study.text + "\n\n# wiresim tune: the decision variables\n[[sweep]]\n" +
-                           keys + "\n" + tuple + "\n";
-  Study s = load_study_text(text, study.path);
-  return std::move(s.runs);
+  return runs;
 }
 
 TuneSpec load_tune(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw StudyError(path, 0, 0, "", "cannot read the tuning file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return load_tune_text(ss.str(), path);
+  std::string text;
+  try {
+    text = read_study_text(path);
+  } catch (const StudyError&) {
+    throw StudyError(path, 0, 0, "", "cannot read the tuning file");
+  }
+  return load_tune_text(text, path);
 }
 
 TuneSpec load_tune_text(const std::string& text, const std::string& path) {
@@ -857,100 +788,8 @@ std::string gains_fragment(const TuneSpec& spec, const std::vector<double>& valu
 
 namespace {
 
-/// A few HDF5 C API calls, each checked; every handle closed on scope exit.
-class H5Writer {
- public:
-  explicit H5Writer(const std::string& path) : path_(path) {
-    file_ = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-    check(file_, "H5Fcreate");
-  }
-  ~H5Writer() {
-    for (auto it = groups_.rbegin(); it != groups_.rend(); ++it) H5Gclose(*it);
-    if (file_ >= 0) H5Fclose(file_);
-  }
-  H5Writer(const H5Writer&) = delete;
-  H5Writer& operator=(const H5Writer&) = delete;
-
-  hid_t group(const char* name) {
-    const hid_t g = H5Gcreate2(file_, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    check(g, "H5Gcreate2");
-    groups_.push_back(g);
-    return g;
-  }
-  hid_t root() const { return file_; }
-
-  void doubles(hid_t at, const char* name, const std::vector<double>& v) {
-    const hsize_t dims[1] = {v.size()};
-    const hid_t space = H5Screate_simple(1, dims, nullptr);
-    check(space, "H5Screate_simple");
-    const hid_t ds =
-        H5Dcreate2(at, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    H5Sclose(space);
-    check(ds, "H5Dcreate2");
-    const herr_t rc =
-        v.empty() ? 0 : H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-    H5Dclose(ds);
-    check(rc, "H5Dwrite");
-  }
-
-  void strings(hid_t at, const char* name, const std::vector<std::string>& v) {
-    std::vector<const char*> ptrs;
-    for (const auto& s : v) ptrs.push_back(s.c_str());
-    const hsize_t dims[1] = {v.size()};
-    const hid_t type = string_type();
-    const hid_t space = H5Screate_simple(1, dims, nullptr);
-    const hid_t ds = H5Dcreate2(at, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    H5Sclose(space);
-    if (ds < 0) H5Tclose(type);
-    check(ds, "H5Dcreate2");
-    const herr_t rc =
-        ptrs.empty() ? 0 : H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data());
-    H5Dclose(ds);
-    H5Tclose(type);
-    check(rc, "H5Dwrite");
-  }
-
-  void attribute(hid_t at, const char* name, const std::string& value) {
-    const hid_t type = string_type();
-    const hid_t space = H5Screate(H5S_SCALAR);
-    const hid_t a = H5Acreate2(at, name, type, space, H5P_DEFAULT, H5P_DEFAULT);
-    H5Sclose(space);
-    if (a < 0) H5Tclose(type);
-    check(a, "H5Acreate2");
-    const char* p = value.c_str();
-    const herr_t rc = H5Awrite(a, type, &p);
-    H5Aclose(a);
-    H5Tclose(type);
-    check(rc, "H5Awrite");
-  }
-
-  void attribute(hid_t at, const char* name, double value) {
-    const hid_t space = H5Screate(H5S_SCALAR);
-    const hid_t a = H5Acreate2(at, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT);
-    H5Sclose(space);
-    check(a, "H5Acreate2");
-    const herr_t rc = H5Awrite(a, H5T_NATIVE_DOUBLE, &value);
-    H5Aclose(a);
-    check(rc, "H5Awrite");
-  }
-
- private:
-  hid_t string_type() {
-    const hid_t t = H5Tcopy(H5T_C_S1);
-    check(t, "H5Tcopy");
-    H5Tset_size(t, H5T_VARIABLE);
-    H5Tset_cset(t, H5T_CSET_UTF8);
-    return t;
-  }
-  void check(long long rc, const char* call) const {
-    if (rc < 0) throw std::runtime_error(path_ + ": HDF5 call " + call + " failed");
-  }
-  std::string path_;
-  hid_t file_ = -1;
-  std::vector<hid_t> groups_;
-};
-
-void write_scores(H5Writer& h, hid_t g, const char* prefix, const std::vector<ScenarioScore>& s) {
+void write_scores(ReportFile& h, const std::string& g, const char* prefix,
+                  const std::vector<ScenarioScore>& s) {
   std::vector<double> cost, rx, rth, tmin, tmax, ok;
   for (const ScenarioScore& x : s) {
     cost.push_back(x.cost);
@@ -961,12 +800,12 @@ void write_scores(H5Writer& h, hid_t g, const char* prefix, const std::vector<Sc
     ok.push_back(x.status == RunStatus::ok ? 1.0 : 0.0);
   }
   const std::string p(prefix);
-  h.doubles(g, (p + "cost").c_str(), cost);
-  h.doubles(g, (p + "rms_position").c_str(), rx);
-  h.doubles(g, (p + "rms_attitude").c_str(), rth);
-  h.doubles(g, (p + "min_tension").c_str(), tmin);
-  h.doubles(g, (p + "max_tension").c_str(), tmax);
-  h.doubles(g, (p + "ok").c_str(), ok);
+  h.reals(g, p + "cost", cost);
+  h.reals(g, p + "rms_position", rx);
+  h.reals(g, p + "rms_attitude", rth);
+  h.reals(g, p + "min_tension", tmin);
+  h.reals(g, p + "max_tension", tmax);
+  h.reals(g, p + "ok", ok);
 }
 
 }  // namespace
@@ -974,68 +813,62 @@ void write_scores(H5Writer& h, hid_t g, const char* prefix, const std::vector<Sc
 void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneReport& rep) {
   const fs::path target(path);
   if (target.has_parent_path()) fs::create_directories(target.parent_path());
-  const std::string part = path + ".part";
-  {
-    H5Writer h(part);
-    const hid_t root = h.root();
-    h.attribute(root, "format", std::string("wiresim-tune 1"));
-    h.attribute(root, "engine_version", std::string(kVersion));
-    h.attribute(root, "git_revision", std::string(kGitRevision));
-    h.attribute(root, "name", spec.name);
-    h.attribute(root, "tuning_file", spec.path);
-    h.attribute(root, "tuning_text", spec.text);
-    h.attribute(root, "report", rep.text(spec));
-    h.attribute(root, "ceres_report", rep.ceres_report);
-    h.attribute(root, "gains_fragment", gains_fragment(spec, rep.tuned));
-    h.attribute(root, "rtol", spec.rtol);
-    h.attribute(root, "relative_step", spec.relative_step);
-    h.attribute(root, "training_cost_before", rep.training_before_cost);
-    h.attribute(root, "training_cost_after", rep.training_after_cost);
-    h.attribute(root, "validation_cost_before", rep.validation_before_cost);
-    h.attribute(root, "validation_cost_after", rep.validation_after_cost);
-    h.attribute(root, "seconds_per_simulation", rep.seconds_per_evaluation);
-    h.attribute(root, "seconds_per_objective", rep.objective_time);
-    h.attribute(root, "simulations", static_cast<double>(rep.evaluations));
-    h.attribute(root, "wall_time", rep.wall_time);
+  ReportFile h(path);  // the shared HDF5 writer: checked calls, the HDF5 lock, .part + rename
+  const std::string root;
+  h.attribute(root, "format", std::string("wiresim-tune 1"));
+  h.attribute(root, "engine_version", std::string(kVersion));
+  h.attribute(root, "git_revision", std::string(kGitRevision));
+  h.attribute(root, "name", spec.name);
+  h.attribute(root, "tuning_file", spec.path);
+  h.attribute(root, "tuning_text", spec.text);
+  h.attribute(root, "report", rep.text(spec));
+  h.attribute(root, "ceres_report", rep.ceres_report);
+  h.attribute(root, "gains_fragment", gains_fragment(spec, rep.tuned));
+  h.attribute(root, "rtol", spec.rtol);
+  h.attribute(root, "relative_step", spec.relative_step);
+  h.attribute(root, "training_cost_before", rep.training_before_cost);
+  h.attribute(root, "training_cost_after", rep.training_after_cost);
+  h.attribute(root, "validation_cost_before", rep.validation_before_cost);
+  h.attribute(root, "validation_cost_after", rep.validation_after_cost);
+  h.attribute(root, "seconds_per_simulation", rep.seconds_per_evaluation);
+  h.attribute(root, "seconds_per_objective", rep.objective_time);
+  h.attribute(root, "simulations", static_cast<double>(rep.evaluations));
+  h.attribute(root, "wall_time", rep.wall_time);
 
-    const hid_t vars = h.group("variables");
-    std::vector<std::string> keys;
-    std::vector<double> lower, upper, log, bound;
-    for (std::size_t i = 0; i < spec.variables.size(); ++i) {
-      keys.push_back(spec.variables[i].key);
-      lower.push_back(spec.variables[i].lower);
-      upper.push_back(spec.variables[i].upper);
-      log.push_back(spec.variables[i].log ? 1.0 : 0.0);
-      bound.push_back(i < rep.on_bound.size() ? rep.on_bound[i] : 0);
-    }
-    h.strings(vars, "key", keys);
-    h.doubles(vars, "start", rep.start);
-    h.doubles(vars, "tuned", rep.tuned);
-    h.doubles(vars, "lower", lower);
-    h.doubles(vars, "upper", upper);
-    h.doubles(vars, "log", log);
-    h.doubles(vars, "on_bound", bound);
-
-    for (const bool training : {true, false}) {
-      const Study& st = training ? spec.training : spec.validation;
-      const hid_t g = h.group(training ? "training" : "validation");
-      h.attribute(g, "study", st.path);
-      std::vector<std::string> ids;
-      for (const RunSpec& r : st.runs) ids.push_back(r.id);
-      h.strings(g, "id", ids);
-      write_scores(h, g, "before_", training ? rep.training_before : rep.validation_before);
-      write_scores(h, g, "after_", training ? rep.training_after : rep.validation_after);
-    }
-    const hid_t iterations = h.group("iterations");
-    h.doubles(iterations, "cost", rep.iteration_costs);
-    const hid_t g = h.group("gradient_check");
-    h.attribute(g, "step_a", rep.gradient.step_a);
-    h.attribute(g, "step_b", rep.gradient.step_b);
-    h.attribute(g, "relative_difference", rep.gradient.relative_difference);
-    h.doubles(g, "gradient_a", rep.gradient.gradient_a);
-    h.doubles(g, "gradient_b", rep.gradient.gradient_b);
+  std::vector<std::string> keys;
+  std::vector<double> lower, upper, log, bound;
+  for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+    keys.push_back(spec.variables[i].key);
+    lower.push_back(spec.variables[i].lower);
+    upper.push_back(spec.variables[i].upper);
+    log.push_back(spec.variables[i].log ? 1.0 : 0.0);
+    bound.push_back(i < rep.on_bound.size() ? rep.on_bound[i] : 0);
   }
-  fs::rename(part, target);
+  h.strings("variables", "key", keys);
+  h.reals("variables", "start", rep.start);
+  h.reals("variables", "tuned", rep.tuned);
+  h.reals("variables", "lower", lower);
+  h.reals("variables", "upper", upper);
+  h.reals("variables", "log", log);
+  h.reals("variables", "on_bound", bound);
+
+  for (const bool training : {true, false}) {
+    const Study& st = training ? spec.training : spec.validation;
+    const std::string g = training ? "training" : "validation";
+    h.attribute(g, "study", st.path);
+    std::vector<std::string> ids;
+    for (const RunSpec& r : st.runs) ids.push_back(r.id);
+    h.strings(g, "id", ids);
+    write_scores(h, g, "before_", training ? rep.training_before : rep.validation_before);
+    write_scores(h, g, "after_", training ? rep.training_after : rep.validation_after);
+  }
+  h.reals("iterations", "cost", rep.iteration_costs);
+  h.attribute("gradient_check", "step_a", rep.gradient.step_a);
+  h.attribute("gradient_check", "step_b", rep.gradient.step_b);
+  h.attribute("gradient_check", "relative_difference", rep.gradient.relative_difference);
+  h.reals("gradient_check", "gradient_a", rep.gradient.gradient_a);
+  h.reals("gradient_check", "gradient_b", rep.gradient.gradient_b);
+  h.commit();
 }
 
 }  // namespace wiresim

@@ -72,4 +72,26 @@ class StudyFileAssembler {
 void assemble_study_file(const std::string& output, const Study& study,
                          const std::vector<std::string>& run_files, const Provenance& provenance);
 
+/// A small HDF5 report (the tuner's): string and real attributes, 1-D datasets of reals and
+/// strings, in groups one level below the root ("" is the root). Written as PATH.part and
+/// renamed by commit(); every HDF5 call is checked and made under the library's HDF5 lock, like
+/// every other file this library writes. Destroyed uncommitted, the .part is removed.
+class ReportFile {
+ public:
+  explicit ReportFile(const std::string& path);
+  ~ReportFile();
+  ReportFile(const ReportFile&) = delete;
+  ReportFile& operator=(const ReportFile&) = delete;
+  void attribute(const std::string& group, const std::string& name, const std::string& value);
+  void attribute(const std::string& group, const std::string& name, double value);
+  void reals(const std::string& group, const std::string& name, const std::vector<double>& v);
+  void strings(const std::string& group, const std::string& name,
+               const std::vector<std::string>& v);
+  void commit();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 }  // namespace wiresim

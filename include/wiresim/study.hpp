@@ -5,6 +5,7 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -54,6 +55,17 @@ Study load_study(const std::string& path);
 
 /// Same, from text; `path` is used in messages and to resolve relative file names.
 Study load_study_text(const std::string& text, const std::string& path);
+
+/// The shortest text that reads back to `v`, spelled as a TOML float ("400.0", "1e-06"): how
+/// the loader prints numbers and how the tuner writes its gains fragment.
+std::string toml_float_text(double v);
+
+/// The candidate nearest to `key` by edit distance (optimal string alignment), for "did you
+/// mean" messages; the work is capped for very long keys. "" if there are no candidates.
+std::string nearest_key(std::string_view key, const std::vector<std::string>& candidates);
+
+/// The text of a study (or tuning) file; throws StudyError(path) if it cannot be read.
+std::string read_study_text(const std::string& path);
 
 /// The embedded default study (the paper's scenario, both controllers).
 const char* default_study_text();

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "wiresim/fields.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/scenario.hpp"
 #include "wiresim/study.hpp"
@@ -66,6 +67,8 @@ struct TuneSpec {
   double function_tolerance = 1e-4;  ///< Ceres: stop when |dF| / F < this
   std::string output;                ///< TOML fragment with the tuned gains (resolved path)
   std::string results;               ///< HDF5 report (resolved path; empty: results/<name>_tune.h5)
+  /// The decision variables as a parameter vector (get/set on a Scenario via the field table).
+  ParameterVector parameters() const;
 };
 
 /// Parses and validates a tuning file and the two studies it names, then evaluates nothing.
@@ -81,8 +84,8 @@ const std::vector<std::string>& tunable_keys();
 double gain_of(const Scenario& scenario, const std::string& key);
 
 /// The runs of `study` with the gains set to `values` (one per variable) and solver.rtol =
-/// rtol, solver.atol = rtol * 1e-3, through the study loader (the values are written into the
-/// study as one more single-valued sweep axis and validated like any study value).
+/// rtol, solver.atol = rtol * 1e-3, through the field table (set_field: checked exactly as the
+/// loader checks a study value). Throws StudyError for a value the loader would refuse.
 std::vector<RunSpec> resolve_runs(const Study& study, const std::vector<TuneVariable>& variables,
                                   const std::vector<double>& values, double rtol);
 
