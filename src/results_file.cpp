@@ -1253,9 +1253,9 @@ void ReportFile::strings(const std::string& group, const std::string& name,
   const std::string what = "dataset '" + name + "'";
   Handle type = string_type(io);
   Handle space = simple_space(io, {v.size()});
-  Handle set = io.own(
-      H5Dcreate2(loc, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-      H5Dclose, "creating " + what);
+  Handle set =
+      io.own(H5Dcreate2(loc, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+             H5Dclose, "creating " + what);
   std::vector<const char*> texts;
   for (const auto& s : v) texts.push_back(s.c_str());
   if (!texts.empty())

@@ -561,6 +561,7 @@ struct Field {
   std::string record_group;  ///< where /parameters records the value ("" with record_name: root)
   std::string record_name;   ///< "" : not recorded
   bool gain = false;         ///< a controller gain the tuner may vary
+  std::string_view type;     ///< type text for `wiresim keys` when the shape does not say it
 
   Field&& in(std::string_view u) && {
     unit = u;
@@ -575,6 +576,10 @@ struct Field {
     const auto slash = path.rfind('/');
     record_group = slash == std::string_view::npos ? "" : std::string(path.substr(0, slash));
     record_name = std::string(slash == std::string_view::npos ? path : path.substr(slash + 1));
+    return std::move(*this);
+  }
+  Field&& typed(std::string_view t) && {
+    type = t;
     return std::move(*this);
   }
   Field&& tunable() && {
@@ -927,16 +932,20 @@ const std::vector<Field>& schema() {
       part("geometry.rail", Shape::tables, false)
           .says("three rails, each origin, direction, travel, attachment"),
       part("geometry.rail.origin", Shape::vector, false)
+          .typed("[3 numbers]")
           .in("m")
           .says("rail origin r_i0 (world frame)"),
       part("geometry.rail.direction", Shape::vector, false)
+          .typed("[3 numbers]")
           .admits("unit vector (within 1e-6)")
           .says("rail direction s_i"),
       part("geometry.rail.travel", Shape::vector, false)
+          .typed("[2 numbers]")
           .in("m")
           .admits("[min, max], min < max")
           .says("trolley travel lambda_i"),
       part("geometry.rail.attachment", Shape::vector, false)
+          .typed("[3 numbers]")
           .in("m")
           .says("attachment p_i in the body frame"),
 
@@ -947,7 +956,7 @@ const std::vector<Field>& schema() {
           .says("body mass m"),
       custom("body.inertia", Shape::inertia, apply_inertia, value_of(WIRESIM_MEMBER(body.inertia)))
           .in("kg m^2")
-          .admits("[3] diagonal > 0, or 3x3 symmetric positive definite")
+          .admits("diagonal > 0, or SPD 3x3")
           .records("body/inertia")
           .says("J0, body-frame inertia"),
 
@@ -1176,7 +1185,7 @@ const std::vector<Field>& schema() {
              value_of(WIRESIM_MEMBER(output.interval)))
           .in("s")
           .records("output/interval")
-          .admits("a positive multiple of 0.001")
+          .admits("a positive multiple of 0.001, <= solver.horizon")
           .says("stored time-series grid (sweeps: 0.02 unless set)"),
       custom("output.channels", Shape::texts, apply_output_channels, output_channels_value)
           .admits(
@@ -1526,6 +1535,14 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
                              " s)";
     if (horizon_set) loc.fail("solver.horizon", "solver.horizon", what);
     loc.fail("reference.duration", "reference.duration", what + "; set solver.horizon");
+  }
+  // The stored grid must fit in the run (issue 10: an interval of 9e15 s overflowed the grid
+  // index and silently gave a 1 ms grid).
+  if (s.output.interval > s.solver.horizon) {
+    const std::string what = "the output interval (" + num(s.output.interval) +
+                             " s) must be <= solver.horizon (" + num(s.solver.horizon) + " s)";
+    if (root.at_path("output.interval")) loc.fail("output.interval", "output.interval", what);
+    loc.fail("solver.horizon", "solver.horizon", what);
   }
 
   // Roll-pitch-yaw is singular at pitch = +-90 deg (MODEL.md §1). The quintic's pitch is
@@ -2017,9 +2034,19 @@ FieldInfo info_of(const Field& f, const Scenario& defaults) {
     const ParameterRecord r = f.value(defaults);
     i.type = "[" + std::to_string(r.reals.size()) + " numbers]";
   }
+  if (!f.type.empty()) i.type = std::string(f.type);
   i.unit = std::string(f.unit);
   i.range = f.range;
-  if (f.value) i.default_value = toml_text(f.value(defaults));
+  if (f.value) {
+    const ParameterRecord r = f.value(defaults);
+    // A gain equal on every axis it covers reads as the scalar a study would write.
+    const bool scalar_form =
+        f.shape == Shape::real || f.shape == Shape::axes6 || f.shape == Shape::group3;
+    const bool uniform =
+        r.kind == ParameterRecord::Kind::reals && !r.reals.empty() &&
+        std::all_of(r.reals.begin(), r.reals.end(), [&](double x) { return x == r.reals[0]; });
+    i.default_value = scalar_form && uniform ? float_text(r.reals[0]) : toml_text(r);
+  }
   i.sweepable = is_sweepable(f);
   i.required = f.need != Need::optional;
   i.gain = f.gain;

@@ -12,6 +12,7 @@
 
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
+#include "wiresim/fields.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
@@ -46,6 +47,37 @@ const char* kind_name(const Scenario& s) {
   if (s.controller.kind == ControllerKind::adaptive) return "adaptive";
   return s.controller.realisation == SwitchRealisation::filippov ? "robust/filippov"
                                                                  : "robust/layer";
+}
+
+// wiresim keys [PREFIX]: every study key from the field table (fields.hpp) with its unit,
+// range, default and whether a sweep may set it.
+int cmd_keys(const std::string& prefix) {
+  const std::vector<FieldInfo> fields = study_fields(prefix);
+  if (fields.empty()) {
+    std::vector<std::string> all;
+    for (const FieldInfo& f : study_fields()) all.push_back(f.key);
+    std::fprintf(stderr, "wiresim: error: no study key is '%s' or under it; did you mean '%s'?\n",
+                 prefix.c_str(), nearest_key(prefix, all).c_str());
+    return 2;
+  }
+  std::printf("%-44s %-10s %-18s %-30s %-28s %s\n", "key", "type", "unit", "range", "default",
+              "sweep");
+  for (const FieldInfo& f : fields) {
+    std::string type = f.type;
+    if (type == "number, [6] or { position, attitude }") type = "axes";
+    if (type == "number or [3]") type = "group";
+    if (type == "array of strings") type = "strings";
+    if (type == "array of tables") type = "tables";
+    std::string def = f.default_value.empty() && f.required ? "(required)" : f.default_value;
+    if (def.size() > 28) def = def.substr(0, 25) + "...";
+    std::printf(
+        "%-44s %-10s %-18s %-30s %-28s %s\n", f.key.c_str(), type.c_str(),
+        f.unit.empty() ? "-" : f.unit.c_str(),
+        f.range.empty() ? (f.type == "table" || type == "tables" ? "-" : "any") : f.range.c_str(),
+        def.empty() ? "-" : def.c_str(), f.sweepable ? "yes" : "no");
+    if (!f.description.empty()) std::printf("    %s\n", f.description.c_str());
+  }
+  return 0;
 }
 
 int cmd_check(const std::string& path) {
@@ -279,6 +311,11 @@ int main(int argc, char** argv) {
   tune->add_flag("--progress", tune_progress, "Ceres' per-iteration log");
 #endif
 
+  std::string keys_prefix;
+  auto* keys = app.add_subcommand(
+      "keys", "list every study key: type, unit, range, default, whether it can be swept");
+  keys->add_option("prefix", keys_prefix, "only keys equal to or under this one (\"controller\")");
+
   std::string inspect_path;
   bool show_study = false;
   auto* inspect = app.add_subcommand("inspect", "show a result file: provenance and run summaries");
@@ -290,6 +327,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     if (*check) return cmd_check(check_path);
+    if (*keys) return cmd_keys(keys_prefix);
     if (*inspect) return cmd_inspect(inspect_path, show_study);
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
