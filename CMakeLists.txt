@@ -56,33 +56,46 @@ target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/gene
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
 target_compile_definitions(wiresim_core PUBLIC EIGEN_MPL2_ONLY EIGEN_DONT_PARALLELIZE)
 
-# Studies, controllers, the hybrid integrator and results (no CLI, no Ceres).
-add_library(wiresim_lib
-  src/study.cpp
-  src/results_file.cpp
+# The layers (docs/architecture.md): core (Eigen) -> sim (SUNDIALS) -> io (toml++, HDF5) ->
+# batch (OpenMP) -> tune (Ceres) -> cli (CLI11). Each links only the layer below it and its own
+# third-party library; tests/layering checks this (ctest Layering.*).
+
+# sim: the controllers, the closed loop and the hybrid integrator (SUNDIALS CVODE).
+add_library(wiresim_sim
   src/controller.cpp
   src/simulation.cpp
-  src/batch.cpp
 )
-add_dependencies(wiresim_lib wiresim_version)
-target_link_libraries(wiresim_lib PUBLIC
-  wiresim_core
-  tomlplusplus::tomlplusplus
+target_link_libraries(wiresim_sim PUBLIC wiresim_core
   SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared
-  SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared
-  hdf5::hdf5
-  OpenMP::OpenMP_CXX)
+  SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared)
+
+# io: study files (toml++) and result files (HDF5); neither appears in a public header.
+add_library(wiresim_io
+  src/study.cpp
+  src/results_file.cpp
+)
+add_dependencies(wiresim_io wiresim_version)
+target_link_libraries(wiresim_io PUBLIC wiresim_sim PRIVATE tomlplusplus::tomlplusplus hdf5::hdf5)
+
+# batch: planning, executing (OpenMP executor) and writing a study's runs.
+add_library(wiresim_batch src/batch.cpp)
+target_link_libraries(wiresim_batch PUBLIC wiresim_io PRIVATE OpenMP::OpenMP_CXX)
+
+# Everything below the tuner and the CLI, under its former name.
+add_library(wiresim_lib INTERFACE)
+target_link_libraries(wiresim_lib INTERFACE wiresim_batch)
 
 # The offline gain tuner (Ceres Solver over the closed-loop simulation; docs/tuning.md).
 if(WIRESIM_BUILD_TUNER)
   find_package(Ceres 2.1 REQUIRED)
   add_library(wiresim_tune src/tuner.cpp)
-  target_link_libraries(wiresim_tune PUBLIC wiresim_lib Ceres::ceres)
+  target_link_libraries(wiresim_tune PUBLIC wiresim_batch
+    PRIVATE Ceres::ceres tomlplusplus::tomlplusplus OpenMP::OpenMP_CXX)
   target_compile_definitions(wiresim_tune PUBLIC WIRESIM_HAVE_TUNER=1)
 endif()
 
 add_executable(wiresim src/cli/main.cpp)
-target_link_libraries(wiresim PRIVATE wiresim_lib CLI11::CLI11)
+target_link_libraries(wiresim PRIVATE wiresim_batch CLI11::CLI11)
 if(WIRESIM_BUILD_TUNER)
   target_link_libraries(wiresim PRIVATE wiresim_tune)
 endif()
@@ -90,6 +103,7 @@ endif()
 if(WIRESIM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  include(cmake/layering.cmake)
 endif()
 if(WIRESIM_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -1,7 +1,6 @@
 #include "wiresim/batch.hpp"
 
 #include <omp.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -65,18 +64,6 @@ std::string run_file(const std::string& dir, const RunSpec& spec) {
   return dir + "/" + spec.id + ".h5";
 }
 
-std::string format_duration(double s) {
-  char buf[32];
-  if (s < 60)
-    std::snprintf(buf, sizeof buf, "%.0fs", s);
-  else if (s < 3600)
-    std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
-  else
-    std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600),
-                  static_cast<int>(s / 60) % 60);
-  return buf;
-}
-
 // Writes `text` to `path + ".part"`, then renames it: readers see the whole file or none.
 void write_text_atomically(const std::string& path, const std::string& text) {
   const std::string part = path + ".part";
@@ -91,176 +78,242 @@ void write_text_atomically(const std::string& path, const std::string& text) {
 
 }  // namespace
 
-BatchReport run_study(const Study& study, const BatchOptions& opt) {
-  const auto wall0 = std::chrono::steady_clock::now();
+BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
   if (opt.shard_count < 1 || opt.shard_index < 0 || opt.shard_index >= opt.shard_count)
     throw std::runtime_error("shard " + std::to_string(opt.shard_index) + "/" +
                              std::to_string(opt.shard_count) + " is not a shard (0 <= K < N)");
-  BatchReport rep;
-  rep.total = static_cast<int>(study.runs.size());
-  rep.work_dir = work_directory(opt.output);
-  const Provenance prov = make_provenance(study, opt.command_line);
+  BatchPlan plan;
+  plan.work_dir = work_directory(opt.output);
+  const std::string hash = make_provenance(study, opt.command_line).study_hash;
 
   // The work directory: created, or (resume) checked to belong to the same study text.
   const fs::path out_parent = fs::path(opt.output).parent_path();
   if (!out_parent.empty()) fs::create_directories(out_parent);
-  const std::string hash_file = rep.work_dir + "/study.hash";
+  const std::string hash_file = plan.work_dir + "/study.hash";
   // study.hash is written (atomically) before any run starts, so a work directory without it
   // holds no run file: one killed right after it was created. It is simply taken over.
-  if (fs::exists(rep.work_dir) && fs::exists(hash_file)) {
+  if (fs::exists(plan.work_dir) && fs::exists(hash_file)) {
     std::ifstream h(hash_file);
     std::string old;
     std::getline(h, old);
     if (!opt.resume)
-      throw std::runtime_error(rep.work_dir +
+      throw std::runtime_error(plan.work_dir +
                                " exists (an interrupted run of a study?): pass --resume to "
                                "finish it, or remove it to start again");
-    if (old != prov.study_hash)
-      throw std::runtime_error(rep.work_dir + " belongs to another study (hash " + old +
-                               ", this study " + prov.study_hash +
-                               "): remove it to start again");
+    if (old != hash)
+      throw std::runtime_error(plan.work_dir + " belongs to another study (hash " + old +
+                               ", this study " + hash + "): remove it to start again");
   } else {
-    fs::create_directories(rep.work_dir);
-    write_text_atomically(rep.work_dir + "/study.toml", study.text);
-    write_text_atomically(hash_file, prov.study_hash + "\n");
+    fs::create_directories(plan.work_dir);
+    write_text_atomically(plan.work_dir + "/study.toml", study.text);
+    write_text_atomically(hash_file, hash + "\n");
   }
 
   // What is already done (a run file exists only once it was closed and renamed).
-  std::vector<char> done(study.runs.size(), 0);
-  std::vector<std::optional<RunSummary>> summaries(study.runs.size());
+  plan.done.assign(study.runs.size(), 0);
+  plan.summaries.assign(study.runs.size(), std::nullopt);
   // A shard looks only at its own runs: another shard may be writing into the same work
   // directory (its .part files are not ours to remove).
-  auto mine = [&](std::size_t i) { return static_cast<int>(i) % opt.shard_count == opt.shard_index; };
+  auto mine = [&](std::size_t i) {
+    return static_cast<int>(i) % opt.shard_count == opt.shard_index;
+  };
   for (std::size_t i = 0; i < study.runs.size(); ++i) {
     if (!mine(i)) continue;
-    const std::string f = run_file(rep.work_dir, study.runs[i]);
+    const std::string f = run_file(plan.work_dir, study.runs[i]);
     if (opt.resume && fs::exists(f)) {
       try {
-        summaries[i] = read_run_summary(f);
-        done[i] = 1;
-        ++rep.reused;
+        plan.summaries[i] = read_run_summary(f);
+        plan.done[i] = 1;
+        ++plan.reused;
       } catch (const std::exception&) {
         fs::remove(f);  // unreadable: run it again
       }
     }
     fs::remove(f + ".part");  // a writer killed mid-file
   }
-  rep.sharded = opt.shard_count > 1;
-  std::vector<int> todo;
+  plan.sharded = opt.shard_count > 1;
   for (std::size_t i = 0; i < study.runs.size(); ++i)
-    if (!done[i] && mine(i)) todo.push_back(static_cast<int>(i));
+    if (!plan.done[i] && mine(i)) plan.todo.push_back(static_cast<int>(i));
+  return plan;
+}
 
-  ResultQueue queue(8);
-  std::atomic<int> finished{0}, failures{0};
-  for (const auto& s : summaries)
-    if (s && s->status != RunStatus::ok) ++failures;
-  std::string writer_error;               // written by the writer thread, read after join
-  std::atomic<bool> writer_failed{false};  // the workers stop taking runs once it is set
-  const bool tty = isatty(STDERR_FILENO);
+RunResult execute_run(const RunSpec& spec) {
+  RunResult r;
+  try {
+    RunOptions ro;
+    ro.id = spec.id;
+    r = simulate(spec.scenario, ro);
+  } catch (const std::exception& e) {
+    r = RunResult{};
+    r.summary.id = spec.id;
+    r.summary.status = RunStatus::invalid;
+    r.summary.message = e.what();
+  } catch (...) {  // nothing may leave an executor's thread
+    r = RunResult{};
+    r.summary.id = spec.id;
+    r.summary.status = RunStatus::invalid;
+    r.summary.message = "unknown exception";
+  }
+  return r;
+}
 
-  // The one thread that touches HDF5. Besides each run file it builds the study file run by
-  // run (OUTPUT.part), so that nothing serial is left to do when the last run completes.
-  std::unique_ptr<StudyFileAssembler> assembler;
-  std::thread writer([&] {
-    std::ofstream manifest(rep.work_dir + "/manifest.txt", std::ios::app);
-    try {
-      if (!rep.sharded) {
-        assembler = std::make_unique<StudyFileAssembler>(opt.output, prov);
-        for (std::size_t i = 0; i < study.runs.size(); ++i)
-          if (done[i]) assembler->add_run(run_file(rep.work_dir, study.runs[i]));
-      }
-    } catch (const std::exception& e) {
-      writer_error = e.what();
-      writer_failed.store(true);
-    }
-    while (auto item = queue.pop()) {
-      const int i = item->first;
-      const RunSpec& spec = study.runs[i];
-      if (writer_failed.load()) continue;
-      try {
-        write_run_file(run_file(rep.work_dir, spec), spec, item->second, prov);
-        if (assembler) assembler->add_run(run_file(rep.work_dir, spec));
-        manifest << spec.id << " " << to_string(item->second.summary.status) << "\n";
-        manifest.flush();
-        summaries[i] = std::move(item->second.summary);
-        done[i] = 1;
-      } catch (const std::exception& e) {
-        if (writer_error.empty()) writer_error = e.what();
-        writer_failed.store(true);
-      }
-    }
-    if (!manifest && writer_error.empty()) {
-      writer_error = "cannot write " + rep.work_dir + "/manifest.txt";
-      writer_failed.store(true);
-    }
-  });
-
-  const int threads = opt.threads > 0 ? opt.threads : omp_get_max_threads();
-  const auto t_start = std::chrono::steady_clock::now();
-  std::mutex progress_mutex;
-  const int n_todo = static_cast<int>(todo.size());
+void OpenMPExecutor::execute(const Study& study, const std::vector<int>& runs, RunSink& sink) {
+  const int threads = threads_ > 0 ? threads_ : omp_get_max_threads();
+  const int n = static_cast<int>(runs.size());
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-  for (int k = 0; k < n_todo; ++k) {
-    if ((opt.stop && opt.stop->load()) || writer_failed.load()) continue;
-    const RunSpec& spec = study.runs[todo[k]];
-    RunResult r;
-    try {
-      RunOptions ro;
-      ro.id = spec.id;
-      r = simulate(spec.scenario, ro);
-    } catch (const std::exception& e) {
-      r = RunResult{};
-      r.summary.id = spec.id;
-      r.summary.status = RunStatus::invalid;
-      r.summary.message = e.what();
-    } catch (...) {  // nothing may leave the OpenMP region
-      r = RunResult{};
-      r.summary.id = spec.id;
-      r.summary.status = RunStatus::invalid;
-      r.summary.message = "unknown exception";
-    }
-    if (r.summary.status != RunStatus::ok) ++failures;
-    queue.push({todo[k], std::move(r)});
-    const int f = ++finished;
-    if (opt.progress) {
-      const double el =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-      const double rate = f / std::max(el, 1e-9);
-      const double left = (n_todo - f) / std::max(rate, 1e-9);
-      std::lock_guard lock(progress_mutex);
-      std::fprintf(stderr, "%s[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left%s",
-                   tty ? "\r" : "", f + rep.reused, rep.total, rep.reused, failures.load(), rate,
-                   format_duration(left).c_str(), tty ? "   " : "\n");
+  for (int k = 0; k < n; ++k) {
+    if (sink.stopping()) continue;
+    sink.accept(runs[k], execute_run(study.runs[runs[k]]));
+  }
+}
+
+namespace {
+
+// The writer: the one thread that touches HDF5. Besides each run file it builds the study
+// file run by run (OUTPUT.part), so that nothing serial is left when the last run completes.
+// Executors hand it runs through accept() (a bounded queue: memory stays flat).
+class StudyWriter final : public RunSink {
+ public:
+  StudyWriter(const Study& study, const BatchOptions& opt, BatchPlan& plan, const Provenance& prov)
+      : study_(study), opt_(opt), plan_(plan), prov_(prov), queue_(8) {
+    for (const auto& s : plan_.summaries)
+      if (s && s->status != RunStatus::ok) ++failures_;
+    thread_ = std::thread([this] { write_loop(); });
+    t_start_ = std::chrono::steady_clock::now();
+  }
+  ~StudyWriter() override {
+    if (thread_.joinable()) {  // only when unwinding: finish() was not reached
+      queue_.close();
+      thread_.join();
     }
   }
-  if (opt.progress && tty) std::fprintf(stderr, "\n");
-  queue.close();
-  writer.join();
-  if (!writer_error.empty()) throw std::runtime_error(writer_error);
+
+  void accept(int i, RunResult&& r) override {
+    if (r.summary.status != RunStatus::ok) ++failures_;
+    queue_.push({i, std::move(r)});
+    const int f = ++finished_;
+    if (opt_.progress) {
+      const double el =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start_).count();
+      BatchProgress p;
+      p.done = f + plan_.reused;
+      p.total = static_cast<int>(study_.runs.size());
+      p.reused = plan_.reused;
+      p.failed = failures_.load();
+      p.elapsed = el;
+      p.runs_per_second = f / std::max(el, 1e-9);
+      p.seconds_left =
+          (static_cast<int>(plan_.todo.size()) - f) / std::max(p.runs_per_second, 1e-9);
+      std::lock_guard lock(progress_mutex_);
+      opt_.progress(p);
+    }
+  }
+
+  bool stopping() const override { return (opt_.stop && opt_.stop->load()) || failed_.load(); }
+
+  /// Drains the queue and joins the thread; throws the first writing error.
+  void finish() {
+    queue_.close();
+    thread_.join();
+    if (!error_.empty()) throw std::runtime_error(error_);
+  }
+
+  int failures() const { return failures_.load(); }
+  std::unique_ptr<StudyFileAssembler>& assembler() { return assembler_; }
+
+ private:
+  void write_loop() {
+    std::ofstream manifest(plan_.work_dir + "/manifest.txt", std::ios::app);
+    try {
+      if (!plan_.sharded) {
+        assembler_ = std::make_unique<StudyFileAssembler>(opt_.output, prov_);
+        for (std::size_t i = 0; i < study_.runs.size(); ++i)
+          if (plan_.done[i]) assembler_->add_run(run_file(plan_.work_dir, study_.runs[i]));
+      }
+    } catch (const std::exception& e) {
+      error_ = e.what();
+      failed_.store(true);
+    }
+    while (auto item = queue_.pop()) {
+      const int i = item->first;
+      const RunSpec& spec = study_.runs[i];
+      if (failed_.load()) continue;
+      try {
+        write_run_file(run_file(plan_.work_dir, spec), spec, item->second, prov_);
+        if (assembler_) assembler_->add_run(run_file(plan_.work_dir, spec));
+        manifest << spec.id << " " << to_string(item->second.summary.status) << "\n";
+        manifest.flush();
+        plan_.summaries[i] = std::move(item->second.summary);
+        plan_.done[i] = 1;
+      } catch (const std::exception& e) {
+        if (error_.empty()) error_ = e.what();
+        failed_.store(true);
+      }
+    }
+    if (!manifest && error_.empty()) {
+      error_ = "cannot write " + plan_.work_dir + "/manifest.txt";
+      failed_.store(true);
+    }
+  }
+
+  const Study& study_;
+  const BatchOptions& opt_;
+  BatchPlan& plan_;
+  const Provenance& prov_;
+  ResultQueue queue_;
+  std::thread thread_;
+  std::unique_ptr<StudyFileAssembler> assembler_;
+  std::string error_;                // written by the writer thread, read after join
+  std::atomic<bool> failed_{false};  // executors stop taking runs once it is set
+  std::atomic<int> finished_{0}, failures_{0};
+  std::mutex progress_mutex_;
+  std::chrono::steady_clock::time_point t_start_;
+};
+
+}  // namespace
+
+BatchReport run_study(const Study& study, const BatchOptions& opt) {
+  OpenMPExecutor executor(opt.threads);
+  return run_study(study, opt, executor);
+}
+
+BatchReport run_study(const Study& study, const BatchOptions& opt, Executor& executor) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  BatchPlan plan = plan_study(study, opt);  // planning
+  BatchReport rep;
+  rep.total = static_cast<int>(study.runs.size());
+  rep.work_dir = plan.work_dir;
+  rep.reused = plan.reused;
+  rep.sharded = plan.sharded;
+  const Provenance prov = make_provenance(study, opt.command_line);
+
+  StudyWriter writer(study, opt, plan, prov);  // writing
+  executor.execute(study, plan.todo, writer);  // execution
+  writer.finish();
 
   for (std::size_t i = 0; i < study.runs.size(); ++i)
-    if (summaries[i]) {
-      rep.summaries.push_back(*summaries[i]);
+    if (plan.summaries[i]) {
+      rep.summaries.push_back(*plan.summaries[i]);
       ++rep.completed;
     }
-  rep.failed = failures.load();
+  rep.failed = writer.failures();
   if (rep.sharded) {
     int mine = 0, mine_done = 0;
     for (std::size_t i = 0; i < study.runs.size(); ++i)
       if (static_cast<int>(i) % opt.shard_count == opt.shard_index) {
         ++mine;
-        mine_done += summaries[i] ? 1 : 0;
+        mine_done += plan.summaries[i] ? 1 : 0;
       }
     rep.interrupted = mine_done < mine;
   } else {
     rep.interrupted = rep.completed < rep.total;
   }
   if (!rep.interrupted && !rep.sharded) {
-    assembler->finish(study);
+    writer.assembler()->finish(study);
     fs::remove_all(rep.work_dir);
     rep.output = opt.output;
   }
-  assembler.reset();  // unfinished (interrupted, failed): its .part is removed
+  writer.assembler().reset();  // unfinished (interrupted, failed): its .part is removed
   rep.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return rep;
 }

@@ -4,7 +4,7 @@ include(GoogleTest)
 # Every tests/test_*.cpp is part of one test executable; each TEST is its own CTest test.
 file(GLOB WIRESIM_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
 add_executable(wiresim_tests ${WIRESIM_TEST_SOURCES})
-target_link_libraries(wiresim_tests PRIVATE wiresim_lib GTest::gtest GTest::gtest_main)
+target_link_libraries(wiresim_tests PRIVATE wiresim_lib hdf5::hdf5 GTest::gtest GTest::gtest_main)
 target_compile_definitions(wiresim_tests PRIVATE
   WIRESIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   WIRESIM_BINARY="$<TARGET_FILE:wiresim>")

@@ -553,3 +553,88 @@ TEST(Batch, ProgressLinesOnStderrAndQuietIsSilent) {
             0);
   EXPECT_EQ(read_text(dir / "q.err"), "");
 }
+
+// ---------------------------------------------------------------------------------------------
+// The executor seam and the progress callback (batch.hpp).
+
+// A serial executor that runs the planned runs in reverse order: any executor that hands every
+// planned run to the sink gives the same study file as the OpenMP one.
+namespace {
+
+class ReverseSerialExecutor final : public wiresim::Executor {
+ public:
+  std::vector<int> seen;
+  void execute(const wiresim::Study& study, const std::vector<int>& runs,
+               wiresim::RunSink& sink) override {
+    for (auto it = runs.rbegin(); it != runs.rend(); ++it) {
+      if (sink.stopping()) break;
+      seen.push_back(*it);
+      sink.accept(*it, wiresim::execute_run(study.runs[*it]));
+    }
+  }
+};
+
+}  // namespace
+
+TEST(Batch, AnotherExecutorGivesTheSameFileAndProgressCountsEveryRunOnce) {
+  const fs::path dir = fresh_dir("executor");
+  const fs::path study_path = write_study(dir, "exe", kControllers);
+  const wiresim::Study study = wiresim::load_study(study_path.string());
+  ASSERT_EQ(study.runs.size(), 4u);
+
+  wiresim::BatchOptions o1, o2;
+  o1.output = (dir / "omp.h5").string();
+  o1.threads = 2;
+  o2.output = (dir / "reverse.h5").string();
+  std::vector<wiresim::BatchProgress> reports;
+  o2.progress = [&](const wiresim::BatchProgress& p) { reports.push_back(p); };
+  const auto r1 = wiresim::run_study(study, o1);
+  ReverseSerialExecutor reverse;
+  const auto r2 = wiresim::run_study(study, o2, reverse);
+  ASSERT_EQ(r1.completed, 4);
+  ASSERT_EQ(r2.completed, 4);
+  EXPECT_EQ(reverse.seen, (std::vector<int>{3, 2, 1, 0}));
+  EXPECT_TRUE(same_dump(dump_file(o1.output, kTimingKeys), dump_file(o2.output, kTimingKeys)));
+
+  // One report per executed run, in order, ending at the total; the library printed nothing.
+  ASSERT_EQ(reports.size(), 4u);
+  for (std::size_t i = 0; i < reports.size(); ++i) {
+    EXPECT_EQ(reports[i].done, static_cast<int>(i) + 1);
+    EXPECT_EQ(reports[i].total, 4);
+    EXPECT_EQ(reports[i].reused, 0);
+    EXPECT_GE(reports[i].runs_per_second, 0.0);
+  }
+  EXPECT_DOUBLE_EQ(reports.back().seconds_left, 0.0);
+}
+
+TEST(Batch, PlanningOnResumeListsOnlyTheRunsWithoutARunFile) {
+  const fs::path dir = fresh_dir("plan");
+  const fs::path study_path = write_study(dir, "plan", kControllers);
+  const wiresim::Study study = wiresim::load_study(study_path.string());
+  wiresim::BatchOptions o;
+  o.output = (dir / "plan.h5").string();
+  // Stop after two runs: an executor that executes only the first two planned runs.
+  struct FirstTwo final : wiresim::Executor {
+    void execute(const wiresim::Study& s, const std::vector<int>& runs,
+                 wiresim::RunSink& sink) override {
+      for (std::size_t k = 0; k < 2 && k < runs.size(); ++k)
+        sink.accept(runs[k], wiresim::execute_run(s.runs[runs[k]]));
+    }
+  } first_two;
+  const auto partial = wiresim::run_study(study, o, first_two);
+  EXPECT_TRUE(partial.interrupted);
+  EXPECT_EQ(partial.completed, 2);
+
+  o.resume = true;
+  const wiresim::BatchPlan plan = wiresim::plan_study(study, o);
+  EXPECT_EQ(plan.reused, 2);
+  EXPECT_EQ(plan.todo, (std::vector<int>{2, 3}));
+  ASSERT_TRUE(plan.summaries[0].has_value());
+  EXPECT_EQ(plan.summaries[0]->id, "run-00000");
+  EXPECT_FALSE(plan.summaries[2].has_value());
+
+  // Sharding is planning too: shard 1/2 of the same study owns runs 1 and 3 (3 still to do).
+  o.shard_index = 1;
+  o.shard_count = 2;
+  EXPECT_EQ(wiresim::plan_study(study, o).todo, (std::vector<int>{3}));
+}

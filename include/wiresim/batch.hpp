@@ -1,9 +1,17 @@
-// Batch execution of a study: runs in parallel (OpenMP, dynamic schedule, one CVODE context
-// per run), one writer thread for HDF5, crash-safe run files, resume, progress.
+// Batch execution of a study, in three parts (docs/architecture.md, "Studies, field table,
+// executors"):
+//   planning  (plan_study)   the work directory, what --resume reuses, this shard's runs;
+//   execution (Executor)     simulates the planned runs and hands each result to a RunSink;
+//                            OpenMPExecutor today (one CVODE context per run, dynamic schedule),
+//                            an MPI executor later, against the same interface;
+//   writing   (the RunSink run_study passes in)  one writer thread that alone touches HDF5:
+//                            crash-safe run files, the study file assembled run by run.
+// Progress goes to a callback; the library prints nothing.
 #pragma once
 
 #include <atomic>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -12,11 +20,25 @@
 
 namespace wiresim {
 
+/// How far a study has got, reported after each completed run.
+struct BatchProgress {
+  int done = 0;                  ///< runs completed, this time or before (reused)
+  int total = 0;                 ///< runs in the study
+  int reused = 0;                ///< taken from the work directory (--resume)
+  int failed = 0;                ///< completed with a status other than ok
+  double elapsed = 0.0;          ///< s since execution started
+  double runs_per_second = 0.0;  ///< of the runs executed this time
+  double seconds_left = 0.0;     ///< estimate for this shard's remaining runs
+};
+
+/// Called after each completed run, one call at a time (possibly from an executor's thread).
+using ProgressCallback = std::function<void(const BatchProgress&)>;
+
 struct BatchOptions {
-  std::string output;     ///< the study file users open (e.g. results/paper.h5)
-  int threads = 0;        ///< 0: OpenMP's default (all cores)
-  bool resume = false;    ///< reuse completed run files in the work directory
-  bool progress = false;  ///< progress lines on stderr
+  std::string output;         ///< the study file users open (e.g. results/paper.h5)
+  int threads = 0;            ///< OpenMPExecutor threads; 0: OpenMP's default (all cores)
+  bool resume = false;        ///< reuse completed run files in the work directory
+  ProgressCallback progress;  ///< null: no progress reports
   std::string command_line;
   /// Shard k of n (0 <= k < n): run only the runs whose index % n == k, keep their run files
   /// in the work directory and assemble nothing. Gather every shard's OUTPUT.d/run-*.h5 into
@@ -42,10 +64,61 @@ struct BatchReport {
 /// The work directory kept beside the output while a study runs: OUTPUT.d/
 std::string work_directory(const std::string& output);
 
-/// Runs every run of the study not yet completed, writes each to the work directory as it
-/// completes, then assembles the study file. A failed run is recorded with its reason; the
-/// sweep goes on. Throws std::runtime_error for problems with the output location, or a
-/// resume against a work directory of another study.
+/// What a study still has to do: the result of planning.
+struct BatchPlan {
+  std::string work_dir;
+  std::vector<int> todo;   ///< indices of the runs to execute (this shard's, not yet done)
+  std::vector<char> done;  ///< per run: its run file exists and was read back
+  std::vector<std::optional<RunSummary>> summaries;  ///< per run: read back (done) runs
+  int reused = 0;
+  bool sharded = false;
+};
+
+/// Prepares the work directory (created, or checked to belong to this study on --resume),
+/// reads back the completed runs and lists the runs to execute. Touches no HDF5 except reading
+/// the run files already there. Throws std::runtime_error as run_study does.
+BatchPlan plan_study(const Study& study, const BatchOptions& options);
+
+/// Where an executor hands completed runs: the writer. accept() may be called from several
+/// threads at once and may block (the queue to the writer is bounded).
+class RunSink {
+ public:
+  virtual ~RunSink() = default;
+  virtual void accept(int run_index, RunResult&& result) = 0;
+  /// True once the executor should start no new run (stop requested, or the writer failed).
+  virtual bool stopping() const = 0;
+};
+
+/// Executes runs of a study: calls execute_run (or equivalent) for each index and hands the
+/// result to the sink. An executor must not touch HDF5 and must not let exceptions escape
+/// from a run (execute_run turns them into invalid runs).
+class Executor {
+ public:
+  virtual ~Executor() = default;
+  virtual void execute(const Study& study, const std::vector<int>& runs, RunSink& sink) = 0;
+};
+
+/// The shared-memory executor: an OpenMP loop, dynamic schedule, one run per iteration.
+class OpenMPExecutor final : public Executor {
+ public:
+  explicit OpenMPExecutor(int threads = 0) : threads_(threads) {}
+  void execute(const Study& study, const std::vector<int>& runs, RunSink& sink) override;
+
+ private:
+  int threads_;
+};
+
+/// One run: simulate(spec.scenario), any exception recorded as an invalid run.
+RunResult execute_run(const RunSpec& spec);
+
+/// Plans, executes (OpenMPExecutor with options.threads) and writes the study: every run not
+/// yet completed is written to the work directory as it completes, then the study file is
+/// assembled. A failed run is recorded with its reason; the sweep goes on. Throws
+/// std::runtime_error for problems with the output location, or a resume against a work
+/// directory of another study.
 BatchReport run_study(const Study& study, const BatchOptions& options);
+
+/// The same with another executor (e.g. MPI).
+BatchReport run_study(const Study& study, const BatchOptions& options, Executor& executor);
 
 }  // namespace wiresim

@@ -36,6 +36,18 @@ extern "C" void on_sigint(int) {
   std::signal(SIGINT, SIG_DFL);
 }
 
+std::string format_duration(double s) {
+  char buf[32];
+  if (s < 60)
+    std::snprintf(buf, sizeof buf, "%.0fs", s);
+  else if (s < 3600)
+    std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600),
+                  static_cast<int>(s / 60) % 60);
+  return buf;
+}
+
 Study load(const std::string& path) {
   return path.empty() ? load_study_text(default_study_text(), "<embedded default>")
                       : load_study(path);
@@ -162,13 +174,22 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.output = output;
   opt.threads = threads;
   opt.resume = resume;
-  opt.progress = !quiet && (progress || isatty(STDERR_FILENO));
+  const bool tty = isatty(STDERR_FILENO);
+  const bool show_progress = !quiet && (progress || tty);
+  if (show_progress)
+    opt.progress = [tty](const BatchProgress& p) {
+      std::fprintf(stderr,
+                   "%s[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left%s",
+                   tty ? "\r" : "", p.done, p.total, p.reused, p.failed, p.runs_per_second,
+                   format_duration(p.seconds_left).c_str(), tty ? "   " : "\n");
+    };
   opt.command_line = command_line;
   opt.stop = &g_stop;
   opt.shard_index = shard_index;
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
   const BatchReport rep = run_study(study, opt);
+  if (show_progress && tty) std::fprintf(stderr, "\n");
   if (!quiet || rep.failed > 0) {
     std::map<std::string, const RunSpec*> by_id;
     for (const auto& r : study.runs) by_id[r.id] = &r;
