@@ -176,6 +176,20 @@ std::vector<RunSpec> resolve_runs(const Study& study, const std::vector<TuneVari
                                   const std::vector<double>& values, double rtol) {
   std::vector<std::string> keys;
   for (const TuneVariable& v : variables) keys.push_back(v.key);
+  // A key the study sweeps cannot also be a decision variable (nor the tuning tolerance):
+  // the tuned value would silently replace the swept ones.
+  keys.push_back("solver.rtol");
+  keys.push_back("solver.atol");
+  const auto covers = [](const std::string& a, const std::string& b) {
+    return b.compare(0, a.size(), a) == 0 && (b.size() == a.size() || b[a.size()] == '.');
+  };
+  for (const std::string& k : keys)
+    for (const std::string& swept : study.swept_keys)
+      if (covers(k, swept) || covers(swept, k))
+        throw StudyError(study.path, study.line_of(swept), 0, swept,
+                         "'" + swept + "' is swept by the study and set by the tuner ('" + k +
+                             "'): a tuned key or solver.rtol/atol cannot be swept");
+  keys.resize(keys.size() - 2);
   const ParameterVector parameters(std::move(keys));
   std::vector<RunSpec> runs = study.runs;
   for (RunSpec& run : runs) {

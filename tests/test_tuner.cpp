@@ -274,6 +274,16 @@ TEST(Tuner, RunFailingDuringTheSearchGetsALargeFinitePenalty) {
   EXPECT_EQ(sc.status, RunStatus::solver_failure);
 }
 
+TEST(Tuner, StudyThatSweepsATunedGainIsAnErrorNamingTheSweptKey) {
+  const std::string e =
+      load_error("sweptgain", kTune,
+                 replace(kTrainStudy, "[[sweep]]",
+                         "[[sweep]]\nkey = \"controller.kd\"\nvalues = [100.0, 200.0]\n[[sweep]]"));
+  EXPECT_NE(e.find("key 'tune.study'"), std::string::npos) << e;
+  EXPECT_NE(e.find("'controller.kd' is swept by the study and set by the tuner"), std::string::npos)
+      << e;
+}
+
 // The golden tuning file (tests/data/tune/tune_golden.h5, written by scripts/make-tune-golden.sh
 // with main's tuner before the tuner set gains through the field table): two Ceres iterations.
 std::vector<double> golden_doubles(hid_t file, const char* dataset) {
