@@ -1366,10 +1366,25 @@ void check_keys(const toml::table& t, const std::string& at, const Locator& loc)
     n = first->second;
   }
   const std::string key = join(u.parent, u.segment) + rest;
-  const std::string hint = suggestion(u.parent, schema_name(u.parent), u.segment, rest,
-                                      [](const Field&) { return true; });
+  std::string hint = suggestion(u.parent, schema_name(u.parent), u.segment, rest,
+                                [](const Field&) { return true; });
+  // A key put in the wrong table (issue 10: '[gait] level'): its name is a key of another
+  // table. Suggest that key, and name every table that has a key of this name.
+  const std::string_view leaf = leaf_of(key);
+  std::string tables;
+  std::string first;
+  for (const Field& f : schema())
+    if (leaf_of(f.key) == leaf && f.key.find('.') != std::string_view::npos && f.apply != nullptr) {
+      if (first.empty()) first = std::string(f.key);
+      tables += (tables.empty() ? "[" : ", [") + parent_of(f.key) + "]";
+    }
+  std::string where;
+  if (!first.empty() && schema_name(key) != first) {
+    if (leaf_of(hint) != leaf) hint = first;
+    where = " ('" + std::string(leaf) + "' is a key of " + tables + ")";
+  }
   loc.fail(key, join(u.parent, u.segment),
-           "unknown key '" + key + "'; did you mean '" + hint + "'?");
+           "unknown key '" + key + "'; did you mean '" + hint + "'?" + where);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -88,3 +88,25 @@ TEST(CliInspect, ShowsProvenanceAndEveryRunOfAStudyFile) {
 }
 
 }  // namespace
+
+// Issue 10: every command-line error exits 2 (CLI11's own codes were 105 and 109).
+TEST(CliExitCodes, MissingStudyFileExits2NamingTheFile) {
+  const Output o = run("run /nonexistent/dir/missing_study.toml");
+  EXPECT_EQ(o.status, 2) << o.text;
+  EXPECT_NE(o.text.find("/nonexistent/dir/missing_study.toml"), std::string::npos) << o.text;
+  const Output c = run("check missing_check.toml");
+  EXPECT_EQ(c.status, 2) << c.text;
+  EXPECT_NE(c.text.find("missing_check.toml"), std::string::npos) << c.text;
+}
+
+TEST(CliExitCodes, EveryParseErrorExits2AndHelpExits0) {
+  for (const char* args : {"run --no-such-option", "run -j -1", "run -j many", "frobnicate",
+                           "keys a b", "inspect"}) {
+    const Output o = run(args);
+    EXPECT_EQ(o.status, 2) << args << "\n" << o.text;
+    EXPECT_FALSE(o.text.empty()) << args;  // CLI11 says what is wrong
+  }
+  EXPECT_EQ(run("--help").status, 0);
+  EXPECT_EQ(run("run --help").status, 0);
+  EXPECT_EQ(run("--version").status, 0);
+}

@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdint>
@@ -311,7 +312,7 @@ int run_command(const std::string& cmd, std::string& output) {
 // temporary file and compares it with tests/data/golden/NAME.h5.
 void expect_golden(const std::string& name) {
   namespace fs = std::filesystem;
-  const fs::path dir = fs::path(::testing::TempDir()) / ("golden-" + name);
+  const fs::path dir = fs::path(::testing::TempDir()) / ("golden-" + std::to_string(getpid()) + "-" + name);
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string out = (dir / (name + ".h5")).string();
@@ -337,7 +338,7 @@ TEST(GoldenFiles, ComparisonDetectsAChangedValue) {
   // in its last bit, one attribute changed and one column added is reported three times.
   namespace fs = std::filesystem;
   const std::string golden = std::string(WIRESIM_SOURCE_DIR) + "/tests/data/golden/paper.h5";
-  const std::string copy = ::testing::TempDir() + "/golden-tampered.h5";
+  const std::string copy = ::testing::TempDir() + "/golden-tampered-" + std::to_string(getpid()) + ".h5";
   fs::copy_file(golden, copy, fs::copy_options::overwrite_existing);
   const hid_t f = H5Fopen(copy.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
   ASSERT_GE(f, 0);

@@ -509,6 +509,22 @@ TEST(StudyErrors, KeyInTheWrongTableSuggestsWhereItBelongs) {
                "did you mean 'controller.lambda'?");
 }
 
+TEST(StudyErrors, KeyInATableThatDoesNotExistNamesTheTableItBelongsTo) {
+  // Issue 10: '[gait] level' suggested 'geometry.rail'; 'level' is a key of [loads].
+  expect_error(error_of(kHead + "[gait]\nlevel = 1.0\n"), 3, "gait.level",
+               "unknown key 'gait.level'; did you mean 'loads.level'? ('level' is a key of "
+               "[loads])");
+  // A name found in several tables lists them all.
+  const StudyError e = error_of(kHead + "[gait]\nmass = 1.0\n");
+  EXPECT_NE(std::string(e.what()).find("did you mean 'body.mass'?"), std::string::npos)
+      << e.what();
+  EXPECT_NE(std::string(e.what()).find("[body], [controller.adaptation_rate]"), std::string::npos)
+      << e.what();
+  // A typo of a key in its own table is not sent elsewhere.
+  expect_error(error_of(kHead + "[loads]\nlevl = 1.0\n"), 4, "loads.levl",
+               "did you mean 'loads.level'?");
+}
+
 TEST(StudyErrors, WrongTypeSaysWhatWasExpectedAndFound) {
   expect_error(error_of(kHead + "[body]\nmass = \"ten\"\n"), 4, "body.mass",
                "expected a number, found a string");

@@ -374,7 +374,14 @@ int main(int argc, char** argv) {
   inspect->add_flag("--verify", inspect_verify,
                     "read every dataset and attribute first; a damaged file exits 2");
 
-  CLI11_PARSE(app, argc, argv);
+  // Every command-line error exits 2 (issue 10), like every study error: an unknown option, a
+  // missing study file (CLI11 names it), a bad number. --help and --version exit 0.
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // prints the help text, or the error naming the argument
+    return rc == 0 ? 0 : 2;
+  }
   try {
     if (*check) return cmd_check(check_path);
     if (*keys) return cmd_keys(keys_prefix);
