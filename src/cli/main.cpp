@@ -12,6 +12,7 @@
 
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
+#include "wiresim/fields.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
@@ -35,6 +36,18 @@ extern "C" void on_sigint(int) {
   std::signal(SIGINT, SIG_DFL);
 }
 
+std::string format_duration(double s) {
+  char buf[32];
+  if (s < 60)
+    std::snprintf(buf, sizeof buf, "%.0fs", s);
+  else if (s < 3600)
+    std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600),
+                  static_cast<int>(s / 60) % 60);
+  return buf;
+}
+
 Study load(const std::string& path) {
   return path.empty() ? load_study_text(default_study_text(), "<embedded default>")
                       : load_study(path);
@@ -46,6 +59,37 @@ const char* kind_name(const Scenario& s) {
   if (s.controller.kind == ControllerKind::adaptive) return "adaptive";
   return s.controller.realisation == SwitchRealisation::filippov ? "robust/filippov"
                                                                  : "robust/layer";
+}
+
+// wiresim keys [PREFIX]: every study key from the field table (fields.hpp) with its unit,
+// range, default and whether a sweep may set it.
+int cmd_keys(const std::string& prefix) {
+  const std::vector<FieldInfo> fields = study_fields(prefix);
+  if (fields.empty()) {
+    std::vector<std::string> all;
+    for (const FieldInfo& f : study_fields()) all.push_back(f.key);
+    std::fprintf(stderr, "wiresim: error: no study key is '%s' or under it; did you mean '%s'?\n",
+                 prefix.c_str(), nearest_key(prefix, all).c_str());
+    return 2;
+  }
+  std::printf("%-44s %-10s %-18s %-30s %-28s %s\n", "key", "type", "unit", "range", "default",
+              "sweep");
+  for (const FieldInfo& f : fields) {
+    std::string type = f.type;
+    if (type == "number, [6] or { position, attitude }") type = "axes";
+    if (type == "number or [3]") type = "group";
+    if (type == "array of strings") type = "strings";
+    if (type == "array of tables") type = "tables";
+    std::string def = f.default_value.empty() && f.required ? "(required)" : f.default_value;
+    if (def.size() > 28) def = def.substr(0, 25) + "...";
+    std::printf(
+        "%-44s %-10s %-18s %-30s %-28s %s\n", f.key.c_str(), type.c_str(),
+        f.unit.empty() ? "-" : f.unit.c_str(),
+        f.range.empty() ? (f.type == "table" || type == "tables" ? "-" : "any") : f.range.c_str(),
+        def.empty() ? "-" : def.c_str(), f.sweepable ? "yes" : "no");
+    if (!f.description.empty()) std::printf("    %s\n", f.description.c_str());
+  }
+  return 0;
 }
 
 int cmd_check(const std::string& path) {
@@ -130,13 +174,22 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.output = output;
   opt.threads = threads;
   opt.resume = resume;
-  opt.progress = !quiet && (progress || isatty(STDERR_FILENO));
+  const bool tty = isatty(STDERR_FILENO);
+  const bool show_progress = !quiet && (progress || tty);
+  if (show_progress)
+    opt.progress = [tty](const BatchProgress& p) {
+      std::fprintf(stderr,
+                   "%s[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left%s",
+                   tty ? "\r" : "", p.done, p.total, p.reused, p.failed, p.runs_per_second,
+                   format_duration(p.seconds_left).c_str(), tty ? "   " : "\n");
+    };
   opt.command_line = command_line;
   opt.stop = &g_stop;
   opt.shard_index = shard_index;
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
   const BatchReport rep = run_study(study, opt);
+  if (show_progress && tty) std::fprintf(stderr, "\n");
   if (!quiet || rep.failed > 0) {
     std::map<std::string, const RunSpec*> by_id;
     for (const auto& r : study.runs) by_id[r.id] = &r;
@@ -304,6 +357,11 @@ int main(int argc, char** argv) {
   tune->add_flag("--progress", tune_progress, "Ceres' per-iteration log");
 #endif
 
+  std::string keys_prefix;
+  auto* keys = app.add_subcommand(
+      "keys", "list every study key: type, unit, range, default, whether it can be swept");
+  keys->add_option("prefix", keys_prefix, "only keys equal to or under this one (\"controller\")");
+
   std::string inspect_path;
   bool show_study = false;
   auto* inspect = app.add_subcommand("inspect", "show a result file: provenance and run summaries");
@@ -316,9 +374,17 @@ int main(int argc, char** argv) {
   inspect->add_flag("--verify", inspect_verify,
                     "read every dataset and attribute first; a damaged file exits 2");
 
-  CLI11_PARSE(app, argc, argv);
+  // Every command-line error exits 2 (issue 10), like every study error: an unknown option, a
+  // missing study file (CLI11 names it), a bad number. --help and --version exit 0.
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // prints the help text, or the error naming the argument
+    return rc == 0 ? 0 : 2;
+  }
   try {
     if (*check) return cmd_check(check_path);
+    if (*keys) return cmd_keys(keys_prefix);
     if (*inspect) return cmd_inspect(inspect_path, show_study, inspect_csv, inspect_verify);
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
