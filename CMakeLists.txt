@@ -56,6 +56,11 @@ target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/gene
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
 target_compile_definitions(wiresim_core PUBLIC EIGEN_MPL2_ONLY EIGEN_DONT_PARALLELIZE)
 
+# Monte Carlo sampling: counter-based draws, inverse-CDF transforms, binomial intervals
+# (standard library only; docs/monte-carlo.md).
+add_library(wiresim_sampling src/sampling.cpp)
+target_include_directories(wiresim_sampling PUBLIC include)
+
 # Studies, controllers, the hybrid integrator and results (no CLI, no Ceres).
 add_library(wiresim_lib
   src/study.cpp
@@ -71,7 +76,8 @@ target_link_libraries(wiresim_lib PUBLIC
   SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared
   SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared
   hdf5::hdf5
-  OpenMP::OpenMP_CXX)
+  OpenMP::OpenMP_CXX
+  wiresim_sampling)
 
 # The offline gain tuner (Ceres Solver over the closed-loop simulation; docs/tuning.md).
 if(WIRESIM_BUILD_TUNER)
