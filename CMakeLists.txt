@@ -13,6 +13,7 @@ option(WIRESIM_BUILD_TESTS "Build the test suite" ON)
 option(WIRESIM_BUILD_BENCHMARKS "Build the benchmarks" OFF)
 option(WIRESIM_BUILD_TUNER "Build the Ceres gain tuner" ON)
 option(WIRESIM_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(WIRESIM_MPI "Build the MPI executor (OpenMPI; mpirun/srun wiresim run STUDY)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -68,6 +69,7 @@ add_library(wiresim_lib
   src/controller.cpp
   src/simulation.cpp
   src/batch.cpp
+  src/schedule.cpp
 )
 add_dependencies(wiresim_lib wiresim_version)
 target_link_libraries(wiresim_lib PUBLIC
@@ -87,10 +89,22 @@ if(WIRESIM_BUILD_TUNER)
   target_compile_definitions(wiresim_tune PUBLIC WIRESIM_HAVE_TUNER=1)
 endif()
 
+# The MPI executor: dynamic scheduling over ranks (docs/batch.md, "MPI").
+if(WIRESIM_MPI)
+  find_package(MPI REQUIRED COMPONENTS C)
+  add_library(wiresim_mpi src/mpi.cpp)
+  target_link_libraries(wiresim_mpi PUBLIC wiresim_lib MPI::MPI_C)
+  # The C API only (no deprecated C++ bindings from <mpi.h>).
+  target_compile_definitions(wiresim_mpi PUBLIC WIRESIM_HAVE_MPI=1 OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
+endif()
+
 add_executable(wiresim src/cli/main.cpp)
 target_link_libraries(wiresim PRIVATE wiresim_lib CLI11::CLI11)
 if(WIRESIM_BUILD_TUNER)
   target_link_libraries(wiresim PRIVATE wiresim_tune)
+endif()
+if(WIRESIM_MPI)
+  target_link_libraries(wiresim PRIVATE wiresim_mpi)
 endif()
 
 if(WIRESIM_BUILD_TESTS)

@@ -15,3 +15,22 @@ if(WIRESIM_BUILD_TUNER)
   target_link_libraries(wiresim_tests PRIVATE wiresim_tune)
 endif()
 gtest_discover_tests(wiresim_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The Slurm job scripts on a one-node cluster this script starts; 77 = skipped, with the reason
+# (no Slurm/munge packages, not root, daemons that cannot start here).
+add_test(NAME Slurm.JobScriptsOnALocalOneNodeCluster
+  COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/slurm/test_local_slurm.sh $<TARGET_FILE:wiresim>)
+set_tests_properties(Slurm.JobScriptsOnALocalOneNodeCluster PROPERTIES
+  SKIP_RETURN_CODE 77 TIMEOUT 300 RUN_SERIAL TRUE)
+
+# MPI tests, run through mpirun (OpenMPI: as root in containers, oversubscribed on 2 cores).
+if(WIRESIM_MPI)
+  set(WIRESIM_MPIRUN ${MPIEXEC_EXECUTABLE} --allow-run-as-root --oversubscribe)
+  add_executable(wiresim_mpi_queue_test mpi/test_mpi_queue.cpp)
+  target_link_libraries(wiresim_mpi_queue_test PRIVATE wiresim_mpi OpenMP::OpenMP_CXX)
+  foreach(np 1 2 3)
+    add_test(NAME MPI.WorkQueueHandsOutEveryIndexOnceAt${np}Ranks
+      COMMAND ${WIRESIM_MPIRUN} -np ${np} $<TARGET_FILE:wiresim_mpi_queue_test>)
+    set_tests_properties(MPI.WorkQueueHandsOutEveryIndexOnceAt${np}Ranks PROPERTIES TIMEOUT 120)
+  endforeach()
+endif()
