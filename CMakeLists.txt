@@ -70,6 +70,7 @@ add_library(wiresim_lib
   src/simulation.cpp
   src/batch.cpp
   src/schedule.cpp
+  src/work_dir.cpp
 )
 add_dependencies(wiresim_lib wiresim_version)
 target_link_libraries(wiresim_lib PUBLIC

@@ -18,6 +18,7 @@
 
 #include "wiresim/results_file.hpp"
 #include "wiresim/simulation.hpp"
+#include "wiresim/work_dir.hpp"
 
 namespace wiresim {
 
@@ -77,18 +78,6 @@ std::string format_duration(double s) {
   return buf;
 }
 
-// Writes `text` to `path + ".part"`, then renames it: readers see the whole file or none.
-void write_text_atomically(const std::string& path, const std::string& text) {
-  const std::string part = path + ".part";
-  {
-    std::ofstream f(part, std::ios::binary | std::ios::trunc);
-    f << text;
-    f.flush();
-    if (!f) throw std::runtime_error("cannot write " + part);
-  }
-  fs::rename(part, path);
-}
-
 }  // namespace
 
 BatchReport run_study(const Study& study, const BatchOptions& opt) {
@@ -104,33 +93,18 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   // The work directory: created, or (resume) checked to belong to the same study text.
   const fs::path out_parent = fs::path(opt.output).parent_path();
   if (!out_parent.empty()) fs::create_directories(out_parent);
-  const std::string hash_file = rep.work_dir + "/study.hash";
-  // study.hash is written (atomically) before any run starts, so a work directory without it
-  // holds no run file: one killed right after it was created. It is simply taken over.
-  if (fs::exists(rep.work_dir) && fs::exists(hash_file)) {
-    std::ifstream h(hash_file);
-    std::string old;
-    std::getline(h, old);
-    if (!opt.resume)
-      throw std::runtime_error(rep.work_dir +
-                               " exists (an interrupted run of a study?): pass --resume to "
-                               "finish it, or remove it to start again");
-    if (old != prov.study_hash)
-      throw std::runtime_error(rep.work_dir + " belongs to another study (hash " + old +
-                               ", this study " + prov.study_hash +
-                               "): remove it to start again");
-  } else {
-    fs::create_directories(rep.work_dir);
-    write_text_atomically(rep.work_dir + "/study.toml", study.text);
-    write_text_atomically(hash_file, prov.study_hash + "\n");
-  }
+  // Created, or (resume) checked to belong to the same study text; safe when several shards
+  // or ranks do it at once (work_dir.hpp).
+  prepare_work_directory(rep.work_dir, study.text, prov.study_hash, opt.resume);
 
   // What is already done (a run file exists only once it was closed and renamed).
   std::vector<char> done(study.runs.size(), 0);
   std::vector<std::optional<RunSummary>> summaries(study.runs.size());
   // A shard looks only at its own runs: another shard may be writing into the same work
   // directory (its .part files are not ours to remove).
-  auto mine = [&](std::size_t i) { return static_cast<int>(i) % opt.shard_count == opt.shard_index; };
+  auto mine = [&](std::size_t i) {
+    return static_cast<int>(i) % opt.shard_count == opt.shard_index;
+  };
   for (std::size_t i = 0; i < study.runs.size(); ++i) {
     if (!mine(i)) continue;
     const std::string f = run_file(rep.work_dir, study.runs[i]);
@@ -154,7 +128,7 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
   std::atomic<int> finished{0}, failures{0};
   for (const auto& s : summaries)
     if (s && s->status != RunStatus::ok) ++failures;
-  std::string writer_error;               // written by the writer thread, read after join
+  std::string writer_error;                // written by the writer thread, read after join
   std::atomic<bool> writer_failed{false};  // the workers stop taking runs once it is set
   const bool tty = isatty(STDERR_FILENO);
 
@@ -228,7 +202,8 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
       const double rate = f / std::max(el, 1e-9);
       const double left = (n_todo - f) / std::max(rate, 1e-9);
       std::lock_guard lock(progress_mutex);
-      std::fprintf(stderr, "%s[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left%s",
+      std::fprintf(stderr,
+                   "%s[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left%s",
                    tty ? "\r" : "", f + rep.reused, rep.total, rep.reused, failures.load(), rate,
                    format_duration(left).c_str(), tty ? "   " : "\n");
     }
