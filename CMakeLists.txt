@@ -93,7 +93,7 @@ endif()
 # The MPI executor: dynamic scheduling over ranks (docs/batch.md, "MPI").
 if(WIRESIM_MPI)
   find_package(MPI REQUIRED COMPONENTS C)
-  add_library(wiresim_mpi src/mpi.cpp)
+  add_library(wiresim_mpi src/mpi.cpp src/mpi_batch.cpp)
   target_link_libraries(wiresim_mpi PUBLIC wiresim_lib MPI::MPI_C)
   # The C API only (no deprecated C++ bindings from <mpi.h>).
   target_compile_definitions(wiresim_mpi PUBLIC WIRESIM_HAVE_MPI=1 OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)

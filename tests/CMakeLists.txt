@@ -33,4 +33,14 @@ if(WIRESIM_MPI)
       COMMAND ${WIRESIM_MPIRUN} -np ${np} $<TARGET_FILE:wiresim_mpi_queue_test>)
     set_tests_properties(MPI.WorkQueueHandsOutEveryIndexOnceAt${np}Ranks PROPERTIES TIMEOUT 120)
   endforeach()
+  set(WIRESIM_MPI_STUDY_TEST bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/test_mpi_study.sh)
+  set(WIRESIM_MPI_STUDY ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_study.toml)
+  add_test(NAME MPI.TwoRanksGiveTheSingleProcessFile
+    COMMAND ${WIRESIM_MPI_STUDY_TEST} same $<TARGET_FILE:wiresim> ${MPIEXEC_EXECUTABLE}
+            ${WIRESIM_MPI_STUDY})
+  add_test(NAME MPI.KilledRankThenResumeGivesTheSameFile
+    COMMAND ${WIRESIM_MPI_STUDY_TEST} resume $<TARGET_FILE:wiresim> ${MPIEXEC_EXECUTABLE}
+            ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_kill_study.toml)
+  set_tests_properties(MPI.TwoRanksGiveTheSingleProcessFile MPI.KilledRankThenResumeGivesTheSameFile
+    PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 endif()

@@ -13,6 +13,9 @@
 #include <thread>
 #include <vector>
 
+#include "wiresim/batch.hpp"
+#include "wiresim/study.hpp"
+
 namespace wiresim::mpi {
 
 /// True when an MPI launcher started this process (mpirun/mpiexec: OMPI_COMM_WORLD_SIZE or
@@ -79,5 +82,18 @@ class WorkQueue {
   std::thread server_;
   bool closed_ = false;
 };
+
+/// run_study() over every rank of the session (`mpirun -np N wiresim run STUDY`, `srun`):
+/// - rank 0 prepares the work directory (resume: reads the completed run files, removes
+///   unreadable ones and every .part) and broadcasts the runs to do, most expensive first;
+/// - every thread of every rank takes the next run from rank 0's WorkQueue as it becomes free,
+///   simulates it and writes its run file into OUTPUT.d/ (one HDF5 writer at a time per rank);
+/// - rank 0 prints the progress, and when every run is done assembles the study file from the
+///   run files in run order, exactly as a single process resuming them would, and removes the
+///   work directory.
+/// A rank that dies ends the job (MPI aborts every rank); completed run files stay, and
+/// `--resume` (under MPI or not) finishes the study. --shard does not combine with MPI.
+/// Collective: every rank calls it and gets rank 0's totals (completed, failed, output).
+BatchReport run_study_mpi(const Study& study, const BatchOptions& options, const Session& session);
 
 }  // namespace wiresim::mpi

@@ -16,6 +16,12 @@
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/version.hpp"
+#ifdef WIRESIM_HAVE_MPI
+#include <cstdlib>
+#include <memory>
+
+#include "wiresim/mpi.hpp"
+#endif
 #ifdef WIRESIM_HAVE_TUNER
 #include <fstream>
 
@@ -27,6 +33,19 @@ namespace {
 using namespace wiresim;
 
 std::atomic<bool> g_stop{false};
+
+#ifdef WIRESIM_HAVE_MPI
+// Set when an MPI launcher started this process (mpirun, srun): `run` goes over every rank.
+std::unique_ptr<wiresim::mpi::Session> g_mpi;
+#endif
+// Whether this process prints (under MPI: rank 0 only).
+bool prints() {
+#ifdef WIRESIM_HAVE_MPI
+  return !g_mpi || g_mpi->rank() == 0;
+#else
+  return true;
+#endif
+}
 
 // The first SIGINT stops the study after the runs in flight (the work directory stays
 // resumable); a second one kills at once (SIG_DFL), which is just as safe for the run files.
@@ -126,6 +145,11 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
     return 0;
   }
   if (output.empty()) output = "results/" + study.name + ".h5";
+#ifdef WIRESIM_HAVE_MPI
+  // Under MPI one thread per rank unless -j or OMP_NUM_THREADS says otherwise (docs/batch.md).
+  if (g_mpi && threads == 0 && !std::getenv("OMP_NUM_THREADS")) threads = 1;
+  if (!prints()) quiet = true;
+#endif
   BatchOptions opt;
   opt.output = output;
   opt.threads = threads;
@@ -136,7 +160,12 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.shard_index = shard_index;
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
+#ifdef WIRESIM_HAVE_MPI
+  const BatchReport rep = g_mpi ? mpi::run_study_mpi(study, opt, *g_mpi) : run_study(study, opt);
+  if (!prints()) return rep.interrupted ? 130 : rep.failed > 0 ? 3 : 0;
+#else
   const BatchReport rep = run_study(study, opt);
+#endif
   if (!quiet || rep.failed > 0) {
     std::map<std::string, const RunSpec*> by_id;
     for (const auto& r : study.runs) by_id[r.id] = &r;
@@ -288,6 +317,16 @@ int main(int argc, char** argv) {
   inspect->add_flag("--study", show_study, "also print the study file's text");
 
   CLI11_PARSE(app, argc, argv);
+#ifdef WIRESIM_HAVE_MPI
+  if (*run && !dry_run && wiresim::mpi::launched_by_mpi()) {
+    try {
+      g_mpi = std::make_unique<wiresim::mpi::Session>(argc, argv);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+      return 2;
+    }
+  }
+#endif
   try {
     if (*check) return cmd_check(check_path);
     if (*inspect) return cmd_inspect(inspect_path, show_study);
@@ -297,10 +336,10 @@ int main(int argc, char** argv) {
     return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, shard,
                    command_line);
   } catch (const wiresim::StudyError& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   }
 }
