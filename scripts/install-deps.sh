@@ -13,7 +13,13 @@ packages=(
   libcli11-dev         # CLI11
   libgtest-dev libbenchmark-dev
   python3-h5py python3-numpy python3-matplotlib python3-pandas  # scripts/, docs examples (Debian's /usr/bin/python3)
+  openmpi-bin libopenmpi-dev  # the MPI executor (-DWIRESIM_MPI=ON, on in CI; docs/batch.md)
+  # A one-node Slurm for scripts/slurm/test_local_slurm.sh (large: without them the test
+  # reports itself skipped, never passed). WIRESIM_NO_SLURM=1 leaves them out.
 )
+if [[ ${WIRESIM_NO_SLURM:-0} != 1 ]]; then
+  packages+=(slurm-wlm munge)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -141,7 +141,7 @@ done
 $python "$root/scripts/compare_results.py" ref.h5 array.h5 || fail "the job array's file differs"
 
 # --- 2. the MPI job ----------------------------------------------------------------------------
-if ! ldd "$wiresim" | grep -q libmpi; then
+if ! ldd "$wiresim" | grep libmpi >/dev/null; then
   echo "== wiresim_mpi.sbatch NOT tested: $wiresim was built without -DWIRESIM_MPI=ON"
   echo "PASSED (job array only)"
   exit 0
