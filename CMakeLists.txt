@@ -71,6 +71,7 @@ add_library(wiresim_lib
   src/batch.cpp
   src/schedule.cpp
   src/work_dir.cpp
+  src/monte_carlo.cpp
 )
 add_dependencies(wiresim_lib wiresim_version)
 target_link_libraries(wiresim_lib PUBLIC

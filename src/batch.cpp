@@ -179,6 +179,8 @@ BatchReport run_study(const Study& study, const BatchOptions& opt) {
     const RunSpec& spec = study.runs[todo[k]];
     RunResult r;
     try {
+      // A Monte Carlo draw the loader refused: recorded with its reason, never redrawn.
+      if (!spec.invalid.empty()) throw std::invalid_argument(spec.invalid);
       RunOptions ro;
       ro.id = spec.id;
       r = simulate(spec.scenario, ro);

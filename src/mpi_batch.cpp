@@ -29,6 +29,8 @@ std::string run_file(const std::string& dir, const RunSpec& spec) {
 RunResult simulate_run(const RunSpec& spec) {
   RunResult r;
   try {
+    // A Monte Carlo draw the loader refused: recorded with its reason, never redrawn.
+    if (!spec.invalid.empty()) throw std::invalid_argument(spec.invalid);
     RunOptions ro;
     ro.id = spec.id;
     r = simulate(spec.scenario, ro);

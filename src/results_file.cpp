@@ -32,6 +32,7 @@
 #include <utility>
 #include <vector>
 
+#include "wiresim/monte_carlo.hpp"
 #include "wiresim/fields.hpp"
 #include "wiresim/regressor.hpp"
 #include "wiresim/version.hpp"
@@ -1012,6 +1013,134 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
   attr_strings(io, set, "swept_keys", swept_keys);
 }
 
+/// /monte_carlo (docs/monte-carlo.md, results-format.md): the sampling parameters, each run's
+/// drawn values, and per sweep point the error statistics and the limit probabilities.
+void write_monte_carlo(const Io& io, hid_t file, const Study& study,
+                       const std::vector<RunRecord>& records) {
+  const MonteCarloSpec& mc = study.monte_carlo;
+  Handle g = create_group(io, file, "monte_carlo");
+  attr_int64(io, g, "seed", static_cast<long long>(mc.seed));
+  attr_int64(io, g, "samples", mc.samples);
+  attr_int64(io, g, "points", mc.points);
+  attr_bool(io, g, "latin_hypercube", mc.latin_hypercube);
+  attr_double(io, g, "confidence", mc.confidence);
+  attr_string(io, g, "engine",
+              "Philox4x32-10, draws keyed on (seed, sample, key); inverse CDFs with AS 241");
+  std::vector<std::string> keys, dists;
+  for (const auto& k : mc.keys) {
+    keys.push_back(k.key);
+    const auto& d = k.distribution;
+    char buf[256];
+    switch (d.kind) {
+      case sampling::DistributionKind::uniform:
+        std::snprintf(buf, sizeof buf, "uniform(low=%.17g, high=%.17g)", d.low, d.high);
+        break;
+      case sampling::DistributionKind::normal:
+        std::snprintf(buf, sizeof buf, "normal(mean=%.17g, sd=%.17g)", d.mean, d.sd);
+        break;
+      case sampling::DistributionKind::lognormal:
+        std::snprintf(buf, sizeof buf, "lognormal(mean=%.17g, sd=%.17g of ln X)", d.mean, d.sd);
+        break;
+      case sampling::DistributionKind::truncated_normal:
+        std::snprintf(buf, sizeof buf, "truncated_normal(mean=%.17g, sd=%.17g, low=%.17g, high=%.17g)",
+                      d.mean, d.sd, d.low, d.high);
+        break;
+    }
+    dists.emplace_back(buf);
+  }
+  attr_strings(io, g, "keys", keys);
+  attr_strings(io, g, "distributions", dists);
+  attr_doubles(io, g, "error_quantiles", kErrorQuantiles.data(), {kErrorQuantiles.size()});
+
+  // Each run's draws: /monte_carlo/draws[run, key], and which point and sample it is.
+  const std::size_t n = study.runs.size(), nk = mc.keys.size();
+  std::vector<double> draws(n * nk);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t k = 0; k < nk; ++k) draws[i * nk + k] = study.runs[i].draws.at(k);
+  write_matrix(io, g, "draws", draws.data(), {n, nk});
+  Table runs("the Monte Carlo run table");
+  runs.add("id", Field::Kind::str, 16);
+  runs.add("point", Field::Kind::i32);
+  runs.add("sample", Field::Kind::i32);
+  runs.add("invalid", Field::Kind::u8);
+  runs.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    runs.set_text(i, "id", study.runs[i].id);
+    runs.set_i32(i, "point", study.runs[i].point);
+    runs.set_i32(i, "sample", study.runs[i].sample);
+    runs.set_bool(i, "invalid", !study.runs[i].invalid.empty());
+  }
+  runs.write(io, g, "runs");
+
+  std::vector<RunSummary> summaries;
+  for (const auto& r : records) summaries.push_back(r.summary);
+  const std::vector<PointStatistics> stats = monte_carlo_statistics(study, summaries);
+  Table t("the Monte Carlo statistics table");
+  t.add("point", Field::Kind::i32);
+  std::size_t swept_length = 1;
+  for (const auto& ps : stats) {
+    std::string text;
+    for (const auto& [k, v] : ps.swept) text += (text.empty() ? "" : " ") + k + "=" + v;
+    swept_length = std::max(swept_length, text.size());
+  }
+  t.add("swept", Field::Kind::str, swept_length);
+  t.add("samples", Field::Kind::i32);
+  t.add("invalid", Field::Kind::i32);
+  t.add("ok", Field::Kind::i32);
+  t.add("failed", Field::Kind::i32);
+  const char* qnames[] = {"q05", "q25", "q50", "q75", "q95"};
+  if (!stats.empty()) {
+    for (const auto& e : stats[0].errors) {
+      t.add(e.name + "_mean", Field::Kind::f64);
+      for (const char* q : qnames) t.add(e.name + "_" + q, Field::Kind::f64);
+      t.add(e.name + "_max", Field::Kind::f64);
+    }
+    for (const auto& l : stats[0].limits) {
+      t.add(l.name + "_broken", Field::Kind::i32);
+      t.add(l.name + "_runs", Field::Kind::i32);
+      t.add(l.name + "_fraction", Field::Kind::f64);
+      t.add(l.name + "_wilson_lower", Field::Kind::f64);
+      t.add(l.name + "_wilson_upper", Field::Kind::f64);
+      t.add(l.name + "_cp_lower", Field::Kind::f64);
+      t.add(l.name + "_cp_upper", Field::Kind::f64);
+    }
+  }
+  t.resize(stats.size());
+  for (std::size_t i = 0; i < stats.size(); ++i) {
+    const PointStatistics& ps = stats[i];
+    std::string text;
+    for (const auto& [k, v] : ps.swept) text += (text.empty() ? "" : " ") + k + "=" + v;
+    t.set_i32(i, "point", ps.point);
+    t.set_text(i, "swept", text);
+    t.set_i32(i, "samples", ps.samples);
+    t.set_i32(i, "invalid", ps.invalid);
+    t.set_i32(i, "ok", ps.ok);
+    t.set_i32(i, "failed", ps.failed);
+    for (const auto& e : ps.errors) {
+      t.set(i, e.name + "_mean", e.mean);
+      for (std::size_t q = 0; q < kErrorQuantiles.size(); ++q)
+        t.set(i, e.name + "_" + qnames[q], e.quantiles[q]);
+      t.set(i, e.name + "_max", e.max);
+    }
+    for (const auto& l : ps.limits) {
+      t.set_i32(i, l.name + "_broken", l.broken);
+      t.set_i32(i, l.name + "_runs", l.runs);
+      t.set(i, l.name + "_fraction", l.fraction);
+      t.set(i, l.name + "_wilson_lower", l.wilson.lower);
+      t.set(i, l.name + "_wilson_upper", l.wilson.upper);
+      t.set(i, l.name + "_cp_lower", l.clopper_pearson.lower);
+      t.set(i, l.name + "_cp_upper", l.clopper_pearson.upper);
+    }
+  }
+  Handle set = t.write(io, g, "statistics");
+  attr_string(io, set, "columns_doc",
+              "One row per sweep point. <error>_mean/_qNN/_max over the point's runs that "
+              "finished ok (qNN: the NN % quantile, type 7); <limit>_broken of <limit>_runs "
+              "simulated runs (invalid draws excluded), _fraction, and the Wilson and "
+              "Clopper-Pearson intervals at the group's 'confidence'. Limits: slack (a wire "
+              "would push), stop (a trolley left its travel), pitch_guard.");
+}
+
 std::string fnv1a_hex(const std::string& text) {
   // FNV-1a, 64 bit: h = (h xor byte) * 1099511628211, from 14695981039346656037.
   std::uint64_t h = 14695981039346656037ull;
@@ -1184,6 +1313,8 @@ void StudyFileAssembler::finish(const Study& study) {
   const Io& io = m.part.io();
   m.runs = Handle();
   write_summary(io, m.part.file(), keys, m.records);
+  if (study.monte_carlo.enabled && m.records.size() == study.runs.size())
+    write_monte_carlo(io, m.part.file(), study, m.records);
   write_provenance(io, m.part.file(), m.provenance, kStudyFormat,
                    static_cast<long long>(m.records.size()));
   m.part.commit();

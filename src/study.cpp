@@ -1207,6 +1207,23 @@ const std::vector<Field>& schema() {
       part("sweep.keys", Shape::texts, false),
       part("sweep.values", Shape::any, false),
       part("sweep.range", Shape::vector, false).admits("[start, stop, count]"),
+
+      // Monte Carlo (docs/monte-carlo.md): read by read_monte_carlo(), not applied.
+      table("monte_carlo", false).says("Monte Carlo: samples, seed, latin_hypercube, confidence"),
+      part("monte_carlo.samples", Shape::integer, false).admits(">= 1").says("samples N"),
+      part("monte_carlo.seed", Shape::integer, false).admits(">= 0").says("study seed"),
+      part("monte_carlo.latin_hypercube", Shape::flag, false).says("stratified draws"),
+      part("monte_carlo.confidence", Shape::real, false)
+          .admits("in (0, 1)")
+          .says("level of the Wilson and Clopper-Pearson intervals (default 0.95)"),
+      part("sample", Shape::tables, false).says("a distribution over one numeric study key"),
+      part("sample.key", Shape::text, false),
+      part("sample.distribution", Shape::text, false)
+          .admits("one of: uniform, normal, lognormal, truncated_normal"),
+      part("sample.mean", Shape::real, false),
+      part("sample.sd", Shape::real, false).admits("> 0"),
+      part("sample.low", Shape::real, false),
+      part("sample.high", Shape::real, false),
   };
   return fields;
 }
@@ -1742,6 +1759,138 @@ Sweeps read_sweeps(const toml::table& root, const Locator& loc) {
   return out;
 }
 
+// ---------------------------------------------------------------------------------------------
+// Monte Carlo: [monte_carlo] and [[sample]] (docs/monte-carlo.md)
+// ---------------------------------------------------------------------------------------------
+
+struct Samples {
+  MonteCarloSpec spec;
+  std::vector<std::string> at;  ///< the source path of each [[sample]] table ("sample[2]")
+};
+
+/// A sampled key: a sweepable key holding one real number (a scalar axes6/group3 value sets
+/// every axis), neither swept nor sampled twice.
+void check_sample_key(const std::string& key, const Cursor& c, const Sweeps& sweeps,
+                      const MonteCarloSpec& spec) {
+  const Field* f = key.find('[') == std::string::npos ? find_field(key) : nullptr;
+  if (!f) {
+    const std::string hint = suggestion("", "", key, "", is_sweepable);
+    c.fail("'" + key + "' is not a study key; did you mean '" + hint + "'?");
+  }
+  if (!is_sweepable(*f))
+    c.fail("'" + key + "' cannot be sampled: only a key a [[sweep]] could set can be sampled");
+  if (f->shape == Shape::integer)
+    c.fail("'" + key + "' holds an integer; a [[sample]] draws real numbers");
+  if (f->shape != Shape::real && f->shape != Shape::axes6 && f->shape != Shape::group3)
+    c.fail("'" + key + "' does not hold a number; a [[sample]] draws one real number per run");
+  for (const Axis& a : sweeps.axes)
+    for (const std::string& k : a.keys)
+      if (covers(k, key) || covers(key, k))
+        c.fail("'" + key + "' is swept by " + a.name +
+               "; a key is either swept or sampled, not both");
+  for (const auto& k : spec.keys)
+    if (covers(k.key, key) || covers(key, k.key))
+      c.fail(k.key == key ? "'" + key + "' is sampled twice"
+                          : "'" + key + "' overlaps the sampled key '" + k.key + "'");
+}
+
+Samples read_monte_carlo(const toml::table& root, const Locator& loc, const Sweeps& sweeps) {
+  Samples out;
+  const toml::node* mc = root.get("monte_carlo");
+  const toml::node* node = root.get("sample");
+  if (!mc && !node) return out;
+  const Cursor top{loc, nullptr, "monte_carlo", "monte_carlo", ""};
+  if (!node) top.fail("has no [[sample]] tables: give at least one distribution to sample");
+  if (!mc)
+    loc.fail("monte_carlo", "sample",
+             "[[sample]] tables need a [monte_carlo] table with 'samples' and 'seed'");
+  const toml::table* t = mc->as_table();
+  if (!t) wrong_type(*mc, top, "a table ([monte_carlo])");
+  MonteCarloSpec& spec = out.spec;
+  spec.enabled = true;
+  const toml::node* n = t->get("samples");
+  if (!n) missing(top, "samples", "(the number of samples N, >= 1)");
+  const long long samples = read_integer(*n, top.member("samples"));
+  if (samples < 1 || static_cast<unsigned long long>(samples) > kMaxRuns)
+    top.member("samples")
+        .fail("must be in [1, " + std::to_string(kMaxRuns) + "], found " + std::to_string(samples));
+  spec.samples = static_cast<std::uint32_t>(samples);
+  n = t->get("seed");
+  if (!n) missing(top, "seed", "(the study seed, an integer >= 0: the draws are keyed on it)");
+  const long long seed = read_integer(*n, top.member("seed"));
+  if (seed < 0) top.member("seed").fail("must be >= 0, found " + std::to_string(seed));
+  spec.seed = static_cast<std::uint64_t>(seed);
+  if ((n = t->get("latin_hypercube"))) spec.latin_hypercube = read_flag(*n, top.member("latin_hypercube"));
+  if ((n = t->get("confidence"))) {
+    const Cursor cc = top.member("confidence");
+    spec.confidence = read_real(*n, cc);
+    if (!(spec.confidence > 0.0 && spec.confidence < 1.0))
+      cc.fail("must be in (0, 1), found " + num(spec.confidence));
+  }
+
+  const Cursor stop{loc, nullptr, "sample", "sample", ""};
+  const toml::array& entries = read_array(*node, stop, "an array of tables ([[sample]])");
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    const std::string name = indexed("sample", i);
+    const Cursor c{loc, nullptr, name, name, ""};
+    const toml::table* e = entries[i].as_table();
+    if (!e) wrong_type(entries[i], c, "a table ([[sample]])");
+    const toml::node* key = e->get("key");
+    if (!key) missing(c, "key", "(the study key to sample, e.g. \"body.mass\")");
+    sampling::SampledKey sk;
+    sk.key = read_text(*key, c.member("key"));
+    check_sample_key(sk.key, c.member("key"), sweeps, spec);
+    const toml::node* dist = e->get("distribution");
+    if (!dist) missing(c, "distribution", "(uniform, normal, lognormal or truncated_normal)");
+    const std::string dname = read_text(*dist, c.member("distribution"));
+    sampling::Distribution& d = sk.distribution;
+    if (!sampling::distribution_from_name(dname, d.kind))
+      c.member("distribution")
+          .fail("unknown distribution '" + dname +
+                "'; one of: uniform, normal, lognormal, truncated_normal");
+    // The parameters each distribution takes; any other is refused.
+    using K = sampling::DistributionKind;
+    const bool normal_like = d.kind != K::uniform;
+    const bool bounded = d.kind == K::uniform || d.kind == K::truncated_normal;
+    const std::pair<const char*, bool> params[] = {
+        {"mean", normal_like}, {"sd", normal_like}, {"low", bounded}, {"high", bounded}};
+    for (const auto& [p, takes] : params) {
+      const toml::node* v = e->get(p);
+      if (!takes && v)
+        c.member(p).fail("is not a parameter of a " + dname + " distribution (it takes " +
+                         (normal_like ? (bounded ? "mean, sd, low, high" : "mean, sd")
+                                      : "low, high") +
+                         ")");
+      if (takes && !v) {
+        if (d.kind == K::truncated_normal && (std::string(p) == "low" || std::string(p) == "high"))
+          continue;  // an unbounded side: -inf or +inf
+        missing(c, p, std::string("(") + dname + " takes " +
+                          (normal_like ? (bounded ? "mean, sd, low, high" : "mean, sd of ln X")
+                                       : "low, high") +
+                          ")");
+      }
+    }
+    auto real_of = [&](const char* p, double fallback) {
+      const toml::node* v = e->get(p);
+      if (!v) return fallback;
+      const Cursor pc = c.member(p);
+      if (const auto* f = v->as_floating_point(); f && std::isinf(f->get()) && bounded &&
+                                                  d.kind == K::truncated_normal)
+        return f->get();  // low = -inf, high = inf: one-sided truncation
+      return read_real(*v, pc);
+    };
+    d.mean = real_of("mean", 0.0);
+    d.sd = real_of("sd", 1.0);
+    d.low = real_of("low", d.kind == K::truncated_normal ? -kInf : 0.0);
+    d.high = real_of("high", d.kind == K::truncated_normal ? kInf : 1.0);
+    if (const std::string why = sampling::check(d); !why.empty()) c.fail(why);
+    spec.keys.push_back(std::move(sk));
+    out.at.push_back(name);
+  }
+  if (spec.keys.empty()) stop.fail("is empty: give at least one [[sample]] table");
+  return out;
+}
+
 /// Writes `value` at the dotted `key` of `t`, creating tables; returns the tables created.
 std::vector<std::string> write_at(toml::table& t, const std::string& key, const toml::node& value,
                                   const Locator& loc, const std::string& at) {
@@ -1914,8 +2063,11 @@ Study load_study_text(const std::string& text, const std::string& path) {
   const Locator loc(sources, path);
   check_keys(root, "", loc);
   const Sweeps sweeps = read_sweeps(root, loc);  // points into `root`, which stays intact
+  const Samples samples = read_monte_carlo(root, loc, sweeps);
   toml::table base = root;
   base.erase("sweep");
+  base.erase("sample");
+  base.erase("monte_carlo");
 
   for (const auto& [key, region] : sources)
     if (!key.empty() && region.path && *region.path == path) {
@@ -1942,6 +2094,25 @@ Study load_study_text(const std::string& text, const std::string& path) {
                    " runs (the Cartesian product of its axes)");
     count *= axis.points.size();
   }
+  const std::size_t points = count;
+  study.monte_carlo = samples.spec;
+  study.monte_carlo.points = static_cast<int>(points);
+  if (samples.spec.enabled) {
+    for (std::size_t k = 0; k < samples.spec.keys.size(); ++k) {
+      study.swept_keys.push_back(samples.spec.keys[k].key);  // a /summary column each
+      study.key_lines.emplace(samples.spec.keys[k].key, study.line_of(samples.at[k]));
+    }
+    if (samples.spec.samples > kMaxRuns / count)
+      loc.fail("monte_carlo.samples", "monte_carlo.samples",
+               "the study has more than " + std::to_string(kMaxRuns) +
+                   " runs (sweep points x samples)");
+    count *= samples.spec.samples;
+  }
+  const std::size_t per_point = samples.spec.enabled ? samples.spec.samples : 1;
+  const sampling::Sampler sampler =
+      samples.spec.enabled ? sampling::Sampler(samples.spec.seed, samples.spec.samples,
+                                               samples.spec.latin_hypercube, samples.spec.keys)
+                           : sampling::Sampler();
 
   // A sweep stores a coarse grid (50 Hz) and the compact channel set unless the study says
   // otherwise (set in the file, an include, or by an axis).
@@ -1962,11 +2133,13 @@ Study load_study_text(const std::string& text, const std::string& path) {
     RunSpec run;
     run.index = static_cast<int>(r);
     run.id = run_id(r);
+    // Monte Carlo: the samples of one sweep point are contiguous (run = point x N + j).
+    run.point = static_cast<int>(r / per_point);
     toml::table table = base;  // copy: toml++ drops source regions, `sources` keeps them
     Locator run_loc(sources, path);
     // Cartesian index: the first axis varies slowest.
     std::vector<std::size_t> point(sweeps.axes.size());
-    for (std::size_t a = sweeps.axes.size(), rest = r; a-- > 0;) {
+    for (std::size_t a = sweeps.axes.size(), rest = r / per_point; a-- > 0;) {
       point[a] = rest % sweeps.axes[a].points.size();
       rest /= sweeps.axes[a].points.size();
     }
@@ -1983,8 +2156,37 @@ Study load_study_text(const std::string& text, const std::string& path) {
         run.swept.emplace_back(set.key, value_text(*set.value));
       }
     }
-    run.scenario = sweeps.axes.empty() ? study.base : build_scenario(table, run_loc, ctx);
-    run.scenario.name = sweeps.axes.empty() ? study.name : study.name + "/" + run.id;
+    if (samples.spec.enabled) {
+      // The sweep point's table plus this sample's draws, checked like any value of the file.
+      // A draw the loader refuses makes an invalid run with the loader's reason (never a redraw).
+      run.sample = static_cast<int>(r % per_point);
+      toml::table point_table = table;
+      Locator point_loc = run_loc;
+      for (std::size_t k = 0; k < samples.spec.keys.size(); ++k) {
+        const std::string& key = samples.spec.keys[k].key;
+        const double v = sampler.draw(static_cast<std::uint32_t>(run.sample), k);
+        run.draws.push_back(v);
+        run.swept.emplace_back(key, toml_float_text(v));
+        const toml::value<double> node(v);  // copied into the table
+        const std::string note = "drawn by " + samples.at[k] + ": sample " +
+                                 std::to_string(run.sample) + ", " + run.id;
+        const Locator::Place where = loc.at(samples.at[k]);
+        const toml::source_region region = where.region ? *where.region : toml::source_region{};
+        for (const std::string& created :
+             write_at(table, key, node, loc, samples.at[k]))
+          run_loc.inject({created, region, note, true});
+        run_loc.inject({key, region, note});
+      }
+      try {
+        run.scenario = build_scenario(table, run_loc, ctx);
+      } catch (const StudyError& e) {
+        run.invalid = e.what();
+        run.scenario = build_scenario(point_table, point_loc, ctx);
+      }
+    } else {
+      run.scenario = sweeps.axes.empty() ? study.base : build_scenario(table, run_loc, ctx);
+    }
+    run.scenario.name = count == 1 ? study.name : study.name + "/" + run.id;
     study.runs.push_back(std::move(run));
   }
   return study;

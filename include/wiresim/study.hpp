@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include "wiresim/sampling.hpp"
 #include "wiresim/scenario.hpp"
 
 namespace wiresim {
@@ -33,8 +34,28 @@ class StudyError : public std::runtime_error {
 struct RunSpec {
   std::string id;  ///< "run-00042": Cartesian index
   int index = 0;
-  std::vector<std::pair<std::string, std::string>> swept;  ///< (dotted key, value as text)
+  /// (dotted key, value as text): the swept keys, then the drawn keys of a Monte Carlo study
+  /// (shortest round-trip text of the drawn double).
+  std::vector<std::pair<std::string, std::string>> swept;
   Scenario scenario;
+  int point = 0;    ///< the sweep point (Cartesian index of the axes)
+  int sample = -1;  ///< Monte Carlo: the sample index j (the same body at every point); -1 none
+  std::vector<double> draws;  ///< Monte Carlo: one value per sampled key, in [[sample]] order
+  /// Monte Carlo: why the drawn scenario is invalid (the loader's message), "" if it is valid.
+  /// Such a run is recorded with status invalid and this reason, never redrawn; its scenario
+  /// is the sweep point's, without the draws.
+  std::string invalid;
+};
+
+/// The [monte_carlo] table and the [[sample]] tables of a study (docs/monte-carlo.md).
+struct MonteCarloSpec {
+  bool enabled = false;
+  std::uint64_t seed = 0;
+  std::uint32_t samples = 0;
+  bool latin_hypercube = false;
+  double confidence = 0.95;  ///< of the Wilson and Clopper-Pearson intervals
+  std::vector<sampling::SampledKey> keys;
+  int points = 1;  ///< sweep points; runs = points x samples, run index = point * samples + j
 };
 
 struct Study {
@@ -44,6 +65,7 @@ struct Study {
   Scenario base;
   std::vector<std::string> swept_keys;  ///< dotted keys of every sweep axis, in order
   std::vector<RunSpec> runs;            ///< Cartesian product of the axes (1 run if none)
+  MonteCarloSpec monte_carlo;           ///< enabled: every sweep point x N samples
   /// Source line of every key and table that was set, by dotted key ("geometry", "body.mass").
   std::map<std::string, int> key_lines;
   /// Line of a dotted key or, failing that, of its nearest enclosing table; 0 if unknown.

@@ -43,7 +43,7 @@ case $mode in
     ((rc != 0)) || fail "mpirun exited 0 although a rank was killed"
     [[ ! -f $tmp/mpi.h5 ]] || fail "a study file was assembled although a rank died"
     kept=$(find "$tmp/mpi.h5.d" -name 'run-*.h5' | wc -l)
-    total=$("$wiresim" run "$study" --dry-run | head -n 1 | sed 's/.*: \([0-9]*\) runs/\1/')
+    total=$("$wiresim" run "$study" --dry-run | grep -c '^run-')
     echo "killed rank $rank: mpirun exited $rc, $kept of $total run files kept"
     ((kept < total)) || fail "the kill came too late to test anything ($kept of $total done)"
     "${mpi[@]}" "$wiresim" run "$study" -o "$tmp/mpi.h5" --resume >"$tmp/resume.log" 2>&1
