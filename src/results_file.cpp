@@ -32,8 +32,8 @@
 #include <utility>
 #include <vector>
 
-#include "wiresim/monte_carlo.hpp"
 #include "wiresim/fields.hpp"
+#include "wiresim/monte_carlo.hpp"
 #include "wiresim/regressor.hpp"
 #include "wiresim/version.hpp"
 
@@ -1042,8 +1042,9 @@ void write_monte_carlo(const Io& io, hid_t file, const Study& study,
         std::snprintf(buf, sizeof buf, "lognormal(mean=%.17g, sd=%.17g of ln X)", d.mean, d.sd);
         break;
       case sampling::DistributionKind::truncated_normal:
-        std::snprintf(buf, sizeof buf, "truncated_normal(mean=%.17g, sd=%.17g, low=%.17g, high=%.17g)",
-                      d.mean, d.sd, d.low, d.high);
+        std::snprintf(buf, sizeof buf,
+                      "truncated_normal(mean=%.17g, sd=%.17g, low=%.17g, high=%.17g)", d.mean, d.sd,
+                      d.low, d.high);
         break;
     }
     dists.emplace_back(buf);

@@ -1812,15 +1812,16 @@ Samples read_monte_carlo(const toml::table& root, const Locator& loc, const Swee
   if (!n) missing(top, "samples", "(the number of samples N, >= 1)");
   const long long samples = read_integer(*n, top.member("samples"));
   if (samples < 1 || static_cast<unsigned long long>(samples) > kMaxRuns)
-    top.member("samples")
-        .fail("must be in [1, " + std::to_string(kMaxRuns) + "], found " + std::to_string(samples));
+    top.member("samples").fail("must be in [1, " + std::to_string(kMaxRuns) + "], found " +
+                               std::to_string(samples));
   spec.samples = static_cast<std::uint32_t>(samples);
   n = t->get("seed");
   if (!n) missing(top, "seed", "(the study seed, an integer >= 0: the draws are keyed on it)");
   const long long seed = read_integer(*n, top.member("seed"));
   if (seed < 0) top.member("seed").fail("must be >= 0, found " + std::to_string(seed));
   spec.seed = static_cast<std::uint64_t>(seed);
-  if ((n = t->get("latin_hypercube"))) spec.latin_hypercube = read_flag(*n, top.member("latin_hypercube"));
+  if ((n = t->get("latin_hypercube")))
+    spec.latin_hypercube = read_flag(*n, top.member("latin_hypercube"));
   if ((n = t->get("confidence"))) {
     const Cursor cc = top.member("confidence");
     spec.confidence = read_real(*n, cc);
@@ -1857,25 +1858,25 @@ Samples read_monte_carlo(const toml::table& root, const Locator& loc, const Swee
     for (const auto& [p, takes] : params) {
       const toml::node* v = e->get(p);
       if (!takes && v)
-        c.member(p).fail("is not a parameter of a " + dname + " distribution (it takes " +
-                         (normal_like ? (bounded ? "mean, sd, low, high" : "mean, sd")
-                                      : "low, high") +
-                         ")");
+        c.member(p).fail(
+            "is not a parameter of a " + dname + " distribution (it takes " +
+            (normal_like ? (bounded ? "mean, sd, low, high" : "mean, sd") : "low, high") + ")");
       if (takes && !v) {
         if (d.kind == K::truncated_normal && (std::string(p) == "low" || std::string(p) == "high"))
           continue;  // an unbounded side: -inf or +inf
-        missing(c, p, std::string("(") + dname + " takes " +
-                          (normal_like ? (bounded ? "mean, sd, low, high" : "mean, sd of ln X")
-                                       : "low, high") +
-                          ")");
+        missing(c, p,
+                std::string("(") + dname + " takes " +
+                    (normal_like ? (bounded ? "mean, sd, low, high" : "mean, sd of ln X")
+                                 : "low, high") +
+                    ")");
       }
     }
     auto real_of = [&](const char* p, double fallback) {
       const toml::node* v = e->get(p);
       if (!v) return fallback;
       const Cursor pc = c.member(p);
-      if (const auto* f = v->as_floating_point(); f && std::isinf(f->get()) && bounded &&
-                                                  d.kind == K::truncated_normal)
+      if (const auto* f = v->as_floating_point();
+          f && std::isinf(f->get()) && bounded && d.kind == K::truncated_normal)
         return f->get();  // low = -inf, high = inf: one-sided truncation
       return read_real(*v, pc);
     };
@@ -2103,9 +2104,9 @@ Study load_study_text(const std::string& text, const std::string& path) {
       study.key_lines.emplace(samples.spec.keys[k].key, study.line_of(samples.at[k]));
     }
     if (samples.spec.samples > kMaxRuns / count)
-      loc.fail("monte_carlo.samples", "monte_carlo.samples",
-               "the study has more than " + std::to_string(kMaxRuns) +
-                   " runs (sweep points x samples)");
+      loc.fail(
+          "monte_carlo.samples", "monte_carlo.samples",
+          "the study has more than " + std::to_string(kMaxRuns) + " runs (sweep points x samples)");
     count *= samples.spec.samples;
   }
   const std::size_t per_point = samples.spec.enabled ? samples.spec.samples : 1;
@@ -2168,12 +2169,11 @@ Study load_study_text(const std::string& text, const std::string& path) {
         run.draws.push_back(v);
         run.swept.emplace_back(key, toml_float_text(v));
         const toml::value<double> node(v);  // copied into the table
-        const std::string note = "drawn by " + samples.at[k] + ": sample " +
-                                 std::to_string(run.sample) + ", " + run.id;
+        const std::string note =
+            "drawn by " + samples.at[k] + ": sample " + std::to_string(run.sample) + ", " + run.id;
         const Locator::Place where = loc.at(samples.at[k]);
         const toml::source_region region = where.region ? *where.region : toml::source_region{};
-        for (const std::string& created :
-             write_at(table, key, node, loc, samples.at[k]))
+        for (const std::string& created : write_at(table, key, node, loc, samples.at[k]))
           run_loc.inject({created, region, note, true});
         run_loc.inject({key, region, note});
       }

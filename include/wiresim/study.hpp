@@ -40,11 +40,11 @@ struct RunSpec {
   Scenario scenario;
   int point = 0;    ///< the sweep point (Cartesian index of the axes)
   int sample = -1;  ///< Monte Carlo: the sample index j (the same body at every point); -1 none
-  std::vector<double> draws;  ///< Monte Carlo: one value per sampled key, in [[sample]] order
+  std::vector<double> draws{};  ///< Monte Carlo: one value per sampled key, in [[sample]] order
   /// Monte Carlo: why the drawn scenario is invalid (the loader's message), "" if it is valid.
   /// Such a run is recorded with status invalid and this reason, never redrawn; its scenario
   /// is the sweep point's, without the draws.
-  std::string invalid;
+  std::string invalid{};
 };
 
 /// The [monte_carlo] table and the [[sample]] tables of a study (docs/monte-carlo.md).

@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
 #include "wiresim/fields.hpp"
+#include "wiresim/monte_carlo.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
@@ -157,6 +159,37 @@ void print_summary_table(const std::vector<RunSummary>& runs,
   }
 }
 
+// The per-point statistics of a Monte Carlo study (the same numbers as /monte_carlo/statistics).
+void print_monte_carlo(const Study& study, const std::vector<RunSummary>& summaries) {
+  const MonteCarloSpec& mc = study.monte_carlo;
+  const auto stats = monte_carlo_statistics(study, summaries);
+  const int pct = static_cast<int>(std::lround(100 * mc.confidence));
+  std::printf("\nMonte Carlo: %u samples x %d sweep points, seed %llu, %s; intervals at %d %%\n",
+              mc.samples, mc.points, static_cast<unsigned long long>(mc.seed),
+              mc.latin_hypercube ? "Latin hypercube" : "plain sampling", pct);
+  for (const auto& ps : stats) {
+    std::string swept;
+    for (const auto& [k, v] : ps.swept) swept += " " + k + "=" + v;
+    std::printf("\npoint %d%s: %d samples, %d invalid, %d ok, %d failed\n", ps.point, swept.c_str(),
+                ps.samples, ps.invalid, ps.ok, ps.failed);
+    std::printf("  %-14s %11s %11s %11s %11s %11s  (runs ok)\n", "error", "mean", "q05", "q50",
+                "q95", "max");
+    for (const auto& e : ps.errors)
+      std::printf("  %-14s %11.3e %11.3e %11.3e %11.3e %11.3e  %d %s\n", e.name.c_str(), e.mean,
+                  e.quantiles[0], e.quantiles[2], e.quantiles[4], e.max, e.runs, e.unit.c_str());
+    std::printf("  %-14s %12s %9s  %-22s %s\n", "limit broken", "runs", "p", "Wilson",
+                "Clopper-Pearson");
+    for (const auto& l : ps.limits) {
+      char counts[32], w[48], cp[48];
+      std::snprintf(counts, sizeof counts, "%d/%d", l.broken, l.runs);
+      std::snprintf(w, sizeof w, "[%.4f, %.4f]", l.wilson.lower, l.wilson.upper);
+      std::snprintf(cp, sizeof cp, "[%.4f, %.4f]", l.clopper_pearson.lower,
+                    l.clopper_pearson.upper);
+      std::printf("  %-14s %12s %9.4f  %-22s %s\n", l.name.c_str(), counts, l.fraction, w, cp);
+    }
+  }
+}
+
 int cmd_run(const std::string& path, std::string output, bool dry_run, bool resume, int threads,
             bool quiet, bool progress, const std::string& shard, const std::string& command_line) {
   const Study study = load(path);
@@ -224,6 +257,8 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
         rep.wall_time, rep.work_dir.c_str(), rep.work_dir.c_str(), path.c_str(), output.c_str());
     return rep.failed > 0 ? 3 : 0;
   }
+  if (study.monte_carlo.enabled && rep.summaries.size() == study.runs.size())
+    print_monte_carlo(study, rep.summaries);
   std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
               rep.failed, rep.wall_time, rep.output.c_str());
   return rep.failed > 0 ? 3 : 0;

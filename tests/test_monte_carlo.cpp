@@ -1,0 +1,279 @@
+// Monte Carlo studies: [[sample]] tables crossed with sweeps, paired and keyed draws, invalid
+// draws recorded with their reason, bad tables refused with file, key and line, the draws at
+// 1 and 2 threads, and the per-point statistics.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include "wiresim/batch.hpp"
+#include "wiresim/monte_carlo.hpp"
+#include "wiresim/results_file.hpp"
+#include "wiresim/sampling.hpp"
+#include "wiresim/study.hpp"
+
+namespace fs = std::filesystem;
+
+namespace wiresim {
+namespace {
+
+// Lines: [monte_carlo] at 10, the first [[sample]] at 14, the second at 19, [[sweep]] at 24.
+const char* kHead = R"([study]
+name = "mc"
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [1.0, 1.5, 1.0, 0.02, 0.05, 0.1]
+duration = 1.0
+[solver]
+horizon = 1.0
+
+[monte_carlo]
+samples = 4
+seed = 7
+
+[[sample]]
+key = "body.mass"
+distribution = "normal"
+mean = 8.0
+sd = 1.0
+)";
+
+std::string study_text(const std::string& second_sample, const std::string& extra = "") {
+  return std::string(kHead) + second_sample + R"(
+[[sweep]]
+key = "controller.kind"
+values = ["adaptive", "robust"]
+)" + extra;
+}
+
+const std::string kWeight = R"(
+[[sample]]
+key = "loads.body_weight"
+distribution = "truncated_normal"
+mean = 700.0
+sd = 150.0
+low = 400.0
+)";
+
+TEST(MonteCarlo, EverySweepPointTimesNSamplesWithPairedKeyedDraws) {
+  const Study s = load_study_text(study_text(kWeight), "mc.toml");
+  ASSERT_TRUE(s.monte_carlo.enabled);
+  ASSERT_EQ(s.runs.size(), 8u);  // 2 points x 4 samples, samples innermost
+  const sampling::Sampler direct(7, 4, false, s.monte_carlo.keys);
+  for (const RunSpec& r : s.runs) {
+    EXPECT_EQ(r.point, r.index / 4);
+    EXPECT_EQ(r.sample, r.index % 4);
+    ASSERT_EQ(r.draws.size(), 2u);
+    // Keyed on (seed, sample, key): the same body at both points, and the Sampler's value.
+    EXPECT_EQ(r.draws, s.runs[r.sample].draws);
+    EXPECT_EQ(r.draws[0], direct.draw(r.sample, 0));
+    EXPECT_EQ(r.draws[1], direct.draw(r.sample, 1));
+    // The scenario holds the draws; the recorded text reads back to the same double.
+    EXPECT_EQ(r.scenario.body.mass, r.draws[0]);
+    EXPECT_EQ(r.scenario.loads.body_weight, r.draws[1]);
+    ASSERT_EQ(r.swept.size(), 3u);
+    EXPECT_EQ(r.swept[1].first, "body.mass");
+    EXPECT_EQ(std::strtod(r.swept[1].second.c_str(), nullptr), r.draws[0]);
+    EXPECT_GE(r.draws[1], 400.0);  // the truncation
+    EXPECT_TRUE(r.invalid.empty());
+  }
+  EXPECT_EQ(s.swept_keys,
+            (std::vector<std::string>{"controller.kind", "body.mass", "loads.body_weight"}));
+  // Another seed changes every draw; the same text reproduces them.
+  std::string other = study_text(kWeight);
+  other.replace(other.find("seed = 7"), 8, "seed = 8");
+  const Study s8 = load_study_text(other, "mc.toml");
+  const Study s7 = load_study_text(study_text(kWeight), "mc.toml");
+  for (std::size_t i = 0; i < s.runs.size(); ++i) {
+    EXPECT_EQ(s7.runs[i].draws, s.runs[i].draws);
+    EXPECT_NE(s8.runs[i].draws[0], s.runs[i].draws[0]);
+    EXPECT_NE(s8.runs[i].draws[1], s.runs[i].draws[1]);
+  }
+}
+
+TEST(MonteCarlo, InvalidDrawIsAnInvalidRunWithTheLoadersReasonNeverRedrawn) {
+  std::string text = study_text("");
+  text.replace(text.find("samples = 4"), 11, "samples = 40");
+  text.replace(text.find("sd = 1.0"), 8, "sd = 8.0");  // N(8, 8²): P(mass <= 0) = 16 %
+  const Study s = load_study_text(text, "mc.toml");
+  int negative = 0, invalid = 0;
+  for (const RunSpec& r : s.runs) {
+    negative += r.draws[0] <= 0.0;
+    if (!r.invalid.empty()) {
+      ++invalid;
+      EXPECT_LE(r.draws[0], 0.0);
+      EXPECT_NE(r.invalid.find("body.mass"), std::string::npos) << r.invalid;
+      EXPECT_NE(r.invalid.find("must be > 0"), std::string::npos) << r.invalid;
+      EXPECT_EQ(r.scenario.body.mass, s.base.body.mass);  // the point's scenario, no draws
+    }
+  }
+  EXPECT_GT(negative, 0) << "the test needs some negative draws";
+  EXPECT_EQ(invalid, negative);
+
+  // The batch records them as invalid runs, with the reason; the others run.
+  const fs::path dir = fs::path(::testing::TempDir()) / ("wiresim_mc_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  BatchOptions opt;
+  opt.output = (dir / "mc.h5").string();
+  opt.threads = 2;
+  const BatchReport rep = run_study(s, opt);
+  ASSERT_EQ(rep.summaries.size(), s.runs.size());
+  int recorded = 0;
+  for (std::size_t i = 0; i < s.runs.size(); ++i) {
+    const bool bad = !s.runs[i].invalid.empty();
+    EXPECT_EQ(rep.summaries[i].status == RunStatus::invalid, bad) << s.runs[i].id;
+    if (bad) {
+      EXPECT_EQ(rep.summaries[i].message, s.runs[i].invalid);
+      ++recorded;
+    }
+  }
+  EXPECT_EQ(recorded, invalid);
+  // And the per-point statistics count them apart.
+  const auto stats = monte_carlo_statistics(s, rep.summaries);
+  ASSERT_EQ(stats.size(), 2u);
+  EXPECT_EQ(stats[0].invalid + stats[1].invalid, invalid);
+  EXPECT_EQ(stats[0].limits[0].runs, 40 - stats[0].invalid);
+  fs::remove_all(dir);
+}
+
+StudyError error_of(const std::string& text) {
+  try {
+    load_study_text(text, "bad.toml");
+  } catch (const StudyError& e) {
+    return e;
+  }
+  ADD_FAILURE() << "expected a StudyError for:\n" << text;
+  return StudyError("", 0, 0, "", "no error");
+}
+
+void expect_error(const std::string& text, int line, const std::string& key,
+                  const std::string& part) {
+  const StudyError e = error_of(text);
+  EXPECT_EQ(e.file(), "bad.toml") << e.what();
+  EXPECT_EQ(e.line(), line) << e.what();
+  EXPECT_EQ(e.key(), key) << e.what();
+  EXPECT_NE(std::string(e.what()).find(part), std::string::npos)
+      << "message: " << e.what() << "\nexpected to contain: " << part;
+}
+
+TEST(MonteCarlo, BadSampleTablesAreRefusedWithFileKeyAndLine) {
+  auto second = [](const std::string& body) { return "\n[[sample]]\n" + body; };
+  // The second [[sample]] starts at line 20 (its key line 21, then 22, 23, ...).
+  expect_error(study_text(second("key = \"body.mas\"\ndistribution = \"normal\"\n")), 21,
+               "sample[1].key", "'body.mas' is not a study key; did you mean 'body.mass'?");
+  expect_error(study_text(second("key = \"loads.body_weight\"\ndistribution = \"gauss\"\n")), 22,
+               "sample[1].distribution", "unknown distribution 'gauss'; one of: uniform");
+  expect_error(
+      study_text(second("key = \"loads.body_weight\"\ndistribution = \"normal\"\nmean = 1.0\n")),
+      20, "sample[1].sd", "missing required key 'sample[1].sd'");
+  expect_error(study_text(second("key = \"loads.body_weight\"\ndistribution = \"normal\"\n"
+                                 "mean = 1.0\nsd = 2.0\nlow = 0.0\n")),
+               25, "sample[1].low", "is not a parameter of a normal distribution");
+  expect_error(study_text(second("key = \"loads.body_weight\"\ndistribution = \"uniform\"\n"
+                                 "low = 5.0\nhigh = 1.0\n")),
+               20, "sample[1]", "low must be less than high");
+  expect_error(study_text(second("key = \"loads.body_weight\"\ndistribution = \"normal\"\n"
+                                 "mean = 1.0\nsd = -2.0\n")),
+               20, "sample[1]", "sd must be positive");
+  expect_error(study_text(second("key = \"body.mass\"\ndistribution = \"normal\"\n"
+                                 "mean = 1.0\nsd = 2.0\n")),
+               21, "sample[1].key", "'body.mass' is sampled twice");
+  expect_error(study_text(second("key = \"controller.kind\"\ndistribution = \"normal\"\n"
+                                 "mean = 1.0\nsd = 2.0\n")),
+               21, "sample[1].key", "does not hold a number");
+  expect_error(study_text(second("key = \"study.name\"\ndistribution = \"normal\"\n"
+                                 "mean = 1.0\nsd = 2.0\n")),
+               21, "sample[1].key", "cannot be sampled");
+  // A key both swept and sampled.
+  std::string swept = study_text("");
+  swept.replace(swept.find("\"body.mass\""), 11, "\"controller.kind\"");
+  expect_error(swept, 15, "sample[0].key", "does not hold a number");
+  std::string both = study_text("", "[[sweep]]\nkey = \"body.mass\"\nvalues = [1.0, 2.0]\n");
+  expect_error(both, 15, "sample[0].key", "is swept by sweep[");
+  // [monte_carlo] itself.
+  std::string no_seed = study_text("");
+  no_seed.erase(no_seed.find("seed = 7\n"), 9);
+  expect_error(no_seed, 10, "monte_carlo.seed", "missing required key 'monte_carlo.seed'");
+  std::string zero = study_text("");
+  zero.replace(zero.find("samples = 4"), 11, "samples = 0");
+  expect_error(zero, 11, "monte_carlo.samples", "must be in [1, 100000], found 0");
+  std::string no_table = study_text("");
+  no_table.erase(no_table.find("[monte_carlo]"),
+                 std::string("[monte_carlo]\nsamples = 4\nseed = 7\n").size());
+  expect_error(no_table, 11, "monte_carlo", "[[sample]] tables need a [monte_carlo] table");
+  expect_error(std::string(kHead).substr(0, std::string(kHead).find("[[sample]]")), 10,
+               "monte_carlo", "has no [[sample]] tables");
+}
+
+TEST(MonteCarlo, DrawsAndFilesAreTheSameAtOneAndTwoThreads) {
+  const Study s = load_study_text(study_text(kWeight), "mc.toml");
+  const fs::path dir = fs::path(::testing::TempDir()) / ("wiresim_mct_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  BatchOptions one, two;
+  one.output = (dir / "one.h5").string();
+  one.threads = 1;
+  two.output = (dir / "two.h5").string();
+  two.threads = 2;
+  run_study(s, one);
+  run_study(s, two);
+  const StudyFileContents a = read_study_file(one.output), b = read_study_file(two.output);
+  ASSERT_EQ(a.swept.size(), s.runs.size());
+  EXPECT_EQ(a.swept, b.swept);  // the drawn values as recorded
+  for (std::size_t i = 0; i < s.runs.size(); ++i) {
+    EXPECT_EQ(a.runs[i].metrics.rms_position, b.runs[i].metrics.rms_position);
+    EXPECT_EQ(std::strtod(a.swept[i][1].second.c_str(), nullptr), s.runs[i].draws[0]);
+  }
+  fs::remove_all(dir);
+}
+
+TEST(MonteCarlo, StatisticsCountEachLimitOverSimulatedRunsAndErrorsOverOkRuns) {
+  std::string text = study_text("");
+  text.replace(text.find("samples = 4"), 11, "samples = 20");
+  const Study s = load_study_text(text, "mc.toml");
+  std::vector<RunSummary> sums(s.runs.size());
+  for (std::size_t i = 0; i < sums.size(); ++i) {
+    sums[i].metrics.rms_position = 0.001 * static_cast<double>(i % 20);  // 0 .. 0.019
+    if (i < 20) {  // point 0: 3 slack, 1 trolley stop, 2 pitch guard, 1 invalid
+      if (i < 3) sums[i].assumptions.wires_pulling = false;
+      if (i == 3) sums[i].assumptions.trolleys_on_rails = false;
+      if (i == 4 || i == 5) sums[i].status = RunStatus::pitch_guard;
+      if (i == 6) sums[i].status = RunStatus::invalid;
+    }
+  }
+  const auto stats = monte_carlo_statistics(s, sums);
+  ASSERT_EQ(stats.size(), 2u);
+  const PointStatistics& p0 = stats[0];
+  EXPECT_EQ(p0.swept,
+            (std::vector<std::pair<std::string, std::string>>{{"controller.kind", "adaptive"}}));
+  EXPECT_EQ(p0.samples, 20);
+  EXPECT_EQ(p0.invalid, 1);
+  EXPECT_EQ(p0.failed, 2);
+  EXPECT_EQ(p0.ok, 17);
+  ASSERT_EQ(p0.limits.size(), 3u);
+  EXPECT_EQ(p0.limits[0].name, "slack");
+  EXPECT_EQ(p0.limits[0].broken, 3);
+  EXPECT_EQ(p0.limits[0].runs, 19);
+  EXPECT_EQ(p0.limits[0].wilson.upper, sampling::wilson_interval(3, 19).upper);
+  EXPECT_EQ(p0.limits[0].clopper_pearson.lower, sampling::clopper_pearson_interval(3, 19).lower);
+  EXPECT_EQ(p0.limits[1].broken, 1);
+  EXPECT_EQ(p0.limits[2].broken, 2);
+  // Errors over the 17 ok runs: rms_position 0, 0.001, 0.002, 0.003, 0.007, ..., 0.019.
+  const ErrorStatistics& e = p0.errors[0];
+  EXPECT_EQ(e.name, "rms_position");
+  EXPECT_EQ(e.runs, 17);
+  EXPECT_NEAR(e.mean, (0.19 - 0.004 - 0.005 - 0.006) / 17, 1e-15);
+  EXPECT_NEAR(e.quantiles[2], 0.011, 1e-15);  // the median, 9th of 17
+  EXPECT_EQ(e.max, 0.019);
+  // Point 1: nothing broken, a nonzero upper bound all the same.
+  EXPECT_EQ(stats[1].limits[0].broken, 0);
+  EXPECT_EQ(stats[1].limits[0].wilson.lower, 0.0);
+  EXPECT_GT(stats[1].limits[0].wilson.upper, 0.1);
+}
+
+}  // namespace
+}  // namespace wiresim
