@@ -41,6 +41,9 @@ if(WIRESIM_MPI)
   add_test(NAME MPI.KilledRankThenResumeGivesTheSameFile
     COMMAND ${WIRESIM_MPI_STUDY_TEST} resume $<TARGET_FILE:wiresim> ${MPIEXEC_EXECUTABLE}
             ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_kill_study.toml)
+  add_test(NAME MPI.MonteCarloDrawsAtTwoRanksGiveTheSingleProcessFile
+    COMMAND ${WIRESIM_MPI_STUDY_TEST} same $<TARGET_FILE:wiresim> ${MPIEXEC_EXECUTABLE}
+            ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_mc_study.toml)
   set_tests_properties(MPI.TwoRanksGiveTheSingleProcessFile MPI.KilledRankThenResumeGivesTheSameFile
-    PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+    MPI.MonteCarloDrawsAtTwoRanksGiveTheSingleProcessFile PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
