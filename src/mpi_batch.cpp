@@ -9,11 +9,10 @@
 #include <optional>
 #include <stdexcept>
 
+#include "wiresim/batch.hpp"
 #include "wiresim/mpi.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/schedule.hpp"
-#include "wiresim/simulation.hpp"
-#include "wiresim/work_dir.hpp"
 
 namespace wiresim::mpi {
 
@@ -23,41 +22,6 @@ namespace {
 
 std::string run_file(const std::string& dir, const RunSpec& spec) {
   return dir + "/" + spec.id + ".h5";
-}
-
-// One run; nothing escapes (a failure is a run with its status and reason).
-RunResult simulate_run(const RunSpec& spec) {
-  RunResult r;
-  try {
-    // A Monte Carlo draw the loader refused: recorded with its reason, never redrawn.
-    if (!spec.invalid.empty()) throw std::invalid_argument(spec.invalid);
-    RunOptions ro;
-    ro.id = spec.id;
-    r = simulate(spec.scenario, ro);
-  } catch (const std::exception& e) {
-    r = RunResult{};
-    r.summary.id = spec.id;
-    r.summary.status = RunStatus::invalid;
-    r.summary.message = e.what();
-  } catch (...) {
-    r = RunResult{};
-    r.summary.id = spec.id;
-    r.summary.status = RunStatus::invalid;
-    r.summary.message = "unknown exception";
-  }
-  return r;
-}
-
-std::string duration_text(double s) {
-  char buf[32];
-  if (s < 60)
-    std::snprintf(buf, sizeof buf, "%.0fs", s);
-  else if (s < 3600)
-    std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
-  else
-    std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600),
-                  static_cast<int>(s / 60) % 60);
-  return buf;
 }
 
 }  // namespace
@@ -73,32 +37,18 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
   rep.work_dir = work_directory(opt.output);
   const Provenance prov = make_provenance(study, opt.command_line);
 
-  // Rank 0 plans: the work directory, what is already done, the order of the rest.
+  // Rank 0 plans (plan_study: the work directory, what --resume reuses, every .part removed
+  // before any rank runs) and orders the rest, most expensive first.
   std::string error;
   std::vector<int> order;
   int reused_failed = 0;
   if (root) {
     try {
-      const fs::path parent = fs::path(opt.output).parent_path();
-      if (!parent.empty()) fs::create_directories(parent);
-      prepare_work_directory(rep.work_dir, study.text, prov.study_hash, opt.resume);
-      std::vector<int> todo;
-      for (std::size_t i = 0; i < study.runs.size(); ++i) {
-        const std::string f = run_file(rep.work_dir, study.runs[i]);
-        bool done = false;
-        if (opt.resume && fs::exists(f)) {
-          try {
-            reused_failed += read_run_summary(f).status != RunStatus::ok ? 1 : 0;
-            done = true;
-            ++rep.reused;
-          } catch (const std::exception&) {
-            fs::remove(f);  // unreadable: run it again
-          }
-        }
-        fs::remove(f + ".part");  // a writer killed mid-file (every rank's: none runs yet)
-        if (!done) todo.push_back(static_cast<int>(i));
-      }
-      order = order_by_predicted_cost(study, todo);
+      const BatchPlan plan = plan_study(study, opt);
+      rep.reused = plan.reused;
+      for (const auto& s : plan.summaries)
+        if (s && s->status != RunStatus::ok) ++reused_failed;
+      order = order_by_predicted_cost(study, plan.todo);
     } catch (const std::exception& e) {
       error = e.what();
     }
@@ -113,15 +63,15 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
   WorkQueue::Progress progress;
   if (root && opt.progress)
     progress = [&](int completed, int failed) {
-      const double el =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-      const double rate = completed / std::max(el, 1e-9);
-      std::fprintf(stderr,
-                   "[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left "
-                   "(%d ranks)\n",
-                   completed + rep.reused, rep.total, rep.reused, failed + reused_failed, rate,
-                   duration_text((n_todo - completed) / std::max(rate, 1e-9)).c_str(),
-                   session.size());
+      BatchProgress p;
+      p.done = completed + rep.reused;
+      p.total = rep.total;
+      p.reused = rep.reused;
+      p.failed = failed + reused_failed;
+      p.elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+      p.runs_per_second = completed / std::max(p.elapsed, 1e-9);
+      p.seconds_left = (n_todo - completed) / std::max(p.runs_per_second, 1e-9);
+      opt.progress(p);
     };
 
   // Every rank: take runs until none is left, write each run file as it completes.
@@ -135,7 +85,7 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
       int i = queue.next();
       while (i >= 0) {
         const RunSpec& spec = study.runs[i];
-        const RunResult r = simulate_run(spec);
+        const RunResult r = execute_run(spec);
         try {
           std::lock_guard lock(writer);
           write_run_file(run_file(rep.work_dir, spec), spec, r, prov);

@@ -4,7 +4,9 @@ include(GoogleTest)
 # Every tests/test_*.cpp is part of one test executable; each TEST is its own CTest test.
 file(GLOB WIRESIM_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
 add_executable(wiresim_tests ${WIRESIM_TEST_SOURCES})
-target_link_libraries(wiresim_tests PRIVATE wiresim_lib GTest::gtest GTest::gtest_main)
+target_link_libraries(wiresim_tests PRIVATE wiresim_lib hdf5::hdf5 GTest::gtest GTest::gtest_main)
+# test_sampling runs its draws on OpenMP threads (batch links OpenMP privately).
+target_link_libraries(wiresim_tests PRIVATE OpenMP::OpenMP_CXX)
 target_compile_definitions(wiresim_tests PRIVATE
   WIRESIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   WIRESIM_BINARY="$<TARGET_FILE:wiresim>")
@@ -47,3 +49,26 @@ if(WIRESIM_MPI)
   set_tests_properties(MPI.TwoRanksGiveTheSingleProcessFile MPI.KilledRankThenResumeGivesTheSameFile
     MPI.MonteCarloDrawsAtTwoRanksGiveTheSingleProcessFile PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
+
+# Python tests (tests/python): the results reader and the plotting scripts, run by Debian's
+# /usr/bin/python3 (h5py, numpy, pandas, matplotlib; scripts/install-deps.sh) with the Agg
+# backend, over a small study each test writes with the wiresim built here. No network.
+set(WIRESIM_PYTHON_ENV
+  "WIRESIM_BINARY=$<TARGET_FILE:wiresim>" "WIRESIM_SOURCE_DIR=${CMAKE_SOURCE_DIR}" "MPLBACKEND=Agg")
+set(WIRESIM_PYTHON_TESTS
+  "results_reader|test_results_reader.py"
+  "plot_errors|test_plots.py PlotErrors"
+  "plot_summary|test_plots.py PlotSummary Palette TheChecksThemselves"
+  "plot_run|test_plots.py PlotRun"
+  "docs_example|test_docs_example.py")
+foreach(entry IN LISTS WIRESIM_PYTHON_TESTS)
+  string(REPLACE "|" ";" parts "${entry}")
+  list(GET parts 0 name)
+  list(GET parts 1 command)
+  separate_arguments(command UNIX_COMMAND "${command}")
+  list(POP_FRONT command script)
+  add_test(NAME python.${name}
+           COMMAND ${CMAKE_COMMAND} -E env ${WIRESIM_PYTHON_ENV}
+                   /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/${script} ${command})
+  set_tests_properties(python.${name} PROPERTIES TIMEOUT 300 LABELS python)
+endforeach()
