@@ -13,6 +13,7 @@ option(WIRESIM_BUILD_TESTS "Build the test suite" ON)
 option(WIRESIM_BUILD_BENCHMARKS "Build the benchmarks" OFF)
 option(WIRESIM_BUILD_TUNER "Build the Ceres gain tuner" ON)
 option(WIRESIM_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(WIRESIM_MPI "Build the MPI executor (OpenMPI; mpirun/srun wiresim run STUDY)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -57,6 +58,11 @@ target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/gene
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
 target_compile_definitions(wiresim_core PUBLIC EIGEN_MPL2_ONLY EIGEN_DONT_PARALLELIZE)
 
+# Monte Carlo sampling: counter-based draws, inverse-CDF transforms, binomial intervals
+# (standard library only; docs/monte-carlo.md). Used by io (study.hpp) and below.
+add_library(wiresim_sampling src/sampling.cpp)
+target_include_directories(wiresim_sampling PUBLIC include)
+
 # The layers (docs/architecture.md): core (Eigen) -> sim (SUNDIALS) -> io (toml++, HDF5) ->
 # batch (OpenMP) -> tune (Ceres) -> cli (CLI11). Each links only the layer below it and its own
 # third-party library; tests/layering checks this (ctest Layering.*).
@@ -76,12 +82,14 @@ target_link_libraries(wiresim_sim PUBLIC wiresim_core
 add_library(wiresim_io
   src/study.cpp
   src/results_file.cpp
+  src/monte_carlo.cpp
 )
 add_dependencies(wiresim_io wiresim_version)
-target_link_libraries(wiresim_io PUBLIC wiresim_sim PRIVATE tomlplusplus::tomlplusplus hdf5::hdf5)
+target_link_libraries(wiresim_io PUBLIC wiresim_sim wiresim_sampling
+  PRIVATE tomlplusplus::tomlplusplus hdf5::hdf5)
 
 # batch: planning, executing (OpenMP executor) and writing a study's runs.
-add_library(wiresim_batch src/batch.cpp)
+add_library(wiresim_batch src/batch.cpp src/schedule.cpp src/work_dir.cpp)
 target_link_libraries(wiresim_batch PUBLIC wiresim_io PRIVATE OpenMP::OpenMP_CXX)
 
 # Everything below the tuner and the CLI, under its former name.
@@ -97,10 +105,22 @@ if(WIRESIM_BUILD_TUNER)
   target_compile_definitions(wiresim_tune PUBLIC WIRESIM_HAVE_TUNER=1)
 endif()
 
+# The MPI executor: dynamic scheduling over ranks (docs/batch.md, "MPI").
+if(WIRESIM_MPI)
+  find_package(MPI REQUIRED COMPONENTS C)
+  add_library(wiresim_mpi src/mpi.cpp src/mpi_batch.cpp)
+  target_link_libraries(wiresim_mpi PUBLIC wiresim_batch MPI::MPI_C PRIVATE OpenMP::OpenMP_CXX)
+  # The C API only (no deprecated C++ bindings from <mpi.h>).
+  target_compile_definitions(wiresim_mpi PUBLIC WIRESIM_HAVE_MPI=1 OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
+endif()
+
 add_executable(wiresim src/cli/main.cpp)
 target_link_libraries(wiresim PRIVATE wiresim_batch CLI11::CLI11)
 if(WIRESIM_BUILD_TUNER)
   target_link_libraries(wiresim PRIVATE wiresim_tune)
+endif()
+if(WIRESIM_MPI)
+  target_link_libraries(wiresim PRIVATE wiresim_mpi)
 endif()
 
 if(WIRESIM_BUILD_TESTS)

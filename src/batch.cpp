@@ -17,6 +17,7 @@
 
 #include "wiresim/results_file.hpp"
 #include "wiresim/simulation.hpp"
+#include "wiresim/work_dir.hpp"
 
 namespace wiresim {
 
@@ -64,18 +65,6 @@ std::string run_file(const std::string& dir, const RunSpec& spec) {
   return dir + "/" + spec.id + ".h5";
 }
 
-// Writes `text` to `path + ".part"`, then renames it: readers see the whole file or none.
-void write_text_atomically(const std::string& path, const std::string& text) {
-  const std::string part = path + ".part";
-  {
-    std::ofstream f(part, std::ios::binary | std::ios::trunc);
-    f << text;
-    f.flush();
-    if (!f) throw std::runtime_error("cannot write " + part);
-  }
-  fs::rename(part, path);
-}
-
 }  // namespace
 
 BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
@@ -86,28 +75,11 @@ BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
   plan.work_dir = work_directory(opt.output);
   const std::string hash = make_provenance(study, opt.command_line).study_hash;
 
-  // The work directory: created, or (resume) checked to belong to the same study text.
   const fs::path out_parent = fs::path(opt.output).parent_path();
   if (!out_parent.empty()) fs::create_directories(out_parent);
-  const std::string hash_file = plan.work_dir + "/study.hash";
-  // study.hash is written (atomically) before any run starts, so a work directory without it
-  // holds no run file: one killed right after it was created. It is simply taken over.
-  if (fs::exists(plan.work_dir) && fs::exists(hash_file)) {
-    std::ifstream h(hash_file);
-    std::string old;
-    std::getline(h, old);
-    if (!opt.resume)
-      throw std::runtime_error(plan.work_dir +
-                               " exists (an interrupted run of a study?): pass --resume to "
-                               "finish it, or remove it to start again");
-    if (old != hash)
-      throw std::runtime_error(plan.work_dir + " belongs to another study (hash " + old +
-                               ", this study " + hash + "): remove it to start again");
-  } else {
-    fs::create_directories(plan.work_dir);
-    write_text_atomically(plan.work_dir + "/study.toml", study.text);
-    write_text_atomically(hash_file, hash + "\n");
-  }
+  // Created, or (resume) checked to belong to the same study text; safe when several shards
+  // or ranks do it at once (work_dir.hpp).
+  prepare_work_directory(plan.work_dir, study.text, hash, opt.resume);
 
   // What is already done (a run file exists only once it was closed and renamed).
   plan.done.assign(study.runs.size(), 0);
@@ -140,6 +112,8 @@ BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
 RunResult execute_run(const RunSpec& spec) {
   RunResult r;
   try {
+    // A Monte Carlo draw the loader refused: recorded with its reason, never redrawn.
+    if (!spec.invalid.empty()) throw std::invalid_argument(spec.invalid);
     RunOptions ro;
     ro.id = spec.id;
     r = simulate(spec.scenario, ro);

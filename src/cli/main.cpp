@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -13,10 +14,17 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
 #include "wiresim/fields.hpp"
+#include "wiresim/monte_carlo.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/version.hpp"
+#ifdef WIRESIM_HAVE_MPI
+#include <cstdlib>
+#include <memory>
+
+#include "wiresim/mpi.hpp"
+#endif
 #ifdef WIRESIM_HAVE_TUNER
 #include <fstream>
 
@@ -28,6 +36,19 @@ namespace {
 using namespace wiresim;
 
 std::atomic<bool> g_stop{false};
+
+#ifdef WIRESIM_HAVE_MPI
+// Set when an MPI launcher started this process (mpirun, srun): `run` goes over every rank.
+std::unique_ptr<wiresim::mpi::Session> g_mpi;
+#endif
+// Whether this process prints (under MPI: rank 0 only).
+bool prints() {
+#ifdef WIRESIM_HAVE_MPI
+  return !g_mpi || g_mpi->rank() == 0;
+#else
+  return true;
+#endif
+}
 
 // The first SIGINT stops the study after the runs in flight (the work directory stays
 // resumable); a second one kills at once (SIG_DFL), which is just as safe for the run files.
@@ -150,6 +171,37 @@ void print_summary_table(const std::vector<RunSummary>& runs,
   }
 }
 
+// The per-point statistics of a Monte Carlo study (the same numbers as /monte_carlo/statistics).
+void print_monte_carlo(const Study& study, const std::vector<RunSummary>& summaries) {
+  const MonteCarloSpec& mc = study.monte_carlo;
+  const auto stats = monte_carlo_statistics(study, summaries);
+  const int pct = static_cast<int>(std::lround(100 * mc.confidence));
+  std::printf("\nMonte Carlo: %u samples x %d sweep points, seed %llu, %s; intervals at %d %%\n",
+              mc.samples, mc.points, static_cast<unsigned long long>(mc.seed),
+              mc.latin_hypercube ? "Latin hypercube" : "plain sampling", pct);
+  for (const auto& ps : stats) {
+    std::string swept;
+    for (const auto& [k, v] : ps.swept) swept += " " + k + "=" + v;
+    std::printf("\npoint %d%s: %d samples, %d invalid, %d ok, %d failed\n", ps.point, swept.c_str(),
+                ps.samples, ps.invalid, ps.ok, ps.failed);
+    std::printf("  %-14s %11s %11s %11s %11s %11s  (runs ok)\n", "error", "mean", "q05", "q50",
+                "q95", "max");
+    for (const auto& e : ps.errors)
+      std::printf("  %-14s %11.3e %11.3e %11.3e %11.3e %11.3e  %d %s\n", e.name.c_str(), e.mean,
+                  e.quantiles[0], e.quantiles[2], e.quantiles[4], e.max, e.runs, e.unit.c_str());
+    std::printf("  %-14s %12s %9s  %-22s %s\n", "limit broken", "runs", "p", "Wilson",
+                "Clopper-Pearson");
+    for (const auto& l : ps.limits) {
+      char counts[32], w[48], cp[48];
+      std::snprintf(counts, sizeof counts, "%d/%d", l.broken, l.runs);
+      std::snprintf(w, sizeof w, "[%.4f, %.4f]", l.wilson.lower, l.wilson.upper);
+      std::snprintf(cp, sizeof cp, "[%.4f, %.4f]", l.clopper_pearson.lower,
+                    l.clopper_pearson.upper);
+      std::printf("  %-14s %12s %9.4f  %-22s %s\n", l.name.c_str(), counts, l.fraction, w, cp);
+    }
+  }
+}
+
 int cmd_run(const std::string& path, std::string output, bool dry_run, bool resume, int threads,
             bool quiet, bool progress, const std::string& shard, const std::string& command_line) {
   const Study study = load(path);
@@ -170,6 +222,11 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
     return 0;
   }
   if (output.empty()) output = "results/" + study.name + ".h5";
+#ifdef WIRESIM_HAVE_MPI
+  // Under MPI one thread per rank unless -j or OMP_NUM_THREADS says otherwise (docs/batch.md).
+  if (g_mpi && threads == 0 && !std::getenv("OMP_NUM_THREADS")) threads = 1;
+  if (!prints()) quiet = true;
+#endif
   BatchOptions opt;
   opt.output = output;
   opt.threads = threads;
@@ -188,7 +245,12 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.shard_index = shard_index;
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
+#ifdef WIRESIM_HAVE_MPI
+  const BatchReport rep = g_mpi ? mpi::run_study_mpi(study, opt, *g_mpi) : run_study(study, opt);
+  if (!prints()) return rep.interrupted ? 130 : rep.failed > 0 ? 3 : 0;
+#else
   const BatchReport rep = run_study(study, opt);
+#endif
   if (show_progress && tty) std::fprintf(stderr, "\n");
   if (!quiet || rep.failed > 0) {
     std::map<std::string, const RunSpec*> by_id;
@@ -216,6 +278,8 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
         rep.wall_time, rep.work_dir.c_str(), rep.work_dir.c_str(), path.c_str(), output.c_str());
     return rep.failed > 0 ? 3 : 0;
   }
+  if (study.monte_carlo.enabled && rep.summaries.size() == study.runs.size())
+    print_monte_carlo(study, rep.summaries);
   std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
               rep.failed, rep.wall_time, rep.output.c_str());
   return rep.failed > 0 ? 3 : 0;
@@ -382,6 +446,16 @@ int main(int argc, char** argv) {
     const int rc = app.exit(e);  // prints the help text, or the error naming the argument
     return rc == 0 ? 0 : 2;
   }
+#ifdef WIRESIM_HAVE_MPI
+  if (*run && !dry_run && wiresim::mpi::launched_by_mpi()) {
+    try {
+      g_mpi = std::make_unique<wiresim::mpi::Session>(argc, argv);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+      return 2;
+    }
+  }
+#endif
   try {
     if (*check) return cmd_check(check_path);
     if (*keys) return cmd_keys(keys_prefix);
@@ -392,10 +466,10 @@ int main(int argc, char** argv) {
     return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, shard,
                    command_line);
   } catch (const wiresim::StudyError& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   }
 }
