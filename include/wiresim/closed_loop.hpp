@@ -2,7 +2,8 @@
 // it (in the shape of Drake's systems: a const system, a mutable context, witness functions):
 // plant (plant.hpp; the ideal one is MODEL.md §3-4), controller (§6), wire distribution (§4),
 // and the switching modes of §7 (frozen between events, kept in the context, re-decided at
-// events by the switching unit, switching.hpp). The simulator is simulation.cpp.
+// events by the switching unit, switching.hpp). The simulator that advances it is
+// simulator.hpp.
 //
 // State y (state_layout.hpp) = [q (6), nu (6), plant states, p_hat_E (n_a, continuous
 // adaptation only)].
@@ -43,6 +44,8 @@ class ClosedLoop {
  public:
   using PlantType = Plant;
   using Context = LoopContext<Plant>;
+  static_assert(6 + Plant::kWitnesses + 1 <= kMaxWitnesses,
+                "raise kMaxWitnesses (witness.hpp) for this plant");
 
   explicit ClosedLoop(const Scenario& s) : ClosedLoop(s, Plant(s)) {}
   ClosedLoop(const Scenario& s, Plant plant)
@@ -227,8 +230,8 @@ class ClosedLoop {
   /// dy/dt: qdot = (v, E^{-1} omega), nu_dot (§3), the plant's own states, dp_hat_E/dt (§6).
   void rhs(const Context& c, double t, const double* y, double* ydot) const {
     const Evaluation ev = sampled_ ? evaluate_held(c, t, y) : evaluate(c, t, y, false);
-    const Eigen::Map<const Vec6> nu(y + layout_.twist.offset);
-    const Vec3 theta_dot = euler_rates(Vec3(y[3], y[4], y[5]), nu.tail<3>());
+    const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
+    const Vec3 theta_dot = euler_rates(q.tail<3>(), nu.tail<3>());  // E(theta)^{-1} omega
     for (int i = 0; i < 3; ++i) {
       ydot[layout_.pose.offset + i] = nu(i);
       ydot[layout_.pose.offset + 3 + i] = theta_dot(i);

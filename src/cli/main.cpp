@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -12,10 +13,18 @@
 
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
+#include "wiresim/fields.hpp"
+#include "wiresim/monte_carlo.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/version.hpp"
+#ifdef WIRESIM_HAVE_MPI
+#include <cstdlib>
+#include <memory>
+
+#include "wiresim/mpi.hpp"
+#endif
 #ifdef WIRESIM_HAVE_TUNER
 #include <fstream>
 
@@ -28,11 +37,36 @@ using namespace wiresim;
 
 std::atomic<bool> g_stop{false};
 
+#ifdef WIRESIM_HAVE_MPI
+// Set when an MPI launcher started this process (mpirun, srun): `run` goes over every rank.
+std::unique_ptr<wiresim::mpi::Session> g_mpi;
+#endif
+// Whether this process prints (under MPI: rank 0 only).
+bool prints() {
+#ifdef WIRESIM_HAVE_MPI
+  return !g_mpi || g_mpi->rank() == 0;
+#else
+  return true;
+#endif
+}
+
 // The first SIGINT stops the study after the runs in flight (the work directory stays
 // resumable); a second one kills at once (SIG_DFL), which is just as safe for the run files.
 extern "C" void on_sigint(int) {
   g_stop.store(true);
   std::signal(SIGINT, SIG_DFL);
+}
+
+std::string format_duration(double s) {
+  char buf[32];
+  if (s < 60)
+    std::snprintf(buf, sizeof buf, "%.0fs", s);
+  else if (s < 3600)
+    std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600),
+                  static_cast<int>(s / 60) % 60);
+  return buf;
 }
 
 Study load(const std::string& path) {
@@ -46,6 +80,37 @@ const char* kind_name(const Scenario& s) {
   if (s.controller.kind == ControllerKind::adaptive) return "adaptive";
   return s.controller.realisation == SwitchRealisation::filippov ? "robust/filippov"
                                                                  : "robust/layer";
+}
+
+// wiresim keys [PREFIX]: every study key from the field table (fields.hpp) with its unit,
+// range, default and whether a sweep may set it.
+int cmd_keys(const std::string& prefix) {
+  const std::vector<FieldInfo> fields = study_fields(prefix);
+  if (fields.empty()) {
+    std::vector<std::string> all;
+    for (const FieldInfo& f : study_fields()) all.push_back(f.key);
+    std::fprintf(stderr, "wiresim: error: no study key is '%s' or under it; did you mean '%s'?\n",
+                 prefix.c_str(), nearest_key(prefix, all).c_str());
+    return 2;
+  }
+  std::printf("%-44s %-10s %-18s %-30s %-28s %s\n", "key", "type", "unit", "range", "default",
+              "sweep");
+  for (const FieldInfo& f : fields) {
+    std::string type = f.type;
+    if (type == "number, [6] or { position, attitude }") type = "axes";
+    if (type == "number or [3]") type = "group";
+    if (type == "array of strings") type = "strings";
+    if (type == "array of tables") type = "tables";
+    std::string def = f.default_value.empty() && f.required ? "(required)" : f.default_value;
+    if (def.size() > 28) def = def.substr(0, 25) + "...";
+    std::printf(
+        "%-44s %-10s %-18s %-30s %-28s %s\n", f.key.c_str(), type.c_str(),
+        f.unit.empty() ? "-" : f.unit.c_str(),
+        f.range.empty() ? (f.type == "table" || type == "tables" ? "-" : "any") : f.range.c_str(),
+        def.empty() ? "-" : def.c_str(), f.sweepable ? "yes" : "no");
+    if (!f.description.empty()) std::printf("    %s\n", f.description.c_str());
+  }
+  return 0;
 }
 
 int cmd_check(const std::string& path) {
@@ -106,6 +171,37 @@ void print_summary_table(const std::vector<RunSummary>& runs,
   }
 }
 
+// The per-point statistics of a Monte Carlo study (the same numbers as /monte_carlo/statistics).
+void print_monte_carlo(const Study& study, const std::vector<RunSummary>& summaries) {
+  const MonteCarloSpec& mc = study.monte_carlo;
+  const auto stats = monte_carlo_statistics(study, summaries);
+  const int pct = static_cast<int>(std::lround(100 * mc.confidence));
+  std::printf("\nMonte Carlo: %u samples x %d sweep points, seed %llu, %s; intervals at %d %%\n",
+              mc.samples, mc.points, static_cast<unsigned long long>(mc.seed),
+              mc.latin_hypercube ? "Latin hypercube" : "plain sampling", pct);
+  for (const auto& ps : stats) {
+    std::string swept;
+    for (const auto& [k, v] : ps.swept) swept += " " + k + "=" + v;
+    std::printf("\npoint %d%s: %d samples, %d invalid, %d ok, %d failed\n", ps.point, swept.c_str(),
+                ps.samples, ps.invalid, ps.ok, ps.failed);
+    std::printf("  %-14s %11s %11s %11s %11s %11s  (runs ok)\n", "error", "mean", "q05", "q50",
+                "q95", "max");
+    for (const auto& e : ps.errors)
+      std::printf("  %-14s %11.3e %11.3e %11.3e %11.3e %11.3e  %d %s\n", e.name.c_str(), e.mean,
+                  e.quantiles[0], e.quantiles[2], e.quantiles[4], e.max, e.runs, e.unit.c_str());
+    std::printf("  %-14s %12s %9s  %-22s %s\n", "limit broken", "runs", "p", "Wilson",
+                "Clopper-Pearson");
+    for (const auto& l : ps.limits) {
+      char counts[32], w[48], cp[48];
+      std::snprintf(counts, sizeof counts, "%d/%d", l.broken, l.runs);
+      std::snprintf(w, sizeof w, "[%.4f, %.4f]", l.wilson.lower, l.wilson.upper);
+      std::snprintf(cp, sizeof cp, "[%.4f, %.4f]", l.clopper_pearson.lower,
+                    l.clopper_pearson.upper);
+      std::printf("  %-14s %12s %9.4f  %-22s %s\n", l.name.c_str(), counts, l.fraction, w, cp);
+    }
+  }
+}
+
 int cmd_run(const std::string& path, std::string output, bool dry_run, bool resume, int threads,
             bool quiet, bool progress, const std::string& shard, const std::string& command_line) {
   const Study study = load(path);
@@ -126,17 +222,36 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
     return 0;
   }
   if (output.empty()) output = "results/" + study.name + ".h5";
+#ifdef WIRESIM_HAVE_MPI
+  // Under MPI one thread per rank unless -j or OMP_NUM_THREADS says otherwise (docs/batch.md).
+  if (g_mpi && threads == 0 && !std::getenv("OMP_NUM_THREADS")) threads = 1;
+  if (!prints()) quiet = true;
+#endif
   BatchOptions opt;
   opt.output = output;
   opt.threads = threads;
   opt.resume = resume;
-  opt.progress = !quiet && (progress || isatty(STDERR_FILENO));
+  const bool tty = isatty(STDERR_FILENO);
+  const bool show_progress = !quiet && (progress || tty);
+  if (show_progress)
+    opt.progress = [tty](const BatchProgress& p) {
+      std::fprintf(stderr,
+                   "%s[wiresim] %d/%d runs done (%d reused), %d failed, %.1f runs/s, %s left%s",
+                   tty ? "\r" : "", p.done, p.total, p.reused, p.failed, p.runs_per_second,
+                   format_duration(p.seconds_left).c_str(), tty ? "   " : "\n");
+    };
   opt.command_line = command_line;
   opt.stop = &g_stop;
   opt.shard_index = shard_index;
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
+#ifdef WIRESIM_HAVE_MPI
+  const BatchReport rep = g_mpi ? mpi::run_study_mpi(study, opt, *g_mpi) : run_study(study, opt);
+  if (!prints()) return rep.interrupted ? 130 : rep.failed > 0 ? 3 : 0;
+#else
   const BatchReport rep = run_study(study, opt);
+#endif
+  if (show_progress && tty) std::fprintf(stderr, "\n");
   if (!quiet || rep.failed > 0) {
     std::map<std::string, const RunSpec*> by_id;
     for (const auto& r : study.runs) by_id[r.id] = &r;
@@ -163,6 +278,8 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
         rep.wall_time, rep.work_dir.c_str(), rep.work_dir.c_str(), path.c_str(), output.c_str());
     return rep.failed > 0 ? 3 : 0;
   }
+  if (study.monte_carlo.enabled && rep.summaries.size() == study.runs.size())
+    print_monte_carlo(study, rep.summaries);
   std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
               rep.failed, rep.wall_time, rep.output.c_str());
   return rep.failed > 0 ? 3 : 0;
@@ -304,6 +421,11 @@ int main(int argc, char** argv) {
   tune->add_flag("--progress", tune_progress, "Ceres' per-iteration log");
 #endif
 
+  std::string keys_prefix;
+  auto* keys = app.add_subcommand(
+      "keys", "list every study key: type, unit, range, default, whether it can be swept");
+  keys->add_option("prefix", keys_prefix, "only keys equal to or under this one (\"controller\")");
+
   std::string inspect_path;
   bool show_study = false;
   auto* inspect = app.add_subcommand("inspect", "show a result file: provenance and run summaries");
@@ -316,9 +438,27 @@ int main(int argc, char** argv) {
   inspect->add_flag("--verify", inspect_verify,
                     "read every dataset and attribute first; a damaged file exits 2");
 
-  CLI11_PARSE(app, argc, argv);
+  // Every command-line error exits 2 (issue 10), like every study error: an unknown option, a
+  // missing study file (CLI11 names it), a bad number. --help and --version exit 0.
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // prints the help text, or the error naming the argument
+    return rc == 0 ? 0 : 2;
+  }
+#ifdef WIRESIM_HAVE_MPI
+  if (*run && !dry_run && wiresim::mpi::launched_by_mpi()) {
+    try {
+      g_mpi = std::make_unique<wiresim::mpi::Session>(argc, argv);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+      return 2;
+    }
+  }
+#endif
   try {
     if (*check) return cmd_check(check_path);
+    if (*keys) return cmd_keys(keys_prefix);
     if (*inspect) return cmd_inspect(inspect_path, show_study, inspect_csv, inspect_verify);
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
@@ -326,10 +466,10 @@ int main(int argc, char** argv) {
     return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, shard,
                    command_line);
   } catch (const wiresim::StudyError& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   }
 }
