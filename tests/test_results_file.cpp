@@ -309,7 +309,9 @@ TEST(ResultsFile, RunFileHoldsTheResolvedScenarioAsParameters) {
   const hid_t bound = H5Gopen2(controller, "bound", H5P_DEFAULT);
   EXPECT_EQ(read_double_attribute(bound, "mass"), 3.0);
   const hid_t solver = H5Gopen2(params, "solver", H5P_DEFAULT);
-  EXPECT_EQ(read_string_attribute(solver, "method"), "bdf");
+  // solver.method as the scenario holds it: the default "auto" (bdf for this filippov run,
+  // erk for a sampled one: effective_method, issue 11).
+  EXPECT_EQ(read_string_attribute(solver, "method"), "auto");
   EXPECT_EQ(read_double_attribute(solver, "rtol"), 1e-6);
   H5Gclose(solver);
   H5Gclose(bound);
