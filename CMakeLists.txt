@@ -51,6 +51,7 @@ add_library(wiresim_core
   src/loads.cpp
   src/scenario.cpp
   src/feasibility.cpp
+  src/elastic.cpp
 )
 target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/generated")
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
