@@ -72,8 +72,9 @@ S servo_t(double omega, double zeta, const S& target, const S& position, const S
 // The plant's right-hand side for any scalar (double, or AutoDiffScalar for the Jacobian).
 template <class S>
 VY<S> rhs_t(const Geometry& geometry, const Body& body, const ElasticParams& p,
-            const ElasticModes& modes, const Vec3& trolley_rate_ff, const Wrench& load,
-            const VY<S>& y, const VC<S>& cmd) {
+            const ElasticModes& modes, const ElasticInputs& in, const VY<S>& y, const VC<S>& cmd) {
+  const Vec3& trolley_rate_ff = in.trolley_rate_ff;
+  const Wrench& load = in.load;
   using std::sqrt;
   const V3<S> x = y.template segment<3>(ix::position);
   const V3<S> th = y.template segment<3>(ix::attitude);
@@ -130,9 +131,15 @@ VY<S> rhs_t(const Geometry& geometry, const Body& body, const ElasticParams& p,
         break;
     }
     // Winch servo: L* = l EA/(EA + t*), L_dot^ref = l_dot EA/(EA + t*).
-    const S k = ea / (ea + cmd(3 + i));
-    const S len_cmd = ell * k;
-    const S len_d_ref = p.winch_feedforward ? S(ell_d * k) : S(0.0);
+    S len_cmd, len_d_ref;
+    if (in.winch_held) {
+      len_cmd = S(in.held_length(i));
+      len_d_ref = S(0.0);
+    } else {
+      const S k = ea / (ea + cmd(3 + i));
+      len_cmd = ell * k;
+      len_d_ref = p.winch_feedforward ? S(ell_d * k) : S(0.0);
+    }
     dy(ix::length + i) = len_d;
     dy(ix::length_rate + i) = servo_t<S>(p.omega_w, p.zeta, len_cmd, len, len_d_ref, len_d);
   }
@@ -217,7 +224,7 @@ std::array<WireCommand, 3> actuator_commands(const Geometry& geometry, const Wir
       c.travel_max = rail.travel_max - foot;
     } else {
       const double norm = tt * ss;
-      c.pulling = n_mu / norm;
+      c.pulling = n_mu / (tnorm * ss);
       c.travel_min = (n_lambda - rail.travel_min * det) / norm;
       c.travel_max = (rail.travel_max * det - n_lambda) / norm;
       c.signed_tension = n_mu > 0.0 ? tnorm : -tnorm;
@@ -262,7 +269,7 @@ ElasticCommandVec command_vector(const std::array<WireCommand, 3>& c) {
 ElasticState elastic_rhs(const Geometry& geometry, const Body& body, const ElasticParams& p,
                          const ElasticModes& modes, const ElasticInputs& in,
                          const ElasticState& y) {
-  return rhs_t<double>(geometry, body, p, modes, in.trolley_rate_ff, in.load, y, in.command);
+  return rhs_t<double>(geometry, body, p, modes, in, y, in.command);
 }
 
 void elastic_jacobian(const Geometry& geometry, const Body& body, const ElasticParams& p,
@@ -273,7 +280,7 @@ void elastic_jacobian(const Geometry& geometry, const Body& body, const ElasticP
   for (int k = 0; k < kElasticStates; ++k) ya(k) = Ad(y(k), kAdWidth, k);
   for (int k = 0; k < kElasticCommands; ++k)
     ca(k) = Ad(in.command(k), kAdWidth, kElasticStates + k);
-  const VY<Ad> f = rhs_t<Ad>(geometry, body, p, modes, in.trolley_rate_ff, in.load, ya, ca);
+  const VY<Ad> f = rhs_t<Ad>(geometry, body, p, modes, in, ya, ca);
   for (int r = 0; r < kElasticStates; ++r) {
     const AdDer& g = f(r).derivatives();
     dfdy.row(r) = g.head<kElasticStates>().transpose();
@@ -482,6 +489,16 @@ Vec3 TrolleyFeedforward::rate(double t) const {
   const double u2 = u * u;
   return (6 * u2 - 6 * u) / h_ * value_[k] + (3 * u2 - 4 * u + 1) * slope_[k] +
          (-6 * u2 + 6 * u) / h_ * value_[k + 1] + (3 * u2 - 2 * u) * slope_[k + 1];
+}
+
+Geometry rig_geometry() {
+  Geometry g;
+  g.rails[0] = {Vec3(0.3739, 2.8330, -1.5), Vec3(0.919734174, 0.392541781, 0.0), -1.0, 5.0};
+  g.rails[1] = {Vec3(1.6178, 0.6275, -1.5), Vec3(0.377632300, 0.925955639, 0.0), -2.0, 9.0};
+  g.rails[2] = {Vec3(-0.4293, 0.1169, -1.5), Vec3(0.738301229, 0.674471123, 0.0), -2.0, 10.0};
+  g.attachments = {Vec3(0.4477, 0.1891, -0.3), Vec3(-0.3876, 0.2932, -0.3),
+                   Vec3(-0.0601, -0.4823, -0.3)};
+  return g;
 }
 
 double free_fall_taut_time(const Vec3& d0, double unstretched_length, double g) {

@@ -134,8 +134,9 @@ struct WireCommand {
   bool peak_limited = false;       ///< the winch's peak tension was applied
   bool parallel = false;           ///< T_i (numerically) along the rail: no intersection
   bool clamped = false;            ///< lambda_i* lay beyond the travel (or parallel)
-  /// Witnesses, all polynomial in T_i (no pole), divided by |T_i|^2 |s_i|^2 > 0, in m:
-  /// `pulling` = T_i . d_perp / (|T_i|^2 |s_i|^2), the numerator of mu_i cross-multiplied:
+  /// Witnesses, polynomial in T_i (no pole) over a positive normaliser, in m:
+  /// `pulling` = T_i . d_perp / (|T_i| |s_i|^2), the numerator of mu_i cross-multiplied
+  ///   (d_perp: b_i - c_i without its component along s_i):
   ///   changes sign exactly where T_i turns parallel to the rail (mu_i's pole).
   /// `travel_min` = (N_lambda - lambda_min D) / (|T|^2 |s|^2), `travel_max` = (lambda_max D -
   ///   N_lambda) / (|T|^2 |s|^2), with lambda* = N_lambda / D and D = |T x s|^2 >= 0: both are
@@ -180,6 +181,10 @@ struct ElasticInputs {
   ElasticCommandVec command = ElasticCommandVec::Zero();  ///< lambda*, t*
   Vec3 trolley_rate_ff = Vec3::Zero();  ///< lambda_dot^ff(t) (used when the feedforward is on)
   Wrench load;                          ///< f_d, tau_d at t
+  /// Winch held (tests, "servos held" linearisation): L_i* = held_length_i and L_dot^ref = 0
+  /// instead of the tension command's L_i* = l_i EA_i/(EA_i + t_i*).
+  bool winch_held = false;
+  Vec3 held_length = Vec3::Zero();
 };
 
 /// dy/dt of the plant in the given modes (MODEL.md §3 with rope tensions, §10 servos).
@@ -280,6 +285,9 @@ class TrolleyFeedforward {
 // ---------------------------------------------------------------------------------------------
 // Closed forms for tests
 // ---------------------------------------------------------------------------------------------
+
+/// The rig of MODEL.md §11: rails (origin, direction, travel) and attachments, as given there.
+Geometry rig_geometry();
 
 /// A body released from rest, not rotating, with every wire slack, falls on
 /// c_i(t) = c_i(0) + g t^2 / 2. With the trolley at rest and d0 = a_i - c_i(0), wire i turns
