@@ -79,6 +79,7 @@ class PlantDriver {
     int k_out = 1;
     int restarts_here = 0;
     while (t < t_end - 1e-14) {
+      while (k_out * dt <= t + 1e-12 * std::max(1.0, t)) ++k_out;  // an event on an output
       const double tout = std::min(t_end, k_out * dt);
       check(CVodeSetStopTime(r.mem, tout), "CVodeSetStopTime");
       const int flag = CVode(r.mem, tout, r.y, &t, CV_NORMAL);
@@ -88,7 +89,8 @@ class PlantDriver {
         int found[kRoots];
         check(CVodeGetRootInfo(r.mem, found), "CVodeGetRootInfo");
         apply_events(t, y, found, out.events);
-        Eigen::Map<ElasticState>(yd) = y;
+        Eigen::Map<ElasticState> ym(yd);
+        ym = y;
         check(CVodeReInit(r.mem, t, r.y), "CVodeReInit");
         set_directions(r.mem);
         if (++restarts_here > 50)
@@ -167,8 +169,9 @@ class PlantDriver {
         modes_.wire[i] = WireMode::slack;
         log.push_back({PlantEvent::slack, i, t, y});
       } else {
-        // rising through 0: taut if the other witness is positive too
-        const bool other_ok = found[2 * i] ? ww[i].force > 0.0 : ww[i].stretch > 0.0;
+        // rising through 0: taut if the other witness is positive too, or crossed with it
+        const bool other_ok = (found[2 * i] && found[2 * i + 1]) ||
+                              (found[2 * i] ? ww[i].force > 0.0 : ww[i].stretch > 0.0);
         if (other_ok) {
           modes_.wire[i] = WireMode::taut;
           log.push_back({PlantEvent::taut, i, t, y});
