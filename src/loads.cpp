@@ -82,7 +82,8 @@ WalkingBox walking_box(const LoadSpec& s) {
   const double w = s.body_weight;
   switch (s.model) {
     case LoadModel::gait:
-      return {Vec3(0.025 * w, 0.0, 1.05 * w), s.level * Vec3(0.225 * w, 0.025 * w, 0.35 * w)};
+      return {Vec3(0.025 * w, 0.0, s.support_fraction * w),
+              s.level * Vec3(0.225 * w, 0.025 * w, s.support_amplitude * w)};
     case LoadModel::passive:
       return {Vec3(0.0, 0.0, w), s.level * Vec3(0.02 * w, 0.01 * w, 0.0)};
     default:
@@ -138,6 +139,13 @@ Wrench Load::at(double t) const {
     case LoadModel::material:
       w.force = Vec3(0.0, 0.0, spec_.body_weight);
       return w;
+    case LoadModel::harmonic: {
+      // MODEL.md §11: f_d = f0 + f1 sin(omega t), tau_d = tau0 + tau1 sin(omega t).
+      const double sn = std::sin(spec_.frequency * t);
+      w.force = spec_.force_mean + spec_.force_amplitude * sn;
+      w.torque = spec_.torque_mean + spec_.torque_amplitude * sn;
+      return w;
+    }
     case LoadModel::table: {
       const auto& tab = spec_.table;
       if (tab.empty()) return w;
@@ -179,6 +187,10 @@ Load::Envelope Load::envelope() const {
     }
     case LoadModel::material:
       e.centre.force = Vec3(0.0, 0.0, spec_.body_weight);
+      return e;
+    case LoadModel::harmonic:
+      e.centre = {spec_.force_mean, spec_.torque_mean};
+      e.half_width = {spec_.force_amplitude.cwiseAbs(), spec_.torque_amplitude.cwiseAbs()};
       return e;
     case LoadModel::table: {
       if (spec_.table.empty()) return e;

@@ -107,6 +107,7 @@ const char* name_of(LoadModel model) {
     case LoadModel::passive: return "passive";
     case LoadModel::material: return "material";
     case LoadModel::table: return "table";
+    case LoadModel::harmonic: return "harmonic";
   }
   return "unknown";
 }

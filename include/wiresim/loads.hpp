@@ -1,4 +1,5 @@
-// External loads on the body: paper, gait, passive, material, table (MODEL.md §8).
+// External loads on the body: paper, gait, passive, material, table (MODEL.md §8), and the
+// harmonic load of MODEL.md §11.
 #pragma once
 
 #include <string>
@@ -9,7 +10,7 @@
 
 namespace wiresim {
 
-enum class LoadModel { paper, gait, passive, material, table };
+enum class LoadModel { paper, gait, passive, material, table, harmonic };
 
 /// One sample of a tabulated load, t in s, force in N, torque in N m (world frame).
 struct LoadSample {
@@ -24,9 +25,22 @@ struct LoadSpec {
   double cadence = 1.0;         ///< steps per second (gait, passive)
   double level = 1.0;           ///< gait-force level in [0, 1]: fraction of the envelope used
   /// Foot lever arm in the walking frame (anterior, lateral, down), m: tau_d = r_foot x f_d.
+  /// Any size, small ones included (a body-weight-support rig's harness, MODEL.md §11).
   Vec3 foot_lever = Vec3(0.0, 0.3, 1.0);
-  std::string table_file;         ///< CSV file, for `table`
-  std::vector<LoadSample> table;  ///< the file's samples, sorted by t
+  /// Gait vertical force: support_fraction W +- level support_amplitude W. The defaults are
+  /// the paper's [0.7 W, 1.4 W]; a body-weight-support rig carries e.g. 0.45 W +- 0.15 W (§11).
+  double support_fraction = 1.05;
+  double support_amplitude = 0.35;
+  /// `harmonic` (MODEL.md §11): f_d = force_mean + force_amplitude sin(frequency t),
+  /// tau_d = torque_mean + torque_amplitude sin(frequency t), world frame. The defaults are the
+  /// paper's load (MODEL.md §8), its special case.
+  Vec3 force_mean = Vec3(250.0, 25.0, 1050.0);   ///< f0, N
+  Vec3 force_amplitude = Vec3(0.0, 0.0, 350.0);  ///< f1, N
+  Vec3 torque_mean = Vec3(250.0, 25.0, 0.0);     ///< tau0, N m
+  Vec3 torque_amplitude = Vec3::Zero();          ///< tau1, N m
+  double frequency = 3.14159265358979323846;     ///< omega, rad/s
+  std::string table_file;                        ///< CSV file, for `table`
+  std::vector<LoadSample> table;                 ///< the file's samples, sorted by t
 };
 
 /// Horizontal unit vectors of the walking frame: anterior (along the reference's horizontal
