@@ -64,6 +64,7 @@ add_library(wiresim_lib
   src/results_file.cpp
   src/controller.cpp
   src/simulation.cpp
+  src/elastic_plant.cpp
   src/integrator_cvode.cpp
   src/observers.cpp
   src/batch.cpp

@@ -56,6 +56,16 @@ const char* to_string(EventKind kind) {
       return "trolley_limit";
     case EventKind::trolley_back:
       return "trolley_back";
+    case EventKind::slack:
+      return "slack";
+    case EventKind::taut:
+      return "taut";
+    case EventKind::stop_arrive:
+      return "stop_arrive";
+    case EventKind::stop_leave:
+      return "stop_leave";
+    case EventKind::unrealisable:
+      return "unrealisable";
   }
   return "unknown";
 }
@@ -99,9 +109,11 @@ RunStatus parse_status(const std::string& text, const std::string& file) {
 }
 
 EventKind parse_event_kind(const std::string& text, const std::string& file) {
-  for (EventKind k : {EventKind::surface_crossing, EventKind::sliding_entry,
-                      EventKind::sliding_exit, EventKind::boundary_layer, EventKind::wire_push,
-                      EventKind::wire_pull, EventKind::trolley_limit, EventKind::trolley_back})
+  for (EventKind k :
+       {EventKind::surface_crossing, EventKind::sliding_entry, EventKind::sliding_exit,
+        EventKind::boundary_layer, EventKind::wire_push, EventKind::wire_pull,
+        EventKind::trolley_limit, EventKind::trolley_back, EventKind::slack, EventKind::taut,
+        EventKind::stop_arrive, EventKind::stop_leave, EventKind::unrealisable})
     if (text == to_string(k)) return k;
   throw std::runtime_error("results file '" + file + "': unknown event kind '" + text + "'");
 }

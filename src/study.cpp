@@ -999,6 +999,42 @@ const std::vector<Field>& schema() {
           .admits("a CSV file t,fx,fy,fz,tx,ty,tz")
           .says("load samples (model = \"table\")"),
 
+      table("plant"),
+      choice("plant.kind", WIRESIM_MEMBER(plant.kind))
+          .says("ideal (MODEL.md §3-4) or elastic (the physical rig, §10)"),
+      group3("plant.EA", kPositive, WIRESIM_MEMBER(plant.elastic.ea))
+          .in("N")
+          .says("rope stiffness EA_i (elastic plant)"),
+      group3("plant.beta", kNonNegative, WIRESIM_MEMBER(plant.elastic.beta))
+          .in("s")
+          .says("stiffness-proportional rope damping beta_i"),
+      real("plant.t_floor", kNonNegative, WIRESIM_MEMBER(plant.elastic.t_floor))
+          .in("N")
+          .says("pretension floor of the tension command"),
+      real("plant.omega_t", kPositive, WIRESIM_MEMBER(plant.elastic.omega_t))
+          .in("rad/s")
+          .says("trolley servo bandwidth"),
+      real("plant.omega_w", kPositive, WIRESIM_MEMBER(plant.elastic.omega_w))
+          .in("rad/s")
+          .says("winch servo bandwidth"),
+      real("plant.zeta", kPositive, WIRESIM_MEMBER(plant.elastic.zeta))
+          .says("servo damping ratio (both servos)"),
+      flag("plant.trolley_feedforward", WIRESIM_MEMBER(plant.elastic.trolley_feedforward))
+          .says("trolley velocity feedforward lambda_dot^ff along the reference"),
+      flag("plant.winch_feedforward", WIRESIM_MEMBER(plant.elastic.winch_feedforward))
+          .says("winch rate feedforward L_dot^ref"),
+      real("plant.trolley_speed_limit", kPositive,
+           WIRESIM_MEMBER(plant.elastic.trolley_speed_limit))
+          .in("m/s")
+          .says("|lambda_dot| limit (inf: none)"),
+      real("plant.trolley_accel_limit", kPositive,
+           WIRESIM_MEMBER(plant.elastic.trolley_accel_limit))
+          .in("m/s^2")
+          .says("|lambda_ddot| limit (inf: none)"),
+      real("plant.winch_peak_tension", kPositive, WIRESIM_MEMBER(plant.elastic.winch_peak_tension))
+          .in("N")
+          .says("winch peak tension, t_i* <= this (inf: none)"),
+
       table("controller"),
       choice("controller.kind", WIRESIM_MEMBER(controller.kind)).records("controller/kind"),
       choice("controller.layout", WIRESIM_MEMBER(controller.layout))

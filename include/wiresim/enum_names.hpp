@@ -61,6 +61,12 @@ inline constexpr std::array<EnumName<ParameterGroup>, 4> kParameterGroupNames{{
     {ParameterGroup::inertia, "inertia"},
 }};
 
+inline constexpr std::array<EnumName<PlantKind>, 2> kPlantKindNames{{
+    {PlantKind::ideal, "ideal"},
+    {PlantKind::elastic, "elastic"},
+}};
+constexpr std::span<const EnumName<PlantKind>> enum_names(PlantKind) { return kPlantKindNames; }
+
 constexpr std::span<const EnumName<ControllerKind>> enum_names(ControllerKind) {
   return kControllerKindNames;
 }

@@ -6,13 +6,17 @@
 
 #include <variant>
 
+#include "wiresim/elastic_plant.hpp"
 #include "wiresim/ideal_plant.hpp"
 
 namespace wiresim {
 
-using PlantModel = std::variant<IdealPlant>;
+using PlantModel = std::variant<IdealPlant, ElasticPlant>;
 
-/// The plant the scenario asks for.
-inline PlantModel make_plant(const Scenario& s) { return IdealPlant(s); }
+/// The plant the scenario asks for (plant.kind).
+inline PlantModel make_plant(const Scenario& s) {
+  if (s.plant.kind == PlantKind::elastic) return ElasticPlant(s);
+  return IdealPlant(s);
+}
 
 }  // namespace wiresim

@@ -2,6 +2,7 @@
 // assumptions) and its time series. Written to HDF5 by results_file.hpp.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -28,6 +29,13 @@ enum class EventKind {
   wire_pull,         ///< wire i pulls again
   trolley_limit,     ///< trolley i left its travel
   trolley_back,      ///< trolley i back within its travel
+  // the elastic plant (MODEL.md §10)
+  slack,         ///< wire i went slack (value: its stretch e_i)
+  taut,          ///< wire i turned taut (value: its force f_i)
+  stop_arrive,   ///< trolley i arrived at a rail end (value: lambda_i)
+  stop_leave,    ///< trolley i left its rail end
+  unrealisable,  ///< command i lay beyond the travel or along the rail (value: the unclamped
+                 ///< lambda_i*, NaN when parallel)
 };
 
 const char* to_string(EventKind kind);
@@ -90,6 +98,18 @@ enum class RunStatus { ok, solver_failure, chattering, pitch_guard, invalid };
 
 const char* to_string(RunStatus status);
 
+/// Per-wire and per-trolley figures of a run on the elastic plant (MODEL.md §10).
+struct RigSummary {
+  bool present = false;                                ///< the run was on the elastic plant
+  std::array<double, 3> min_tension{}, max_tension{};  ///< actual tension, N
+  std::array<double, 3> slack_time{};                  ///< s
+  std::array<int, 3> slack_events{};
+  std::array<double, 3> stop_time{};  ///< s at a rail end
+  std::array<int, 3> arrivals{};
+  std::array<int, 3> clipped_intervals{};  ///< tension command held at t_floor: entries
+  std::array<double, 3> clipped_time{};    ///< and total time, s
+};
+
 struct RunSummary {
   std::string id;
   RunStatus status = RunStatus::ok;
@@ -101,6 +121,7 @@ struct RunSummary {
   std::vector<double> sliding_time = std::vector<double>(6, 0.0);  ///< s per component
   double wall_time = 0.0;                                          ///< s
   std::vector<Event> events;  ///< at most RunOptions::max_recorded_events
+  RigSummary rig;             ///< the elastic plant's figures (present only there)
 };
 
 struct RunResult {

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "wiresim/dynamics.hpp"
+#include "wiresim/elastic.hpp"
 #include "wiresim/geometry.hpp"
 #include "wiresim/loads.hpp"
 #include "wiresim/regressor.hpp"
@@ -104,6 +105,15 @@ struct InitialState {
   Vec6 twist = Vec6::Zero();        ///< nu(0) = (v, omega): m/s, rad/s
 };
 
+/// Which plant the run simulates (MODEL.md §10): the ideal one of §3-4 (the default) or the
+/// physical rig (elastic one-way wires, trolley and winch servos, rail-end stops).
+enum class PlantKind { ideal, elastic };
+
+struct PlantSpec {
+  PlantKind kind = PlantKind::ideal;
+  ElasticParams elastic;  ///< used by the elastic plant (defaults of §10)
+};
+
 struct Scenario {
   std::string name = "paper";
   Geometry geometry;
@@ -114,6 +124,7 @@ struct Scenario {
   SolverSpec solver;
   OutputSpec output;
   InitialState initial;
+  PlantSpec plant;
   double pitch_guard = 80.0 * 3.14159265358979323846 / 180.0;  ///< rad, refuse |pitch| >= this
 };
 

@@ -1,0 +1,181 @@
+// The elastic plant (MODEL.md §10) behind the plant seam (plant.hpp): the physics of
+// elastic.hpp (ropes, servos, stops, limits) with the controller's commands as its inputs.
+//
+// Slice "plant" (12 states): lambda (3), lambda_dot (3), L (3), L_dot (3). With the body's pose
+// and twist before it, y[0..23] is exactly elastic.hpp's ElasticState.
+//
+// Witnesses (33, in this order): per wire the stretch e_i and the force f_i L_i/EA_i (6); per
+// trolley the seven of trolley_witness (21); per wire the unrealisable witness of its command
+// (3) and the clip witness signed tension - t_floor (3).
+#pragma once
+
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include "wiresim/controller.hpp"
+#include "wiresim/elastic.hpp"
+#include "wiresim/evaluation.hpp"
+#include "wiresim/plant.hpp"
+#include "wiresim/results.hpp"
+
+namespace wiresim {
+
+class ElasticPlant {
+ public:
+  static constexpr const char* kName = "elastic";
+  static constexpr int kStates = 12;
+  static constexpr int kWireSlots = 0, kTrolleySlots = 6, kUnrealisableSlots = 27, kClipSlots = 30;
+  static constexpr int kWitnesses = 33;
+  static constexpr bool kFilippovSliding = false;
+  static constexpr bool kCommandsInRhs = true;
+  static constexpr bool kExactJacobian = true;
+
+  struct Modes {
+    ElasticModes plant;
+    std::array<bool, 3> unrealisable{};
+    std::array<bool, 3> clipped{};
+  };
+  /// What a sampled controller holds: lambda*, t* (and the commands' flags).
+  struct Input {
+    ElasticCommandVec command = ElasticCommandVec::Zero();
+    std::array<WireCommand, 3> wires{};
+  };
+  struct Report {
+    Vec3 min_tension = Vec3::Constant(1e300), max_tension = Vec3::Constant(-1e300);
+    Vec3 slack_time = Vec3::Zero(), stop_time = Vec3::Zero(), clipped_time = Vec3::Zero();
+    std::array<int, 3> slack_events{}, arrivals{}, clipped_intervals{}, unrealisable_events{};
+    double last_t = 0.0;
+    ElasticModes last_modes;
+    std::array<bool, 3> last_clipped{};
+    bool started = false;
+  };
+
+  explicit ElasticPlant(const Scenario& s);
+
+  const ElasticParams& params() const { return p_; }
+  const TrolleyFeedforward& feedforward() const { return ff_; }
+
+  Input hold(const PlantArgs<ElasticPlant>& a, const Vec9& u_k) const {
+    Input in;
+    in.wires = actuator_commands(s_->geometry, *a.frame, u_k, p_);
+    in.command = command_vector(in.wires);
+    return in;
+  }
+
+  /// The commands in force at an evaluation: held (sampled) or from u at the measured pose.
+  std::array<WireCommand, 3> commands(const PlantArgs<ElasticPlant>& a) const {
+    if (a.held) return a.input->wires;
+    return actuator_commands(s_->geometry, *a.frame, *a.u, p_);
+  }
+
+  ElasticInputs inputs(const PlantArgs<ElasticPlant>& a) const {
+    ElasticInputs in;
+    in.command = a.held ? a.input->command : command_vector(commands(a));
+    in.trolley_rate_ff = p_.trolley_feedforward ? ff_.rate(a.t) : Vec3::Zero();
+    in.load = *a.load;
+    return in;
+  }
+
+  static ElasticState state(const double* y) {
+    return Eigen::Map<const ElasticState>(y);  // y[0..23]: pose, twist, then this slice
+  }
+
+  void initial_state(const PlantArgs<ElasticPlant>& a, Modes& m, double* yp) const;
+
+  Vec6 wire_wrench(const PlantArgs<ElasticPlant>& a) const {
+    const auto w = wire_kinematics(s_->geometry, p_, state(a.y));
+    Vec3 t;
+    for (int i = 0; i < 3; ++i) t(i) = a.modes->plant.wire[i] == WireMode::taut ? w[i].force : 0.0;
+    return rope_wrench(w, t);
+  }
+
+  void derivatives(const PlantArgs<ElasticPlant>& a, double* yp_dot) const {
+    const ElasticState f =
+        elastic_rhs(s_->geometry, s_->body, p_, a.modes->plant, inputs(a), state(a.y));
+    for (int k = 0; k < kStates; ++k) yp_dot[k] = f(elastic_index::trolley + k);
+  }
+
+  void declare_witnesses(const Modes& m, WitnessSet& ws) const;
+  void witness_values(const PlantArgs<ElasticPlant>& a, double* g) const;
+  bool on_witness(const PlantArgs<ElasticPlant>& a, const Witness& w, int root_sign, Modes& m,
+                  double* yp, EventLog& events) const;
+  bool on_restart(const PlantArgs<ElasticPlant>& a, Modes& m, double* yp, EventLog& events) const;
+
+  /// The wires as they are: actual tension (>= 0), trolley, wire length.
+  std::array<WireState, 3> wires(const PlantArgs<ElasticPlant>& a) const {
+    const auto w = wire_kinematics(s_->geometry, p_, state(a.y));
+    std::array<WireState, 3> out;
+    for (int i = 0; i < 3; ++i) {
+      out[i].tension = w[i].tension;
+      out[i].signed_tension = w[i].tension;
+      out[i].trolley = a.y[elastic_index::trolley + i];
+      out[i].length = w[i].length;
+    }
+    return out;
+  }
+
+  int channels(const ChannelSpec*& specs) const;
+  void record(const PlantArgs<ElasticPlant>& a, double* out) const;
+  void absolute_tolerances(double atol, double* yp_atol) const;
+  void stop_times(double horizon, std::vector<double>& t) const {
+    if (p_.trolley_feedforward && s_->reference.duration < horizon)
+      t.push_back(s_->reference.duration);  // lambda_dot^ff jumps at T_f (MODEL.md §10)
+  }
+
+  void observe(const PlantArgs<ElasticPlant>& a, Observation where, Report& r) const;
+  void finish(const Report& r, RunSummary& sum) const;
+
+  /// The whole system's df/dy (column-major n x n): the plant and body block exact
+  /// (elastic_jacobian, automatic differentiation); the controller's dependence on the body
+  /// state and the estimates (continuous controllers only: a sampled one holds its commands)
+  /// by forward differences of the commands and of the estimates' rates (docs/model.md).
+  template <class Loop>
+  void jacobian(const Loop& loop, const typename Loop::Context& c, double t, const double* y,
+                double* jac) const {
+    const int n = loop.state_size();
+    const Evaluation ev = loop.evaluate(c, t, y, true);
+    const PlantArgs<ElasticPlant> a = loop.plant_args(c, ev, t, y, true);
+    const ElasticInputs in = inputs(a);
+    ElasticJacobian dfdy;
+    ElasticCommandJacobian dfdu;
+    elastic_jacobian(s_->geometry, s_->body, p_, a.modes->plant, in, state(y), dfdy, dfdu);
+    for (int k = 0; k < n * n; ++k) jac[k] = 0.0;
+    for (int col = 0; col < kElasticStates; ++col)
+      for (int row = 0; row < kElasticStates; ++row) jac[row + col * n] = dfdy(row, col);
+    if (loop.sampled()) return;
+    // Controller block: columns of the body state (0..11) and of the estimates (24..n-1).
+    std::vector<double>& yy = scratch_;
+    std::vector<double>& f0 = scratch_f0_;
+    std::vector<double>& f1 = scratch_f1_;
+    yy.assign(y, y + n);
+    f0.resize(n);
+    f1.resize(n);
+    const bool estimates = n > kElasticStates;
+    if (estimates) loop.rhs(c, t, y, f0.data());
+    for (int col = 0; col < n; ++col) {
+      if (col >= 12 && col < kElasticStates) continue;
+      const double h = 1e-7 * std::max(1.0, std::abs(y[col]));
+      yy[col] = y[col] + h;
+      const Evaluation ep = loop.evaluate(c, t, yy.data(), true);
+      const ElasticInputs ip = inputs(loop.plant_args(c, ep, t, yy.data(), true));
+      const ElasticCommandVec dcmd = (ip.command - in.command) / h;
+      const ElasticState add = dfdu * dcmd;
+      for (int row = 0; row < kElasticStates; ++row) jac[row + col * n] += add(row);
+      if (estimates) {
+        loop.rhs(c, t, yy.data(), f1.data());
+        for (int row = kElasticStates; row < n; ++row) jac[row + col * n] = (f1[row] - f0[row]) / h;
+      }
+      // the body rows also depend on the estimates only through the commands (done above)
+      yy[col] = y[col];
+    }
+  }
+
+ private:
+  const Scenario* s_;
+  ElasticParams p_;
+  TrolleyFeedforward ff_;
+  mutable std::vector<double> scratch_, scratch_f0_, scratch_f1_;  // Jacobian only, not the RHS
+};
+
+}  // namespace wiresim

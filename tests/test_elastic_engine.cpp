@@ -1,0 +1,194 @@
+// The elastic plant in the engine (plant.kind = "elastic", MODEL.md §10-11): the §11 rig's runs,
+// convergence to the ideal plant as the rig stiffens, the refused exact sgn, bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "wiresim/elastic_plant.hpp"
+#include "wiresim/simulation.hpp"
+#include "wiresim/study.hpp"
+
+namespace wiresim {
+namespace {
+
+// MODEL.md §11, as given.
+Scenario rig_scenario(ControllerKind kind, SwitchRealisation realisation) {
+  Scenario s = paper_scenario();
+  s.name = "rig";
+  s.geometry = rig_geometry();
+  s.loads.model = LoadModel::harmonic;
+  s.loads.force_mean = Vec3(33.45, 37.16, 450.0);
+  s.loads.force_amplitude = Vec3(0.0, 0.0, 150.0);
+  s.loads.torque_mean = Vec3(5.0, 5.0, 0.0);
+  s.loads.torque_amplitude = Vec3::Zero();
+  s.loads.frequency = std::numbers::pi;
+  ControllerSpec& c = s.controller;
+  c.kind = kind;
+  c.realisation = realisation;
+  c.layout = ParameterLayout::paper18;
+  c.initial_estimate = {8.0, Vec3(33.45, 37.16, 450.0), Vec3(5.0, 5.0, 0.0), 0.5};
+  c.nominal = {8.0, Vec3(33.45, 37.16, 450.0), Vec3(5.0, 5.0, 0.0), 0.0};
+  c.bound = {3.0, Vec3(50.0, 50.0, 200.0), Vec3(10.0, 10.0, 10.0), 0.0};
+  c.bounds_source = RobustBoundsSource::explicit_;
+  c.lambda = Vec6::Constant(5.0);
+  c.kd << 300, 300, 300, 8, 8, 8;
+  c.adaptation_rate = {10.0, Vec3::Constant(1e3), Vec3::Constant(20.0), 0.1};
+  c.eta << 5, 5, 5, 1, 1, 1;
+  c.boundary_layer << 0.2, 0.2, 0.2, 2.0, 2.0, 2.0;
+  s.plant.kind = PlantKind::elastic;
+  return s;
+}
+
+TEST(ElasticRig, AdaptiveAndBoundaryLayerRunsFinishOkWithEveryWireTaut) {
+  for (const auto& [kind, real] :
+       {std::pair{ControllerKind::adaptive, SwitchRealisation::boundary_layer},
+        std::pair{ControllerKind::robust, SwitchRealisation::boundary_layer}}) {
+    const Scenario s = rig_scenario(kind, real);
+    const RunResult r = simulate(s);
+    ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+    EXPECT_NEAR(r.summary.t_end, s.solver.horizon, 1e-12);
+    const RigSummary& g = r.summary.rig;
+    ASSERT_TRUE(g.present);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_GT(g.min_tension[i], 20.0) << "wire " << i + 1;  // taut throughout
+      EXPECT_EQ(g.slack_events[i], 0);
+      EXPECT_EQ(g.slack_time[i], 0.0);
+      EXPECT_EQ(g.arrivals[i], 0);  // no trolley reaches its rail end
+      EXPECT_EQ(g.clipped_intervals[i], 0);  // no command clipped
+    }
+    for (const Event& e : r.summary.events) {
+      EXPECT_NE(e.kind, EventKind::slack);
+      EXPECT_NE(e.kind, EventKind::unrealisable);
+    }
+    // the same run on the ideal plant tracks no better in position (§11)
+    Scenario si = s;
+    si.plant.kind = PlantKind::ideal;
+    const RunResult ri = simulate(si);
+    ASSERT_EQ(ri.summary.status, RunStatus::ok);
+    std::printf("%s: max |e_x| elastic %.4g m, ideal %.4g m; tension %.1f..%.1f N; %ld steps\n",
+                kind == ControllerKind::adaptive ? "adaptive" : "robust BL",
+                r.summary.metrics.max_position, ri.summary.metrics.max_position,
+                *std::min_element(g.min_tension.begin(), g.min_tension.end()),
+                *std::max_element(g.max_tension.begin(), g.max_tension.end()),
+                r.summary.stats.steps);
+  }
+}
+
+TEST(ElasticRig, SampledControllerHoldsItsCommandsAndFinishesOk) {
+  Scenario s = rig_scenario(ControllerKind::robust, SwitchRealisation::sampled);
+  s.controller.sample_rate = 1000.0;
+  s.solver.horizon = 2.0;
+  const RunResult r = simulate(s);
+  ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+  for (int i = 0; i < 3; ++i) EXPECT_GT(r.summary.rig.min_tension[i], 0.0);
+}
+
+TEST(ElasticRig, ExactSgnIsRefusedWithTheReason) {
+  const Scenario s = rig_scenario(ControllerKind::robust, SwitchRealisation::filippov);
+  try {
+    simulate(s);
+    ADD_FAILURE() << "an exact sgn on the elastic plant must be refused";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("relative degree above one"), std::string::npos)
+        << e.what();
+  }
+}
+
+// §10 test 1: with EA and omega_t scaled by c, omega_w by c^2 and beta by 1/c, the elastic run
+// converges to the ideal one at order 1; with beta held fixed it does not converge (the error
+// ratio between successive c stays >= 0.8). Error: max over the 1 ms grid of |x_el - x_id| and
+// of |theta_el - theta_id|. Over the first 2 s of the §11 run (the start-up and the first
+// load cycle), adaptive controller, rtol 1e-10.
+TEST(ElasticRig, ConvergesToTheIdealPlantAtOrderOneAsTheRigStiffens) {
+  auto grid_error = [](const RunResult& a, const RunResult& b) {
+    const Channel* qa = a.find("q");
+    const Channel* qb = b.find("q");
+    EXPECT_TRUE(qa && qb);
+    EXPECT_EQ(qa->samples(), qb->samples());
+    double ex = 0.0, et = 0.0;
+    for (std::size_t k = 0; k < qa->samples(); ++k) {
+      Vec3 dx, dt;
+      for (int i = 0; i < 3; ++i) {
+        dx(i) = qa->data[6 * k + i] - qb->data[6 * k + i];
+        dt(i) = qa->data[6 * k + 3 + i] - qb->data[6 * k + 3 + i];
+      }
+      ex = std::max(ex, dx.norm());
+      et = std::max(et, dt.norm());
+    }
+    return std::pair{ex, et};
+  };
+  Scenario base = rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer);
+  base.solver.horizon = 2.0;
+  base.solver.rtol = 1e-10;
+  base.solver.atol = 1e-12;
+  base.output.interval = 1e-3;
+  Scenario ideal = base;
+  ideal.plant.kind = PlantKind::ideal;
+  const RunResult ri = simulate(ideal);
+  ASSERT_EQ(ri.summary.status, RunStatus::ok);
+  for (const bool scale_beta : {true, false}) {
+    std::vector<std::pair<double, double>> err;
+    for (const double c : {1.0, 2.0, 4.0, 8.0}) {
+      Scenario s = base;
+      ElasticParams& p = s.plant.elastic;
+      p.ea *= c;
+      p.omega_t *= c;
+      p.omega_w *= c * c;
+      if (scale_beta) p.beta /= c;
+      const RunResult r = simulate(s);
+      ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+      err.push_back(grid_error(r, ri));
+      std::printf("beta %s, c = %g: |x_el - x_id| = %.4e m, |th_el - th_id| = %.4e rad\n",
+                  scale_beta ? "scaled" : "fixed", c, err.back().first, err.back().second);
+    }
+    for (std::size_t k = 1; k < err.size(); ++k) {
+      const double ox = std::log2(err[k - 1].first / err[k].first);
+      const double ot = std::log2(err[k - 1].second / err[k].second);
+      if (scale_beta) {
+        EXPECT_GE(ox, 0.8) << k;
+        EXPECT_LE(ox, 1.2) << k;
+        EXPECT_GE(ot, 0.8) << k;
+        EXPECT_LE(ot, 1.2) << k;
+      } else {
+        EXPECT_GE(err[k].first / err[k - 1].first, 0.8) << k;
+      }
+    }
+  }
+}
+
+// Bad input names the file, the key and the line.
+TEST(ElasticStudy, BadPlantValuesNameFileKeyAndLine) {
+  const std::string head = "[study]\nname = \"t\"\n[plant]\nkind = \"elastic\"\n";
+  for (const auto& [line, key] : std::vector<std::pair<std::string, std::string>>{
+           {"EA = 0.0", "plant.EA"},
+           {"EA = -1.0", "plant.EA"},
+           {"beta = -0.001", "plant.beta"},
+           {"omega_t = 0.0", "plant.omega_t"},
+           {"omega_w = -5.0", "plant.omega_w"},
+           {"zeta = 0.0", "plant.zeta"},
+           {"t_floor = -1.0", "plant.t_floor"}}) {
+    try {
+      load_study_text(head + line + "\n", "rig.toml");
+      ADD_FAILURE() << "accepted " << line;
+    } catch (const StudyError& e) {
+      EXPECT_EQ(e.file(), "rig.toml") << e.what();
+      EXPECT_EQ(e.line(), 5) << e.what();
+      EXPECT_EQ(e.key(), key) << e.what();
+    }
+  }
+  // and good values are read
+  const Study st = load_study_text(
+      head + "EA = [8000.0, 9000.0, 10000.0]\nbeta = 0.001\nomega_t = 40.0\nzeta = 0.7\n"
+             "trolley_feedforward = false\n",
+      "rig.toml");
+  EXPECT_EQ(st.base.plant.kind, PlantKind::elastic);
+  EXPECT_EQ(st.base.plant.elastic.ea, Vec3(8000.0, 9000.0, 10000.0));
+  EXPECT_EQ(st.base.plant.elastic.beta, Vec3::Constant(0.001));
+  EXPECT_EQ(st.base.plant.elastic.omega_t, 40.0);
+  EXPECT_EQ(st.base.plant.elastic.zeta, 0.7);
+  EXPECT_FALSE(st.base.plant.elastic.trolley_feedforward);
+}
+
+}  // namespace
+}  // namespace wiresim
