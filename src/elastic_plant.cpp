@@ -1,9 +1,12 @@
 // The elastic plant behind the plant seam (elastic_plant.hpp, MODEL.md §10).
 #include "wiresim/elastic_plant.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <string>
+
+#include "wiresim/closed_loop.hpp"
 
 namespace wiresim {
 
@@ -294,6 +297,71 @@ void ElasticPlant::finish(const Report& r, RunSummary& sum) const {
     g.clipped_intervals[i] = r.clipped_intervals[i];
     g.clipped_time[i] = r.clipped_time(i);
   }
+}
+
+namespace {
+
+struct Spectrum {
+  double max_real = -1e300, radius = 0.0;
+  std::string mode;
+};
+
+Spectrum spectrum_of(const Eigen::MatrixXd& a) {
+  static constexpr const char* kGroups[8] = {"position", "attitude",     "velocity", "angular rate",
+                                             "trolley",  "trolley rate", "winch",    "winch rate"};
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(a, true);
+  Spectrum sp;
+  int worst = 0;
+  for (int k = 0; k < a.rows(); ++k) {
+    const std::complex<double> l = es.eigenvalues()(k);
+    sp.radius = std::max(sp.radius, std::abs(l));
+    if (l.real() > sp.max_real) sp.max_real = l.real(), worst = k;
+  }
+  // the group of states with the largest share of the eigenvector (scaled by state)
+  const Eigen::VectorXcd v = es.eigenvectors().col(worst);
+  double best = -1.0;
+  for (int g = 0; g < a.rows() / 3; ++g) {
+    const double w = v.segment(3 * g, 3).norm();
+    if (w > best) best = w, sp.mode = kGroups[g];
+  }
+  char buf[64];
+  std::snprintf(buf, sizeof buf, " (%.4g%+.4gi /s)", es.eigenvalues()(worst).real(),
+                es.eigenvalues()(worst).imag());
+  sp.mode += buf;
+  return sp;
+}
+
+}  // namespace
+
+ElasticStability elastic_stability_at_start(const Scenario& s0) {
+  Scenario s = s0;
+  s.plant.kind = PlantKind::elastic;
+  if (s.controller.realisation == SwitchRealisation::sampled ||
+      (s.controller.kind == ControllerKind::robust &&
+       s.controller.realisation == SwitchRealisation::filippov))
+    s.controller.realisation = SwitchRealisation::boundary_layer;
+  const ClosedLoop<ElasticPlant> sys(s, ElasticPlant(s));
+  auto ctx = sys.make_context();
+  const int n = sys.state_size();
+  std::vector<double> y(n), jac(static_cast<std::size_t>(n) * n);
+  sys.initial_state(ctx, y.data());
+  ModeChange ch[6];
+  sys.decide_modes(ctx, 0.0, y.data(), 0, true, ch);
+  sys.initialise_plant(ctx, y.data());
+  sys.jacobian(ctx, 0.0, y.data(), jac.data());
+  const Eigen::Map<const Eigen::MatrixXd> j(jac.data(), n, n);
+  ElasticStability st;
+  const Spectrum a = spectrum_of(j.topLeftCorner(kElasticStates, kElasticStates));
+  const Spectrum h = spectrum_of(j.topLeftCorner(12, 12));
+  st.max_real_servos = a.max_real, st.radius_servos = a.radius, st.mode_servos = a.mode;
+  st.max_real_held = h.max_real, st.radius_held = h.radius, st.mode_held = h.mode;
+  const auto w =
+      wire_kinematics(s.geometry, s.plant.elastic, Eigen::Map<const ElasticState>(y.data()));
+  for (int i = 0; i < 3; ++i) {
+    const double al = std::abs(w[i].direction.dot(s.geometry.rails[i].direction));
+    if (al > st.max_alignment) st.max_alignment = al, st.alignment_wire = i;
+  }
+  return st;
 }
 
 }  // namespace wiresim

@@ -993,6 +993,25 @@ const std::vector<Field>& schema() {
           .in("m")
           .records("loads/foot_lever")
           .says("walking frame (anterior, lateral, down)"),
+      real("loads.support_fraction", kNonNegative, WIRESIM_MEMBER(loads.support_fraction))
+          .says("gait vertical force centre, fraction of W (MODEL.md §11; the paper's 1.05)"),
+      real("loads.support_amplitude", kNonNegative, WIRESIM_MEMBER(loads.support_amplitude))
+          .says("gait vertical half-range at level 1, fraction of W (the paper's 0.35)"),
+      vector<3>("loads.force_mean", kAnyNumber, WIRESIM_MEMBER(loads.force_mean))
+          .in("N")
+          .says("harmonic load f0 (f_d = f0 + f1 sin(omega t))"),
+      vector<3>("loads.force_amplitude", kAnyNumber, WIRESIM_MEMBER(loads.force_amplitude))
+          .in("N")
+          .says("harmonic load f1"),
+      vector<3>("loads.torque_mean", kAnyNumber, WIRESIM_MEMBER(loads.torque_mean))
+          .in("N m")
+          .says("harmonic load tau0 (tau_d = tau0 + tau1 sin(omega t))"),
+      vector<3>("loads.torque_amplitude", kAnyNumber, WIRESIM_MEMBER(loads.torque_amplitude))
+          .in("N m")
+          .says("harmonic load tau1"),
+      real("loads.frequency", kPositive, WIRESIM_MEMBER(loads.frequency))
+          .in("rad/s")
+          .says("harmonic load omega"),
       custom("loads.table", Shape::text, apply_load_table,
              [](const Scenario& s) { return record_of(s.loads.table_file); })
           .records("loads/table_file")

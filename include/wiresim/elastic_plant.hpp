@@ -11,6 +11,7 @@
 
 #include <limits>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "wiresim/controller.hpp"
@@ -20,6 +21,25 @@
 #include "wiresim/results.hpp"
 
 namespace wiresim {
+
+/// Design checks of MODEL.md §11 for `wiresim check`: the closed loop linearised at t = 0 with
+/// time and p_hat frozen (the Jacobian of elastic_plant's jacobian(), estimate rows and columns
+/// dropped), with the servos (states q, nu, lambda, lambda_dot, L, L_dot) and with the servos
+/// held (lambda, L frozen too: the body block). "Stable" means max Re <= 1e-6 rho (rho the
+/// spectral radius): the structural zeros from p_hat are removed by freezing it.
+struct ElasticStability {
+  double max_real_servos = 0.0, radius_servos = 0.0;
+  double max_real_held = 0.0, radius_held = 0.0;
+  std::string mode_servos, mode_held;  ///< the states that dominate the most unstable mode
+  double max_alignment = 0.0;          ///< largest |n_hat_i . s_i| at t = 0
+  int alignment_wire = 0;
+  bool stable_servos() const { return max_real_servos <= 1e-6 * radius_servos; }
+  bool stable_held() const { return max_real_held <= 1e-6 * radius_held; }
+};
+
+/// The scenario's start on the elastic plant (whatever its plant.kind). A sampled controller is
+/// linearised as its continuous law (a boundary layer for the robust one).
+ElasticStability elastic_stability_at_start(const Scenario& s);
 
 class ElasticPlant {
  public:

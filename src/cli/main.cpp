@@ -11,6 +11,7 @@
 #include <set>
 
 #include "wiresim/batch.hpp"
+#include "wiresim/elastic_plant.hpp"
 #include "wiresim/feasibility.hpp"
 #include "wiresim/fields.hpp"
 #include "wiresim/results.hpp"
@@ -100,6 +101,23 @@ int cmd_check(const std::string& path) {
     if (study.runs.size() > 1) std::printf("[%s] ", run.id.c_str());
     std::fputs(text.c_str(), stdout);
     all_feasible = all_feasible && r.feasible();
+    if (run.scenario.plant.kind == PlantKind::elastic) {
+      // MODEL.md §11 design checks on the physical plant.
+      const ElasticStability st = elastic_stability_at_start(run.scenario);
+      std::printf(
+          "  elastic plant at t = 0: max Re(eig) %.4g /s with the servos (rho %.4g), "
+          "%.4g /s with the servos held (rho %.4g); largest |n.s| %.3f (wire %d)\n",
+          st.max_real_servos, st.radius_servos, st.max_real_held, st.radius_held, st.max_alignment,
+          st.alignment_wire + 1);
+      if (!st.stable_servos() || !st.stable_held()) {
+        std::printf("  verdict: unstable at t = 0 (%s mode: %s)\n",
+                    st.stable_held() ? "servo" : "passive",
+                    st.stable_held() ? st.mode_servos.c_str() : st.mode_held.c_str());
+        all_feasible = false;
+      } else {
+        std::printf("  verdict: stable at t = 0\n");
+      }
+    }
   }
   return all_feasible ? 0 : 1;
 }
