@@ -738,6 +738,23 @@ void write_run_attributes(const Io& io, hid_t run, const RunSpec& spec, const Ru
   for (const auto& f : kCounterFields) attr_int64(io, run, f.name, r.stats.*f.member);
   attr_double(io, run, "solver_last_step", r.stats.last_step);
   attr_doubles(io, run, "sliding_time", r.sliding_time.data(), {r.sliding_time.size()});
+  if (r.rig.present) {
+    // The elastic plant's figures (MODEL.md §10), per wire / trolley; counts as float64.
+    const RigSummary& g = r.rig;
+    auto counts = [](const std::array<int, 3>& c) {
+      return std::array<double, 3>{double(c[0]), double(c[1]), double(c[2])};
+    };
+    const auto slack_events = counts(g.slack_events), arrivals = counts(g.arrivals),
+               clipped = counts(g.clipped_intervals);
+    attr_doubles(io, run, "rig_min_tension", g.min_tension.data(), {3});
+    attr_doubles(io, run, "rig_max_tension", g.max_tension.data(), {3});
+    attr_doubles(io, run, "rig_slack_time", g.slack_time.data(), {3});
+    attr_doubles(io, run, "rig_slack_events", slack_events.data(), {3});
+    attr_doubles(io, run, "rig_stop_time", g.stop_time.data(), {3});
+    attr_doubles(io, run, "rig_stop_arrivals", arrivals.data(), {3});
+    attr_doubles(io, run, "rig_clipped_intervals", clipped.data(), {3});
+    attr_doubles(io, run, "rig_clipped_time", g.clipped_time.data(), {3});
+  }
 }
 
 /// What the summary table needs from a run file.
