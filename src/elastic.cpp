@@ -249,7 +249,7 @@ std::array<WireCommand, 3> actuator_commands(const Geometry& geometry, const Wir
       c.tension = p.t_floor;
       c.clipped = true;
     }
-    if (c.tension > p.winch_peak_tension) {
+    if (has_limit(p.winch_peak_tension) && c.tension > p.winch_peak_tension) {
       c.tension = p.winch_peak_tension;
       c.peak_limited = true;
     }
@@ -325,8 +325,8 @@ TrolleyWitness trolley_witness(TrolleyMode mode, const Rail& rail, const Elastic
                                double lambda, double lambda_dot, double servo_accel) {
   TrolleyWitness g;
   g.fill(1.0);
-  const bool vlim = std::isfinite(p.trolley_speed_limit);
-  const bool alim = std::isfinite(p.trolley_accel_limit);
+  const bool vlim = has_limit(p.trolley_speed_limit);
+  const bool alim = has_limit(p.trolley_accel_limit);
   const double vmax = p.trolley_speed_limit, amax = p.trolley_accel_limit;
   switch (mode) {
     case TrolleyMode::free:
@@ -388,7 +388,7 @@ TrolleyDecision decide_trolley_mode(const Rail& rail, const ElasticParams& p, do
   }
   const double vmax = p.trolley_speed_limit, amax = p.trolley_accel_limit;
   const double vtol = tol * p.omega_t;
-  if (std::isfinite(vmax)) {
+  if (has_limit(vmax)) {
     if (lambda_dot >= vmax - vtol && accel(lambda, vmax) > 0.0) {
       d.lambda_dot = vmax;
       d.mode = TrolleyMode::speed_max;
@@ -400,7 +400,7 @@ TrolleyDecision decide_trolley_mode(const Rail& rail, const ElasticParams& p, do
       return d;
     }
   }
-  if (std::isfinite(amax)) {
+  if (has_limit(amax)) {
     const double a = accel(lambda, lambda_dot);
     if (a > amax) d.mode = TrolleyMode::accel_max;
     if (a < -amax) d.mode = TrolleyMode::accel_min;

@@ -153,7 +153,7 @@ bool ElasticPlant::on_witness(const PlantArgs<ElasticPlant>& a, const Witness& w
     if (k == 6) {
       m.plant.trolley[i] = TrolleyMode::free;
       const double acc = trolley_servo_acceleration(p_, in, y, i);
-      if (!at_stop(before) || true) {
+      if (has_limit(p_.trolley_accel_limit)) {
         if (acc > p_.trolley_accel_limit) m.plant.trolley[i] = TrolleyMode::accel_max;
         if (acc < -p_.trolley_accel_limit) m.plant.trolley[i] = TrolleyMode::accel_min;
       }

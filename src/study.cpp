@@ -1042,17 +1042,18 @@ const std::vector<Field>& schema() {
           .says("trolley velocity feedforward lambda_dot^ff along the reference"),
       flag("plant.winch_feedforward", WIRESIM_MEMBER(plant.elastic.winch_feedforward))
           .says("winch rate feedforward L_dot^ref"),
-      real("plant.trolley_speed_limit", kPositive,
+      real("plant.trolley_speed_limit", kNonNegative,
            WIRESIM_MEMBER(plant.elastic.trolley_speed_limit))
           .in("m/s")
-          .says("|lambda_dot| limit (inf: none)"),
-      real("plant.trolley_accel_limit", kPositive,
+          .says("|lambda_dot| limit (0: none)"),
+      real("plant.trolley_accel_limit", kNonNegative,
            WIRESIM_MEMBER(plant.elastic.trolley_accel_limit))
           .in("m/s^2")
-          .says("|lambda_ddot| limit (inf: none)"),
-      real("plant.winch_peak_tension", kPositive, WIRESIM_MEMBER(plant.elastic.winch_peak_tension))
+          .says("|lambda_ddot| limit (0: none)"),
+      real("plant.winch_peak_tension", kNonNegative,
+           WIRESIM_MEMBER(plant.elastic.winch_peak_tension))
           .in("N")
-          .says("winch peak tension, t_i* <= this (inf: none)"),
+          .says("winch peak tension, t_i* <= this (0: none)"),
 
       table("controller"),
       choice("controller.kind", WIRESIM_MEMBER(controller.kind)).records("controller/kind"),

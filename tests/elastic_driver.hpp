@@ -191,7 +191,7 @@ class PlantDriver {
         // the mode's own exit: free (then the acceleration limit may still hold)
         modes_.trolley[i] = TrolleyMode::free;
         const double a = trolley_servo_acceleration(params, in, y, i);
-        if (std::isfinite(params.trolley_accel_limit) &&
+        if (has_limit(params.trolley_accel_limit) &&
             (before == TrolleyMode::speed_min || before == TrolleyMode::speed_max ||
              before == TrolleyMode::stop_min || before == TrolleyMode::stop_max)) {
           if (a > params.trolley_accel_limit) modes_.trolley[i] = TrolleyMode::accel_max;

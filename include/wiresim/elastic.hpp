@@ -21,7 +21,9 @@
 
 namespace wiresim {
 
-inline constexpr double kNoLimit = std::numeric_limits<double>::infinity();
+/// An optional limit that is off (study files spell it 0: no limit).
+inline constexpr double kNoLimit = 0.0;
+inline bool has_limit(double limit) { return limit > 0.0; }
 
 /// Parameters of the physical plant (MODEL.md §10; defaults are §10's, used unchanged by §11).
 struct ElasticParams {
@@ -33,9 +35,9 @@ struct ElasticParams {
   double zeta = 0.9;                      ///< servo damping ratio (both servos)
   bool trolley_feedforward = true;        ///< lambda_dot^ff in the trolley servo
   bool winch_feedforward = true;          ///< L_dot^ref in the winch servo
-  double trolley_speed_limit = kNoLimit;  ///< m/s, |lambda_dot| <= this (kNoLimit: none)
-  double trolley_accel_limit = kNoLimit;  ///< m/s^2, |lambda_ddot| <= this (kNoLimit: none)
-  double winch_peak_tension = kNoLimit;   ///< N, t_i* <= this (kNoLimit: none)
+  double trolley_speed_limit = kNoLimit;  ///< m/s, |lambda_dot| <= this (0: none)
+  double trolley_accel_limit = kNoLimit;  ///< m/s^2, |lambda_ddot| <= this (0: none)
+  double winch_peak_tension = kNoLimit;   ///< N, t_i* <= this (0: none)
 };
 
 // ---------------------------------------------------------------------------------------------
