@@ -993,11 +993,67 @@ const std::vector<Field>& schema() {
           .in("m")
           .records("loads/foot_lever")
           .says("walking frame (anterior, lateral, down)"),
+      real("loads.support_fraction", kNonNegative, WIRESIM_MEMBER(loads.support_fraction))
+          .says("gait vertical force centre, fraction of W (MODEL.md §11; the paper's 1.05)"),
+      real("loads.support_amplitude", kNonNegative, WIRESIM_MEMBER(loads.support_amplitude))
+          .says("gait vertical half-range at level 1, fraction of W (the paper's 0.35)"),
+      vector<3>("loads.force_mean", kAnyNumber, WIRESIM_MEMBER(loads.force_mean))
+          .in("N")
+          .says("harmonic load f0 (f_d = f0 + f1 sin(omega t))"),
+      vector<3>("loads.force_amplitude", kAnyNumber, WIRESIM_MEMBER(loads.force_amplitude))
+          .in("N")
+          .says("harmonic load f1"),
+      vector<3>("loads.torque_mean", kAnyNumber, WIRESIM_MEMBER(loads.torque_mean))
+          .in("N m")
+          .says("harmonic load tau0 (tau_d = tau0 + tau1 sin(omega t))"),
+      vector<3>("loads.torque_amplitude", kAnyNumber, WIRESIM_MEMBER(loads.torque_amplitude))
+          .in("N m")
+          .says("harmonic load tau1"),
+      real("loads.frequency", kPositive, WIRESIM_MEMBER(loads.frequency))
+          .in("rad/s")
+          .says("harmonic load omega"),
       custom("loads.table", Shape::text, apply_load_table,
              [](const Scenario& s) { return record_of(s.loads.table_file); })
           .records("loads/table_file")
           .admits("a CSV file t,fx,fy,fz,tx,ty,tz")
           .says("load samples (model = \"table\")"),
+
+      table("plant"),
+      choice("plant.kind", WIRESIM_MEMBER(plant.kind))
+          .says("ideal (MODEL.md §3-4) or elastic (the physical rig, §10)"),
+      group3("plant.EA", kPositive, WIRESIM_MEMBER(plant.elastic.ea))
+          .in("N")
+          .says("rope stiffness EA_i (elastic plant)"),
+      group3("plant.beta", kNonNegative, WIRESIM_MEMBER(plant.elastic.beta))
+          .in("s")
+          .says("stiffness-proportional rope damping beta_i"),
+      real("plant.t_floor", kNonNegative, WIRESIM_MEMBER(plant.elastic.t_floor))
+          .in("N")
+          .says("pretension floor of the tension command"),
+      real("plant.omega_t", kPositive, WIRESIM_MEMBER(plant.elastic.omega_t))
+          .in("rad/s")
+          .says("trolley servo bandwidth"),
+      real("plant.omega_w", kPositive, WIRESIM_MEMBER(plant.elastic.omega_w))
+          .in("rad/s")
+          .says("winch servo bandwidth"),
+      real("plant.zeta", kPositive, WIRESIM_MEMBER(plant.elastic.zeta))
+          .says("servo damping ratio (both servos)"),
+      flag("plant.trolley_feedforward", WIRESIM_MEMBER(plant.elastic.trolley_feedforward))
+          .says("trolley velocity feedforward lambda_dot^ff along the reference"),
+      flag("plant.winch_feedforward", WIRESIM_MEMBER(plant.elastic.winch_feedforward))
+          .says("winch rate feedforward L_dot^ref"),
+      real("plant.trolley_speed_limit", kNonNegative,
+           WIRESIM_MEMBER(plant.elastic.trolley_speed_limit))
+          .in("m/s")
+          .says("|lambda_dot| limit (0: none)"),
+      real("plant.trolley_accel_limit", kNonNegative,
+           WIRESIM_MEMBER(plant.elastic.trolley_accel_limit))
+          .in("m/s^2")
+          .says("|lambda_ddot| limit (0: none)"),
+      real("plant.winch_peak_tension", kNonNegative,
+           WIRESIM_MEMBER(plant.elastic.winch_peak_tension))
+          .in("N")
+          .says("winch peak tension, t_i* <= this (0: none)"),
 
       table("controller"),
       choice("controller.kind", WIRESIM_MEMBER(controller.kind)).records("controller/kind"),

@@ -42,12 +42,13 @@ inline constexpr std::array<EnumName<IntegratorMethod>, 2> kIntegratorMethodName
     {IntegratorMethod::bdf, "bdf"},
     {IntegratorMethod::adams, "adams"},
 }};
-inline constexpr std::array<EnumName<LoadModel>, 5> kLoadModelNames{{
+inline constexpr std::array<EnumName<LoadModel>, 6> kLoadModelNames{{
     {LoadModel::paper, "paper"},
     {LoadModel::gait, "gait"},
     {LoadModel::passive, "passive"},
     {LoadModel::material, "material"},
     {LoadModel::table, "table"},
+    {LoadModel::harmonic, "harmonic"},
 }};
 inline constexpr std::array<EnumName<ParameterLayout>, 2> kParameterLayoutNames{{
     {ParameterLayout::paper18, "paper18"},
@@ -59,6 +60,12 @@ inline constexpr std::array<EnumName<ParameterGroup>, 4> kParameterGroupNames{{
     {ParameterGroup::torque, "torque"},
     {ParameterGroup::inertia, "inertia"},
 }};
+
+inline constexpr std::array<EnumName<PlantKind>, 2> kPlantKindNames{{
+    {PlantKind::ideal, "ideal"},
+    {PlantKind::elastic, "elastic"},
+}};
+constexpr std::span<const EnumName<PlantKind>> enum_names(PlantKind) { return kPlantKindNames; }
 
 constexpr std::span<const EnumName<ControllerKind>> enum_names(ControllerKind) {
   return kControllerKindNames;
