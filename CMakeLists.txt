@@ -53,6 +53,7 @@ add_library(wiresim_core
   src/scenario.cpp
   src/feasibility.cpp
   src/switching.cpp
+  src/elastic.cpp
 )
 target_include_directories(wiresim_core PUBLIC include "${CMAKE_BINARY_DIR}/generated")
 target_link_libraries(wiresim_core PUBLIC Eigen3::Eigen)
@@ -71,6 +72,7 @@ target_include_directories(wiresim_sampling PUBLIC include)
 add_library(wiresim_sim
   src/controller.cpp
   src/simulation.cpp
+  src/elastic_plant.cpp
   src/integrator_cvode.cpp
   src/integrator_arkode.cpp
   src/observers.cpp

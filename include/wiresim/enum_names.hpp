@@ -45,12 +45,13 @@ inline constexpr std::array<EnumName<IntegratorMethod>, 5> kIntegratorMethodName
     {IntegratorMethod::erk, "erk"},
     {IntegratorMethod::dirk, "dirk"},
 }};
-inline constexpr std::array<EnumName<LoadModel>, 5> kLoadModelNames{{
+inline constexpr std::array<EnumName<LoadModel>, 6> kLoadModelNames{{
     {LoadModel::paper, "paper"},
     {LoadModel::gait, "gait"},
     {LoadModel::passive, "passive"},
     {LoadModel::material, "material"},
     {LoadModel::table, "table"},
+    {LoadModel::harmonic, "harmonic"},
 }};
 inline constexpr std::array<EnumName<ParameterLayout>, 2> kParameterLayoutNames{{
     {ParameterLayout::paper18, "paper18"},
@@ -62,6 +63,12 @@ inline constexpr std::array<EnumName<ParameterGroup>, 4> kParameterGroupNames{{
     {ParameterGroup::torque, "torque"},
     {ParameterGroup::inertia, "inertia"},
 }};
+
+inline constexpr std::array<EnumName<PlantKind>, 2> kPlantKindNames{{
+    {PlantKind::ideal, "ideal"},
+    {PlantKind::elastic, "elastic"},
+}};
+constexpr std::span<const EnumName<PlantKind>> enum_names(PlantKind) { return kPlantKindNames; }
 
 constexpr std::span<const EnumName<ControllerKind>> enum_names(ControllerKind) {
   return kControllerKindNames;
