@@ -1,11 +1,17 @@
 #include "wiresim/batch.hpp"
 
+#include <fcntl.h>
 #include <omp.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -23,6 +29,94 @@ namespace wiresim {
 namespace fs = std::filesystem;
 
 std::string work_directory(const std::string& output) { return output + ".d"; }
+
+std::string lock_file(const std::string& output) { return output + ".lock"; }
+
+void check_output_location(const std::string& output) {
+  if (output.empty())
+    throw std::runtime_error("the output path is empty: give a file name (e.g. -o results/x.h5)");
+  if (output.back() == '/')
+    throw std::runtime_error("output '" + output +
+                             "' names a directory: give a file name in it (e.g. " + output +
+                             "study.h5)");
+  const fs::path p(output);
+  std::error_code ec;
+  const fs::file_status st = fs::status(p, ec);
+  if (fs::is_directory(st))
+    throw std::runtime_error("output '" + output +
+                             "' is a directory: give a file name in it (e.g. " +
+                             (p / "study.h5").string() + ")");
+  if (fs::exists(st) && !fs::is_regular_file(st))
+    throw std::runtime_error("output '" + output + "' exists and is not a regular file");
+  const fs::path parent = p.parent_path().empty() ? fs::path(".") : p.parent_path();
+  // The nearest ancestor that exists must be a directory (a parent that is a file).
+  for (fs::path a = parent;; a = a.parent_path()) {
+    const fs::file_status s = fs::status(a, ec);
+    if (fs::exists(s)) {
+      if (!fs::is_directory(s))
+        throw std::runtime_error("cannot write output '" + output + "': '" + a.string() +
+                                 "' is not a directory");
+      break;
+    }
+    if (a.empty() || a == a.parent_path()) break;
+  }
+  fs::create_directories(parent, ec);
+  if (ec)
+    throw std::runtime_error("cannot create the directory '" + parent.string() + "' for output '" +
+                             output + "': " + ec.message());
+  if (::access(parent.c_str(), W_OK | X_OK) != 0)
+    throw std::runtime_error("cannot write in '" + parent.string() + "' (for output '" + output +
+                             "'): " + std::strerror(errno));
+}
+
+OutputLock::OutputLock(const std::string& output, bool shared)
+    : path_(lock_file(output)), shared_(shared) {
+  // The holder removes the file on release: a lock taken on a file that was removed (or
+  // replaced) meanwhile is retried on the file now at the path (same inode).
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    const int fd = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0)
+      throw std::runtime_error("cannot create the lock file '" + path_ + "' for output '" + output +
+                               "': " + std::strerror(errno));
+    if (::flock(fd, (shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
+      const int e = errno;
+      char buf[32] = {};
+      const ssize_t n = ::pread(fd, buf, sizeof buf - 1, 0);
+      std::string holder = n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : "";
+      while (!holder.empty() && (holder.back() == '\n' || holder.back() == ' ')) holder.pop_back();
+      ::close(fd);
+      if (e == EWOULDBLOCK)
+        throw std::runtime_error("output '" + output + "' is being written by another process" +
+                                 (holder.empty() ? "" : " (pid " + holder + ")") + ": '" + path_ +
+                                 "' is locked; nothing was touched. Wait for it to finish, or "
+                                 "use another -o");
+      throw std::runtime_error("cannot lock '" + path_ + "': " + std::strerror(e));
+    }
+    struct stat held {
+    }, now{};
+    if (::fstat(fd, &held) == 0 && ::stat(path_.c_str(), &now) == 0 && held.st_dev == now.st_dev &&
+        held.st_ino == now.st_ino) {
+      fd_ = fd;
+      if (!shared_) {
+        const std::string pid = std::to_string(::getpid()) + "\n";
+        if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) < 0) {
+          // the pid is only for the message of another process: not an error
+        }
+      }
+      return;
+    }
+    ::close(fd);
+  }
+  throw std::runtime_error("cannot lock '" + path_ + "': it keeps being replaced");
+}
+
+OutputLock::~OutputLock() {
+  if (fd_ < 0) return;
+  // Removed while still held (a waiter then retries on a new file); a shard removes it only
+  // when no other shard holds it any more (the upgrade to exclusive succeeds).
+  if (!shared_ || ::flock(fd_, LOCK_EX | LOCK_NB) == 0) ::unlink(path_.c_str());
+  ::close(fd_);
+}
 
 namespace {
 
@@ -83,12 +177,49 @@ BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
     throw std::runtime_error("shard " + std::to_string(opt.shard_index) + "/" +
                              std::to_string(opt.shard_count) + " is not a shard (0 <= K < N)");
   BatchPlan plan;
+  plan.sharded = opt.shard_count > 1;
+  // Nothing is touched before the location is checked and the lock is held (issue 10,
+  // defect 1: a second process truncated the first one's OUTPUT.part before it failed).
+  check_output_location(opt.output);
+  plan.lock = std::make_shared<OutputLock>(opt.output, plan.sharded);
   plan.work_dir = work_directory(opt.output);
   const std::string hash = make_provenance(study, opt.command_line).study_hash;
 
+  // A cleanup killed midway leaves OUTPUT.d.removing (the work directory is renamed before it
+  // is removed, after the study file was committed): it holds nothing to reuse.
+  std::error_code ec;
+  if (!plan.sharded) fs::remove_all(plan.work_dir + ".removing", ec);
+
+  // An existing output: refused unless --force; on --resume, the same study's complete file
+  // means there is nothing to do (a cleanup killed after the rename leaves the work directory
+  // too: it is removed, its runs are not run again).
+  if (!plan.sharded && fs::exists(fs::symlink_status(opt.output, ec))) {
+    if (opt.resume) {
+      std::string old_hash;
+      try {
+        old_hash = read_study_file(opt.output).provenance.study_hash;
+      } catch (const std::exception&) {
+        old_hash.clear();
+      }
+      if (!old_hash.empty() && old_hash == hash) {
+        plan.finished = true;
+        fs::remove_all(plan.work_dir, ec);
+        plan.done.assign(study.runs.size(), 1);
+        plan.summaries.assign(study.runs.size(), std::nullopt);
+        return plan;
+      }
+      if (!opt.force)
+        throw std::runtime_error("output '" + opt.output +
+                                 "' exists and is not a finished file of this study: refusing to "
+                                 "replace it; pass --force to replace it, or use another -o");
+    } else if (!opt.force) {
+      throw std::runtime_error("output '" + opt.output +
+                               "' exists: refusing to replace it; pass --force to replace it, "
+                               "--resume if it is this study's finished file, or use another -o");
+    }
+  }
+
   // The work directory: created, or (resume) checked to belong to the same study text.
-  const fs::path out_parent = fs::path(opt.output).parent_path();
-  if (!out_parent.empty()) fs::create_directories(out_parent);
   const std::string hash_file = plan.work_dir + "/study.hash";
   // study.hash is written (atomically) before any run starts, so a work directory without it
   // holds no run file: one killed right after it was created. It is simply taken over.
@@ -131,7 +262,6 @@ BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
     }
     fs::remove(f + ".part");  // a writer killed mid-file
   }
-  plan.sharded = opt.shard_count > 1;
   for (std::size_t i = 0; i < study.runs.size(); ++i)
     if (!plan.done[i] && mine(i)) plan.todo.push_back(static_cast<int>(i));
   return plan;
@@ -283,6 +413,14 @@ BatchReport run_study(const Study& study, const BatchOptions& opt, Executor& exe
   BatchReport rep;
   rep.total = static_cast<int>(study.runs.size());
   rep.work_dir = plan.work_dir;
+  if (plan.finished) {
+    rep.already_finished = true;
+    rep.completed = rep.total;
+    rep.reused = rep.total;
+    rep.output = opt.output;
+    rep.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+    return rep;
+  }
   rep.reused = plan.reused;
   rep.sharded = plan.sharded;
   const Provenance prov = make_provenance(study, opt.command_line);
@@ -310,7 +448,12 @@ BatchReport run_study(const Study& study, const BatchOptions& opt, Executor& exe
   }
   if (!rep.interrupted && !rep.sharded) {
     writer.assembler()->finish(study);
-    fs::remove_all(rep.work_dir);
+    // Renamed first, then removed: a kill during the removal leaves OUTPUT.d.removing (removed
+    // by the next plan), never a work directory whose runs a --resume would run again.
+    const std::string removing = rep.work_dir + ".removing";
+    fs::remove_all(removing);
+    fs::rename(rep.work_dir, removing);
+    fs::remove_all(removing);
     rep.output = opt.output;
   }
   writer.assembler().reset();  // unfinished (interrupted, failed): its .part is removed

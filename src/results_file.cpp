@@ -10,6 +10,8 @@
 
 #include <fcntl.h>
 #include <hdf5.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -859,6 +861,30 @@ class PartFile {
   const Io& io() const { return io_; }
   hid_t file() const { return file_; }
 
+  /// Makes sure `bytes` more can be written to the file before HDF5 tries: HDF5 1.10 crashes
+  /// (SIGSEGV in H5Ocopy, or at exit in H5F__close_cb) when a write fails halfway through an
+  /// object copy (issue 10, defect 2). Flushes what HDF5 holds, then checks RLIMIT_FSIZE and
+  /// reserves the disk blocks (fallocate, size unchanged). Throws naming the file, what was
+  /// being written and the errno; the file stays consistent and is removed as usual.
+  void reserve(std::uint64_t bytes, const std::string& what) {
+    io_.check(H5Fflush(file_, H5F_SCOPE_LOCAL), "flushing the file before " + what);
+    struct stat st {};
+    if (::stat(part_.c_str(), &st) != 0) no_space(errno, bytes, what);
+    const auto size = static_cast<std::uint64_t>(st.st_size);
+    rlimit rl{};
+    if (::getrlimit(RLIMIT_FSIZE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
+        size + bytes > rl.rlim_cur)
+      no_space(EFBIG, bytes, what);
+    const int fd = ::open(part_.c_str(), O_WRONLY | O_CLOEXEC);
+    if (fd < 0) no_space(errno, bytes, what);
+    const int rc =
+        ::fallocate(fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(size), static_cast<off_t>(bytes));
+    const int e = errno;
+    ::close(fd);
+    // A file system without fallocate (EOPNOTSUPP) is left to HDF5; no space is not.
+    if (rc != 0 && (e == ENOSPC || e == EDQUOT || e == EFBIG)) no_space(e, bytes, what);
+  }
+
   /// Closes the file (every object in it must be closed by now), then renames it into place.
   /// The data reach the disk before the rename, and the rename before we go on, so a power
   /// loss leaves either no file or a complete one.
@@ -872,6 +898,12 @@ class PartFile {
     sync_path(slash == std::string::npos ? std::string(".") : path_.substr(0, slash),
               O_RDONLY | O_DIRECTORY);
     committed_ = true;
+  }
+
+  [[noreturn]] void no_space(int e, std::uint64_t bytes, const std::string& what) const {
+    throw std::runtime_error("results file '" + part_ + "': cannot write " + std::to_string(bytes) +
+                             " more bytes for " + what + ": " + std::strerror(e) + " (errno " +
+                             std::to_string(e) + ")");
   }
 
   static void sync_path(const std::string& p, int flags) {
@@ -1158,6 +1190,10 @@ void StudyFileAssembler::add_run(const std::string& path) {
     throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
                              "' is already in the study file");
   const std::string source = "/runs/" + rec.summary.id;
+  struct stat st {};
+  const std::uint64_t src_size =
+      ::stat(path.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_size) : 0;
+  m.part.reserve(2 * src_size + (64u << 10), "run '" + rec.summary.id + "'");
   io.check(H5Ocopy(src, source.c_str(), m.runs, rec.summary.id.c_str(), H5P_DEFAULT, H5P_DEFAULT),
            "copying run '" + rec.summary.id + "' from '" + path + "'");
   m.records.push_back(std::move(rec));
@@ -1183,6 +1219,8 @@ void StudyFileAssembler::finish(const Study& study) {
       if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
   const Io& io = m.part.io();
   m.runs = Handle();
+  m.part.reserve(static_cast<std::uint64_t>(m.records.size()) * (8u << 10) + (1u << 20),
+                 "the summary");
   write_summary(io, m.part.file(), keys, m.records);
   write_provenance(io, m.part.file(), m.provenance, kStudyFormat,
                    static_cast<long long>(m.records.size()));

@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -828,9 +829,54 @@ void apply_geometry(const toml::node& n, const Cursor& c, Scenario& s) {
   }
 }
 
+// The first character of `name` (UTF-8) that may not appear in a name used for a path, or
+// "" if there is none: control characters (C0, DEL, C1) and the Unicode format characters
+// that hide or reorder text (soft hyphen, bidirectional marks/overrides/isolates, zero-width
+// characters, word joiner, BOM; issue 10, defect 8). Returns the code point as "U+XXXX".
+std::string forbidden_name_character(const std::string& name) {
+  for (std::size_t i = 0; i < name.size();) {
+    const auto b = static_cast<unsigned char>(name[i]);
+    std::uint32_t cp = b;
+    std::size_t len = 1;
+    if (b >= 0xF0 && i + 3 < name.size()) {
+      cp = ((b & 0x07u) << 18) | ((name[i + 1] & 0x3Fu) << 12) | ((name[i + 2] & 0x3Fu) << 6) |
+           (name[i + 3] & 0x3Fu);
+      len = 4;
+    } else if (b >= 0xE0 && i + 2 < name.size()) {
+      cp = ((b & 0x0Fu) << 12) | ((name[i + 1] & 0x3Fu) << 6) | (name[i + 2] & 0x3Fu);
+      len = 3;
+    } else if (b >= 0xC0 && i + 1 < name.size()) {
+      cp = ((b & 0x1Fu) << 6) | (name[i + 1] & 0x3Fu);
+      len = 2;
+    }
+    const bool bad = cp < 0x20 || (cp >= 0x7F && cp <= 0x9F) || cp == 0xAD || cp == 0x61C ||
+                     cp == 0x180E || (cp >= 0x200B && cp <= 0x200F) ||
+                     (cp >= 0x202A && cp <= 0x202E) || (cp >= 0x2060 && cp <= 0x2069) ||
+                     cp == 0xFEFF || (cp >= 0xFFF9 && cp <= 0xFFFB) || cp == 0xE0001;
+    if (bad) {
+      char buf[16];
+      std::snprintf(buf, sizeof buf, "U+%04X", static_cast<unsigned>(cp));
+      return buf;
+    }
+    i += len;
+  }
+  return "";
+}
+
+// study.name names the default output results/NAME.h5: it must stay a plain file name there
+// (no '/', not "." or "..", no leading '.', none of the characters above).
 void apply_study_name(const toml::node& n, const Cursor& c, Scenario& s) {
   s.name = read_text(n, c);
   if (s.name.empty()) c.fail("must not be empty");
+  if (s.name.find('/') != std::string::npos || s.name.find('\\') != std::string::npos)
+    c.fail("must be a plain file name (it names results/NAME.h5), found '/' or '\\' in it");
+  if (s.name.front() == '.')
+    c.fail("must not start with '.' (it names results/NAME.h5; '..' would leave results/)");
+  if (s.name.size() > 200) c.fail("must be at most 200 bytes (it names results/NAME.h5)");
+  const std::string bad = forbidden_name_character(s.name);
+  if (!bad.empty())
+    c.fail("contains the control or format character " + bad +
+           " (invisible or reordering text); names used for paths may not");
 }
 
 void apply_load_table(const toml::node& n, const Cursor& c, Scenario& s) {
@@ -921,7 +967,7 @@ const std::vector<Field>& schema() {
           "study.name", Shape::text, apply_study_name,
           [](const Scenario& s) { return record_of(s.name); }, Need::always, false)
           .records("name")
-          .admits("non-empty")
+          .admits("a plain file name: no / or \\, no leading ., no control or format characters")
           .says("the study's name (output file results/NAME.h5)"),
       custom("study.description", Shape::text, apply_description, nullptr, Need::optional, false)
           .says("free text"),

@@ -3,9 +3,9 @@
 //
 // Small studies with 2 s horizons are written to a temporary directory; the CLI tests run the
 // real `wiresim` executable (WIRESIM_BINARY) as a child process.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <hdf5.h>
-#include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -63,7 +63,8 @@ fs::path write_study(const fs::path& dir, const std::string& name, const std::st
     << "goal = [1.0, 1.5, 1.0, 0.02, 0.05, 0.1]\nduration = 2.0\n\n"
     << "[loads]\nmodel = \"gait\"\nbody_weight = 800.0\ncadence = 1.8\nlevel = 0.5\n\n"
     << "[controller.robust_bounds]\nsource = \"envelope\"\n\n"
-    << "[solver]\nhorizon = 2.0\n" << extra << "\n"
+    << "[solver]\nhorizon = 2.0\n"
+    << extra << "\n"
     << "[output]\ninterval = 0.02\n"
     << "channels = [\"q\", \"q_d\", \"e\", \"s\", \"p_hat\", \"u\", \"tension\", \"trolley\", "
        "\"length\", \"sigma\", \"k\", \"cond_B\"]  # every channel\n\n"
@@ -238,8 +239,7 @@ void dump_dataset(hid_t d, const std::string& path, DumpContext* ctx) {
     }
   } else {
     (*ctx->dump)[path] =
-        shape + std::to_string(H5Tget_class(t)) + ":" +
-        read_bytes(t, n, [&](hid_t mt, void* buf) {
+        shape + std::to_string(H5Tget_class(t)) + ":" + read_bytes(t, n, [&](hid_t mt, void* buf) {
           return H5Dread(d, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf);
         });
   }
@@ -359,12 +359,12 @@ TEST(Batch, OneAndTwoThreadsGiveBitIdenticalFiles) {
 
 TEST(Batch, KilledStudyResumesToTheSameFileWithoutRepeatingRuns) {
   const fs::path dir = fresh_dir("kill");
-  const fs::path study_path = write_study(
-      dir, "kill",
-      "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 8]\n\n"
-      "[[sweep]]\nkeys = [\"controller.kind\", \"controller.sgn\"]\n"
-      "values = [[\"adaptive\", \"filippov\"], [\"robust\", \"filippov\"], "
-      "[\"robust\", \"boundary_layer\"]]\n");
+  const fs::path study_path =
+      write_study(dir, "kill",
+                  "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 8]\n\n"
+                  "[[sweep]]\nkeys = [\"controller.kind\", \"controller.sgn\"]\n"
+                  "values = [[\"adaptive\", \"filippov\"], [\"robust\", \"filippov\"], "
+                  "[\"robust\", \"boundary_layer\"]]\n");
   const wiresim::Study study = wiresim::load_study(study_path.string());
   ASSERT_EQ(study.runs.size(), 24u);
 
@@ -428,8 +428,8 @@ TEST(Batch, KilledStudyResumesToTheSameFileWithoutRepeatingRuns) {
   ASSERT_TRUE(fs::exists(out));
   EXPECT_FALSE(fs::exists(work));
   EXPECT_NE(read_text(dir / "resume.out")
-                .find(std::to_string(study.runs.size()) + " runs (" +
-                      std::to_string(files.size()) + " reused)"),
+                .find(std::to_string(study.runs.size()) + " runs (" + std::to_string(files.size()) +
+                      " reused)"),
             std::string::npos)
       << read_text(dir / "resume.out");
 
@@ -448,11 +448,11 @@ TEST(Batch, KilledStudyResumesToTheSameFileWithoutRepeatingRuns) {
 
 TEST(Batch, SigintStopsAfterRunsInFlightAndLeavesAResumableWorkDir) {
   const fs::path dir = fresh_dir("sigint");
-  const fs::path study_path = write_study(
-      dir, "sigint",
-      "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 10]\n\n"
-      "[[sweep]]\nkeys = [\"controller.kind\", \"controller.sgn\"]\n"
-      "values = [[\"adaptive\", \"filippov\"], [\"robust\", \"boundary_layer\"]]\n");
+  const fs::path study_path =
+      write_study(dir, "sigint",
+                  "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 10]\n\n"
+                  "[[sweep]]\nkeys = [\"controller.kind\", \"controller.sgn\"]\n"
+                  "values = [[\"adaptive\", \"filippov\"], [\"robust\", \"boundary_layer\"]]\n");
   const fs::path out = dir / "out.h5";
   const fs::path work = wiresim::work_directory(out.string());
   Child c = spawn({WIRESIM_BINARY, "run", study_path.string(), "-o", out.string(), "-j", "1", "-q"},
@@ -482,9 +482,9 @@ TEST(Batch, FailedRunIsRecordedWithItsReasonAndTheSweepGoesOn) {
   const fs::path study_path = write_study(
       dir, "failing", "[[sweep]]\nkey = \"solver.max_steps\"\nvalues = [500000, 5, 500000]\n");
   const fs::path out = dir / "out.h5";
-  EXPECT_EQ(run_cli({"run", study_path.string(), "-o", out.string(), "-q"}, dir / "f.out",
-                    dir / "f.err"),
-            3);
+  EXPECT_EQ(
+      run_cli({"run", study_path.string(), "-o", out.string(), "-q"}, dir / "f.out", dir / "f.err"),
+      3);
   ASSERT_TRUE(fs::exists(out)) << read_text(dir / "f.err");
   const Dump d = dump_file(out, {});
   EXPECT_EQ(run_attr_string(d, "run-00000", "status"), "ok");
@@ -626,12 +626,16 @@ TEST(Batch, PlanningOnResumeListsOnlyTheRunsWithoutARunFile) {
   EXPECT_EQ(partial.completed, 2);
 
   o.resume = true;
-  const wiresim::BatchPlan plan = wiresim::plan_study(study, o);
-  EXPECT_EQ(plan.reused, 2);
-  EXPECT_EQ(plan.todo, (std::vector<int>{2, 3}));
-  ASSERT_TRUE(plan.summaries[0].has_value());
-  EXPECT_EQ(plan.summaries[0]->id, "run-00000");
-  EXPECT_FALSE(plan.summaries[2].has_value());
+  {
+    const wiresim::BatchPlan plan = wiresim::plan_study(study, o);
+    EXPECT_EQ(plan.reused, 2);
+    EXPECT_EQ(plan.todo, (std::vector<int>{2, 3}));
+    ASSERT_TRUE(plan.summaries[0].has_value());
+    EXPECT_EQ(plan.summaries[0]->id, "run-00000");
+    EXPECT_FALSE(plan.summaries[2].has_value());
+    // A plan holds the output's lock until it is destroyed: planning again is refused.
+    EXPECT_THROW(wiresim::plan_study(study, o), std::runtime_error);
+  }
 
   // Sharding is planning too: shard 1/2 of the same study owns runs 1 and 3 (3 still to do).
   o.shard_index = 1;

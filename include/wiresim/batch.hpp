@@ -11,6 +11,7 @@
 
 #include <atomic>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,6 +39,7 @@ struct BatchOptions {
   std::string output;         ///< the study file users open (e.g. results/paper.h5)
   int threads = 0;            ///< OpenMPExecutor threads; 0: OpenMP's default (all cores)
   bool resume = false;        ///< reuse completed run files in the work directory
+  bool force = false;         ///< replace an existing output file (refused without it)
   ProgressCallback progress;  ///< null: no progress reports
   std::string command_line;
   /// Shard k of n (0 <= k < n): run only the runs whose index % n == k, keep their run files
@@ -54,6 +56,7 @@ struct BatchReport {
   int reused = 0;     ///< completed before, taken from the work directory (--resume)
   int failed = 0;     ///< finished with a status other than ok
   bool interrupted = false;
+  bool already_finished = false;  ///< --resume found the output complete: nothing was run
   bool sharded = false;  ///< a shard: its runs are in the work directory, nothing assembled
   double wall_time = 0.0;
   std::string output;  ///< the assembled study file ("" if interrupted)
@@ -64,6 +67,31 @@ struct BatchReport {
 /// The work directory kept beside the output while a study runs: OUTPUT.d/
 std::string work_directory(const std::string& output);
 
+/// The lock file beside the output: OUTPUT.lock. Whoever holds flock(LOCK_EX) on it owns
+/// OUTPUT, OUTPUT.part and OUTPUT.d/ (a shard holds LOCK_SH: shards share a work directory).
+std::string lock_file(const std::string& output);
+
+/// The output location checked before anything is run or written (issue 10, defect 3):
+/// not "", not a directory ("." or "/" or a name ending in '/'), a parent that is a directory
+/// (created if missing). Throws std::runtime_error naming the path.
+void check_output_location(const std::string& output);
+
+/// Exclusive (or shared) ownership of an output: flock on lock_file(output), taken before any
+/// other file is touched. Throws std::runtime_error (naming the lock file and the holder's pid)
+/// when another process holds it. The exclusive holder removes the lock file on release.
+class OutputLock {
+ public:
+  explicit OutputLock(const std::string& output, bool shared = false);
+  ~OutputLock();
+  OutputLock(const OutputLock&) = delete;
+  OutputLock& operator=(const OutputLock&) = delete;
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  bool shared_ = false;
+};
+
 /// What a study still has to do: the result of planning.
 struct BatchPlan {
   std::string work_dir;
@@ -72,6 +100,10 @@ struct BatchPlan {
   std::vector<std::optional<RunSummary>> summaries;  ///< per run: read back (done) runs
   int reused = 0;
   bool sharded = false;
+  /// --resume on a study whose output already exists, complete, for this same study text:
+  /// nothing to do (todo is empty, nothing was touched but leftovers of a cleanup).
+  bool finished = false;
+  std::shared_ptr<OutputLock> lock;  ///< held until the plan (and the run) is done
 };
 
 /// Prepares the work directory (created, or checked to belong to this study on --resume),

@@ -150,8 +150,11 @@ void print_summary_table(const std::vector<RunSummary>& runs,
   }
 }
 
-int cmd_run(const std::string& path, std::string output, bool dry_run, bool resume, int threads,
-            bool quiet, bool progress, const std::string& shard, const std::string& command_line) {
+int cmd_run(const std::string& path, std::string output, bool output_given, bool dry_run,
+            bool resume, bool force, int threads, bool quiet, bool progress,
+            const std::string& shard, const std::string& command_line) {
+  // -o is checked before anything is loaded or run (issue 10, defect 3).
+  if (output_given) check_output_location(output);
   const Study study = load(path);
   int shard_index = 0, shard_count = 1;
   if (!shard.empty()) {
@@ -174,6 +177,7 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.output = output;
   opt.threads = threads;
   opt.resume = resume;
+  opt.force = force;
   const bool tty = isatty(STDERR_FILENO);
   const bool show_progress = !quiet && (progress || tty);
   if (show_progress)
@@ -189,6 +193,11 @@ int cmd_run(const std::string& path, std::string output, bool dry_run, bool resu
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
   const BatchReport rep = run_study(study, opt);
+  if (rep.already_finished) {
+    std::printf("%s is already finished (%d runs of this study); nothing to do\n",
+                rep.output.c_str(), rep.total);
+    return 0;
+  }
   if (show_progress && tty) std::fprintf(stderr, "\n");
   if (!quiet || rep.failed > 0) {
     std::map<std::string, const RunSpec*> by_id;
@@ -324,12 +333,18 @@ int main(int argc, char** argv) {
   std::string study_path, output;
   bool dry_run = false, resume = false, quiet = false, progress = false;
   int threads = 0;
+  // A file that grows past RLIMIT_FSIZE (or a full disk) must give EFBIG/ENOSPC from write(),
+  // reported with the file, not a signal that kills the process mid-file.
+  std::signal(SIGXFSZ, SIG_IGN);
   auto* run = app.add_subcommand(
       "run", "run a study (default: the embedded paper scenario, both controllers)");
   run->add_option("study", study_path, "study file (TOML)")->check(CLI::ExistingFile);
-  run->add_option("-o,--output", output, "result file (HDF5); default results/<study name>.h5");
+  auto* output_option =
+      run->add_option("-o,--output", output, "result file (HDF5); default results/<study name>.h5");
   run->add_flag("--dry-run", dry_run, "list the runs without running them");
   run->add_flag("--resume", resume, "finish an interrupted study, keeping its completed runs");
+  bool force = false;
+  run->add_flag("--force", force, "replace an existing output file");
   run->add_option("-j,--threads", threads, "threads (default: all cores)")
       ->check(CLI::NonNegativeNumber);
   run->add_flag("-q,--quiet", quiet, "no progress and no table (errors still print)");
@@ -389,8 +404,8 @@ int main(int argc, char** argv) {
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
 #endif
-    return cmd_run(study_path, output, dry_run, resume, threads, quiet, progress, shard,
-                   command_line);
+    return cmd_run(study_path, output, output_option->count() > 0, dry_run, resume, force, threads,
+                   quiet, progress, shard, command_line);
   } catch (const wiresim::StudyError& e) {
     std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
