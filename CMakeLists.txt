@@ -67,6 +67,7 @@ add_library(wiresim_sim
   src/simulation.cpp
   src/integrator_cvode.cpp
   src/observers.cpp
+  src/limits.cpp
 )
 target_link_libraries(wiresim_sim PUBLIC wiresim_core
   SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared

@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "wiresim/fields.hpp"
+#include "wiresim/limits.hpp"
 #include "wiresim/regressor.hpp"
 #include "wiresim/version.hpp"
 
@@ -80,7 +81,7 @@ const char* to_string(RunStatus status) {
 
 namespace {
 
-constexpr const char* kStudyFormat = "wiresim-study-1";
+constexpr const char* kStudyFormat = "wiresim-study-2";  // 2: limit columns, limits_report
 constexpr const char* kRunFormat = "wiresim-run-1";
 constexpr hsize_t kSeriesChunkRows = 1024;
 constexpr unsigned kDeflateLevel = 1;         // doubles barely compress: favour speed
@@ -958,7 +959,8 @@ constexpr const char* kColumnsDoc =
     "wall_time: s.";
 
 void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swept_keys,
-                   const std::vector<RunRecord>& records) {
+                   const std::vector<RunRecord>& records,
+                   const std::vector<LimitsVerdict>& verdicts) {
   // Swept columns: float64 when every run's value parses as a number.
   std::vector<bool> numeric(swept_keys.size(), true);
   std::vector<std::size_t> text_length(swept_keys.size(), 1);
@@ -1001,6 +1003,16 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
   for (const auto& f : kCounterFields) table.add(f.name, Field::Kind::i64);
   table.add("solver_last_step", Field::Kind::f64);
   table.add("wall_time", Field::Kind::f64);
+  // Physical limits (limits.hpp; format 2): the trolley extents per trolley (one-based in the
+  // name, as the verdict text), the verdict, and its text.
+  for (int j = 1; j <= 3; ++j) {
+    table.add("trolley_min_" + std::to_string(j), Field::Kind::f64);
+    table.add("trolley_max_" + std::to_string(j), Field::Kind::f64);
+  }
+  table.add("limits_ok", Field::Kind::u8);
+  std::size_t limits_length = 1;
+  for (const auto& v : verdicts) limits_length = std::max(limits_length, v.text().size());
+  table.add("limits", Field::Kind::str, limits_length);
 
   table.resize(records.size());
   for (std::size_t i = 0; i < records.size(); ++i) {
@@ -1038,6 +1050,12 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
     for (const auto& f : kCounterFields) table.set_i64(i, f.name, r.stats.*f.member);
     table.set(i, "solver_last_step", r.stats.last_step);
     table.set(i, "wall_time", r.wall_time);
+    for (int j = 0; j < 3; ++j) {
+      table.set(i, "trolley_min_" + std::to_string(j + 1), a.trolley_min(j));
+      table.set(i, "trolley_max_" + std::to_string(j + 1), a.trolley_max(j));
+    }
+    table.set_bool(i, "limits_ok", verdicts[i].ok());
+    table.set_text(i, "limits", verdicts[i].text());
   }
   Handle set = table.write(io, file, "summary");
   attr_string(io, set, "columns_doc", kColumnsDoc);
@@ -1221,7 +1239,21 @@ void StudyFileAssembler::finish(const Study& study) {
   m.runs = Handle();
   m.part.reserve(static_cast<std::uint64_t>(m.records.size()) * (8u << 10) + (1u << 20),
                  "the summary");
-  write_summary(io, m.part.file(), keys, m.records);
+  // The physical-limits verdict of every run, on the rails it ran on, and the study's report.
+  std::vector<LimitsVerdict> verdicts;
+  std::vector<std::string> ids;
+  for (const auto& rec : m.records) {
+    const auto it = order.find(rec.summary.id);
+    verdicts.push_back(
+        it == order.end() ? LimitsVerdict{}
+                          : physical_limits(study.runs[it->second].scenario.geometry, rec.summary));
+    ids.push_back(rec.summary.id);
+  }
+  write_summary(io, m.part.file(), keys, m.records, verdicts);
+  std::string report;
+  for (const std::string& line : limits_report(ids, verdicts, static_cast<int>(study.runs.size())))
+    report += line + "\n";
+  attr_string(io, m.part.file(), "limits_report", report);
   write_provenance(io, m.part.file(), m.provenance, kStudyFormat,
                    static_cast<long long>(m.records.size()));
   m.part.commit();

@@ -16,6 +16,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -34,7 +35,16 @@ const std::set<std::string> kIgnoredNames{"wall_time", "created", "command_line"
 
 // Regular expressions over keys: "/path" (object), "/path@attr" (attribute),
 // "/path#column" or "/path@attr#column" (compound column).
-const std::vector<std::string> kAllowedAdditions{};
+// Format 2 (issue 10, physical limits): the per-trolley extents, the per-run limits verdict
+// and its text in /summary, the study's per-limit report as a root attribute. Nothing else
+// changed: the old data stay proven equal.
+const std::vector<std::string> kAllowedAdditions{R"(/summary#trolley_(min|max)_[123])",
+                                                 R"(/summary#limits(_ok)?)", R"(/@limits_report)"};
+// Attributes whose value changed on purpose: {key, golden value, current value}.
+struct ChangedValue {
+  std::string key, golden, now;
+};
+const std::vector<ChangedValue> kChangedValues{{"/@format", "wiresim-study-1", "wiresim-study-2"}};
 const std::vector<std::string> kRelaxed{};
 
 bool matches_any(const std::vector<std::string>& patterns, const std::string& key) {
@@ -287,7 +297,24 @@ Comparison compare_files(const std::string& golden, const std::string& current) 
       const auto g = read_columns({xa, true}, err);
       const auto c = read_columns({xb, true}, err);
       if (!err.empty()) cmp.differ(key, err);
-      compare_columns(key, g, c, cmp);
+      const auto changed = std::find_if(kChangedValues.begin(), kChangedValues.end(),
+                                        [&](const ChangedValue& v) { return v.key == key; });
+      if (changed != kChangedValues.end()) {
+        // Exactly the documented change, from the documented old value.
+        const auto value = [](const std::map<std::string, Column>& cols) {
+          return cols.size() == 1 && cols.begin()->second.strings.size() == 1
+                     ? cols.begin()->second.strings[0]
+                     : std::string("?");
+        };
+        // (or none: a golden file compared with a copy of itself)
+        const bool documented = value(g) == changed->golden && value(c) == changed->now;
+        if (!documented && !(value(g) == changed->golden && value(c) == changed->golden))
+          cmp.differ(key, "golden '" + value(g) + "', now '" + value(c) +
+                              "'; expected the change '" + changed->golden + "' -> '" +
+                              changed->now + "'");
+      } else {
+        compare_columns(key, g, c, cmp);
+      }
       H5Aclose(xa);
       H5Aclose(xb);
     }
@@ -312,7 +339,8 @@ int run_command(const std::string& cmd, std::string& output) {
 // temporary file and compares it with tests/data/golden/NAME.h5.
 void expect_golden(const std::string& name) {
   namespace fs = std::filesystem;
-  const fs::path dir = fs::path(::testing::TempDir()) / ("golden-" + std::to_string(getpid()) + "-" + name);
+  const fs::path dir =
+      fs::path(::testing::TempDir()) / ("golden-" + std::to_string(getpid()) + "-" + name);
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string out = (dir / (name + ".h5")).string();
@@ -338,7 +366,8 @@ TEST(GoldenFiles, ComparisonDetectsAChangedValue) {
   // in its last bit, one attribute changed and one column added is reported three times.
   namespace fs = std::filesystem;
   const std::string golden = std::string(WIRESIM_SOURCE_DIR) + "/tests/data/golden/paper.h5";
-  const std::string copy = ::testing::TempDir() + "/golden-tampered-" + std::to_string(getpid()) + ".h5";
+  const std::string copy =
+      ::testing::TempDir() + "/golden-tampered-" + std::to_string(getpid()) + ".h5";
   fs::copy_file(golden, copy, fs::copy_options::overwrite_existing);
   const hid_t f = H5Fopen(copy.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
   ASSERT_GE(f, 0);

@@ -13,6 +13,7 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/feasibility.hpp"
 #include "wiresim/fields.hpp"
+#include "wiresim/limits.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
@@ -116,9 +117,11 @@ int cmd_check(const std::string& path) {
   return all_feasible ? 0 : 1;
 }
 
-/// The summary table; `labels[i]` names run i's controller.
+/// The summary table; `labels[i]` names run i's controller; `verdicts[i]`, when given, is run
+/// i's physical-limits verdict (printed instead of the bare push/travel flags).
 void print_summary_table(const std::vector<RunSummary>& runs,
-                         const std::vector<std::string>& labels) {
+                         const std::vector<std::string>& labels,
+                         const std::vector<LimitsVerdict>* verdicts = nullptr) {
   std::printf("\n%-10s %-17s %-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run",
               "controller", "status", "rms|e_x|", "max|e_x|", "rms|e_th|", "max|e_th|", "min t[N]",
               "events", "slide[s]", "steps", "rhs", "wall[ms]");
@@ -133,14 +136,20 @@ void print_summary_table(const std::vector<RunSummary>& runs,
                 s.assumptions.min_tension, s.stats.events, slide, s.stats.steps, s.stats.rhs_evals,
                 s.wall_time * 1e3);
   }
-  for (const RunSummary& s : runs) {
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const RunSummary& s = runs[i];
     if (s.status != RunStatus::ok) std::printf("  %s: %s\n", s.id.c_str(), s.message.c_str());
     const Assumptions& a = s.assumptions;
-    if (!a.wires_pulling)
+    if (verdicts && !(*verdicts)[i].ok())
+      std::printf("  %s: %s\n", s.id.c_str(), (*verdicts)[i].text().c_str());
+    if (verdicts) {
+      // the wire and trolley items are in the verdict
+    } else if (!a.wires_pulling)
       std::printf(
           "  %s: a wire would have to push (min signed tension %.2f N, wire %d, t = %.3f s)\n",
           s.id.c_str(), a.min_tension, a.min_tension_wire + 1, a.min_tension_time);
-    if (!a.trolleys_on_rails) std::printf("  %s: a trolley left its travel\n", s.id.c_str());
+    if (!verdicts && !a.trolleys_on_rails)
+      std::printf("  %s: a trolley left its travel\n", s.id.c_str());
     if (!a.loads_within_bounds)
       std::printf("  %s: the true loads left the robust bounds (worst |p - p_bar| / P = %.3f)\n",
                   s.id.c_str(), a.worst_bound_ratio);
@@ -151,7 +160,7 @@ void print_summary_table(const std::vector<RunSummary>& runs,
 }
 
 int cmd_run(const std::string& path, std::string output, bool output_given, bool dry_run,
-            bool resume, bool force, int threads, bool quiet, bool progress,
+            bool resume, bool force, bool strict, int threads, bool quiet, bool progress,
             const std::string& shard, const std::string& command_line) {
   // -o is checked before anything is loaded or run (issue 10, defect 3).
   if (output_given) check_output_location(output);
@@ -199,15 +208,31 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
     return 0;
   }
   if (show_progress && tty) std::fprintf(stderr, "\n");
-  if (!quiet || rep.failed > 0) {
-    std::map<std::string, const RunSpec*> by_id;
-    for (const auto& r : study.runs) by_id[r.id] = &r;
+  // The physical-limits verdict of every completed run (limits.hpp).
+  std::map<std::string, const RunSpec*> by_id;
+  for (const auto& r : study.runs) by_id[r.id] = &r;
+  std::vector<LimitsVerdict> verdicts;
+  std::vector<std::string> ids;
+  int violating = 0;
+  for (const auto& s : rep.summaries) {
+    const auto it = by_id.find(s.id);
+    verdicts.push_back(it != by_id.end() ? physical_limits(it->second->scenario.geometry, s)
+                                         : LimitsVerdict{});
+    ids.push_back(s.id);
+    violating += verdicts.back().ok() ? 0 : 1;
+  }
+  if (!quiet || rep.failed > 0 || (strict && violating > 0)) {
     std::vector<std::string> labels;
     for (const auto& s : rep.summaries) {
       const auto it = by_id.find(s.id);
       labels.emplace_back(it != by_id.end() ? kind_name(it->second->scenario) : "?");
     }
-    print_summary_table(rep.summaries, labels);
+    print_summary_table(rep.summaries, labels, &verdicts);
+  }
+  if (violating > 0) {
+    std::printf("\nphysical limits: %d of %d runs violated them\n", violating, rep.total);
+    for (const std::string& line : limits_report(ids, verdicts, rep.total))
+      std::printf("  %s\n", line.c_str());
   }
   if (rep.interrupted) {
     std::fprintf(stderr,
@@ -225,9 +250,10 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
         rep.wall_time, rep.work_dir.c_str(), rep.work_dir.c_str(), path.c_str(), output.c_str());
     return rep.failed > 0 ? 3 : 0;
   }
-  std::printf("\n%d runs (%d reused), %d failed, %.2f s; results: %s\n", rep.total, rep.reused,
-              rep.failed, rep.wall_time, rep.output.c_str());
-  return rep.failed > 0 ? 3 : 0;
+  std::printf("\n%d runs (%d reused), %d failed, %d broke physical limits, %.2f s; results: %s\n",
+              rep.total, rep.reused, rep.failed, violating, rep.wall_time, rep.output.c_str());
+  if (rep.failed > 0) return 3;
+  return strict && violating > 0 ? 4 : 0;
 }
 
 // wiresim inspect --verify: read every dataset and attribute; a damaged file exits 2 (bad
@@ -345,6 +371,10 @@ int main(int argc, char** argv) {
   run->add_flag("--resume", resume, "finish an interrupted study, keeping its completed runs");
   bool force = false;
   run->add_flag("--force", force, "replace an existing output file");
+  bool strict = false;
+  run->add_flag("--strict", strict,
+                "exit 4 when every run is ok but some broke a physical limit (pushing wire, "
+                "trolley past its travel)");
   run->add_option("-j,--threads", threads, "threads (default: all cores)")
       ->check(CLI::NonNegativeNumber);
   run->add_flag("-q,--quiet", quiet, "no progress and no table (errors still print)");
@@ -404,8 +434,8 @@ int main(int argc, char** argv) {
 #ifdef WIRESIM_HAVE_TUNER
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
 #endif
-    return cmd_run(study_path, output, output_option->count() > 0, dry_run, resume, force, threads,
-                   quiet, progress, shard, command_line);
+    return cmd_run(study_path, output, output_option->count() > 0, dry_run, resume, force, strict,
+                   threads, quiet, progress, shard, command_line);
   } catch (const wiresim::StudyError& e) {
     std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
