@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -11,13 +12,21 @@
 #include <set>
 
 #include "wiresim/batch.hpp"
+#include "wiresim/elastic_plant.hpp"
 #include "wiresim/feasibility.hpp"
 #include "wiresim/fields.hpp"
 #include "wiresim/limits.hpp"
+#include "wiresim/monte_carlo.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/version.hpp"
+#ifdef WIRESIM_HAVE_MPI
+#include <cstdlib>
+#include <memory>
+
+#include "wiresim/mpi.hpp"
+#endif
 #ifdef WIRESIM_HAVE_TUNER
 #include <fstream>
 
@@ -29,6 +38,19 @@ namespace {
 using namespace wiresim;
 
 std::atomic<bool> g_stop{false};
+
+#ifdef WIRESIM_HAVE_MPI
+// Set when an MPI launcher started this process (mpirun, srun): `run` goes over every rank.
+std::unique_ptr<wiresim::mpi::Session> g_mpi;
+#endif
+// Whether this process prints (under MPI: rank 0 only).
+bool prints() {
+#ifdef WIRESIM_HAVE_MPI
+  return !g_mpi || g_mpi->rank() == 0;
+#else
+  return true;
+#endif
+}
 
 // The first SIGINT stops the study after the runs in flight (the work directory stays
 // resumable); a second one kills at once (SIG_DFL), which is just as safe for the run files.
@@ -113,6 +135,23 @@ int cmd_check(const std::string& path) {
     if (study.runs.size() > 1) std::printf("[%s] ", run.id.c_str());
     std::fputs(text.c_str(), stdout);
     all_feasible = all_feasible && r.feasible();
+    if (run.scenario.plant.kind == PlantKind::elastic) {
+      // MODEL.md §11 design checks on the physical plant.
+      const ElasticStability st = elastic_stability_at_start(run.scenario);
+      std::printf(
+          "  elastic plant at t = 0: max Re(eig) %.4g /s with the servos (rho %.4g), "
+          "%.4g /s with the servos held (rho %.4g); largest |n.s| %.3f (wire %d)\n",
+          st.max_real_servos, st.radius_servos, st.max_real_held, st.radius_held, st.max_alignment,
+          st.alignment_wire + 1);
+      if (!st.stable_servos() || !st.stable_held()) {
+        std::printf("  verdict: unstable at t = 0 (%s mode: %s)\n",
+                    st.stable_held() ? "servo" : "passive",
+                    st.stable_held() ? st.mode_servos.c_str() : st.mode_held.c_str());
+        all_feasible = false;
+      } else {
+        std::printf("  verdict: stable at t = 0\n");
+      }
+    }
   }
   return all_feasible ? 0 : 1;
 }
@@ -159,6 +198,37 @@ void print_summary_table(const std::vector<RunSummary>& runs,
   }
 }
 
+// The per-point statistics of a Monte Carlo study (the same numbers as /monte_carlo/statistics).
+void print_monte_carlo(const Study& study, const std::vector<RunSummary>& summaries) {
+  const MonteCarloSpec& mc = study.monte_carlo;
+  const auto stats = monte_carlo_statistics(study, summaries);
+  const int pct = static_cast<int>(std::lround(100 * mc.confidence));
+  std::printf("\nMonte Carlo: %u samples x %d sweep points, seed %llu, %s; intervals at %d %%\n",
+              mc.samples, mc.points, static_cast<unsigned long long>(mc.seed),
+              mc.latin_hypercube ? "Latin hypercube" : "plain sampling", pct);
+  for (const auto& ps : stats) {
+    std::string swept;
+    for (const auto& [k, v] : ps.swept) swept += " " + k + "=" + v;
+    std::printf("\npoint %d%s: %d samples, %d invalid, %d ok, %d failed\n", ps.point, swept.c_str(),
+                ps.samples, ps.invalid, ps.ok, ps.failed);
+    std::printf("  %-14s %11s %11s %11s %11s %11s  (runs ok)\n", "error", "mean", "q05", "q50",
+                "q95", "max");
+    for (const auto& e : ps.errors)
+      std::printf("  %-14s %11.3e %11.3e %11.3e %11.3e %11.3e  %d %s\n", e.name.c_str(), e.mean,
+                  e.quantiles[0], e.quantiles[2], e.quantiles[4], e.max, e.runs, e.unit.c_str());
+    std::printf("  %-14s %12s %9s  %-22s %s\n", "limit broken", "runs", "p", "Wilson",
+                "Clopper-Pearson");
+    for (const auto& l : ps.limits) {
+      char counts[32], w[48], cp[48];
+      std::snprintf(counts, sizeof counts, "%d/%d", l.broken, l.runs);
+      std::snprintf(w, sizeof w, "[%.4f, %.4f]", l.wilson.lower, l.wilson.upper);
+      std::snprintf(cp, sizeof cp, "[%.4f, %.4f]", l.clopper_pearson.lower,
+                    l.clopper_pearson.upper);
+      std::printf("  %-14s %12s %9.4f  %-22s %s\n", l.name.c_str(), counts, l.fraction, w, cp);
+    }
+  }
+}
+
 int cmd_run(const std::string& path, std::string output, bool output_given, bool dry_run,
             bool resume, bool force, bool strict, int threads, bool quiet, bool progress,
             const std::string& shard, const std::string& command_line) {
@@ -182,6 +252,11 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
     return 0;
   }
   if (output.empty()) output = "results/" + study.name + ".h5";
+#ifdef WIRESIM_HAVE_MPI
+  // Under MPI one thread per rank unless -j or OMP_NUM_THREADS says otherwise (docs/batch.md).
+  if (g_mpi && threads == 0 && !std::getenv("OMP_NUM_THREADS")) threads = 1;
+  if (!prints()) quiet = true;
+#endif
   BatchOptions opt;
   opt.output = output;
   opt.threads = threads;
@@ -201,7 +276,12 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
   opt.shard_index = shard_index;
   opt.shard_count = shard_count;
   std::signal(SIGINT, on_sigint);
+#ifdef WIRESIM_HAVE_MPI
+  const BatchReport rep = g_mpi ? mpi::run_study_mpi(study, opt, *g_mpi) : run_study(study, opt);
+  if (!prints()) return rep.interrupted ? 130 : rep.failed > 0 ? 3 : 0;
+#else
   const BatchReport rep = run_study(study, opt);
+#endif
   if (rep.already_finished) {
     std::printf("%s is already finished (%d runs of this study); nothing to do\n",
                 rep.output.c_str(), rep.total);
@@ -250,6 +330,8 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
         rep.wall_time, rep.work_dir.c_str(), rep.work_dir.c_str(), path.c_str(), output.c_str());
     return rep.failed > 0 ? 3 : 0;
   }
+  if (study.monte_carlo.enabled && rep.summaries.size() == study.runs.size())
+    print_monte_carlo(study, rep.summaries);
   std::printf("\n%d runs (%d reused), %d failed, %d broke physical limits, %.2f s; results: %s\n",
               rep.total, rep.reused, rep.failed, violating, rep.wall_time, rep.output.c_str());
   if (rep.failed > 0) return 3;
@@ -427,6 +509,16 @@ int main(int argc, char** argv) {
     const int rc = app.exit(e);  // prints the help text, or the error naming the argument
     return rc == 0 ? 0 : 2;
   }
+#ifdef WIRESIM_HAVE_MPI
+  if (*run && !dry_run && wiresim::mpi::launched_by_mpi()) {
+    try {
+      g_mpi = std::make_unique<wiresim::mpi::Session>(argc, argv);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+      return 2;
+    }
+  }
+#endif
   try {
     if (*check) return cmd_check(check_path);
     if (*keys) return cmd_keys(keys_prefix);
@@ -437,10 +529,10 @@ int main(int argc, char** argv) {
     return cmd_run(study_path, output, output_option->count() > 0, dry_run, resume, force, strict,
                    threads, quiet, progress, shard, command_line);
   } catch (const wiresim::StudyError& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "wiresim: error: %s\n", e.what());
+    if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
   }
 }
