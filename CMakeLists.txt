@@ -76,6 +76,7 @@ add_library(wiresim_sim
   src/integrator_cvode.cpp
   src/integrator_arkode.cpp
   src/observers.cpp
+  src/limits.cpp
 )
 target_link_libraries(wiresim_sim PUBLIC wiresim_core
   SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared

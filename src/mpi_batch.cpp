@@ -42,9 +42,11 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
   std::string error;
   std::vector<int> order;
   int reused_failed = 0;
+  std::shared_ptr<OutputLock> output_lock;  // rank 0 holds the output's lock to the end
   if (root) {
     try {
       const BatchPlan plan = plan_study(study, opt);
+      output_lock = plan.lock;
       rep.reused = plan.reused;
       for (const auto& s : plan.summaries)
         if (s && s->status != RunStatus::ok) ++reused_failed;

@@ -10,6 +10,8 @@
 
 #include <fcntl.h>
 #include <hdf5.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -33,6 +35,7 @@
 #include <vector>
 
 #include "wiresim/fields.hpp"
+#include "wiresim/limits.hpp"
 #include "wiresim/monte_carlo.hpp"
 #include "wiresim/regressor.hpp"
 #include "wiresim/version.hpp"
@@ -89,7 +92,7 @@ const char* to_string(RunStatus status) {
 
 namespace {
 
-constexpr const char* kStudyFormat = "wiresim-study-1";
+constexpr const char* kStudyFormat = "wiresim-study-2";  // 2: limit columns, limits_report
 constexpr const char* kRunFormat = "wiresim-run-1";
 constexpr hsize_t kSeriesChunkRows = 1024;
 constexpr unsigned kDeflateLevel = 1;         // doubles barely compress: favour speed
@@ -889,6 +892,30 @@ class PartFile {
   const Io& io() const { return io_; }
   hid_t file() const { return file_; }
 
+  /// Makes sure `bytes` more can be written to the file before HDF5 tries: HDF5 1.10 crashes
+  /// (SIGSEGV in H5Ocopy, or at exit in H5F__close_cb) when a write fails halfway through an
+  /// object copy (issue 10, defect 2). Flushes what HDF5 holds, then checks RLIMIT_FSIZE and
+  /// reserves the disk blocks (fallocate, size unchanged). Throws naming the file, what was
+  /// being written and the errno; the file stays consistent and is removed as usual.
+  void reserve(std::uint64_t bytes, const std::string& what) {
+    io_.check(H5Fflush(file_, H5F_SCOPE_LOCAL), "flushing the file before " + what);
+    struct stat st {};
+    if (::stat(part_.c_str(), &st) != 0) no_space(errno, bytes, what);
+    const auto size = static_cast<std::uint64_t>(st.st_size);
+    rlimit rl{};
+    if (::getrlimit(RLIMIT_FSIZE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
+        size + bytes > rl.rlim_cur)
+      no_space(EFBIG, bytes, what);
+    const int fd = ::open(part_.c_str(), O_WRONLY | O_CLOEXEC);
+    if (fd < 0) no_space(errno, bytes, what);
+    const int rc =
+        ::fallocate(fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(size), static_cast<off_t>(bytes));
+    const int e = errno;
+    ::close(fd);
+    // A file system without fallocate (EOPNOTSUPP) is left to HDF5; no space is not.
+    if (rc != 0 && (e == ENOSPC || e == EDQUOT || e == EFBIG)) no_space(e, bytes, what);
+  }
+
   /// Closes the file (every object in it must be closed by now), then renames it into place.
   /// The data reach the disk before the rename, and the rename before we go on, so a power
   /// loss leaves either no file or a complete one.
@@ -902,6 +929,12 @@ class PartFile {
     sync_path(slash == std::string::npos ? std::string(".") : path_.substr(0, slash),
               O_RDONLY | O_DIRECTORY);
     committed_ = true;
+  }
+
+  [[noreturn]] void no_space(int e, std::uint64_t bytes, const std::string& what) const {
+    throw std::runtime_error("results file '" + part_ + "': cannot write " + std::to_string(bytes) +
+                             " more bytes for " + what + ": " + std::strerror(e) + " (errno " +
+                             std::to_string(e) + ")");
   }
 
   static void sync_path(const std::string& p, int flags) {
@@ -956,7 +989,8 @@ constexpr const char* kColumnsDoc =
     "wall_time: s.";
 
 void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swept_keys,
-                   const std::vector<RunRecord>& records) {
+                   const std::vector<RunRecord>& records,
+                   const std::vector<LimitsVerdict>& verdicts) {
   // Swept columns: float64 when every run's value parses as a number.
   std::vector<bool> numeric(swept_keys.size(), true);
   std::vector<std::size_t> text_length(swept_keys.size(), 1);
@@ -999,6 +1033,16 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
   for (const auto& f : kCounterFields) table.add(f.name, Field::Kind::i64);
   table.add("solver_last_step", Field::Kind::f64);
   table.add("wall_time", Field::Kind::f64);
+  // Physical limits (limits.hpp; format 2): the trolley extents per trolley (one-based in the
+  // name, as the verdict text), the verdict, and its text.
+  for (int j = 1; j <= 3; ++j) {
+    table.add("trolley_min_" + std::to_string(j), Field::Kind::f64);
+    table.add("trolley_max_" + std::to_string(j), Field::Kind::f64);
+  }
+  table.add("limits_ok", Field::Kind::u8);
+  std::size_t limits_length = 1;
+  for (const auto& v : verdicts) limits_length = std::max(limits_length, v.text().size());
+  table.add("limits", Field::Kind::str, limits_length);
 
   table.resize(records.size());
   for (std::size_t i = 0; i < records.size(); ++i) {
@@ -1036,6 +1080,12 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
     for (const auto& f : kCounterFields) table.set_i64(i, f.name, r.stats.*f.member);
     table.set(i, "solver_last_step", r.stats.last_step);
     table.set(i, "wall_time", r.wall_time);
+    for (int j = 0; j < 3; ++j) {
+      table.set(i, "trolley_min_" + std::to_string(j + 1), a.trolley_min(j));
+      table.set(i, "trolley_max_" + std::to_string(j + 1), a.trolley_max(j));
+    }
+    table.set_bool(i, "limits_ok", verdicts[i].ok());
+    table.set_text(i, "limits", verdicts[i].text());
   }
   Handle set = table.write(io, file, "summary");
   attr_string(io, set, "columns_doc", kColumnsDoc);
@@ -1317,6 +1367,10 @@ void StudyFileAssembler::add_run(const std::string& path) {
     throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
                              "' is already in the study file");
   const std::string source = "/runs/" + rec.summary.id;
+  struct stat st {};
+  const std::uint64_t src_size =
+      ::stat(path.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_size) : 0;
+  m.part.reserve(2 * src_size + (64u << 10), "run '" + rec.summary.id + "'");
   io.check(H5Ocopy(src, source.c_str(), m.runs, rec.summary.id.c_str(), H5P_DEFAULT, H5P_DEFAULT),
            "copying run '" + rec.summary.id + "' from '" + path + "'");
   m.records.push_back(std::move(rec));
@@ -1342,7 +1396,23 @@ void StudyFileAssembler::finish(const Study& study) {
       if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
   const Io& io = m.part.io();
   m.runs = Handle();
-  write_summary(io, m.part.file(), keys, m.records);
+  m.part.reserve(static_cast<std::uint64_t>(m.records.size()) * (16u << 10) + (1u << 20),
+                 "the summary");
+  // The physical-limits verdict of every run, on the rails it ran on, and the study's report.
+  std::vector<LimitsVerdict> verdicts;
+  std::vector<std::string> ids;
+  for (const auto& rec : m.records) {
+    const auto it = order.find(rec.summary.id);
+    verdicts.push_back(
+        it == order.end() ? LimitsVerdict{}
+                          : physical_limits(study.runs[it->second].scenario.geometry, rec.summary));
+    ids.push_back(rec.summary.id);
+  }
+  write_summary(io, m.part.file(), keys, m.records, verdicts);
+  std::string report;
+  for (const std::string& line : limits_report(ids, verdicts, static_cast<int>(study.runs.size())))
+    report += line + "\n";
+  attr_string(io, m.part.file(), "limits_report", report);
   if (study.monte_carlo.enabled && m.records.size() == study.runs.size())
     write_monte_carlo(io, m.part.file(), study, m.records);
   write_provenance(io, m.part.file(), m.provenance, kStudyFormat,

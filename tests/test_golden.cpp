@@ -16,6 +16,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -39,7 +40,16 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 
 // Regular expressions over keys: "/path" (object), "/path@attr" (attribute),
 // "/path#column" or "/path@attr#column" (compound column).
-const std::vector<std::string> kAllowedAdditions{};
+// Format 2 (issue 10, physical limits): the per-trolley extents, the per-run limits verdict
+// and its text in /summary, the study's per-limit report as a root attribute. Nothing else
+// changed: the old data stay proven equal.
+const std::vector<std::string> kAllowedAdditions{R"(/summary#trolley_(min|max)_[123])",
+                                                 R"(/summary#limits(_ok)?)", R"(/@limits_report)"};
+// Attributes whose value changed on purpose: {key, golden value, current value}.
+struct ChangedValue {
+  std::string key, golden, now;
+};
+const std::vector<ChangedValue> kChangedValues{{"/@format", "wiresim-study-1", "wiresim-study-2"}};
 const std::vector<std::string> kRelaxed{};
 
 bool matches_any(const std::vector<std::string>& patterns, const std::string& key) {
@@ -292,7 +302,24 @@ Comparison compare_files(const std::string& golden, const std::string& current) 
       const auto g = read_columns({xa, true}, err);
       const auto c = read_columns({xb, true}, err);
       if (!err.empty()) cmp.differ(key, err);
-      compare_columns(key, g, c, cmp);
+      const auto changed = std::find_if(kChangedValues.begin(), kChangedValues.end(),
+                                        [&](const ChangedValue& v) { return v.key == key; });
+      if (changed != kChangedValues.end()) {
+        // Exactly the documented change, from the documented old value.
+        const auto value = [](const std::map<std::string, Column>& cols) {
+          return cols.size() == 1 && cols.begin()->second.strings.size() == 1
+                     ? cols.begin()->second.strings[0]
+                     : std::string("?");
+        };
+        // (or none: a golden file compared with a copy of itself)
+        const bool documented = value(g) == changed->golden && value(c) == changed->now;
+        if (!documented && !(value(g) == changed->golden && value(c) == changed->golden))
+          cmp.differ(key, "golden '" + value(g) + "', now '" + value(c) +
+                              "'; expected the change '" + changed->golden + "' -> '" +
+                              changed->now + "'");
+      } else {
+        compare_columns(key, g, c, cmp);
+      }
       H5Aclose(xa);
       H5Aclose(xb);
     }
