@@ -43,10 +43,12 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
   std::vector<int> order;
   int reused_failed = 0;
   std::shared_ptr<OutputLock> output_lock;  // rank 0 holds the output's lock to the end
+  std::vector<int> finished{0};             // --resume on a finished study: nothing to do
   if (root) {
     try {
       const BatchPlan plan = plan_study(study, opt);
       output_lock = plan.lock;
+      finished[0] = plan.finished ? 1 : 0;
       rep.reused = plan.reused;
       for (const auto& s : plan.summaries)
         if (s && s->status != RunStatus::ok) ++reused_failed;
@@ -57,6 +59,15 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
   }
   error = session.broadcast(error);
   if (!error.empty()) throw std::runtime_error(error);
+  finished = session.broadcast(finished);
+  if (finished[0] != 0) {  // as run_study: every rank reports the finished file, untouched
+    rep.already_finished = true;
+    rep.completed = rep.total;
+    rep.reused = rep.total;
+    rep.output = opt.output;
+    rep.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+    return rep;
+  }
   order = session.broadcast(order);
 
   // Progress: rank 0 alone, from the completions the requests report.
