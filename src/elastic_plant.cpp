@@ -27,6 +27,8 @@ constexpr const char* kUnrealisableNames[3] = {"command 1 unrealisable", "comman
                                                "command 3 unrealisable"};
 constexpr const char* kClipNames[3] = {"command 1 clipped", "command 2 clipped",
                                        "command 3 clipped"};
+constexpr const char* kLengthNames[3] = {"winch 1 wound in", "winch 2 wound in",
+                                         "winch 3 wound in"};
 
 bool at_stop(TrolleyMode m) { return m == TrolleyMode::stop_min || m == TrolleyMode::stop_max; }
 
@@ -101,6 +103,8 @@ void ElasticPlant::declare_witnesses(const Modes& m, WitnessSet& ws) const {
             kUnrealisableSlots + i, 0});
   for (int i = 0; i < 3; ++i)
     ws.add({kClipNames[i], WitnessKind::plant, WitnessAction::plant_mode, kClipSlots + i, 0});
+  for (int i = 0; i < 3; ++i)
+    ws.add({kLengthNames[i], WitnessKind::plant, WitnessAction::plant_mode, kLengthSlots + i, -1});
 }
 
 void ElasticPlant::witness_values(const PlantArgs<ElasticPlant>& a, double* g) const {
@@ -121,6 +125,7 @@ void ElasticPlant::witness_values(const PlantArgs<ElasticPlant>& a, double* g) c
   for (int i = 0; i < 3; ++i) {
     g[kUnrealisableSlots + i] = cmd[i].parallel ? -1.0 : unrealisable_witness(cmd[i]);
     g[kClipSlots + i] = cmd[i].signed_tension - p_.t_floor;
+    g[kLengthSlots + i] = y(ix::length + i) - kMinWireLength;
   }
 }
 
@@ -180,9 +185,29 @@ bool ElasticPlant::on_witness(const PlantArgs<ElasticPlant>& a, const Witness& w
     m.unrealisable[i] = now;
     return false;
   }
-  const int i = slot - kClipSlots;
-  m.clipped[i] = cmd[i].clipped;
+  if (slot < kLengthSlots) {
+    const int i = slot - kClipSlots;
+    m.clipped[i] = cmd[i].clipped;
+    return false;
+  }
+  const int i = slot - kLengthSlots;
+  if (m.wound_in < 0) {
+    m.wound_in = i;
+    m.wound_in_tension = cmd[i].tension;
+    m.wound_in_span = wire_kinematics(s_->geometry, p_, y)[i].length;
+  }
   return false;
+}
+
+bool ElasticPlant::stop_reason(const Modes& m, std::string& why) const {
+  if (m.wound_in < 0) return false;
+  char buf[240];
+  std::snprintf(buf, sizeof buf,
+                "winch %d wound its wire in to L = %.2g m (wire length %.3g m, commanded tension "
+                "%.4g N): the rope's stiffness EA/L has no bound; the controller lost the body",
+                m.wound_in + 1, kMinWireLength, m.wound_in_span, m.wound_in_tension);
+  why = buf;
+  return true;
 }
 
 bool ElasticPlant::on_restart(const PlantArgs<ElasticPlant>& a, Modes& m, double* yp,

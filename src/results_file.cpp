@@ -83,6 +83,8 @@ const char* to_string(RunStatus status) {
       return "pitch_guard";
     case RunStatus::invalid:
       return "invalid";
+    case RunStatus::plant_limit:
+      return "plant_limit";
   }
   return "unknown";
 }
@@ -104,7 +106,7 @@ std::mutex& hdf5_mutex() {
 
 RunStatus parse_status(const std::string& text, const std::string& file) {
   for (RunStatus s : {RunStatus::ok, RunStatus::solver_failure, RunStatus::chattering,
-                      RunStatus::pitch_guard, RunStatus::invalid})
+                      RunStatus::pitch_guard, RunStatus::invalid, RunStatus::plant_limit})
     if (text == to_string(s)) return s;
   throw std::runtime_error("results file '" + file + "': unknown run status '" + text + "'");
 }

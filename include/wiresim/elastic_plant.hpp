@@ -6,7 +6,8 @@
 //
 // Witnesses (33, in this order): per wire the stretch e_i and the force f_i L_i/EA_i (6); per
 // trolley the seven of trolley_witness (21); per wire the unrealisable witness of its command
-// (3) and the clip witness signed tension - t_floor (3).
+// (3), the clip witness signed tension - t_floor (3), and per winch L_i - kMinWireLength (3):
+// a wire wound in to 1 cm ends the run (status plant_limit, stop_reason()).
 #pragma once
 
 #include <limits>
@@ -46,7 +47,12 @@ class ElasticPlant {
   static constexpr const char* kName = "elastic";
   static constexpr int kStates = 12;
   static constexpr int kWireSlots = 0, kTrolleySlots = 6, kUnrealisableSlots = 27, kClipSlots = 30;
-  static constexpr int kWitnesses = 33;
+  static constexpr int kLengthSlots = 33;
+  static constexpr int kWitnesses = 36;
+  /// The shortest unstretched wire L_i the rig has (m; chosen, docs/model.md): the rope's
+  /// stiffness EA/L_i grows without bound as the winch winds its wire in, and at L_i = 0 the
+  /// right-hand side divides by zero. A run that gets there has lost the body.
+  static constexpr double kMinWireLength = 0.01;
   static constexpr bool kFilippovSliding = false;
   static constexpr bool kCommandsInRhs = true;
   static constexpr bool kExactJacobian = true;
@@ -55,6 +61,9 @@ class ElasticPlant {
     ElasticModes plant;
     std::array<bool, 3> unrealisable{};
     std::array<bool, 3> clipped{};
+    int wound_in = -1;              ///< the winch that reached kMinWireLength, -1 none
+    double wound_in_tension = 0.0;  ///< its commanded tension t_i* then, N
+    double wound_in_span = 0.0;     ///< its wire length l_i then (attachment to trolley), m
   };
   /// What a sampled controller holds: lambda*, t* (and the commands' flags).
   struct Input {
@@ -121,6 +130,9 @@ class ElasticPlant {
   bool on_witness(const PlantArgs<ElasticPlant>& a, const Witness& w, int root_sign, Modes& m,
                   double* yp, EventLog& events) const;
   bool on_restart(const PlantArgs<ElasticPlant>& a, Modes& m, double* yp, EventLog& events) const;
+  /// Whether the run must end (a winch wound in to kMinWireLength), and why. With the
+  /// tension commands at their floor that happens when the body reaches the rail (l_i -> 0).
+  bool stop_reason(const Modes& m, std::string& why) const;
 
   /// The wires as they are: actual tension (>= 0), trolley, wire length.
   std::array<WireState, 3> wires(const PlantArgs<ElasticPlant>& a) const {

@@ -94,7 +94,9 @@ struct Assumptions {
   long projection_clips = 0;
 };
 
-enum class RunStatus { ok, solver_failure, chattering, pitch_guard, invalid };
+/// plant_limit: the plant left its physical range (elastic plant: a winch wound its wire in to
+/// kMinWireLength, MODEL.md §10; the message names the wire and the commanded tension).
+enum class RunStatus { ok, solver_failure, chattering, pitch_guard, invalid, plant_limit };
 
 const char* to_string(RunStatus status);
 

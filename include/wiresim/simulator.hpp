@@ -19,6 +19,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <concepts>
 #include <cstdio>
 #include <limits>
 #include <stdexcept>
@@ -367,6 +368,17 @@ class Simulator {
         sys_.plant_event(ctx_, witnesses_[i], info[i], t_, y_, events_);
         plant_changed = true;
       }
+    // A plant that left its physical range ends the run with the cause (status plant_limit).
+    if constexpr (requires(const Plant& p, std::string& m) {
+                    { p.stop_reason(ctx_.plant_modes, m) } -> std::same_as<bool>;
+                  }) {
+      std::string why;
+      if (plant_changed && sys_.plant().stop_reason(ctx_.plant_modes, why)) {
+        char buf[64];
+        std::snprintf(buf, sizeof buf, " at t = %.6f s", t_);
+        stop(RunStatus::plant_limit, why + buf, t_);
+      }
+    }
     unsigned fired = 0;
     for (int i = 0; i < n; ++i)
       if (info[i] != 0 && witnesses_[i].action == WitnessAction::decide_modes)
