@@ -69,7 +69,7 @@ add_library(wiresim_sim
   src/observers.cpp
 )
 target_link_libraries(wiresim_sim PUBLIC wiresim_core
-  SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared
+  SUNDIALS::cvodes_shared SUNDIALS::nvecserial_shared
   SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared)
 
 # io: study files (toml++) and result files (HDF5); neither appears in a public header.

@@ -1,6 +1,6 @@
 // CVODE behind the integrator layer (integrator.hpp), in the shape of the SUNDIALS examples:
 // one SUNContext per integration, every resource owned, every flag checked.
-#include <cvode/cvode.h>
+#include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
 #include <sunlinsol/sunlinsol_dense.h>
@@ -60,12 +60,17 @@ struct CvodeIntegrator::Impl {
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
   SUNLinearSolver ls = nullptr;
+  N_Vector* ys = nullptr;     // sensitivities at the present time (CVodeGetSens)
+  N_Vector* ys_dense = nullptr;  // interpolated sensitivities (CVodeGetSensDky)
+  int ns = 0;
   void* mem = nullptr;
   std::string message;    // CVODE's own words for its last error
   SolverStatistics done;  // counters of the finished segments
 
   ~Impl() {
     if (mem) CVodeFree(&mem);
+    if (ys) N_VDestroyVectorArray(ys, ns);
+    if (ys_dense) N_VDestroyVectorArray(ys_dense, ns);
     if (ls) SUNLinSolFree(ls);
     if (jac) SUNMatDestroy(jac);
     if (atol) N_VDestroy(atol);
@@ -87,6 +92,12 @@ struct CvodeIntegrator::Impl {
         st.nonlin_conv_fails += v;
     check(CVodeGetNumErrTestFails(mem, &v), "CVodeGetNumErrTestFails"), st.err_test_fails += v;
     check(CVodeGetNumGEvals(mem, &v), "CVodeGetNumGEvals"), st.root_evals += v;
+    if (ns > 0) {
+      // The sensitivities' right-hand sides are difference quotients of f: count those calls.
+      check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
+      check(CVodeGetSensNumErrTestFails(mem, &v), "CVodeGetSensNumErrTestFails"),
+          st.err_test_fails += v;
+    }
     double h = 0;
     check(CVodeGetLastStep(mem, &h), "CVodeGetLastStep");
     if (h > 0) st.last_step = h;
@@ -98,8 +109,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   Impl& m = *impl_;
   m.sys = system;
   m.opt = options;
-  if (options.sensitivities)
-    throw std::invalid_argument("forward sensitivities (CVODES) are not available yet");
+  if (options.sensitivities && (system.n_params <= 0 || !system.params || !system.param_scales))
+    throw std::invalid_argument("sensitivities were asked for but the system has no parameters");
   if (options.jacobian == JacobianKind::exact && !system.jacobian)
     throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
   if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
@@ -109,6 +120,13 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   m.y = N_VNew_Serial(system.size, m.ctx);
   m.mem = CVodeCreate(options.method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, m.ctx);
   if (!m.y || !m.mem) throw std::runtime_error("CVODE allocation failed");
+  if (options.sensitivities) {
+    m.ns = system.n_params;
+    m.ys = N_VCloneVectorArray(m.ns, m.y);
+    m.ys_dense = N_VCloneVectorArray(m.ns, m.y);
+    if (!m.ys || !m.ys_dense) throw std::runtime_error("N_VCloneVectorArray failed");
+    for (int j = 0; j < m.ns; ++j) N_VConst(0.0, m.ys[j]);
+  }
 }
 
 CvodeIntegrator::~CvodeIntegrator() = default;
@@ -142,6 +160,16 @@ void CvodeIntegrator::initialise(double t0) {
   }
   m.dense = N_VClone(m.y);
   if (!m.dense) throw std::runtime_error("N_VClone failed");
+  if (m.opt.sensitivities) {
+    // s_j(t0) as the caller wrote it into sensitivity(j) (zero unless written).
+    check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
+    check(CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales),
+                             nullptr),
+          "CVodeSetSensParams");
+    check(CVodeSetSensDQMethod(m.mem, CV_CENTERED, 0.0), "CVodeSetSensDQMethod");
+    check(CVodeSensEEtolerances(m.mem), "CVodeSensEEtolerances");
+    check(CVodeSetSensErrCon(m.mem, SUNFALSE), "CVodeSetSensErrCon");
+  }
 }
 
 void CvodeIntegrator::set_root_directions(const int* directions) {
@@ -172,6 +200,10 @@ StepResult CvodeIntegrator::step(double tout, double t_now) {
   } else if (flag == CV_TSTOP_RETURN) {
     r.outcome = StepOutcome::stop_time;
   }
+  if (flag >= 0 && impl_->ns > 0) {
+    double ts = tret;
+    check(CVodeGetSens(impl_->mem, &ts, impl_->ys), "CVodeGetSens");
+  }
   return r;
 }
 
@@ -187,6 +219,8 @@ const double* CvodeIntegrator::interpolate(double t) {
 void CvodeIntegrator::restart(double t) {
   impl_->add_segment(impl_->done);
   check(CVodeReInit(impl_->mem, t, impl_->y), "CVodeReInit");
+  if (impl_->ns > 0)
+    check(CVodeSensReInit(impl_->mem, CV_SIMULTANEOUS, impl_->ys), "CVodeSensReInit");
 }
 
 long CvodeIntegrator::total_steps() const {
@@ -216,6 +250,19 @@ void CvodeIntegrator::statistics(SolverStatistics& stats) const {
 }
 
 const std::string& CvodeIntegrator::last_message() const { return impl_->message; }
+
+int CvodeIntegrator::sensitivity_count() const { return impl_->ns; }
+
+double* CvodeIntegrator::sensitivity(int j) {
+  if (j < 0 || j >= impl_->ns) throw std::out_of_range("sensitivity index");
+  return N_VGetArrayPointer(impl_->ys[j]);
+}
+
+const double* CvodeIntegrator::interpolate_sensitivity(double t, int j) {
+  if (j < 0 || j >= impl_->ns) throw std::out_of_range("sensitivity index");
+  check(CVodeGetSensDky1(impl_->mem, t, 0, j, impl_->ys_dense[j]), "CVodeGetSensDky1");
+  return N_VGetArrayPointer(impl_->ys_dense[j]);
+}
 
 std::unique_ptr<Integrator> make_integrator(const OdeSystem& system,
                                             const IntegratorOptions& options) {

@@ -14,4 +14,11 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
                     make_plant(s));
 }
 
+SensitivityResult simulate_sensitivities(const Scenario& s, const std::vector<std::string>& keys,
+                                         const RunOptions& opt) {
+  return std::visit(
+      [&](auto plant) { return simulate_sensitivities_on(s, std::move(plant), keys, opt); },
+      make_plant(s));
+}
+
 }  // namespace wiresim

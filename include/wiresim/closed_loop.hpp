@@ -17,6 +17,7 @@
 
 #include "wiresim/controller.hpp"
 #include "wiresim/evaluation.hpp"
+#include "wiresim/gain_parameters.hpp"
 #include "wiresim/geometry.hpp"
 #include "wiresim/ideal_plant.hpp"
 #include "wiresim/plant.hpp"
@@ -79,6 +80,13 @@ class ClosedLoop {
   bool sampled() const { return sampled_; }
   SwitchRealisation realisation() const { return realisation_; }
   const SwitchingRule& switching_rule() const { return rule_; }
+
+  /// Forward sensitivities only (simulator.hpp): the one non-const member. Sets a tuned gain
+  /// in the law (and the boundary layer the switching rule reads); allocates nothing.
+  void set_gain(const GainParameter& g, double v) {
+    wiresim::set_gain(law_, g, v);
+    if (g.kind == GainParameter::Kind::phi) rule_.phi = law_.phi;
+  }
 
   /// A fresh context: no modes decided, estimates at their initial values.
   Context make_context() const {

@@ -10,8 +10,11 @@
 // - ARKODE (issue 11): a one-step method reset at each controller sample is a second
 //   implementation of Integrator (restart() = ERKStepReset/ARKStepReset); make_integrator picks
 //   it from IntegratorOptions::method.
-// - CVODES forward sensitivities (issue 12): IntegratorOptions::sensitivities; the OdeSystem
-//   then also supplies the sensitivity right-hand side. Not implemented: asking for it throws.
+// - CVODES forward sensitivities (issue 12, docs/tuning.md): IntegratorOptions::sensitivities.
+//   The library is CVODES (a superset of CVODE: without sensitivities the same algorithm). The
+//   sensitivity right-hand side is CVODES' own centred difference quotient (CVodeSetSensParams,
+//   CV_CENTERED): the OdeSystem's `params` array is what the RHS reads its parameters from, and
+//   CVODES perturbs its entries in place while it forms s_j' = f_y s_j + f_p_j.
 // - An exact Jacobian (the elastic plant, MODEL.md §10): OdeSystem::jacobian and
 //   JacobianKind::exact (CVodeSetJacFn); per-state absolute tolerances (atol_vector).
 #pragma once
@@ -37,6 +40,11 @@ struct OdeSystem {
   /// df/dy as a column-major size x size matrix (JacobianKind::exact only).
   int (*jacobian)(double t, const double* y, const double* fy, double* jac, void* user) = nullptr;
   void* user = nullptr;
+  /// Forward sensitivities only: the parameters p the RHS reads (CVODES perturbs p[j] in place
+  /// during its difference quotients and restores it) and their scales pbar (|p_j| if nonzero).
+  double* params = nullptr;
+  const double* param_scales = nullptr;
+  int n_params = 0;
 };
 
 enum class JacobianKind {
@@ -52,7 +60,9 @@ struct IntegratorOptions {
   std::vector<double> atol_vector;  ///< per-state absolute tolerances; empty: `atol` for all
   double max_step = 0.0;            ///< s, 0 = no limit
   JacobianKind jacobian = JacobianKind::difference_quotient;
-  bool sensitivities = false;  ///< forward sensitivities (CVODES, issue 12): not yet available
+  /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
+  /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
+  bool sensitivities = false;
 };
 
 /// A failed integrator call: the call and the flag's name.
@@ -105,9 +115,23 @@ class Integrator {
   virtual void statistics(SolverStatistics& stats) const = 0;
   /// The solver's own words for its last error (empty if none).
   virtual const std::string& last_message() const = 0;
+
+  // Forward sensitivities (IntegratorOptions::sensitivities; 0 parameters otherwise).
+  virtual int sensitivity_count() const { return 0; }
+  /// s_j = dy/dp_j at the present time (after step(): at the time it returned). Write s_j(t0)
+  /// here before initialise and the jumped s_j(t+) before restart.
+  virtual double* sensitivity(int j) {
+    (void)j;
+    throw std::logic_error("this integrator computes no sensitivities");
+  }
+  /// s_j(t) within the last step (dense output, CVodeGetSensDky); valid until the next call.
+  virtual const double* interpolate_sensitivity(double t, int j) {
+    (void)t, (void)j;
+    throw std::logic_error("this integrator computes no sensitivities");
+  }
 };
 
-/// CVODE (BDF or Adams) with a dense direct linear solver (CV_ONE_STEP, CVodeGetDky,
+/// CVODE(S) (BDF or Adams) with a dense direct linear solver (CV_ONE_STEP, CVodeGetDky,
 /// CVodeReInit at restarts); every flag checked, every CVodeGet* statistic flag too.
 class CvodeIntegrator final : public Integrator {
  public:
@@ -132,6 +156,9 @@ class CvodeIntegrator final : public Integrator {
   double last_step() const override;
   void statistics(SolverStatistics& stats) const override;
   const std::string& last_message() const override;
+  int sensitivity_count() const override;
+  double* sensitivity(int j) override;
+  const double* interpolate_sensitivity(double t, int j) override;
 
  private:
   struct Impl;

@@ -21,6 +21,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -58,7 +59,58 @@ struct Bound {
     return 0;
   }
 };
+
+// Forward sensitivities (docs/tuning.md): the right-hand side reads the tuned gains from the
+// parameter array p that CVODES perturbs in place for its difference quotients; a perturbed
+// p_j is set in the law for that one evaluation and the nominal value restored after it, so
+// every other evaluation (roots, observers, modes) sees the nominal gains.
+template <class Loop>
+struct SensBound {
+  Loop* loop;
+  const typename Loop::Context* ctx;
+  const GainParameter* gains;
+  const double* nominal;
+  double* p;
+  int n;
+  static int rhs(double t, const double* y, double* ydot, void* user) {
+    auto* b = static_cast<SensBound*>(user);
+    bool moved = false;
+    for (int j = 0; j < b->n; ++j)
+      if (b->p[j] != b->nominal[j]) b->loop->set_gain(b->gains[j], b->p[j]), moved = true;
+    b->loop->rhs(*b->ctx, t, y, ydot);
+    if (moved)
+      for (int j = 0; j < b->n; ++j)
+        if (b->p[j] != b->nominal[j]) b->loop->set_gain(b->gains[j], b->nominal[j]);
+    return 0;
+  }
+  static int roots(double t, const double* y, double* g, void* user) {
+    const auto* b = static_cast<const SensBound*>(user);
+    b->loop->roots(*b->ctx, t, y, g);
+    return 0;
+  }
+  static int jacobian(double t, const double* y, const double*, double* jac, void* user) {
+    const auto* b = static_cast<const SensBound*>(user);
+    b->loop->jacobian(*b->ctx, t, y, jac);
+    return 0;
+  }
+};
 }  // namespace detail
+
+/// What a run with forward sensitivities computes besides the run itself: on the output grid
+/// (times t), dq/dp_j (6 per parameter) and d(signed tension)/dp_j (3 per parameter).
+struct SensitivityResult {
+  RunResult run;
+  std::vector<std::string> keys;
+  std::vector<double> p;  ///< the parameter values (the law's gains)
+  std::vector<double> t;
+  std::vector<double> dq;        ///< [k][j][6]
+  std::vector<double> dtension;  ///< [k][j][3]
+  int n() const { return static_cast<int>(keys.size()); }
+  double pose(std::size_t k, int j, int i) const { return dq[(k * keys.size() + j) * 6 + i]; }
+  double tension(std::size_t k, int j, int i) const {
+    return dtension[(k * keys.size() + j) * 3 + i];
+  }
+};
 
 /// One run of the closed loop on `Plant`: the order of things (initial modes, samples,
 /// restarts, events, observers), none of the physics.
@@ -67,13 +119,23 @@ class Simulator {
  public:
   using Loop = ClosedLoop<Plant>;
 
-  Simulator(const Scenario& s, const RunOptions& opt, Plant plant, RunResult& result)
+  /// `sens`: forward sensitivities with respect to its `keys` (tuned gains), written into it
+  /// (the smooth realisations only: adaptive, boundary layer; std::invalid_argument else).
+  Simulator(const Scenario& s, const RunOptions& opt, Plant plant, RunResult& result,
+            SensitivityResult* sens = nullptr)
       : s_(s),
         sum_(result.summary),
         result_(result),
         sys_(s, std::move(plant)),
         ctx_(sys_.make_context()),
         bound_{&sys_, &ctx_},
+        sens_(sens),
+        gains_(make_gains(sens)),
+        nominal_(gain_values()),
+        p_(nominal_),
+        pbar_(gain_scales()),
+        sbound_{&sys_, &ctx_, gains_.data(), nominal_.data(), p_.data(),
+                static_cast<int>(gains_.size())},
         integ_(make_integrator(ode_system(), integrator_options())),
         y_(integ_->state()),
         grid_(s),
@@ -83,7 +145,14 @@ class Simulator {
         recorder_(s, sys_.law(), grid_.n_out, opt.record_series, plant_specs(), plant_count()),
         sliding_(sum_.sliding_time),
         chatter_(s.solver),
-        stops_(sys_.stop_times()) {}
+        stops_(sys_.stop_times()) {
+    if (sens_) {
+      sens_->p = nominal_;
+      work_.resize(static_cast<std::size_t>(sys_.state_size()));
+      fminus_.resize(work_.size());
+      fplus_.resize(work_.size());
+    }
+  }
 
   /// Runs to the horizon or to the first failure; the summary and the series are in the
   /// RunResult given to the constructor.
@@ -130,6 +199,15 @@ class Simulator {
     o.root_values = &detail::Bound<Loop>::roots;
     if constexpr (Loop::kExactJacobian) o.jacobian = &detail::Bound<Loop>::jacobian;
     o.user = &bound_;
+    if (sens_) {
+      o.rhs = &detail::SensBound<Loop>::rhs;
+      o.root_values = &detail::SensBound<Loop>::roots;
+      if constexpr (Loop::kExactJacobian) o.jacobian = &detail::SensBound<Loop>::jacobian;
+      o.user = &sbound_;
+      o.params = p_.data();
+      o.param_scales = pbar_.data();
+      o.n_params = static_cast<int>(p_.size());
+    }
     return o;
   }
 
@@ -142,7 +220,34 @@ class Simulator {
     if (sys_.absolute_tolerances(s_.solver.atol, atol.data())) o.atol_vector = std::move(atol);
     o.max_step = s_.solver.max_step;
     o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
+    o.sensitivities = sens_ != nullptr;
     return o;
+  }
+
+  std::vector<GainParameter> make_gains(const SensitivityResult* sens) const {
+    std::vector<GainParameter> g;
+    if (!sens) return g;
+    if (sys_.sampled())
+      throw std::invalid_argument(
+          "forward sensitivities need a smooth realisation: the sampled controller's sgn(s_k) "
+          "and held samples make the run a non-differentiable function of the gains");
+    if (sys_.switching() && sys_.realisation() != SwitchRealisation::boundary_layer)
+      throw std::invalid_argument(
+          "forward sensitivities need a smooth realisation: use the boundary-layer robust "
+          "controller (the exact sgn jumps and slides)");
+    if (sens->keys.empty()) throw std::invalid_argument("forward sensitivities for no key");
+    for (const auto& k : sens->keys) g.push_back(gain_parameter(k));
+    return g;
+  }
+  std::vector<double> gain_values() const {
+    std::vector<double> v;
+    for (const auto& g : gains_) v.push_back(gain_value(sys_.law(), g));
+    return v;
+  }
+  std::vector<double> gain_scales() const {
+    std::vector<double> v;
+    for (double x : nominal_) v.push_back(x != 0.0 ? std::abs(x) : 1.0);
+    return v;
   }
 
   const ChannelSpec* plant_specs() const {
@@ -168,14 +273,125 @@ class Simulator {
       sum_.assumptions.projection_clips += sys_.sample(ctx_, 0.0, y_, sample_dt_);
     }
     sys_.initialise_plant(ctx_, y_);
+    if (sens_) initial_sensitivities();
     try {
       integ_->initialise(0.0);
       declare_witnesses();
     } catch (const std::exception& e) {
       throw std::invalid_argument(std::string("cannot set up CVODE: ") + e.what());
     }
-    observe_grid(0.0, 0, y_);
+    observe_grid(0.0, 0, y_, false);
     check_wires(0.0);
+  }
+
+  // --- forward sensitivities (docs/tuning.md) ---------------------------------------------
+  // Relative step of the directional differences below (tensions on the output grid, root
+  // functions at events, the plant's initial state): central, so O(1e-10) relative error.
+  static constexpr double kDirStep = 1e-5;
+
+  // s_j(0) = dy(0)/dp_j: the body's initial state does not depend on the gains; a plant's
+  // initial state from the first commands may (the elastic plant: L(0) = L*(0)), so it is
+  // differenced through the same sequence as start() (modes, initialise_plant).
+  void initial_sensitivities() {
+    const int n = sys_.state_size();
+    for (std::size_t j = 0; j < gains_.size(); ++j) {
+      double* sj = integ_->sensitivity(static_cast<int>(j));
+      for (int i = 0; i < n; ++i) sj[i] = 0.0;
+      if constexpr (Plant::kStates > 0) {
+        const double h = kDirStep * pbar_[j];
+        for (int side = 1; side >= -1; side -= 2) {
+          sys_.set_gain(gains_[j], nominal_[j] + side * h);
+          auto c = sys_.make_context();
+          double* yy = side > 0 ? fplus_.data() : fminus_.data();
+          sys_.initial_state(c, yy);
+          ModeChange ch[6];
+          sys_.decide_modes(c, 0.0, yy, 0, true, ch);
+          sys_.initialise_plant(c, yy);
+        }
+        sys_.set_gain(gains_[j], nominal_[j]);
+        for (int i = 0; i < n; ++i) sj[i] = (fplus_[i] - fminus_[i]) / (2.0 * h);
+      }
+    }
+  }
+
+  // On the output grid: dq/dp_j from s_j, and d(signed tension)/dp_j as the directional
+  // central difference of the tensions along (s_j, e_j) (they depend on y and on the gains).
+  void observe_sensitivities(double t, const double* y, bool dense) {
+    const int n = sys_.state_size();
+    const int po = sys_.layout().pose.offset;
+    sens_->t.push_back(t);
+    for (std::size_t j = 0; j < gains_.size(); ++j) {
+      const int jj = static_cast<int>(j);
+      const double* sj = dense ? integ_->interpolate_sensitivity(t, jj) : integ_->sensitivity(jj);
+      for (int i = 0; i < 6; ++i) sens_->dq.push_back(sj[po + i]);
+      const double h = kDirStep * pbar_[j];
+      double ten[2][3];
+      for (int side = 0; side < 2; ++side) {
+        const double sg = side == 0 ? 1.0 : -1.0;
+        for (int i = 0; i < n; ++i) work_[i] = y[i] + sg * h * sj[i];
+        sys_.set_gain(gains_[j], nominal_[j] + sg * h);
+        const Evaluation ev = sys_.evaluate(ctx_, t, work_.data(), true);
+        const auto w = sys_.wires(ctx_, ev, t, work_.data());
+        for (int i = 0; i < 3; ++i) ten[side][i] = w[i].signed_tension;
+      }
+      sys_.set_gain(gains_[j], nominal_[j]);
+      for (int i = 0; i < 3; ++i) sens_->dtension.push_back((ten[0][i] - ten[1][i]) / (2.0 * h));
+    }
+  }
+
+  // The sensitivities' jump at an event at tau where the right-hand side jumps from f- to f+
+  // (issue 12, docs/tuning.md): s+ = s- + (f- - f+) dtau/dp with
+  // dtau/dp = -(g_y s- + g_p) / (g_y f- + g_t), for the witness g that fired (the first
+  // mode-changing one if several fired at once). Both brackets are directional central
+  // differences of g (with the modes before the event) along (s_j, e_j) and along (f-, 1).
+  // A continuous RHS (boundary-layer corners, taut -> slack) gives f- = f+ and no jump.
+  // Not implemented: a state reset y+ = h(y-) at the event (the elastic plant's stops).
+  void jump_sensitivities(const typename Loop::Context& before, const int* info) {
+    int k = -1;
+    for (int i = 0; i < witnesses_.size(); ++i)
+      if (info[i] != 0 && (witnesses_before_[i].action == WitnessAction::decide_modes ||
+                           witnesses_before_[i].action == WitnessAction::plant_mode)) {
+        k = i;
+        break;
+      }
+    if (k < 0) return;
+    const int n = sys_.state_size();
+    sys_.rhs(before, t_, y_, fminus_.data());
+    sys_.rhs(ctx_, t_, y_, fplus_.data());
+    bool jumps = false;
+    for (int i = 0; i < n; ++i) jumps = jumps || fminus_[i] != fplus_[i];
+    if (!jumps) return;
+    double g[kMaxWitnesses];
+    auto witness = [&](double t, const double* yy) {
+      sys_.roots(before, t, yy, g);
+      return g[k];
+    };
+    const double ht = 1e-7 * std::max(1.0, std::abs(t_));
+    for (int i = 0; i < n; ++i) work_[i] = y_[i] + ht * fminus_[i];
+    const double gp = witness(t_ + ht, work_.data());
+    for (int i = 0; i < n; ++i) work_[i] = y_[i] - ht * fminus_[i];
+    const double gm = witness(t_ - ht, work_.data());
+    const double rate = (gp - gm) / (2.0 * ht);
+    if (!(std::abs(rate) > 0.0) || !std::isfinite(rate))
+      stop(RunStatus::solver_failure,
+           "forward sensitivities: the witness '" + std::string(witnesses_before_[k].name) +
+               "' grazes its root (dg/dt = 0): the event time is not differentiable",
+           t_);
+    for (std::size_t j = 0; j < gains_.size(); ++j) {
+      double* sj = integ_->sensitivity(static_cast<int>(j));
+      const double h = kDirStep * pbar_[j];
+      double gj[2];
+      for (int side = 0; side < 2; ++side) {
+        const double sg = side == 0 ? 1.0 : -1.0;
+        for (int i = 0; i < n; ++i) work_[i] = y_[i] + sg * h * sj[i];
+        sys_.set_gain(gains_[j], nominal_[j] + sg * h);
+        gj[side] = witness(t_, work_.data());
+      }
+      sys_.set_gain(gains_[j], nominal_[j]);
+      const double dtau = -((gj[0] - gj[1]) / (2.0 * h)) / rate;
+      for (int i = 0; i < n; ++i) sj[i] += (fminus_[i] - fplus_[i]) * dtau;
+    }
+    ++sens_jumps_;
   }
 
   void declare_witnesses() {
@@ -187,13 +403,14 @@ class Simulator {
 
   // One grid point: metrics and bounds every 1 ms; on the output grid also the wires, cond(B)
   // and the recorded channels (sign changes in between are located by the witnesses).
-  void observe_grid(double t, long k, const double* y) {
+  void observe_grid(double t, long k, const double* y, bool dense) {
     const Eigen::Map<const Vec6> q(y + sys_.layout().pose.offset);
     const ReferencePoint ref = reference_at(s_.reference, t);
     const Vec6 e = q - ref.q;
     acc_.add(sum_.metrics, t, s_.reference.duration, e.head<3>().norm(), e.tail<3>().norm());
     bounds_.on_grid(t);
     if (k % grid_.out_every != 0) return;
+    if (sens_) observe_sensitivities(t, y, dense);
     const Evaluation ev = sys_.evaluate(ctx_, t, y, true);
     const double cond = condition_estimate(ev.b);
     const auto w = sys_.wires(ctx_, ev, t, y);
@@ -248,7 +465,7 @@ class Simulator {
     while (next_k_ <= grid_.n_metric) {
       const double tk = Grid::time(next_k_);
       if (tk > tlimit || on_grid(tk, tlimit)) break;
-      observe_grid(tk, next_k_, integ_->interpolate(tk));
+      observe_grid(tk, next_k_, integ_->interpolate(tk), true);
       sum_.t_end = tk;
       ++next_k_;
     }
@@ -257,7 +474,7 @@ class Simulator {
   // The grid point at t itself, if any, from the current state (after the event at t).
   void record_at(double t) {
     if (next_k_ <= grid_.n_metric && on_grid(Grid::time(next_k_), t)) {
-      observe_grid(Grid::time(next_k_), next_k_, y_);
+      observe_grid(Grid::time(next_k_), next_k_, y_, false);
       sum_.t_end = t;
       ++next_k_;
     }
@@ -361,6 +578,9 @@ class Simulator {
           wires_.on_root(t_, witnesses_[i].kind, index, info[i]);
     if constexpr (!std::is_empty_v<typename Plant::Report>)
       observe_plant(sys_.evaluate(ctx_, t_, y_, true), t_, y_, Observation::event);
+    // The modes before the event (forward sensitivities: f- and the witness that fired).
+    std::optional<typename Loop::Context> before;
+    if (sens_) before = ctx_, witnesses_before_ = witnesses_;
     bool plant_changed = false;
     for (int i = 0; i < n; ++i)
       if (info[i] != 0 && witnesses_[i].action == WitnessAction::plant_mode) {
@@ -384,6 +604,7 @@ class Simulator {
       std::string message;
       if (chatter_.check(t_, message)) stop(RunStatus::chattering, message, t_);
     }
+    if (sens_ && (fired || plant_changed)) jump_sensitivities(*before, info);
     if (fired || plant_changed) restart(t_);
   }
 
@@ -408,6 +629,13 @@ class Simulator {
   Loop sys_;
   typename Loop::Context ctx_;
   detail::Bound<Loop> bound_;
+  SensitivityResult* sens_;           // null: no sensitivities
+  std::vector<GainParameter> gains_;  // the sensitivity parameters
+  std::vector<double> nominal_, p_, pbar_;
+  detail::SensBound<Loop> sbound_;
+  std::vector<double> work_, fminus_, fplus_;
+  WitnessSet witnesses_before_;
+  long sens_jumps_ = 0;
   std::unique_ptr<Integrator> integ_;
   double* y_;
   Grid grid_;
@@ -438,5 +666,26 @@ RunResult simulate_on(const Scenario& s, Plant plant, const RunOptions& opt = {}
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return result;
 }
+
+/// Simulates `s` on `plant` with forward sensitivities of the run with respect to the tuned
+/// gains `keys` (tuning keys, gain_parameters.hpp) at their values in `s`.
+template <class Plant>
+SensitivityResult simulate_sensitivities_on(const Scenario& s, Plant plant,
+                                            const std::vector<std::string>& keys,
+                                            const RunOptions& opt = {}) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  SensitivityResult out;
+  out.keys = keys;
+  out.run.summary.id = opt.id;
+  if (s.solver.horizon <= 0.0) throw std::invalid_argument("solver.horizon must be positive");
+  Simulator<Plant>(s, opt, std::move(plant), out.run, &out).run();
+  out.run.summary.wall_time =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return out;
+}
+
+/// simulate_sensitivities_on with the scenario's plant (simulation.cpp).
+SensitivityResult simulate_sensitivities(const Scenario& s, const std::vector<std::string>& keys,
+                                         const RunOptions& opt = {});
 
 }  // namespace wiresim

@@ -1,0 +1,186 @@
+// Forward sensitivities with respect to the tuned gains (issue 12, docs/tuning.md): CVODES'
+// dq/dp and the tensions' d t/dp against central differences of whole runs at rtol 1e-10, for
+// every kind of tunable key (Λ, K_D, η, φ on the boundary-layer robust controller, with
+// layer-crossing events; Λ, K_D, Γ on the adaptive one), agreeing within the central
+// difference's own error (estimated by halving its step) plus the integration noise it divides.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "wiresim/scenario.hpp"
+#include "wiresim/simulation.hpp"
+#include "wiresim/simulator.hpp"
+
+namespace wiresim {
+namespace {
+
+Scenario base(ControllerKind kind, SwitchRealisation r) {
+  Scenario s = paper_scenario();
+  s.controller.kind = kind;
+  s.controller.realisation = r;
+  s.reference.duration = 1.0;
+  s.solver.horizon = 1.2;
+  s.solver.rtol = 1e-10;
+  s.solver.atol = 1e-13;
+  s.output.interval = 0.02;
+  // Off the reference and moving: the sliding variables start outside the boundary layer and
+  // enter it (and the tracking error depends on every gain).
+  s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
+  return s;
+}
+
+// The scenario with one gain key set to v (through the law's own key semantics).
+Scenario with_gain(const Scenario& s, const std::string& key, double v) {
+  Scenario t = s;
+  const GainParameter g = gain_parameter(key);
+  ControllerSpec& c = t.controller;
+  auto set6 = [&](Vec6& x) {
+    for (int i = 0; i < 6; ++i)
+      if (g.axes & (1u << i)) x(i) = v;
+  };
+  switch (g.kind) {
+    case GainParameter::Kind::lambda:
+      set6(c.lambda);
+      break;
+    case GainParameter::Kind::kd:
+      set6(c.kd);
+      break;
+    case GainParameter::Kind::eta:
+      set6(c.eta);
+      break;
+    case GainParameter::Kind::phi:
+      set6(c.boundary_layer);
+      break;
+    case GainParameter::Kind::rate:
+      switch (g.group) {
+        case ParameterGroup::mass:
+          c.adaptation_rate.mass = v;
+          break;
+        case ParameterGroup::force:
+          c.adaptation_rate.force.setConstant(v);
+          break;
+        case ParameterGroup::torque:
+          c.adaptation_rate.torque.setConstant(v);
+          break;
+        case ParameterGroup::inertia:
+          c.adaptation_rate.inertia = v;
+          break;
+      }
+      break;
+  }
+  return t;
+}
+
+const Channel& channel(const RunResult& r, const char* name) {
+  const Channel* c = r.find(name);
+  if (!c) throw std::runtime_error(std::string("no channel ") + name);
+  return *c;
+}
+
+// Scaled derivatives p dq/dp (6 per sample) and p dt/dp (3 per sample) by a central difference
+// of two whole runs at p (1 +- h).
+struct Difference {
+  std::vector<double> dq, dt;
+  double q_scale = 0.0, t_scale = 0.0;
+};
+Difference central(const Scenario& s, const std::string& key, double p, double h) {
+  const RunResult a = simulate(with_gain(s, key, p * (1 + h)));
+  const RunResult b = simulate(with_gain(s, key, p * (1 - h)));
+  EXPECT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  EXPECT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  Difference d;
+  const auto& qa = channel(a, "q").data;
+  const auto& qb = channel(b, "q").data;
+  const auto& ta = channel(a, "tension").data;
+  const auto& tb = channel(b, "tension").data;
+  for (std::size_t i = 0; i < qa.size(); ++i) {
+    d.dq.push_back((qa[i] - qb[i]) / (2 * h));
+    d.q_scale = std::max(d.q_scale, std::abs(qa[i]));
+  }
+  for (std::size_t i = 0; i < ta.size(); ++i) {
+    d.dt.push_back((ta[i] - tb[i]) / (2 * h));
+    d.t_scale = std::max(d.t_scale, std::abs(ta[i]));
+  }
+  return d;
+}
+
+struct Case {
+  const char* name;
+  ControllerKind kind;
+  SwitchRealisation realisation;
+  std::vector<std::string> keys;
+};
+
+class Sensitivities : public ::testing::TestWithParam<Case> {};
+
+TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
+  const Case& c = GetParam();
+  const Scenario s = base(c.kind, c.realisation);
+  const SensitivityResult r = simulate_sensitivities(s, c.keys);
+  ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
+  if (c.realisation == SwitchRealisation::boundary_layer && c.kind == ControllerKind::robust) {
+    EXPECT_GT(r.run.summary.stats.events, 0) << "the run should cross layer boundaries";
+  }
+  const std::size_t n_out = r.t.size();
+  ASSERT_EQ(n_out, channel(r.run, "q").samples());
+  const double h = 1e-3;
+  for (int j = 0; j < r.n(); ++j) {
+    const double p = r.p[j];
+    const Difference d1 = central(s, c.keys[j], p, h);
+    const Difference d2 = central(s, c.keys[j], p, h / 2);
+    ASSERT_EQ(d1.dq.size(), 6 * n_out);
+    // Integration noise (rtol |y|) divided by the step: the floor under either difference.
+    const double q_noise = 1e-10 * d1.q_scale / h, t_noise = 1e-10 * d1.t_scale / h;
+    double worst_q = 0.0, worst_t = 0.0, max_q = 0.0, max_t = 0.0;
+    for (std::size_t k = 0; k < n_out; ++k) {
+      for (int i = 0; i < 6; ++i) {
+        const double sens = p * r.pose(k, j, i);
+        const double est = std::abs(d1.dq[6 * k + i] - d2.dq[6 * k + i]);
+        const double err = std::abs(sens - d2.dq[6 * k + i]);
+        worst_q = std::max(worst_q, err / (est + q_noise));
+        max_q = std::max(max_q, std::abs(sens));
+      }
+      for (int i = 0; i < 3; ++i) {
+        const double sens = p * r.tension(k, j, i);
+        const double est = std::abs(d1.dt[3 * k + i] - d2.dt[3 * k + i]);
+        const double err = std::abs(sens - d2.dt[3 * k + i]);
+        worst_t = std::max(worst_t, err / (est + t_noise));
+        max_t = std::max(max_t, std::abs(sens));
+      }
+    }
+    RecordProperty(c.keys[j] + "_worst_q", std::to_string(worst_q));
+    std::printf("%-34s max|p dq/dp| %.3e  worst q ratio %.3f  max|p dt/dp| %.3e  worst t %.3f\n",
+                c.keys[j].c_str(), max_q, worst_q, max_t, worst_t);
+    // The derivative is not trivially zero (a test that could not fail).
+    EXPECT_GT(max_q, 100 * q_noise) << c.keys[j];
+    EXPECT_LE(worst_q, 1.0) << c.keys[j];
+    EXPECT_LE(worst_t, 1.0) << c.keys[j];
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryTunableKind, Sensitivities,
+    ::testing::Values(Case{"boundary_layer", ControllerKind::robust,
+                           SwitchRealisation::boundary_layer,
+                           {"controller.lambda.position", "controller.kd.attitude",
+                            "controller.eta.position", "controller.boundary_layer.attitude"}},
+                      Case{"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov,
+                           {"controller.lambda.attitude", "controller.kd.position",
+                            "controller.adaptation_rate.mass",
+                            "controller.adaptation_rate.force"}}),
+    [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
+
+TEST(Sensitivities, RefuseTheSampledRealisation) {
+  Scenario s = base(ControllerKind::robust, SwitchRealisation::sampled);
+  EXPECT_THROW(simulate_sensitivities(s, {"controller.kd"}), std::invalid_argument);
+  s.controller.realisation = SwitchRealisation::filippov;
+  EXPECT_THROW(simulate_sensitivities(s, {"controller.kd"}), std::invalid_argument);
+  s.controller.realisation = SwitchRealisation::boundary_layer;
+  EXPECT_THROW(simulate_sensitivities(s, {"controller.kp"}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace wiresim
