@@ -6,7 +6,9 @@
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "wiresim/integrator.hpp"
 
@@ -47,6 +49,18 @@ int jac_callback(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* us
   const auto* sys = static_cast<const OdeSystem*>(user);
   return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
                        sys->user);
+}
+
+int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
+                  void* user, N_Vector, N_Vector) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  const int r = sys->sens_rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), j,
+                              N_VGetArrayPointer(s), N_VGetArrayPointer(sdot), sys->user);
+  if (r != 0) return r;
+  const double* d = N_VGetArrayPointer(sdot);
+  for (int i = 0; i < sys->size; ++i)
+    if (!std::isfinite(d[i])) return 1;
+  return 0;
 }
 
 }  // namespace
@@ -94,7 +108,9 @@ struct CvodeIntegrator::Impl {
     check(CVodeGetNumGEvals(mem, &v), "CVodeGetNumGEvals"), st.root_evals += v;
     if (ns > 0) {
       // The sensitivities' right-hand sides are difference quotients of f: count those calls.
-      check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
+      check(CVodeGetSensNumRhsEvals(mem, &v), "CVodeGetSensNumRhsEvals"),
+        st.rhs_evals += 2 * v;  // each user sensitivity RHS is two evaluations of f
+    check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
       check(CVodeGetSensNumErrTestFails(mem, &v), "CVodeGetSensNumErrTestFails"),
           st.err_test_fails += v;
     }
@@ -162,13 +178,25 @@ void CvodeIntegrator::initialise(double t0) {
   if (!m.dense) throw std::runtime_error("N_VClone failed");
   if (m.opt.sensitivities) {
     // s_j(t0) as the caller wrote it into sensitivity(j) (zero unless written).
-    check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
-    check(CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales),
-                             nullptr),
-          "CVodeSetSensParams");
-    check(CVodeSetSensDQMethod(m.mem, CV_CENTERED, 0.0), "CVodeSetSensDQMethod");
-    check(CVodeSensEEtolerances(m.mem), "CVodeSensEEtolerances");
-    check(CVodeSetSensErrCon(m.mem, SUNFALSE), "CVodeSetSensErrCon");
+    if (m.sys.sens_rhs) {
+      check(CVodeSensInit1(m.mem, m.ns, CV_SIMULTANEOUS, sens_callback, m.ys), "CVodeSensInit1");
+    } else {
+      check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
+      check(CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales),
+                               nullptr),
+            "CVodeSetSensParams");
+      check(CVodeSetSensDQMethod(m.mem, CV_CENTERED, 0.0), "CVodeSetSensDQMethod");
+    }
+    // Error control on the sensitivities, on the scaled sensitivities p_j s_j with rtol and
+    // an absolute tolerance of max(atol, 1e-10) (not CVodeSensEEtolerances' atol / |p_j|:
+    // s_j(0) = 0, and at atol = 1e-13 the difference quotients' rounding fails the error test).
+    {
+      std::vector<double> atol_s(static_cast<std::size_t>(m.ns));
+      for (int j = 0; j < m.ns; ++j)
+        atol_s[j] = std::max(m.opt.atol, m.opt.sens_atol) / m.sys.param_scales[j];
+      check(CVodeSensSStolerances(m.mem, m.opt.rtol, atol_s.data()), "CVodeSensSStolerances");
+    }
+    check(CVodeSetSensErrCon(m.mem, SUNTRUE), "CVodeSetSensErrCon");
   }
 }
 

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -22,7 +23,7 @@ Scenario base(ControllerKind kind, SwitchRealisation r) {
   s.controller.kind = kind;
   s.controller.realisation = r;
   s.reference.duration = 1.0;
-  s.solver.horizon = 1.2;
+  s.solver.horizon = std::getenv("SENS_DEBUG") ? 0.3 : 1.2;
   s.solver.rtol = 1e-10;
   s.solver.atol = 1e-13;
   s.output.interval = 0.02;
@@ -147,6 +148,9 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
         const double sens = p * r.tension(k, j, i);
         const double est = std::abs(d1.dt[3 * k + i] - d2.dt[3 * k + i]);
         const double err = std::abs(sens - d2.dt[3 * k + i]);
+        if (err / (est + t_noise) > worst_t && std::getenv("SENS_DEBUG"))
+          std::printf("k %zu i %d sens %.6e cd1 %.6e cd2 %.6e\n", k, i, sens, d1.dt[3 * k + i],
+                      d2.dt[3 * k + i]);
         worst_t = std::max(worst_t, err / (est + t_noise));
         max_t = std::max(max_t, std::abs(sens));
       }

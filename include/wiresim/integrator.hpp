@@ -43,6 +43,10 @@ struct OdeSystem {
   /// Forward sensitivities only: the parameters p the RHS reads (CVODES perturbs p[j] in place
   /// during its difference quotients and restores it) and their scales pbar (|p_j| if nonzero).
   double* params = nullptr;
+  /// ds_j/dt = f_y s_j + f_p_j for one parameter j (CVodeSensInit1); null: CVODES' own
+  /// difference quotients on `params` (CVodeSetSensParams).
+  int (*sens_rhs)(double t, const double* y, const double* ydot, int j, const double* s,
+                  double* sdot, void* user) = nullptr;
   const double* param_scales = nullptr;
   int n_params = 0;
 };
@@ -63,6 +67,7 @@ struct IntegratorOptions {
   /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;
+  double sens_atol = 1e-10;  ///< absolute tolerance of the scaled sensitivities p_j dy/dp_j
 };
 
 /// A failed integrator call: the call and the flag's name.

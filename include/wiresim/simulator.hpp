@@ -72,6 +72,31 @@ struct SensBound {
   const double* nominal;
   double* p;
   int n;
+  double* ya;  // scratch, state size each
+  double* yb;
+  double* fa;
+  double* fb;
+  // ds_j/dt = f_y s_j + f_p_j as ONE directional central difference of f along (s_j, e_j),
+  // with relative step eps = 1e-5 in p_j (error ~ eps^2 + rounding / eps, both ~1e-10 of the
+  // scaled sensitivity p_j s_j). CVODES' own quotients scale the y step by the error weights,
+  // which at atol 1e-13 makes it so small that rounding dominates (docs/tuning.md).
+  static int sens_rhs(double t, const double* y, const double*, int j, const double* s,
+                      double* sdot, void* user) {
+    auto* b = static_cast<SensBound*>(user);
+    const int ny = b->loop->state_size();
+    const double h = 1e-5 * (b->nominal[j] != 0.0 ? std::abs(b->nominal[j]) : 1.0);
+    for (int i = 0; i < ny; ++i) {
+      b->ya[i] = y[i] + h * s[i];
+      b->yb[i] = y[i] - h * s[i];
+    }
+    b->loop->set_gain(b->gains[j], b->nominal[j] + h);
+    b->loop->rhs(*b->ctx, t, b->ya, b->fa);
+    b->loop->set_gain(b->gains[j], b->nominal[j] - h);
+    b->loop->rhs(*b->ctx, t, b->yb, b->fb);
+    b->loop->set_gain(b->gains[j], b->nominal[j]);
+    for (int i = 0; i < ny; ++i) sdot[i] = (b->fa[i] - b->fb[i]) / (2.0 * h);
+    return 0;
+  }
   static int rhs(double t, const double* y, double* ydot, void* user) {
     auto* b = static_cast<SensBound*>(user);
     bool moved = false;
@@ -134,8 +159,17 @@ class Simulator {
         nominal_(gain_values()),
         p_(nominal_),
         pbar_(gain_scales()),
-        sbound_{&sys_, &ctx_, gains_.data(), nominal_.data(), p_.data(),
-                static_cast<int>(gains_.size())},
+        scratch_(sens ? 4 * static_cast<std::size_t>(sys_.state_size()) : 0),
+        sbound_{&sys_,
+                &ctx_,
+                gains_.data(),
+                nominal_.data(),
+                p_.data(),
+                static_cast<int>(gains_.size()),
+                scratch_.data(),
+                scratch_.data() + sys_.state_size(),
+                scratch_.data() + 2 * sys_.state_size(),
+                scratch_.data() + 3 * sys_.state_size()},
         integ_(make_integrator(ode_system(), integrator_options())),
         y_(integ_->state()),
         grid_(s),
@@ -201,6 +235,7 @@ class Simulator {
     o.user = &bound_;
     if (sens_) {
       o.rhs = &detail::SensBound<Loop>::rhs;
+      o.sens_rhs = &detail::SensBound<Loop>::sens_rhs;
       o.root_values = &detail::SensBound<Loop>::roots;
       if constexpr (Loop::kExactJacobian) o.jacobian = &detail::SensBound<Loop>::jacobian;
       o.user = &sbound_;
@@ -632,6 +667,7 @@ class Simulator {
   SensitivityResult* sens_;           // null: no sensitivities
   std::vector<GainParameter> gains_;  // the sensitivity parameters
   std::vector<double> nominal_, p_, pbar_;
+  std::vector<double> scratch_;
   detail::SensBound<Loop> sbound_;
   std::vector<double> work_, fminus_, fplus_;
   WitnessSet witnesses_before_;
