@@ -74,7 +74,7 @@ struct CvodeIntegrator::Impl {
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
   SUNLinearSolver ls = nullptr;
-  N_Vector* ys = nullptr;     // sensitivities at the present time (CVodeGetSens)
+  N_Vector* ys = nullptr;        // sensitivities at the present time (CVodeGetSens)
   N_Vector* ys_dense = nullptr;  // interpolated sensitivities (CVodeGetSensDky)
   int ns = 0;
   void* mem = nullptr;
@@ -109,8 +109,8 @@ struct CvodeIntegrator::Impl {
     if (ns > 0) {
       // The sensitivities' right-hand sides are difference quotients of f: count those calls.
       check(CVodeGetSensNumRhsEvals(mem, &v), "CVodeGetSensNumRhsEvals"),
-        st.rhs_evals += 2 * v;  // each user sensitivity RHS is two evaluations of f
-    check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
+          st.rhs_evals += 2 * v;  // each user sensitivity RHS is two evaluations of f
+      check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
       check(CVodeGetSensNumErrTestFails(mem, &v), "CVodeGetSensNumErrTestFails"),
           st.err_test_fails += v;
     }
@@ -182,9 +182,9 @@ void CvodeIntegrator::initialise(double t0) {
       check(CVodeSensInit1(m.mem, m.ns, CV_SIMULTANEOUS, sens_callback, m.ys), "CVodeSensInit1");
     } else {
       check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
-      check(CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales),
-                               nullptr),
-            "CVodeSetSensParams");
+      check(
+          CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales), nullptr),
+          "CVodeSetSensParams");
       check(CVodeSetSensDQMethod(m.mem, CV_CENTERED, 0.0), "CVodeSetSensDQMethod");
     }
     // Error control on the sensitivities, on the scaled sensitivities p_j s_j with rtol and

@@ -125,6 +125,18 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
   const Scenario s = base(c.kind, c.realisation);
   const SensitivityResult r = simulate_sensitivities(s, c.keys);
   ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
+  {
+    // The cost of one gradient (issue 12's target, printed, not asserted: timings are not
+    // tests): one run with N sensitivities against N + 1 (forward) and 2N (central) runs.
+    const RunResult plain = simulate(s);
+    const double tr = plain.summary.wall_time, ts = r.run.summary.wall_time;
+    const int n = static_cast<int>(c.keys.size());
+    std::printf(
+        "gradient cost, N = %d: sensitivities %.4f s (%.2f runs, rhs evals %ld vs %ld); "
+        "N + 1 runs %.4f s; 2N runs %.4f s\n",
+        n, ts, ts / tr, r.run.summary.stats.rhs_evals, plain.summary.stats.rhs_evals, (n + 1) * tr,
+        2 * n * tr);
+  }
   if (c.realisation == SwitchRealisation::boundary_layer && c.kind == ControllerKind::robust) {
     EXPECT_GT(r.run.summary.stats.events, 0) << "the run should cross layer boundaries";
     std::printf("events %ld restarts %ld\n", r.run.summary.stats.events,
@@ -172,14 +184,17 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
 
 INSTANTIATE_TEST_SUITE_P(
     EveryTunableKind, Sensitivities,
-    ::testing::Values(Case{"boundary_layer", ControllerKind::robust,
+    ::testing::Values(Case{"boundary_layer",
+                           ControllerKind::robust,
                            SwitchRealisation::boundary_layer,
                            {"controller.lambda.position", "controller.kd.attitude",
                             "controller.eta.position", "controller.boundary_layer.attitude"}},
-                      Case{"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov,
-                           {"controller.lambda.attitude", "controller.kd.position",
-                            "controller.adaptation_rate.mass",
-                            "controller.adaptation_rate.force"}}),
+                      Case{
+                          "adaptive",
+                          ControllerKind::adaptive,
+                          SwitchRealisation::filippov,
+                          {"controller.lambda.attitude", "controller.kd.position",
+                           "controller.adaptation_rate.mass", "controller.adaptation_rate.force"}}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
 
 TEST(Sensitivities, RefuseTheSampledRealisation) {

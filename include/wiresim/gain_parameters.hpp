@@ -16,8 +16,8 @@ namespace wiresim {
 struct GainParameter {
   enum class Kind { lambda, kd, eta, phi, rate };
   Kind kind = Kind::kd;
-  unsigned axes = 0x3f;                          ///< lambda/kd/eta/phi: the axes set (bit i)
-  ParameterGroup group = ParameterGroup::mass;   ///< rate: the group whose entries are set
+  unsigned axes = 0x3f;                         ///< lambda/kd/eta/phi: the axes set (bit i)
+  ParameterGroup group = ParameterGroup::mass;  ///< rate: the group whose entries are set
   std::string key;
 };
 
