@@ -14,7 +14,7 @@ endforeach()
 
 # What each layer may link directly ($<LINK_ONLY:x> counts as x).
 set(_allowed_wiresim_core "Eigen3::Eigen")
-set(_allowed_wiresim_sim "wiresim_core;SUNDIALS::cvode_shared;SUNDIALS::nvecserial_shared;SUNDIALS::sunmatrixdense_shared;SUNDIALS::sunlinsoldense_shared")
+set(_allowed_wiresim_sim "wiresim_core;SUNDIALS::cvodes_shared;SUNDIALS::nvecserial_shared;SUNDIALS::sunmatrixdense_shared;SUNDIALS::sunlinsoldense_shared")
 set(_allowed_wiresim_io "wiresim_sim;tomlplusplus::tomlplusplus;hdf5::hdf5")
 set(_allowed_wiresim_batch "wiresim_io;OpenMP::OpenMP_CXX")
 set(_allowed_wiresim_tune "wiresim_batch;Ceres::ceres;tomlplusplus::tomlplusplus;OpenMP::OpenMP_CXX")
