@@ -79,7 +79,7 @@ add_library(wiresim_sim
   src/limits.cpp
 )
 target_link_libraries(wiresim_sim PUBLIC wiresim_core
-  SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
+  SUNDIALS::cvodes_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
   SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared)
 
 # io: study files (toml++) and result files (HDF5); neither appears in a public header.

@@ -1,12 +1,14 @@
 // CVODE behind the integrator layer (integrator.hpp), in the shape of the SUNDIALS examples:
 // one SUNContext per integration, every resource owned, every flag checked.
-#include <cvode/cvode.h>
+#include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "wiresim/integrator.hpp"
 
@@ -49,6 +51,18 @@ int jac_callback(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* us
                        sys->user);
 }
 
+int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
+                  void* user, N_Vector, N_Vector) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  const int r = sys->sens_rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), j,
+                              N_VGetArrayPointer(s), N_VGetArrayPointer(sdot), sys->user);
+  if (r != 0) return r;
+  const double* d = N_VGetArrayPointer(sdot);
+  for (int i = 0; i < sys->size; ++i)
+    if (!std::isfinite(d[i])) return 1;
+  return 0;
+}
+
 }  // namespace
 
 struct CvodeIntegrator::Impl {
@@ -60,12 +74,17 @@ struct CvodeIntegrator::Impl {
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
   SUNLinearSolver ls = nullptr;
+  N_Vector* ys = nullptr;        // sensitivities at the present time (CVodeGetSens)
+  N_Vector* ys_dense = nullptr;  // interpolated sensitivities (CVodeGetSensDky)
+  int ns = 0;
   void* mem = nullptr;
   std::string message;    // CVODE's own words for its last error
   SolverStatistics done;  // counters of the finished segments
 
   ~Impl() {
     if (mem) CVodeFree(&mem);
+    if (ys) N_VDestroyVectorArray(ys, ns);
+    if (ys_dense) N_VDestroyVectorArray(ys_dense, ns);
     if (ls) SUNLinSolFree(ls);
     if (jac) SUNMatDestroy(jac);
     if (atol) N_VDestroy(atol);
@@ -87,6 +106,14 @@ struct CvodeIntegrator::Impl {
         st.nonlin_conv_fails += v;
     check(CVodeGetNumErrTestFails(mem, &v), "CVodeGetNumErrTestFails"), st.err_test_fails += v;
     check(CVodeGetNumGEvals(mem, &v), "CVodeGetNumGEvals"), st.root_evals += v;
+    if (ns > 0) {
+      // The sensitivities' right-hand sides are difference quotients of f: count those calls.
+      check(CVodeGetSensNumRhsEvals(mem, &v), "CVodeGetSensNumRhsEvals"),
+          st.rhs_evals += 2 * v;  // each user sensitivity RHS is two evaluations of f
+      check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
+      check(CVodeGetSensNumErrTestFails(mem, &v), "CVodeGetSensNumErrTestFails"),
+          st.err_test_fails += v;
+    }
     double h = 0;
     check(CVodeGetLastStep(mem, &h), "CVodeGetLastStep");
     if (h > 0) st.last_step = h;
@@ -100,8 +127,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   m.opt = options;
   if (options.method != IntegratorMethod::bdf && options.method != IntegratorMethod::adams)
     throw std::invalid_argument("CvodeIntegrator runs bdf or adams only");
-  if (options.sensitivities)
-    throw std::invalid_argument("forward sensitivities (CVODES) are not available yet");
+  if (options.sensitivities && (system.n_params <= 0 || !system.params || !system.param_scales))
+    throw std::invalid_argument("sensitivities were asked for but the system has no parameters");
   if (options.jacobian == JacobianKind::exact && !system.jacobian)
     throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
   if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
@@ -111,6 +138,13 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   m.y = N_VNew_Serial(system.size, m.ctx);
   m.mem = CVodeCreate(options.method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, m.ctx);
   if (!m.y || !m.mem) throw std::runtime_error("CVODE allocation failed");
+  if (options.sensitivities) {
+    m.ns = system.n_params;
+    m.ys = N_VCloneVectorArray(m.ns, m.y);
+    m.ys_dense = N_VCloneVectorArray(m.ns, m.y);
+    if (!m.ys || !m.ys_dense) throw std::runtime_error("N_VCloneVectorArray failed");
+    for (int j = 0; j < m.ns; ++j) N_VConst(0.0, m.ys[j]);
+  }
 }
 
 CvodeIntegrator::~CvodeIntegrator() = default;
@@ -144,6 +178,28 @@ void CvodeIntegrator::initialise(double t0) {
   }
   m.dense = N_VClone(m.y);
   if (!m.dense) throw std::runtime_error("N_VClone failed");
+  if (m.opt.sensitivities) {
+    // s_j(t0) as the caller wrote it into sensitivity(j) (zero unless written).
+    if (m.sys.sens_rhs) {
+      check(CVodeSensInit1(m.mem, m.ns, CV_SIMULTANEOUS, sens_callback, m.ys), "CVodeSensInit1");
+    } else {
+      check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
+      check(
+          CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales), nullptr),
+          "CVodeSetSensParams");
+      check(CVodeSetSensDQMethod(m.mem, CV_CENTERED, 0.0), "CVodeSetSensDQMethod");
+    }
+    // Error control on the sensitivities, on the scaled sensitivities p_j s_j with rtol and
+    // an absolute tolerance of max(atol, 1e-10) (not CVodeSensEEtolerances' atol / |p_j|:
+    // s_j(0) = 0, and at atol = 1e-13 the difference quotients' rounding fails the error test).
+    {
+      std::vector<double> atol_s(static_cast<std::size_t>(m.ns));
+      for (int j = 0; j < m.ns; ++j)
+        atol_s[j] = std::max(m.opt.atol, m.opt.sens_atol) / m.sys.param_scales[j];
+      check(CVodeSensSStolerances(m.mem, m.opt.rtol, atol_s.data()), "CVodeSensSStolerances");
+    }
+    check(CVodeSetSensErrCon(m.mem, SUNTRUE), "CVodeSetSensErrCon");
+  }
 }
 
 void CvodeIntegrator::set_root_directions(const int* directions) {
@@ -174,6 +230,10 @@ StepResult CvodeIntegrator::step(double tout, double t_now) {
   } else if (flag == CV_TSTOP_RETURN) {
     r.outcome = StepOutcome::stop_time;
   }
+  if (flag >= 0 && impl_->ns > 0) {
+    double ts = tret;
+    check(CVodeGetSens(impl_->mem, &ts, impl_->ys), "CVodeGetSens");
+  }
   return r;
 }
 
@@ -189,6 +249,8 @@ const double* CvodeIntegrator::interpolate(double t) {
 void CvodeIntegrator::restart(double t) {
   impl_->add_segment(impl_->done);
   check(CVodeReInit(impl_->mem, t, impl_->y), "CVodeReInit");
+  if (impl_->ns > 0)
+    check(CVodeSensReInit(impl_->mem, CV_SIMULTANEOUS, impl_->ys), "CVodeSensReInit");
 }
 
 long CvodeIntegrator::total_steps() const {
@@ -218,6 +280,19 @@ void CvodeIntegrator::statistics(SolverStatistics& stats) const {
 }
 
 const std::string& CvodeIntegrator::last_message() const { return impl_->message; }
+
+int CvodeIntegrator::sensitivity_count() const { return impl_->ns; }
+
+double* CvodeIntegrator::sensitivity(int j) {
+  if (j < 0 || j >= impl_->ns) throw std::out_of_range("sensitivity index");
+  return N_VGetArrayPointer(impl_->ys[j]);
+}
+
+const double* CvodeIntegrator::interpolate_sensitivity(double t, int j) {
+  if (j < 0 || j >= impl_->ns) throw std::out_of_range("sensitivity index");
+  check(CVodeGetSensDky1(impl_->mem, t, 0, j, impl_->ys_dense[j]), "CVodeGetSensDky1");
+  return N_VGetArrayPointer(impl_->ys_dense[j]);
+}
 
 std::unique_ptr<Integrator> make_integrator(const OdeSystem& system,
                                             const IntegratorOptions& options) {
