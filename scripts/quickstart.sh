@@ -7,4 +7,6 @@ bash scripts/install-deps.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target wiresim
 build/wiresim check
-build/wiresim run -o results/paper.h5 "$@"
+# --force: rerunning the quickstart replaces its own results/paper.h5 (other outputs are
+# protected: an existing file is refused without --force).
+build/wiresim run -o results/paper.h5 --force "$@"
