@@ -18,6 +18,7 @@
 
 #include <cmath>
 
+#include "sundials_callbacks.hpp"
 #include "wiresim/integrator.hpp"
 
 namespace wiresim {
@@ -95,37 +96,6 @@ void check(int flag, const char* call) {
   if (flag < 0) throw IntegratorError(call, flag, ark_flag_name(flag));
 }
 
-void error_callback(int, const char* module, const char* function, char* msg, void* data) {
-  auto* out = static_cast<std::string*>(data);
-  *out = std::string(module) + "/" + function + ": " + msg;
-}
-
-int rhs_callback(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
-  const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), sys->user);
-  if (r != 0) return r;
-  const double* d = N_VGetArrayPointer(ydot);
-  for (int i = 0; i < sys->size; ++i)
-    if (!std::isfinite(d[i])) return 1;  // recoverable: ARKODE retries with a smaller step
-  return 0;
-}
-
-int root_callback(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
-  const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->root_values(t, N_VGetArrayPointer(y), g, sys->user);
-  if (r != 0) return r < 0 ? r : -1;
-  for (int i = 0; i < sys->roots; ++i)
-    if (!std::isfinite(g[i])) return -1;
-  return 0;
-}
-
-int jac_callback(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* user, N_Vector,
-                 N_Vector, N_Vector) {
-  const auto* sys = static_cast<const OdeSystem*>(user);
-  return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
-                       sys->user);
-}
-
 }  // namespace
 
 struct ArkodeIntegrator::Impl {
@@ -180,10 +150,11 @@ int ArkodeIntegrator::size() const { return impl_->sys.size; }
 void ArkodeIntegrator::initialise(double t0) {
   Impl& m = *impl_;
   if (m.erk) {
-    m.mem = ERKStepCreate(rhs_callback, t0, m.y, m.ctx);
+    m.mem = ERKStepCreate(sundials_callbacks::rhs, t0, m.y, m.ctx);
     if (!m.mem) throw std::runtime_error("ERKStepCreate failed");
     check(ERKStepSetUserData(m.mem, &m.sys), "ERKStepSetUserData");
-    check(ERKStepSetErrHandlerFn(m.mem, error_callback, &m.message), "ERKStepSetErrHandlerFn");
+    check(ERKStepSetErrHandlerFn(m.mem, sundials_callbacks::error, &m.message),
+          "ERKStepSetErrHandlerFn");
     check(ERKStepSetTableNum(m.mem, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");
     if (m.opt.atol_vector.empty()) {
       check(ERKStepSStolerances(m.mem, m.opt.rtol, m.opt.atol), "ERKStepSStolerances");
@@ -195,14 +166,15 @@ void ArkodeIntegrator::initialise(double t0) {
     }
     if (m.opt.max_step > 0) check(ERKStepSetMaxStep(m.mem, m.opt.max_step), "ERKStepSetMaxStep");
     if (m.sys.roots > 0) {
-      check(ERKStepRootInit(m.mem, m.sys.roots, root_callback), "ERKStepRootInit");
+      check(ERKStepRootInit(m.mem, m.sys.roots, sundials_callbacks::roots), "ERKStepRootInit");
       check(ERKStepSetNoInactiveRootWarn(m.mem), "ERKStepSetNoInactiveRootWarn");
     }
   } else {
-    m.mem = ARKStepCreate(nullptr, rhs_callback, t0, m.y, m.ctx);
+    m.mem = ARKStepCreate(nullptr, sundials_callbacks::rhs, t0, m.y, m.ctx);
     if (!m.mem) throw std::runtime_error("ARKStepCreate failed");
     check(ARKStepSetUserData(m.mem, &m.sys), "ARKStepSetUserData");
-    check(ARKStepSetErrHandlerFn(m.mem, error_callback, &m.message), "ARKStepSetErrHandlerFn");
+    check(ARKStepSetErrHandlerFn(m.mem, sundials_callbacks::error, &m.message),
+          "ARKStepSetErrHandlerFn");
     check(ARKStepSetImplicit(m.mem), "ARKStepSetImplicit");
     if (m.opt.atol_vector.empty()) {
       check(ARKStepSStolerances(m.mem, m.opt.rtol, m.opt.atol), "ARKStepSStolerances");
@@ -217,10 +189,10 @@ void ArkodeIntegrator::initialise(double t0) {
     if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(ARKStepSetLinearSolver(m.mem, m.ls, m.jac), "ARKStepSetLinearSolver");
     if (m.opt.jacobian == JacobianKind::exact)
-      check(ARKStepSetJacFn(m.mem, jac_callback), "ARKStepSetJacFn");
+      check(ARKStepSetJacFn(m.mem, sundials_callbacks::jacobian), "ARKStepSetJacFn");
     if (m.opt.max_step > 0) check(ARKStepSetMaxStep(m.mem, m.opt.max_step), "ARKStepSetMaxStep");
     if (m.sys.roots > 0) {
-      check(ARKStepRootInit(m.mem, m.sys.roots, root_callback), "ARKStepRootInit");
+      check(ARKStepRootInit(m.mem, m.sys.roots, sundials_callbacks::roots), "ARKStepRootInit");
       check(ARKStepSetNoInactiveRootWarn(m.mem), "ARKStepSetNoInactiveRootWarn");
     }
   }

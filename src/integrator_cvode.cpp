@@ -10,6 +10,7 @@
 #include <cmath>
 #include <vector>
 
+#include "sundials_callbacks.hpp"
 #include "wiresim/integrator.hpp"
 
 namespace wiresim {
@@ -18,37 +19,6 @@ namespace {
 
 void check(int flag, const char* call) {
   if (flag < 0) throw IntegratorError(call, flag, CVodeGetReturnFlagName(flag));
-}
-
-void error_callback(int, const char* module, const char* function, char* msg, void* data) {
-  auto* out = static_cast<std::string*>(data);
-  *out = std::string(module) + "/" + function + ": " + msg;
-}
-
-int rhs_callback(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
-  const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), sys->user);
-  if (r != 0) return r;
-  const double* d = N_VGetArrayPointer(ydot);
-  for (int i = 0; i < sys->size; ++i)
-    if (!std::isfinite(d[i])) return 1;  // recoverable: CVODE retries with a smaller step
-  return 0;
-}
-
-int root_callback(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
-  const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->root_values(t, N_VGetArrayPointer(y), g, sys->user);
-  if (r != 0) return r < 0 ? r : -1;
-  for (int i = 0; i < sys->roots; ++i)
-    if (!std::isfinite(g[i])) return -1;  // a NaN in a root function is an error
-  return 0;
-}
-
-int jac_callback(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* user, N_Vector,
-                 N_Vector, N_Vector) {
-  const auto* sys = static_cast<const OdeSystem*>(user);
-  return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
-                       sys->user);
 }
 
 int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
@@ -154,9 +124,9 @@ int CvodeIntegrator::size() const { return impl_->sys.size; }
 
 void CvodeIntegrator::initialise(double t0) {
   Impl& m = *impl_;
-  check(CVodeInit(m.mem, rhs_callback, t0, m.y), "CVodeInit");
+  check(CVodeInit(m.mem, sundials_callbacks::rhs, t0, m.y), "CVodeInit");
   check(CVodeSetUserData(m.mem, &m.sys), "CVodeSetUserData");
-  check(CVodeSetErrHandlerFn(m.mem, error_callback, &m.message), "CVodeSetErrHandlerFn");
+  check(CVodeSetErrHandlerFn(m.mem, sundials_callbacks::error, &m.message), "CVodeSetErrHandlerFn");
   if (m.opt.atol_vector.empty()) {
     check(CVodeSStolerances(m.mem, m.opt.rtol, m.opt.atol), "CVodeSStolerances");
   } else {
@@ -170,10 +140,10 @@ void CvodeIntegrator::initialise(double t0) {
   if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
   check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
   if (m.opt.jacobian == JacobianKind::exact)
-    check(CVodeSetJacFn(m.mem, jac_callback), "CVodeSetJacFn");
+    check(CVodeSetJacFn(m.mem, sundials_callbacks::jacobian), "CVodeSetJacFn");
   if (m.opt.max_step > 0) check(CVodeSetMaxStep(m.mem, m.opt.max_step), "CVodeSetMaxStep");
   if (m.sys.roots > 0) {
-    check(CVodeRootInit(m.mem, m.sys.roots, root_callback), "CVodeRootInit");
+    check(CVodeRootInit(m.mem, m.sys.roots, sundials_callbacks::roots), "CVodeRootInit");
     check(CVodeSetNoInactiveRootWarn(m.mem), "CVodeSetNoInactiveRootWarn");
   }
   m.dense = N_VClone(m.y);

@@ -1,0 +1,50 @@
+// The SUNDIALS callbacks shared by the integrator layer's implementations (CVODES in
+// integrator_cvode.cpp, ARKODE in integrator_arkode.cpp): each forwards to the OdeSystem
+// (integrator.hpp) passed as user data. Internal to src/ (not a public header).
+#pragma once
+
+#include <nvector/nvector_serial.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <cmath>
+#include <string>
+
+#include "wiresim/integrator.hpp"
+
+namespace wiresim::sundials_callbacks {
+
+/// Keeps the solver's own words for its last error in the std::string at `data`.
+inline void error(int, const char* module, const char* function, char* msg, void* data) {
+  *static_cast<std::string*>(data) = std::string(module) + "/" + function + ": " + msg;
+}
+
+/// y' = f(t, y). A non-finite derivative is recoverable (the solver retries a smaller step).
+inline int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  const int r = sys->rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), sys->user);
+  if (r != 0) return r;
+  const double* d = N_VGetArrayPointer(ydot);
+  for (int i = 0; i < sys->size; ++i)
+    if (!std::isfinite(d[i])) return 1;
+  return 0;
+}
+
+/// g(t, y). A non-finite root function is an error.
+inline int roots(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  const int r = sys->root_values(t, N_VGetArrayPointer(y), g, sys->user);
+  if (r != 0) return r < 0 ? r : -1;
+  for (int i = 0; i < sys->roots; ++i)
+    if (!std::isfinite(g[i])) return -1;
+  return 0;
+}
+
+/// df/dy into the dense matrix (column-major, as OdeSystem::jacobian writes it).
+inline int jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* user, N_Vector,
+                    N_Vector, N_Vector) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
+                       sys->user);
+}
+
+}  // namespace wiresim::sundials_callbacks
