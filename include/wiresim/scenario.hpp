@@ -135,6 +135,11 @@ struct Scenario {
 /// The paper's scenario (MODEL.md §9) with the default rail layout: the embedded default.
 Scenario paper_scenario();
 
+/// The physical rig of MODEL.md §11 (elastic plant, harmonic load, §11's gains) under the given
+/// controller; studies/rig.toml is the same scenario as a study file.
+Scenario rig_scenario(ControllerKind kind = ControllerKind::adaptive,
+                      SwitchRealisation realisation = SwitchRealisation::boundary_layer);
+
 /// The rail layout of MODEL.md §9 (also data/paper_rails.toml).
 Geometry paper_geometry();
 
