@@ -8,3 +8,7 @@ target_compile_definitions(wiresim_study_bench PRIVATE WIRESIM_SOURCE_DIR="${CMA
 # Work-precision data (docs/performance.md; scripts/plot_work_precision.py draws it).
 add_executable(wiresim_work_precision bench_work_precision.cpp)
 target_link_libraries(wiresim_work_precision PRIVATE wiresim_lib)
+
+# The cost of one gradient by forward sensitivities (docs/tuning.md).
+add_executable(wiresim_sens_bench bench_sensitivities.cpp)
+target_link_libraries(wiresim_sens_bench PRIVATE wiresim_lib benchmark::benchmark)

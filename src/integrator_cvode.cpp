@@ -50,6 +50,7 @@ struct CvodeIntegrator::Impl {
   void* mem = nullptr;
   std::string message;    // CVODE's own words for its last error
   SolverStatistics done;  // counters of the finished segments
+  int sens_method() const { return opt.sens_staggered ? CV_STAGGERED : CV_SIMULTANEOUS; }
 
   ~Impl() {
     if (mem) CVodeFree(&mem);
@@ -151,9 +152,9 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.sensitivities) {
     // s_j(t0) as the caller wrote it into sensitivity(j) (zero unless written).
     if (m.sys.sens_rhs) {
-      check(CVodeSensInit1(m.mem, m.ns, CV_SIMULTANEOUS, sens_callback, m.ys), "CVodeSensInit1");
+      check(CVodeSensInit1(m.mem, m.ns, m.sens_method(), sens_callback, m.ys), "CVodeSensInit1");
     } else {
-      check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
+      check(CVodeSensInit(m.mem, m.ns, m.sens_method(), nullptr, m.ys), "CVodeSensInit");
       check(
           CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales), nullptr),
           "CVodeSetSensParams");
@@ -168,7 +169,8 @@ void CvodeIntegrator::initialise(double t0) {
         atol_s[j] = std::max(m.opt.atol, m.opt.sens_atol) / m.sys.param_scales[j];
       check(CVodeSensSStolerances(m.mem, m.opt.rtol, atol_s.data()), "CVodeSensSStolerances");
     }
-    check(CVodeSetSensErrCon(m.mem, SUNTRUE), "CVodeSetSensErrCon");
+    check(CVodeSetSensErrCon(m.mem, m.opt.sens_error_control ? SUNTRUE : SUNFALSE),
+          "CVodeSetSensErrCon");
   }
 }
 
@@ -220,7 +222,7 @@ void CvodeIntegrator::restart(double t) {
   impl_->add_segment(impl_->done);
   check(CVodeReInit(impl_->mem, t, impl_->y), "CVodeReInit");
   if (impl_->ns > 0)
-    check(CVodeSensReInit(impl_->mem, CV_SIMULTANEOUS, impl_->ys), "CVodeSensReInit");
+    check(CVodeSensReInit(impl_->mem, impl_->sens_method(), impl_->ys), "CVodeSensReInit");
 }
 
 long CvodeIntegrator::total_steps() const {

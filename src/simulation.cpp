@@ -15,9 +15,12 @@ RunResult simulate(const Scenario& s, const RunOptions& opt) {
 }
 
 SensitivityResult simulate_sensitivities(const Scenario& s, const std::vector<std::string>& keys,
-                                         const RunOptions& opt) {
+                                         const RunOptions& opt,
+                                         const SensitivityResult::Settings& settings) {
   return std::visit(
-      [&](auto plant) { return simulate_sensitivities_on(s, std::move(plant), keys, opt); },
+      [&](auto plant) {
+        return simulate_sensitivities_on(s, std::move(plant), keys, opt, settings);
+      },
       make_plant(s));
 }
 

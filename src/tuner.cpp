@@ -5,8 +5,10 @@
 //   2. resolve_runs: gains -> scenarios, by setting the gains (and the tuning rtol) on each
 //      resolved run through the field table (fields.hpp: set_field, ParameterVector), so a tuned
 //      value is validated and applied by exactly the code that reads the fragment.
-//   3. tune: one Ceres residual block per training run, a DynamicNumericDiffCostFunction
-//      (CENTRAL) around simulate(); bounds on x; Solver::Options::num_threads.
+//   3. tune: one Ceres residual block per training run: a DynamicNumericDiffCostFunction
+//      (CENTRAL) around simulate() (tune.gradient = "central"), or an analytic cost function
+//      whose Jacobian comes from CVODES forward sensitivities (simulate_sensitivities,
+//      "sensitivities"); bounds on x; Solver::Options::num_threads.
 #include "wiresim/tuner.hpp"
 
 #include <ceres/ceres.h>
@@ -29,6 +31,7 @@
 #include "wiresim/fields.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/simulation.hpp"
+#include "wiresim/simulator.hpp"
 #include "wiresim/version.hpp"
 
 namespace wiresim {
@@ -225,10 +228,10 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     if (const toml::node* n = root.get("tune")) rd.fail(n, "tune", "expected a table [tune]");
     throw StudyError(path, 1, 0, "tune", "missing table [tune]");
   }
-  rd.check_keys(
-      *tune, "tune",
-      {"name", "description", "study", "validation", "rtol", "relative_step", "check_step",
-       "max_iterations", "function_tolerance", "output", "results", "variable", "objective"});
+  rd.check_keys(*tune, "tune",
+                {"name", "description", "study", "validation", "rtol", "relative_step",
+                 "check_step", "max_iterations", "function_tolerance", "gradient_tolerance",
+                 "parameter_tolerance", "gradient", "output", "results", "variable", "objective"});
   const auto missing = [&](const char* key, const std::string& why) {
     throw StudyError(path, static_cast<int>(tune->source().begin.line), 0,
                      std::string("tune.") + key, "missing required key" + why);
@@ -255,6 +258,23 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
   spec.function_tolerance = rd.real(*tune, "tune", "function_tolerance", spec.function_tolerance);
   if (!(spec.function_tolerance > 0))
     rd.fail(tune->get("function_tolerance"), "tune.function_tolerance", "must be > 0");
+  spec.gradient_tolerance = rd.real(*tune, "tune", "gradient_tolerance", spec.gradient_tolerance);
+  if (!(spec.gradient_tolerance > 0))
+    rd.fail(tune->get("gradient_tolerance"), "tune.gradient_tolerance", "must be > 0");
+  spec.parameter_tolerance =
+      rd.real(*tune, "tune", "parameter_tolerance", spec.parameter_tolerance);
+  if (!(spec.parameter_tolerance > 0))
+    rd.fail(tune->get("parameter_tolerance"), "tune.parameter_tolerance", "must be > 0");
+  if (const auto g = rd.text(*tune, "tune", "gradient")) {
+    if (*g == "central")
+      spec.gradient = TuneGradient::central;
+    else if (*g == "sensitivities")
+      spec.gradient = TuneGradient::sensitivities;
+    else
+      rd.fail(tune->get("gradient"), "tune.gradient",
+              "expected \"central\" or \"sensitivities\", found \"" + *g + "\"; did you mean \"" +
+                  nearest(*g, {"central", "sensitivities"}) + "\"?");
+  }
   if (const toml::node* n = tune->get("max_iterations")) {
     const auto* i = n->as_integer();
     if (!i || i->get() < 0 || i->get() > 10000)
@@ -274,8 +294,18 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     if (!o) rd.fail(n, "tune.objective", "expected a table [tune.objective]");
     const std::string at = "tune.objective";
     rd.check_keys(*o, at,
-                  {"position_weight", "attitude_weight", "sample_interval", "tension_max",
+                  {"kind", "position_weight", "attitude_weight", "sample_interval", "tension_max",
                    "tension_min", "tension_weight", "effort_weight", "failure_penalty"});
+    if (const auto k = rd.text(*o, at, "kind")) {
+      if (*k == "tracking")
+        ob.kind = ObjectiveKind::tracking;
+      else if (*k == "trajectory")
+        ob.kind = ObjectiveKind::trajectory;
+      else
+        rd.fail(o->get("kind"), at + ".kind",
+                "expected \"tracking\" or \"trajectory\", found \"" + *k + "\"; did you mean \"" +
+                    nearest(*k, {"tracking", "trajectory"}) + "\"?");
+    }
     ob.position_weight = rd.real(*o, at, "position_weight", ob.position_weight);
     ob.attitude_weight = rd.real(*o, at, "attitude_weight", ob.attitude_weight);
     ob.sample_interval = rd.real(*o, at, "sample_interval", ob.sample_interval);
@@ -321,7 +351,7 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
   for (std::size_t i = 0; i < vars->size(); ++i) {
     const toml::table& v = *(*vars)[i].as_table();
     const std::string at = "tune.variable[" + std::to_string(i) + "]";
-    rd.check_keys(v, at, {"key", "lower", "upper", "log", "start"});
+    rd.check_keys(v, at, {"key", "lower", "upper", "log", "start", "reference"});
     TuneVariable var;
     var.line = static_cast<int>(v.source().begin.line);
     const auto key = rd.text(v, at, "key");
@@ -366,6 +396,16 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
               at + (v.get("start") ? ".start" : ".key"),
               "the start value " + float_text(var.start) + " is outside [" + float_text(var.lower) +
                   ", " + float_text(var.upper) + "]");
+    if (v.get("reference")) {
+      if (ob.kind != ObjectiveKind::trajectory)
+        rd.fail(v.get("reference"), at + ".reference",
+                "a reference gain needs tune.objective.kind = \"trajectory\"");
+      var.reference = rd.real(v, at, "reference", 0.0);
+    } else if (ob.kind == ObjectiveKind::trajectory) {
+      rd.fail(&v, at + ".reference",
+              "missing required key: a trajectory objective needs every variable's reference "
+              "gain (the reference trajectory is simulated with it)");
+    }
     spec.variables.push_back(var);
   }
 
@@ -386,6 +426,46 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
                 "must be a multiple of output.interval (" + float_text(r.scenario.output.interval) +
                     " s in " + st->path + ", " + r.id + "), found " +
                     float_text(ob.sample_interval));
+    }
+  }
+  // Exact gradients need a smooth realisation in every training run.
+  if (spec.gradient == TuneGradient::sensitivities)
+    for (const RunSpec& r : spec.training.runs) {
+      const std::string why = sensitivity_refusal(r.scenario);
+      if (!why.empty())
+        rd.fail(tune->get("gradient"), "tune.gradient",
+                "\"sensitivities\" needs a differentiable run, but run " + r.id + " of " +
+                    spec.training.path + " " + why + "; use gradient = \"central\"");
+    }
+
+  // The stored reference trajectories of a trajectory objective: every run simulated with
+  // the variables at their reference gains, q sampled on the objective's grid.
+  if (ob.kind == ObjectiveKind::trajectory) {
+    std::vector<double> refs;
+    for (const TuneVariable& v : spec.variables) refs.push_back(v.reference);
+    for (const Study* st : {&spec.training, &spec.validation}) {
+      std::vector<RunSpec> runs;
+      try {
+        runs = resolve_runs(*st, spec.variables, refs, spec.rtol);
+      } catch (const StudyError& e) {
+        rd.fail(tune->get("variable"), "tune.variable",
+                std::string("setting the reference gains fails: ") + e.what());
+      }
+      auto& out = st == &spec.training ? spec.training_reference : spec.validation_reference;
+      out.resize(runs.size());
+      for (std::size_t i = 0; i < runs.size(); ++i) {
+        RunOptions opt;
+        opt.id = runs[i].id;
+        opt.record_series = true;
+        const RunResult res = simulate(runs[i].scenario, opt);
+        if (res.summary.status != RunStatus::ok)
+          rd.fail(tune->get("objective"), "tune.objective.kind",
+                  "the reference run " + runs[i].id + " of " + st->path +
+                      " fails at the "
+                      "reference gains (" +
+                      to_string(res.summary.status) + ": " + res.summary.message + ")");
+        out[i] = sampled_pose(runs[i].scenario, res, ob);
+      }
     }
   }
   if (spec.results.empty()) spec.results = "results/" + spec.name + "_tune.h5";
@@ -409,7 +489,8 @@ int residual_count(const Scenario& scenario, const TuneObjective& objective) {
 }
 
 ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const TuneObjective& ob,
-                        double* residuals) {
+                        double* residuals, const std::vector<double>* reference,
+                        const SensitivityResult* sens, double* jacobian) {
   ScenarioScore sc;
   sc.id = result.summary.id;
   sc.status = result.summary.status;
@@ -419,15 +500,25 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const
   sc.run_rms_attitude = result.summary.metrics.rms_attitude;
   const int n = sample_count(scenario, ob);
   const int m = kPerSample * n;
+  const int np = sens ? sens->n() : 0;
+  if (jacobian) std::fill(jacobian, jacobian + static_cast<std::size_t>(m) * np, 0.0);
+  const bool trajectory = ob.kind == ObjectiveKind::trajectory;
   const long stride = std::lround(ob.sample_interval / scenario.output.interval);
+  const std::size_t last = static_cast<std::size_t>((n - 1) * stride);
   const Channel* e = result.find("e");
   const Channel* ten = result.find("tension");
-  const bool complete = e && ten && e->samples() > static_cast<std::size_t>((n - 1) * stride) &&
-                        ten->samples() > static_cast<std::size_t>((n - 1) * stride);
+  const Channel* q = result.find("q");
+  bool complete = e && ten && e->samples() > last && ten->samples() > last;
+  if (trajectory) {
+    if (!reference || reference->size() != static_cast<std::size_t>(6 * n))
+      throw std::invalid_argument("score_run: a trajectory objective needs its reference poses");
+    complete = complete && q && q->samples() > last;
+  }
+  if (jacobian && sens) complete = complete && sens->t.size() > last;
   if (sc.status != RunStatus::ok || !complete) {
     if (sc.status == RunStatus::ok) {
       sc.status = RunStatus::invalid;
-      sc.message = "the run did not store the 'e' and 'tension' channels on the sample grid";
+      sc.message = "the run did not store the 'e', 'q' and 'tension' channels on the sample grid";
     }
     const double r = ob.failure_penalty / std::sqrt(static_cast<double>(m));
     if (residuals) std::fill(residuals, residuals + m, r);
@@ -439,37 +530,94 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const
   sc.max_tension = -1e300;
   sc.min_tension = 1e300;
   for (int k = 0; k < n; ++k) {
-    const double* ek = e->data.data() + k * stride * 6;
-    const double* tk = ten->data.data() + k * stride * 3;
+    const std::size_t ks = static_cast<std::size_t>(k * stride);
+    const double* ek = e->data.data() + ks * 6;
+    const double* tk = ten->data.data() + ks * 3;
     const double ex = std::sqrt(ek[0] * ek[0] + ek[1] * ek[1] + ek[2] * ek[2]);
     const double eth = std::sqrt(ek[3] * ek[3] + ek[4] * ek[4] + ek[5] * ek[5]);
     double r[kPerSample];
-    r[0] = ob.position_weight * ex * scale;
-    r[1] = ob.attitude_weight * eth * scale;
+    // dr/dp_j = sum over i of a[i] dq_i/dp_j + sum over i of b[i] dt_i/dp_j per residual:
+    // the chain rule through the norms and hinges (de/dp = dq/dp: q_d does not depend on p).
+    double a[kPerSample][6] = {}, b[kPerSample][3] = {};
     double t2 = 0.0;
     for (int i = 0; i < 3; ++i) {
-      const double t = tk[i];
-      sc.max_tension = std::max(sc.max_tension, t);
-      sc.min_tension = std::min(sc.min_tension, t);
-      const double over = std::isfinite(ob.tension_max) ? std::max(0.0, t - ob.tension_max) : 0.0;
-      const double under = std::isfinite(ob.tension_min) ? std::max(0.0, ob.tension_min - t) : 0.0;
-      r[2 + i] = ob.tension_weight * (over + under) * scale;
-      t2 += t * t;
+      sc.max_tension = std::max(sc.max_tension, tk[i]);
+      sc.min_tension = std::min(sc.min_tension, tk[i]);
+      t2 += tk[i] * tk[i];
     }
-    r[5] = ob.effort_weight * std::sqrt(t2) * scale;
+    if (trajectory) {
+      const double* qk = q->data.data() + ks * 6;
+      const double* rk = reference->data() + static_cast<std::size_t>(k) * 6;
+      for (int i = 0; i < 6; ++i) {
+        const double w = (i < 3 ? ob.position_weight : ob.attitude_weight) * scale;
+        r[i] = w * (qk[i] - rk[i]);
+        a[i][i] = w;
+      }
+    } else {
+      r[0] = ob.position_weight * ex * scale;
+      r[1] = ob.attitude_weight * eth * scale;
+      for (int i = 0; i < 3; ++i) {
+        if (ex > 0) a[0][i] = ob.position_weight * scale * ek[i] / ex;
+        if (eth > 0) a[1][3 + i] = ob.attitude_weight * scale * ek[3 + i] / eth;
+      }
+      const double tn = std::sqrt(t2);
+      for (int i = 0; i < 3; ++i) {
+        const double t = tk[i];
+        const bool over_on = std::isfinite(ob.tension_max) && t > ob.tension_max;
+        const bool under_on = std::isfinite(ob.tension_min) && t < ob.tension_min;
+        const double over = over_on ? t - ob.tension_max : 0.0;
+        const double under = under_on ? ob.tension_min - t : 0.0;
+        r[2 + i] = ob.tension_weight * (over + under) * scale;
+        b[2 + i][i] = ob.tension_weight * scale * ((over_on ? 1.0 : 0.0) - (under_on ? 1.0 : 0.0));
+        if (tn > 0) b[5][i] = ob.effort_weight * scale * t / tn;
+      }
+      r[5] = ob.effort_weight * tn * scale;
+    }
     sp += ex * ex;
     sa += eth * eth;
     for (int i = 0; i < kPerSample; ++i) {
       cost += 0.5 * r[i] * r[i];
-      if (i >= 2) pen += 0.5 * r[i] * r[i];
+      if (i >= 2 && !trajectory) pen += 0.5 * r[i] * r[i];
     }
     if (residuals) std::copy(r, r + kPerSample, residuals + k * kPerSample);
+    if (jacobian)
+      for (int row = 0; row < kPerSample; ++row)
+        for (int j = 0; j < np; ++j) {
+          double d = 0.0;
+          for (int i = 0; i < 6; ++i) d += a[row][i] * sens->pose(ks, j, i);
+          for (int i = 0; i < 3; ++i) d += b[row][i] * sens->tension(ks, j, i);
+          jacobian[static_cast<std::size_t>(k * kPerSample + row) * np + j] = d;
+        }
   }
   sc.rms_position = std::sqrt(sp / n);
   sc.rms_attitude = std::sqrt(sa / n);
   sc.cost = cost;
   sc.penalty_cost = pen;
   return sc;
+}
+
+std::vector<double> sampled_pose(const Scenario& scenario, const RunResult& result,
+                                 const TuneObjective& ob) {
+  const int n = sample_count(scenario, ob);
+  const long stride = std::lround(ob.sample_interval / scenario.output.interval);
+  const Channel* q = result.find("q");
+  if (!q || q->samples() <= static_cast<std::size_t>((n - 1) * stride))
+    throw std::invalid_argument("the run did not store 'q' on the objective's sample grid");
+  std::vector<double> out(static_cast<std::size_t>(6 * n));
+  for (int k = 0; k < n; ++k)
+    std::copy_n(q->data.data() + static_cast<std::size_t>(k * stride) * 6, 6, out.data() + 6 * k);
+  return out;
+}
+
+std::string sensitivity_refusal(const Scenario& s) {
+  if (s.controller.realisation == SwitchRealisation::sampled)
+    return "uses the sampled-data controller (sgn(s_k) at each sample and held commands: the "
+           "run is a staircase in the gains, not differentiable)";
+  if (s.controller.kind == ControllerKind::robust &&
+      s.controller.realisation != SwitchRealisation::boundary_layer)
+    return "uses the exact sgn (Filippov sliding: not differentiable in the gains); the "
+           "boundary-layer realisation is";
+  return "";
 }
 
 double total_cost(const std::vector<ScenarioScore>& scores) {
@@ -483,6 +631,14 @@ std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
   const std::vector<RunSpec> runs = resolve_runs(study, spec.variables, values, spec.rtol);
   std::vector<ScenarioScore> out(runs.size());
   const int n = static_cast<int>(runs.size());
+  const std::vector<std::vector<double>>* refs = nullptr;
+  if (spec.objective.kind == ObjectiveKind::trajectory) {
+    refs = &study == &spec.training     ? &spec.training_reference
+           : &study == &spec.validation ? &spec.validation_reference
+                                        : nullptr;
+    if (!refs || refs->size() != runs.size())
+      throw std::invalid_argument("evaluate: no stored reference trajectories for " + study.path);
+  }
 #pragma omp parallel for schedule(dynamic) num_threads(std::max(1, threads))
   for (int i = 0; i < n; ++i) {
     RunOptions opt;
@@ -490,16 +646,60 @@ std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
     opt.record_series = true;
     try {
       const RunResult res = simulate(runs[i].scenario, opt);
-      out[i] = score_run(runs[i].scenario, res, spec.objective, nullptr);
+      out[i] =
+          score_run(runs[i].scenario, res, spec.objective, nullptr, refs ? &(*refs)[i] : nullptr);
     } catch (const std::exception& e) {
       RunResult failed;
       failed.summary.id = runs[i].id;
       failed.summary.status = RunStatus::invalid;
       failed.summary.message = e.what();
-      out[i] = score_run(runs[i].scenario, failed, spec.objective, nullptr);
+      out[i] = score_run(runs[i].scenario, failed, spec.objective, nullptr,
+                         refs ? &(*refs)[i] : nullptr);
     }
   }
   return out;
+}
+
+ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
+                                     const std::vector<double>& gains, double* residuals,
+                                     double* jacobian) {
+  const std::vector<double>* ref = spec.objective.kind == ObjectiveKind::trajectory
+                                       ? &spec.training_reference.at(static_cast<std::size_t>(run))
+                                       : nullptr;
+  const int nv = static_cast<int>(spec.variables.size());
+  Scenario scenario = spec.training.runs[static_cast<std::size_t>(run)].scenario;
+  std::string id = spec.training.runs[static_cast<std::size_t>(run)].id;
+  try {
+    std::vector<RunSpec> runs = resolve_runs(spec.training, spec.variables, gains, spec.rtol);
+    scenario = runs[static_cast<std::size_t>(run)].scenario;
+    RunOptions opt;
+    opt.id = id;
+    opt.record_series = true;
+    if (!jacobian)
+      return score_run(scenario, simulate(scenario, opt), spec.objective, residuals, ref);
+    std::vector<std::string> keys;
+    for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
+    const SensitivityResult sens = simulate_sensitivities(scenario, keys, opt);
+    const ScenarioScore sc =
+        score_run(scenario, sens.run, spec.objective, residuals, ref, &sens, jacobian);
+    // dr/dx = dr/dg * dg/dx; dg/dx = g for a log variable (x = log g).
+    const int m = residual_count(scenario, spec.objective);
+    for (int j = 0; j < nv; ++j)
+      if (spec.variables[static_cast<std::size_t>(j)].log)
+        for (int i = 0; i < m; ++i)
+          jacobian[static_cast<std::size_t>(i) * nv + j] *= gains[static_cast<std::size_t>(j)];
+    return sc;
+  } catch (const std::exception& e) {
+    RunResult failed;
+    failed.summary.id = id;
+    failed.summary.status = RunStatus::invalid;
+    failed.summary.message = e.what();
+    if (jacobian)
+      std::fill(jacobian,
+                jacobian + static_cast<std::size_t>(residual_count(scenario, spec.objective)) * nv,
+                0.0);
+    return score_run(scenario, failed, spec.objective, residuals, ref);
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -521,6 +721,20 @@ struct SearchLog {
     if (failure && failures.size() < 1000) failures.push_back(*failure);
   }
 };
+
+/// Counts a simulation of the search and, if it failed, records why.
+void log_failure(const TuneSpec& spec, const std::vector<double>& gains, const ScenarioScore& sc,
+                 double seconds, SearchLog& log) {
+  std::string failure;
+  if (sc.status != RunStatus::ok) {
+    failure = sc.id + " at";
+    for (std::size_t i = 0; i < gains.size(); ++i)
+      failure += " " + spec.variables[i].key + "=" + fmt("%.6g", gains[i]);
+    failure += ": " + std::string(to_string(sc.status)) + ": " + sc.message +
+               " (penalised with cost " + fmt("%.3g", sc.cost) + ")";
+  }
+  log.add(seconds, sc.status != RunStatus::ok ? &failure : nullptr);
+}
 
 /// r_j(x) of training run `run`: resolve the run at the gains x, simulate, sample (score_run).
 struct ScenarioResidual {
@@ -546,27 +760,56 @@ struct ScenarioResidual {
       res.summary.status = RunStatus::invalid;
       res.summary.message = e.what();
     }
-    const ScenarioScore sc = score_run(scenario, res, spec->objective, residuals);
-    std::string failure;
-    if (sc.status != RunStatus::ok) {
-      failure = sc.id + " at";
-      for (std::size_t i = 0; i < gains.size(); ++i)
-        failure += " " + spec->variables[i].key + "=" + fmt("%.6g", gains[i]);
-      failure += ": " + std::string(to_string(sc.status)) + ": " + sc.message +
-                 " (penalised with cost " + fmt("%.3g", sc.cost) + ")";
-    }
-    log->add(seconds_since(t0), sc.status != RunStatus::ok ? &failure : nullptr);
+    const std::vector<double>* ref =
+        spec->objective.kind == ObjectiveKind::trajectory
+            ? &spec->training_reference.at(static_cast<std::size_t>(run))
+            : nullptr;
+    const ScenarioScore sc = score_run(scenario, res, spec->objective, residuals, ref);
+    log_failure(*spec, gains, sc, seconds_since(t0), *log);
     return true;  // always finite: a failed run is a penalty, not an evaluation error
   }
 };
 
+/// r_j(x) and, when Ceres asks for it, the exact Jacobian dr_j/dx from CVODES forward
+/// sensitivities (one run with N sensitivities instead of 2N runs): an analytic cost function
+/// as Ceres intends (CostFunction::Evaluate fills jacobians[0], row-major, when not null).
+/// Ceres asks for residuals only when it tries a step: then a plain run.
+class SensitivityResidual final : public ceres::CostFunction {
+ public:
+  SensitivityResidual(const TuneSpec* spec, int run, SearchLog* log)
+      : spec_(spec), run_(run), log_(log) {
+    set_num_residuals(residual_count(spec->training.runs[static_cast<std::size_t>(run)].scenario,
+                                     spec->objective));
+    mutable_parameter_block_sizes()->push_back(static_cast<int>(spec->variables.size()));
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const std::vector<double> gains = decode(spec_->variables, parameters[0]);
+    const auto t0 = Clock::now();
+    double* jac = jacobians ? jacobians[0] : nullptr;
+    const ScenarioScore sc = residuals_and_jacobian(*spec_, run_, gains, residuals, jac);
+    log_failure(*spec_, gains, sc, seconds_since(t0), *log_);
+    return true;  // a failed run is a penalty (zero Jacobian), not an evaluation error
+  }
+
+ private:
+  const TuneSpec* spec_;
+  int run_;
+  SearchLog* log_;
+};
+
 /// Adds one residual block per training run to `problem`, on the parameter block x.
 void build_problem(const TuneSpec& spec, double relative_step, SearchLog& log, double* x,
-                   ceres::Problem& problem, bool bounds) {
+                   ceres::Problem& problem, bool bounds, TuneGradient gradient) {
   ceres::NumericDiffOptions nd;
   nd.relative_step_size = relative_step;
   const int n = static_cast<int>(spec.variables.size());
   for (std::size_t r = 0; r < spec.training.runs.size(); ++r) {
+    if (gradient == TuneGradient::sensitivities) {
+      problem.AddResidualBlock(new SensitivityResidual(&spec, static_cast<int>(r), &log), nullptr,
+                               x);
+      continue;
+    }
     auto* cost = new ceres::DynamicNumericDiffCostFunction<ScenarioResidual, ceres::CENTRAL>(
         new ScenarioResidual{&spec, static_cast<int>(r), &log}, ceres::TAKE_OWNERSHIP, nd);
     cost->AddParameterBlock(n);
@@ -584,11 +827,12 @@ void build_problem(const TuneSpec& spec, double relative_step, SearchLog& log, d
 }  // namespace
 
 std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<double>& values,
-                                   double relative_step, int threads, double* cost) {
+                                   double relative_step, int threads, double* cost,
+                                   TuneGradient mode) {
   std::vector<double> x = encode(spec.variables, values);
   SearchLog log;
   ceres::Problem problem;
-  build_problem(spec, relative_step, log, x.data(), problem, false);
+  build_problem(spec, relative_step, log, x.data(), problem, false, mode);
   ceres::Problem::EvaluateOptions eo;
   eo.num_threads = std::max(1, threads);
   double c = 0.0;
@@ -600,13 +844,18 @@ std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<doubl
 }
 
 GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<double>& values,
-                                     double step_a, double step_b, int threads) {
+                                     double step_a, double step_b, int threads,
+                                     TuneGradient gradient_a) {
   const auto t0 = Clock::now();
   GradientComparison g;
-  g.step_a = step_a;
+  g.exact_a = gradient_a == TuneGradient::sensitivities;
+  g.step_a = g.exact_a ? 0.0 : step_a;
   g.step_b = step_b;
-  g.gradient_a = ceres_gradient(spec, values, step_a, threads);
+  g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a);
+  g.time_a = seconds_since(t0);
+  const auto t1 = Clock::now();
   g.gradient_b = ceres_gradient(spec, values, step_b, threads);
+  g.time_b = seconds_since(t1);
   double diff = 0.0, na = 0.0, nb = 0.0;
   for (std::size_t i = 0; i < g.gradient_a.size(); ++i) {
     diff += std::pow(g.gradient_a[i] - g.gradient_b[i], 2);
@@ -641,19 +890,30 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.training_before_cost = total_cost(rep.training_before);
   rep.validation_before_cost = total_cost(rep.validation_before);
 
-  if (options.compare_gradients)
-    rep.gradient = compare_gradients(spec, rep.start, spec.relative_step, spec.check_step, threads);
+  // The gradient comparison at the start: central differences at two steps, or the exact
+  // gradient against central differences at relative_step.
+  if (options.compare_gradients) {
+    if (spec.gradient == TuneGradient::sensitivities)
+      rep.gradient = compare_gradients(spec, rep.start, 0.0, spec.relative_step, threads,
+                                       TuneGradient::sensitivities);
+    else
+      rep.gradient =
+          compare_gradients(spec, rep.start, spec.relative_step, spec.check_step, threads);
+    rep.jacobian_time = rep.gradient.time_a;
+  }
 
   std::vector<double> x = encode(spec.variables, rep.start);
   SearchLog log;
   ceres::Problem problem;
-  build_problem(spec, spec.relative_step, log, x.data(), problem, true);
+  build_problem(spec, spec.relative_step, log, x.data(), problem, true, spec.gradient);
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;
   so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   so.linear_solver_type = ceres::DENSE_QR;
   so.max_num_iterations = spec.max_iterations;
   so.function_tolerance = spec.function_tolerance;
+  so.gradient_tolerance = spec.gradient_tolerance;
+  so.parameter_tolerance = spec.parameter_tolerance;
   so.num_threads = threads;
   so.minimizer_progress_to_stdout = options.progress;
   so.logging_type = options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
@@ -663,6 +923,7 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.solve_time = seconds_since(t_solve);
   rep.ceres_report = summary.FullReport();
   rep.converged = summary.termination_type == ceres::CONVERGENCE;
+  rep.termination = summary.message;
   for (const ceres::IterationSummary& it : summary.iterations)
     rep.iteration_costs.push_back(it.cost);
 
@@ -697,7 +958,13 @@ std::string TuneReport::text(const TuneSpec& spec) const {
   o << "tuning '" << spec.name << "' (" << spec.path << "): " << spec.variables.size()
     << " variables, " << spec.training.runs.size() << " training and "
     << spec.validation.runs.size() << " validation scenarios, rtol " << float_text(spec.rtol)
-    << ", relative step " << float_text(spec.relative_step) << "\n\n";
+    << ", gradient "
+    << (spec.gradient == TuneGradient::sensitivities
+            ? std::string("by forward sensitivities")
+            : "by central differences, relative step " + float_text(spec.relative_step))
+    << ", objective "
+    << (spec.objective.kind == ObjectiveKind::trajectory ? "trajectory difference" : "tracking")
+    << "\n\n";
   std::snprintf(line, sizeof line, "%-34s %12s %12s %12s %12s %4s  %s\n", "variable", "start",
                 "tuned", "lower", "upper", "log", "bound");
   o << line;
@@ -759,9 +1026,10 @@ std::string TuneReport::text(const TuneSpec& spec) const {
                 100.0 * (validation_after_cost / validation_before_cost - 1.0));
   o << line;
   if (!gradient.gradient_a.empty()) {
-    o << "\ngradient dF/dx at the start (Ceres, Problem::Evaluate = J^T r), two relative steps:\n";
+    o << "\ngradient dF/dx at the start (Ceres, Problem::Evaluate = J^T r)"
+      << (gradient.exact_a ? ", exact and by central differences:\n" : ", two relative steps:\n");
     std::snprintf(line, sizeof line, "%-34s %14s %14s %10s\n", "variable (x)",
-                  ("h=" + float_text(gradient.step_a)).c_str(),
+                  gradient.exact_a ? "sensitivities" : ("h=" + float_text(gradient.step_a)).c_str(),
                   ("h=" + float_text(gradient.step_b)).c_str(), "rel.diff");
     o << line;
     for (std::size_t i = 0; i < gradient.gradient_a.size(); ++i) {
@@ -774,6 +1042,21 @@ std::string TuneReport::text(const TuneSpec& spec) const {
     std::snprintf(line, sizeof line, "|g_a - g_b| / |g| = %.3e  (%.1f s)\n",
                   gradient.relative_difference, gradient.wall_time);
     o << line;
+    // The cost of one gradient in units of one objective evaluation (plain runs of every
+    // training scenario): against N + 1 (forward differences) and 2N (central differences).
+    if (objective_time > 0) {
+      const std::size_t nv = spec.variables.size();
+      std::snprintf(line, sizeof line,
+                    "cost of one gradient: %s %.2f s = %.2f objective evaluations; central "
+                    "differences (h=%s) %.2f s = %.2f (N + 1 = %zu, 2N = %zu, Ceres' CENTRAL "
+                    "evaluates 2N + 1)\n",
+                    gradient.exact_a ? "sensitivities"
+                                     : ("central (h=" + float_text(gradient.step_a) + ")").c_str(),
+                    gradient.time_a, gradient.time_a / objective_time,
+                    float_text(gradient.step_b).c_str(), gradient.time_b,
+                    gradient.time_b / objective_time, nv + 1, 2 * nv);
+      o << line;
+    }
   }
   std::snprintf(line, sizeof line,
                 "\ntime: %.1f s in all, Ceres solve %.1f s; %ld simulations in the search, %.3f s "
@@ -781,7 +1064,8 @@ std::string TuneReport::text(const TuneSpec& spec) const {
                 wall_time, solve_time, evaluations, seconds_per_evaluation,
                 spec.training.runs.size(), objective_time);
   o << line;
-  o << "Ceres: " << (converged ? "converged" : "did not report convergence") << "\n";
+  o << "Ceres: " << (converged ? "converged" : "did not report convergence") << " (" << termination
+    << ")\n";
   if (!failures.empty()) {
     o << "\n" << failures.size() << " penalised run failures during the search:\n";
     for (std::size_t i = 0; i < failures.size() && i < 20; ++i) o << "  " << failures[i] << "\n";
@@ -840,6 +1124,13 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
   h.attribute(root, "gains_fragment", gains_fragment(spec, rep.tuned));
   h.attribute(root, "rtol", spec.rtol);
   h.attribute(root, "relative_step", spec.relative_step);
+  h.attribute(
+      root, "gradient",
+      std::string(spec.gradient == TuneGradient::sensitivities ? "sensitivities" : "central"));
+  h.attribute(
+      root, "objective_kind",
+      std::string(spec.objective.kind == ObjectiveKind::trajectory ? "trajectory" : "tracking"));
+  h.attribute(root, "termination", rep.termination);
   h.attribute(root, "training_cost_before", rep.training_before_cost);
   h.attribute(root, "training_cost_after", rep.training_after_cost);
   h.attribute(root, "validation_cost_before", rep.validation_before_cost);
@@ -880,6 +1171,9 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
   h.attribute("gradient_check", "step_a", rep.gradient.step_a);
   h.attribute("gradient_check", "step_b", rep.gradient.step_b);
   h.attribute("gradient_check", "relative_difference", rep.gradient.relative_difference);
+  h.attribute("gradient_check", "exact_a", rep.gradient.exact_a ? 1.0 : 0.0);
+  h.attribute("gradient_check", "time_a", rep.gradient.time_a);
+  h.attribute("gradient_check", "time_b", rep.gradient.time_b);
   h.reals("gradient_check", "gradient_a", rep.gradient.gradient_a);
   h.reals("gradient_check", "gradient_b", rep.gradient.gradient_b);
   h.commit();

@@ -284,6 +284,200 @@ TEST(Tuner, StudyThatSweepsATunedGainIsAnErrorNamingTheSweptKey) {
       << e;
 }
 
+// --- Exact gradients (issue 12): tune.gradient = "sensitivities" ----------------------------
+
+// The analytic Jacobian of one training run's residuals (CVODES forward sensitivities through
+// score_run's chain rule) against central differences of the same residuals in x = log gain,
+// within the central difference's own error (|CD(h) - CD(h/2)|, step halving) plus the
+// integration noise it divides (rtol times the residual's scale, over the step).
+TEST(TunerSensitivities, AnalyticJacobianMatchesCentralDifferencesOfTheSameResiduals) {
+  // Shorter horizon than the tuning tests (the CDs of 2N runs are the expensive part); the
+  // tension floor is raised to 150 N so that the slack hinge is active on part of the run.
+  const std::string tune = replace(
+      replace(kTune, "max_iterations = 6", "max_iterations = 6\ngradient = \"sensitivities\""),
+      "tension_min = 20.0", "tension_min = 150.0");
+  const std::string train = replace(replace(kTrainStudy, "horizon = 2.0", "horizon = 0.6"),
+                                    "duration = 1.5", "duration = 0.5");
+  const TuneSpec spec = load_tune((scratch("jacobian", tune, train) / "tune.toml").string());
+  ASSERT_EQ(spec.gradient, TuneGradient::sensitivities);
+  const Scenario& s = spec.training.runs[0].scenario;
+  const int m = residual_count(s, spec.objective);
+  const int nv = static_cast<int>(spec.variables.size());
+  std::vector<double> gains;
+  for (const TuneVariable& v : spec.variables) gains.push_back(v.start);
+  std::vector<double> r(m), jac(static_cast<std::size_t>(m) * nv), r0(m);
+  const ScenarioScore sc = residuals_and_jacobian(spec, 0, gains, r.data(), jac.data());
+  ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
+  // The residuals of the sensitivity run are the plain run's (to the integration tolerance).
+  residuals_and_jacobian(spec, 0, gains, r0.data(), nullptr);
+  double rmax = 0.0;
+  for (int i = 0; i < m; ++i) rmax = std::max(rmax, std::abs(r0[i]));
+  for (int i = 0; i < m; ++i) ASSERT_NEAR(r[i], r0[i], 1e-7 * rmax) << "residual " << i;
+  int active_hinges = 0;
+  for (int i = 0; i < m; ++i)
+    if (i % 6 >= 2 && i % 6 <= 4 && r[i] > 0) ++active_hinges;
+  EXPECT_GT(active_hinges, 0) << "the slack hinge should be active somewhere";
+
+  // Residual scale per kind (|q| ~ 2.5 m, |t| from the run), times rtol: the noise floor.
+  const double scale = 1.0 / std::sqrt(m / 6.0);
+  double tmax = std::max(std::abs(sc.max_tension), std::abs(sc.min_tension));
+  const double noise[6] = {1e-10 * spec.objective.position_weight * scale * 3.0,
+                           1e-10 * spec.objective.attitude_weight * scale * 1.0,
+                           1e-10 * spec.objective.tension_weight * scale * tmax,
+                           1e-10 * spec.objective.tension_weight * scale * tmax,
+                           1e-10 * spec.objective.tension_weight * scale * tmax,
+                           1e-10 * spec.objective.effort_weight * scale * tmax * 2.0};
+  const auto cd = [&](int j, double h) {
+    std::vector<double> up = gains, down = gains, ru(m), rd(m), d(m);
+    up[j] = gains[j] * std::exp(h);
+    down[j] = gains[j] * std::exp(-h);
+    residuals_and_jacobian(spec, 0, up, ru.data(), nullptr);
+    residuals_and_jacobian(spec, 0, down, rd.data(), nullptr);
+    for (int i = 0; i < m; ++i) d[i] = (ru[i] - rd[i]) / (2 * h);
+    return d;
+  };
+  for (int j = 0; j < nv; ++j) {
+    const double h = 2e-3;
+    const std::vector<double> d1 = cd(j, h), d2 = cd(j, h / 2);
+    double worst = 0.0, jmax = 0.0;
+    for (int i = 0; i < m; ++i) {
+      const double a = jac[static_cast<std::size_t>(i) * nv + j];
+      const double est = std::abs(d1[i] - d2[i]) + noise[i % 6] / (h / 2);
+      worst = std::max(worst, std::abs(a - d2[i]) / est);
+      jmax = std::max(jmax, std::abs(a));
+    }
+    std::printf("%-28s max|dr/dx| %.3e  worst |J - CD| / (CD error) %.3f\n",
+                spec.variables[j].key.c_str(), jmax, worst);
+    EXPECT_GT(jmax, 1e3 * noise[0] / h) << "the Jacobian column is not trivially zero";
+    EXPECT_LE(worst, 1.0) << spec.variables[j].key;
+  }
+
+  // Ceres' gradient through the analytic cost function is J^T r over the training runs.
+  double cost = 0.0;
+  const std::vector<double> g =
+      ceres_gradient(spec, gains, spec.relative_step, 1, &cost, TuneGradient::sensitivities);
+  std::vector<double> jtr(nv, 0.0);
+  double c2 = 0.0;
+  for (std::size_t run = 0; run < spec.training.runs.size(); ++run) {
+    std::vector<double> rr(m), jj(static_cast<std::size_t>(m) * nv);
+    residuals_and_jacobian(spec, static_cast<int>(run), gains, rr.data(), jj.data());
+    for (int i = 0; i < m; ++i) {
+      c2 += 0.5 * rr[i] * rr[i];
+      for (int k = 0; k < nv; ++k) jtr[k] += jj[static_cast<std::size_t>(i) * nv + k] * rr[i];
+    }
+  }
+  EXPECT_NEAR(cost, c2, 1e-12 * c2);
+  for (int k = 0; k < nv; ++k) EXPECT_NEAR(g[k], jtr[k], 1e-10 * std::abs(jtr[k])) << k;
+}
+
+TEST(TunerSensitivities, BadGradientValueIsAnErrorNamingTheKeyAndLine) {
+  const std::string e = load_error(
+      "badgradient",
+      replace(kTune, "max_iterations = 6", "max_iterations = 6\ngradient = \"sensitivity\""));
+  EXPECT_NE(e.find("tune.toml:9:12: key 'tune.gradient'"), std::string::npos) << e;
+  EXPECT_NE(e.find("did you mean \"sensitivities\""), std::string::npos) << e;
+}
+
+TEST(TunerSensitivities, SampledTrainingRunRefusesSensitivitiesWithTheReason) {
+  const std::string e = load_error(
+      "sampledsens",
+      replace(kTune, "max_iterations = 6", "max_iterations = 6\ngradient = \"sensitivities\""),
+      replace(kTrainStudy, "sgn = \"boundary_layer\"", "sgn = \"sampled\"\nsample_rate = 1000.0"));
+  EXPECT_NE(e.find("key 'tune.gradient'"), std::string::npos) << e;
+  EXPECT_NE(e.find("sampled-data controller"), std::string::npos) << e;
+  EXPECT_NE(e.find("gradient = \"central\""), std::string::npos) << e;
+}
+
+// Planted gains (issue 12): a reference trajectory generated with known Λ_position and
+// K_D,position on the boundary-layer realisation (ideal plant, 0.4 s, started off the
+// reference so that both gains shape the transient); from 40 % / 50 % away, least squares on
+// the pose difference with the exact Jacobian recovers them to 1e-6 relative in a few
+// Levenberg-Marquardt iterations, and Ceres stops by its gradient or function tolerance.
+const char* kPlantedStudy = R"([study]
+name = "planted"
+[geometry]
+file = ")" WIRESIM_SOURCE_DIR R"(/data/paper_rails.toml"
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [1.5, 2.0, 1.0, 0.02, 0.05, 0.1]
+duration = 1.0
+[initial]
+pose_offset = [0.02, -0.01, 0.015, 0.01, -0.02, 0.03]
+[controller]
+kind = "robust"
+sgn = "boundary_layer"
+[solver]
+horizon = 0.4
+rtol = 1e-10
+atol = 1e-13
+[output]
+interval = 0.02
+)";
+
+const char* kPlantedTune = R"([tune]
+name = "planted"
+study = "train.toml"
+validation = "valid.toml"
+gradient = "sensitivities"
+rtol = 1e-10
+max_iterations = 30
+function_tolerance = 1e-12
+
+[[tune.variable]]
+key = "controller.lambda.position"
+lower = 1.0
+upper = 100.0
+log = true
+start = 14.0
+reference = 10.0
+
+[[tune.variable]]
+key = "controller.kd.position"
+lower = 100.0
+upper = 20000.0
+log = true
+start = 1000.0
+reference = 2000.0
+
+[tune.objective]
+kind = "trajectory"
+position_weight = 1000.0
+attitude_weight = 1000.0
+sample_interval = 0.02
+)";
+
+TEST(TunerSensitivities, PlantedGainsAreRecoveredFromTheTrajectoryDifference) {
+  const fs::path dir = fs::temp_directory_path() / "wiresim_tuner_planted";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "train.toml") << kPlantedStudy;
+  std::ofstream(dir / "valid.toml") << kPlantedStudy;
+  std::ofstream(dir / "tune.toml") << kPlantedTune;
+  const TuneSpec spec = load_tune((dir / "tune.toml").string());
+  ASSERT_EQ(spec.objective.kind, ObjectiveKind::trajectory);
+  ASSERT_EQ(spec.training_reference.size(), 1u);
+  TuneOptions opt;
+  opt.compare_gradients = false;
+  const TuneReport rep = tune(spec, opt);
+  if (std::getenv("WIRESIM_TUNER_PRINT")) std::puts(rep.text(spec).c_str());
+  EXPECT_GT(rep.training_before_cost, 1e-4) << "the start must be away from the reference";
+  for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+    const double ref = spec.variables[i].reference;
+    std::printf("%-28s start %.6g tuned %.12g reference %.6g (rel. err %.2e)\n",
+                spec.variables[i].key.c_str(), rep.start[i], rep.tuned[i], ref,
+                std::abs(rep.tuned[i] / ref - 1.0));
+    EXPECT_NEAR(rep.tuned[i], ref, 1e-6 * ref) << spec.variables[i].key;
+  }
+  const std::size_t iterations = rep.iteration_costs.size() - 1;
+  std::printf("Ceres: %zu iterations, %s; cost %.3e -> %.3e\n", iterations, rep.termination.c_str(),
+              rep.iteration_costs.front(), rep.iteration_costs.back());
+  EXPECT_LE(iterations, 10u) << rep.ceres_report;
+  EXPECT_TRUE(rep.converged) << rep.ceres_report;
+  EXPECT_TRUE(rep.termination.find("Gradient tolerance") != std::string::npos ||
+              rep.termination.find("Function tolerance") != std::string::npos)
+      << rep.termination;
+}
+
 // The golden tuning file (tests/data/tune/tune_golden.h5, written by scripts/make-tune-golden.sh
 // with main's tuner before the tuner set gains through the field table): two Ceres iterations.
 std::vector<double> golden_doubles(hid_t file, const char* dataset) {

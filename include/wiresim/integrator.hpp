@@ -65,6 +65,12 @@ struct IntegratorOptions {
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;
   double sens_atol = 1e-10;  ///< absolute tolerance of the scaled sensitivities p_j dy/dp_j
+  /// The sensitivities in the local error test (CVodeSetSensErrCon); false: only y controls
+  /// the step (cheaper; the sensitivities' error is then not controlled, docs/tuning.md).
+  bool sens_error_control = true;
+  /// CV_STAGGERED (the sensitivities corrected after y has converged) instead of
+  /// CV_SIMULTANEOUS (one Newton iteration on y and all s_j).
+  bool sens_staggered = false;
 };
 
 /// A failed integrator call: the call and the flag's name.

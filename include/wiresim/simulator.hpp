@@ -125,6 +125,11 @@ struct SensBound {
 /// What a run with forward sensitivities computes besides the run itself: on the output grid
 /// (times t), dq/dp_j (6 per parameter) and d(signed tension)/dp_j (3 per parameter).
 struct SensitivityResult {
+  /// How CVODES computes them (input; docs/tuning.md, "Cost of one gradient").
+  struct Settings {
+    bool error_control = true;  ///< sensitivities in the local error test (CVodeSetSensErrCon)
+    bool staggered = false;     ///< CV_STAGGERED corrector instead of CV_SIMULTANEOUS
+  } settings;
   RunResult run;
   std::vector<std::string> keys;
   std::vector<double> p;  ///< the parameter values (the law's gains)
@@ -258,6 +263,10 @@ class Simulator {
     o.max_step = s_.solver.max_step;
     o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
     o.sensitivities = sens_ != nullptr;
+    if (sens_) {
+      o.sens_error_control = sens_->settings.error_control;
+      o.sens_staggered = sens_->settings.staggered;
+    }
     return o;
   }
 
@@ -433,6 +442,19 @@ class Simulator {
     ++sens_jumps_;
   }
 
+  // A state reset y+ = h(y-) (a trolley arriving at its rail stop) needs
+  // s+ = h_y s- + h_p + (h_y f- + h_t - f+) dtau/dp (issue 12), which is not implemented: the
+  // run ends rather than return wrong derivatives.
+  void refuse_reset() {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, " at t = %.6f s", t_);
+    stop(RunStatus::solver_failure,
+         std::string("forward sensitivities: the plant reset its state") + buf +
+             " (a trolley at its rail stop); the sensitivities' jump through a state reset is "
+             "not implemented (docs/tuning.md)",
+         t_);
+  }
+
   void declare_witnesses() {
     sys_.declare_witnesses(ctx_, witnesses_);
     int dir[kMaxWitnesses];
@@ -489,7 +511,7 @@ class Simulator {
   }
 
   void restart(double t) {
-    sys_.plant_restart(ctx_, t, y_, events_);
+    if (sys_.plant_restart(ctx_, t, y_, events_) && sens_) refuse_reset();
     integ_->restart(t);
     declare_witnesses();
     ++sum_.stats.restarts;
@@ -626,12 +648,13 @@ class Simulator {
     // The modes before the event (forward sensitivities: f- and the witness that fired).
     std::optional<typename Loop::Context> before;
     if (sens_) before = ctx_, witnesses_before_ = witnesses_;
-    bool plant_changed = false;
+    bool plant_changed = false, plant_reset = false;
     for (int i = 0; i < n; ++i)
       if (info[i] != 0 && witnesses_[i].action == WitnessAction::plant_mode) {
-        sys_.plant_event(ctx_, witnesses_[i], info[i], t_, y_, events_);
+        plant_reset |= sys_.plant_event(ctx_, witnesses_[i], info[i], t_, y_, events_);
         plant_changed = true;
       }
+    if (sens_ && plant_reset) refuse_reset();
     // A plant that left its physical range ends the run with the cause (status plant_limit).
     if constexpr (requires(const Plant& p, std::string& m) {
                     { p.stop_reason(ctx_.plant_modes, m) } -> std::same_as<bool>;
@@ -730,9 +753,11 @@ RunResult simulate_on(const Scenario& s, Plant plant, const RunOptions& opt = {}
 template <class Plant>
 SensitivityResult simulate_sensitivities_on(const Scenario& s, Plant plant,
                                             const std::vector<std::string>& keys,
-                                            const RunOptions& opt = {}) {
+                                            const RunOptions& opt = {},
+                                            const SensitivityResult::Settings& settings = {}) {
   const auto wall0 = std::chrono::steady_clock::now();
   SensitivityResult out;
+  out.settings = settings;
   out.keys = keys;
   out.run.summary.id = opt.id;
   if (s.solver.horizon <= 0.0) throw std::invalid_argument("solver.horizon must be positive");
@@ -744,6 +769,7 @@ SensitivityResult simulate_sensitivities_on(const Scenario& s, Plant plant,
 
 /// simulate_sensitivities_on with the scenario's plant (simulation.cpp).
 SensitivityResult simulate_sensitivities(const Scenario& s, const std::vector<std::string>& keys,
-                                         const RunOptions& opt = {});
+                                         const RunOptions& opt = {},
+                                         const SensitivityResult::Settings& settings = {});
 
 }  // namespace wiresim

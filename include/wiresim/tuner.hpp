@@ -5,8 +5,10 @@
 //
 // r_j are the residuals of scenario j's closed-loop run (tuner.cpp: `score_run`). x holds one
 // entry per decision variable: the gain itself, or log(gain) when the variable says `log`.
-// The derivative is Ceres' central difference; docs/tuning.md explains the choice of step and
-// integrator tolerance (the derivative of a simulation is only as good as the simulation).
+// The Jacobian dr/dx is either Ceres' central difference (`tune.gradient = "central"`, the
+// default; docs/tuning.md explains the choice of step and integrator tolerance) or exact, from
+// CVODES forward sensitivities (`"sensitivities"`: an analytic ceres::CostFunction, the smooth
+// realisations only).
 //
 // Data flow: tuning file -> TuneSpec (training and validation studies, variables, objective)
 // -> tune() (Ceres) -> TuneReport -> text, TOML fragment, HDF5.
@@ -23,6 +25,8 @@
 
 namespace wiresim {
 
+struct SensitivityResult;  // simulator.hpp: a run with forward sensitivities
+
 /// One decision variable: a gain key of the study schema and its bounds.
 struct TuneVariable {
   std::string key;     ///< "controller.kd.position"
@@ -31,6 +35,21 @@ struct TuneVariable {
   bool log = false;    ///< optimise log(gain): the gain stays positive, steps are relative
   double start = 0.0;  ///< the starting gain: `start` in the file, else the training base's value
   int line = 0;        ///< of the [[tune.variable]] entry in the tuning file
+  /// The planted gain of a trajectory objective (`reference`; NaN: none): the reference
+  /// trajectory is each run simulated with every variable at its reference value.
+  double reference = std::numeric_limits<double>::quiet_NaN();
+};
+
+/// What the residuals measure (`tune.objective.kind`).
+enum class ObjectiveKind {
+  tracking,    ///< "tracking": errors against the desired trajectory, tension/effort penalties
+  trajectory,  ///< "trajectory": pose differences against a stored reference trajectory
+};
+
+/// How the Jacobian of the residuals is computed (`tune.gradient`).
+enum class TuneGradient {
+  central,        ///< "central": Ceres' DynamicNumericDiffCostFunction, CENTRAL
+  sensitivities,  ///< "sensitivities": exact, CVODES forward sensitivities (smooth runs only)
 };
 
 /// The objective's weights and penalties. Per sample t_k = k * sample_interval on
@@ -39,7 +58,12 @@ struct TuneVariable {
 ///         + w_t^2 mean sum_i (max(0, t_i - t_max) + max(0, t_min - t_i))^2
 ///         + w_u^2 mean |t|^2 ]
 /// (|e_x| in m, |e_th| in rad, t_i the signed wire tensions in N, |t| their Euclidean norm).
+///
+/// kind = trajectory: per sample the six residuals are w (q(t_k) - q_ref(t_k)) / sqrt(N) (w_x on
+/// the position, w_th on the attitude components), q_ref the stored reference (TuneSpec::
+/// training_reference); the tension and effort weights are not used.
 struct TuneObjective {
+  ObjectiveKind kind = ObjectiveKind::tracking;
   double position_weight = 1.0;
   double attitude_weight = 1.0;
   double sample_interval = 0.02;  ///< s; a multiple of every scenario's output.interval
@@ -64,9 +88,15 @@ struct TuneSpec {
   double relative_step = 1e-3;  ///< NumericDiffOptions::relative_step_size
   double check_step = 1e-2;     ///< the second step of the gradient comparison
   int max_iterations = 20;
-  double function_tolerance = 1e-4;  ///< Ceres: stop when |dF| / F < this
-  std::string output;                ///< TOML fragment with the tuned gains (resolved path)
-  std::string results;               ///< HDF5 report (resolved path; empty: results/<name>_tune.h5)
+  double function_tolerance = 1e-4;   ///< Ceres: stop when |dF| / F < this
+  double gradient_tolerance = 1e-10;  ///< Ceres: stop when max|projected gradient| < this
+  double parameter_tolerance = 1e-8;  ///< Ceres: stop when |dx| < this (|x| + this)
+  TuneGradient gradient = TuneGradient::central;
+  /// Trajectory objective: per run, q on the sample grid (6 per sample), simulated at the
+  /// variables' reference values (load_tune) or set by the caller.
+  std::vector<std::vector<double>> training_reference, validation_reference;
+  std::string output;   ///< TOML fragment with the tuned gains (resolved path)
+  std::string results;  ///< HDF5 report (resolved path; empty: results/<name>_tune.h5)
   /// The decision variables as a parameter vector (get/set on a Scenario via the field table).
   ParameterVector parameters() const;
 };
@@ -108,9 +138,30 @@ struct ScenarioScore {
 /// The number of residuals of a scenario (6 per sample: |e_x|, |e_th|, 3 tension, effort).
 int residual_count(const Scenario& scenario, const TuneObjective& objective);
 
-/// Residuals of one run (`residuals` may be null) and its score.
+/// Residuals of one run (`residuals` may be null) and its score. `reference`: the stored
+/// reference poses of a trajectory objective (6 per sample; ignored for tracking).
+/// `sens` and `jacobian`: with forward sensitivities of the run, also the Jacobian dr/dp with
+/// respect to the sensitivity parameters p (row-major, residual_count x sens->n(); zero for a
+/// failed run).
 ScenarioScore score_run(const Scenario& scenario, const RunResult& result,
-                        const TuneObjective& objective, double* residuals);
+                        const TuneObjective& objective, double* residuals,
+                        const std::vector<double>* reference = nullptr,
+                        const SensitivityResult* sens = nullptr, double* jacobian = nullptr);
+
+/// The pose q of a run on the objective's sample grid (6 per sample): a trajectory reference.
+std::vector<double> sampled_pose(const Scenario& scenario, const RunResult& result,
+                                 const TuneObjective& objective);
+
+/// Why `scenario` has no exact gradient ("" if it has): the sampled controller and the exact
+/// sgn are not differentiable functions of the gains.
+std::string sensitivity_refusal(const Scenario& scenario);
+
+/// The residuals r_j(x) of training run `run` and, if `jacobian` is not null, their exact
+/// Jacobian dr_j/dx (row-major, residual_count x variables; x = log gain where `log`) from
+/// forward sensitivities. Returns the score.
+ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
+                                     const std::vector<double>& gains, double* residuals,
+                                     double* jacobian);
 
 /// Simulates and scores every run of `study` at `values` on `threads` threads (OpenMP).
 std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
@@ -120,19 +171,26 @@ std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
 double total_cost(const std::vector<ScenarioScore>& scores);
 
 /// The gradient dF/dx that Ceres computes (Problem::Evaluate, J^T r), at `values` (gains),
-/// with the given relative step, in x coordinates (log gain where `log`).
+/// in x coordinates (log gain where `log`): by central differences with the given relative
+/// step, or exact (`gradient` = sensitivities; the step is then unused).
 std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<double>& values,
-                                   double relative_step, int threads, double* cost = nullptr);
+                                   double relative_step, int threads, double* cost = nullptr,
+                                   TuneGradient gradient = TuneGradient::central);
 
+/// Two gradients at the start: with central differences, at relative steps step_a and step_b;
+/// with sensitivities, the exact gradient (step_a = 0) against central differences at step_b.
 struct GradientComparison {
   double step_a = 0.0, step_b = 0.0;
+  bool exact_a = false;                        ///< gradient_a is by sensitivities
+  double time_a = 0.0, time_b = 0.0;           ///< s, wall time of each gradient
   std::vector<double> gradient_a, gradient_b;  ///< dF/dx at the two relative steps
   double relative_difference = 0.0;            ///< |g_a - g_b| / max(|g_a|, |g_b|)
   double wall_time = 0.0;
 };
 
 GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<double>& values,
-                                     double step_a, double step_b, int threads);
+                                     double step_a, double step_b, int threads,
+                                     TuneGradient gradient_a = TuneGradient::central);
 
 struct TuneOptions {
   int threads = 1;                ///< Solver::Options::num_threads and the before/after runs
@@ -155,9 +213,14 @@ struct TuneReport {
   long evaluations = 0;                 ///< simulations run by the cost functions
   double seconds_per_evaluation = 0.0;  ///< wall time of one simulation, mean
   double objective_time = 0.0;          ///< s, one objective evaluation (all training runs)
-  double solve_time = 0.0;              ///< s, Ceres' solve
-  double wall_time = 0.0;               ///< s, everything
-  std::vector<std::string> failures;    ///< runs that failed during the search (penalised)
+  /// s, one residual-and-Jacobian evaluation of all training runs by the configured gradient
+  /// (sensitivities: one run each with N sensitivities; central: 2N runs each), measured at the
+  /// start on `threads` threads; 0 if not measured.
+  double jacobian_time = 0.0;
+  std::string termination;            ///< Ceres' Solver::Summary::message
+  double solve_time = 0.0;            ///< s, Ceres' solve
+  double wall_time = 0.0;             ///< s, everything
+  std::vector<std::string> failures;  ///< runs that failed during the search (penalised)
   /// The whole report as text.
   std::string text(const TuneSpec& spec) const;
 };

@@ -401,10 +401,21 @@ int cmd_tune(const std::string& path, int threads, bool gradient_only, bool prog
   if (gradient_only) {
     std::vector<double> start;
     for (const TuneVariable& v : spec.variables) start.push_back(v.start);
+    // With tune.gradient = "sensitivities": the exact gradient against central differences
+    // at relative_step; else central differences at relative_step and check_step.
+    const bool exact = spec.gradient == TuneGradient::sensitivities;
     const GradientComparison g =
-        compare_gradients(spec, start, spec.relative_step, spec.check_step, n);
-    std::printf("gradient dF/dx at the start, rtol %g, relative steps %g and %g (%.1f s):\n",
-                spec.rtol, g.step_a, g.step_b, g.wall_time);
+        exact ? compare_gradients(spec, start, 0.0, spec.relative_step, n,
+                                  TuneGradient::sensitivities)
+              : compare_gradients(spec, start, spec.relative_step, spec.check_step, n);
+    if (exact)
+      std::printf(
+          "gradient dF/dx at the start, rtol %g, by sensitivities (%.1f s) and central "
+          "differences at relative step %g (%.1f s):\n",
+          spec.rtol, g.time_a, g.step_b, g.time_b);
+    else
+      std::printf("gradient dF/dx at the start, rtol %g, relative steps %g and %g (%.1f s):\n",
+                  spec.rtol, g.step_a, g.step_b, g.wall_time);
     for (std::size_t i = 0; i < g.gradient_a.size(); ++i)
       std::printf("  %-34s %s%14.6e %14.6e\n", spec.variables[i].key.c_str(),
                   spec.variables[i].log ? "(log) " : "      ", g.gradient_a[i], g.gradient_b[i]);

@@ -1,0 +1,107 @@
+// Google Benchmark: the cost of one gradient by CVODES forward sensitivities (issue 12,
+// docs/tuning.md "Cost of one gradient"), in units of one plain run of the same scenario,
+// against N + 1 (forward differences) and 2N (central differences) plain runs.
+//   cmake -S . -B build -DWIRESIM_BUILD_BENCHMARKS=ON && cmake --build build -j2 --target
+//   wiresim_sens_bench && build/bench/wiresim_sens_bench
+// The scenario is tests/test_sensitivities.cpp's: the paper scenario off its reference, 0.44 s,
+// rtol 1e-10, atol 1e-13, N = 4 gains. Arguments: realisation (0 boundary layer, 1 adaptive),
+// error control on the sensitivities (0/1), staggered corrector (0/1).
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "wiresim/scenario.hpp"
+#include "wiresim/simulation.hpp"
+#include "wiresim/simulator.hpp"
+
+namespace {
+
+using namespace wiresim;
+
+Scenario sens_scenario(bool adaptive) {
+  Scenario s = paper_scenario();
+  s.controller.kind = adaptive ? ControllerKind::adaptive : ControllerKind::robust;
+  s.controller.realisation =
+      adaptive ? SwitchRealisation::filippov : SwitchRealisation::boundary_layer;
+  s.reference.duration = 1.0;
+  s.solver.horizon = 0.44;
+  s.solver.rtol = 1e-10;
+  s.solver.atol = 1e-13;
+  s.output.interval = 0.02;
+  s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
+  return s;
+}
+
+std::vector<std::string> sens_keys(bool adaptive) {
+  if (adaptive)
+    return {"controller.lambda.attitude", "controller.kd.position",
+            "controller.adaptation_rate.mass", "controller.adaptation_rate.force"};
+  return {"controller.lambda.position", "controller.kd.attitude", "controller.eta.position",
+          "controller.boundary_layer.attitude"};
+}
+
+double plain_seconds(const Scenario& s, long* rhs = nullptr, long* steps = nullptr) {
+  double best = 1e300;
+  for (int i = 0; i < 3; ++i) {
+    const RunResult r = simulate(s);
+    best = std::min(best, r.summary.wall_time);
+    if (rhs) *rhs = r.summary.stats.rhs_evals;
+    if (steps) *steps = r.summary.stats.steps;
+  }
+  return best;
+}
+
+void BM_PlainRun(benchmark::State& state) {
+  const Scenario s = sens_scenario(state.range(0) == 1);
+  long rhs = 0, steps = 0;
+  for (auto _ : state) {
+    const RunResult r = simulate(s);
+    rhs = r.summary.stats.rhs_evals;
+    steps = r.summary.stats.steps;
+  }
+  state.counters["rhs_evals"] = static_cast<double>(rhs);
+  state.counters["steps"] = static_cast<double>(steps);
+}
+BENCHMARK(BM_PlainRun)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+void BM_Sensitivities(benchmark::State& state) {
+  const bool adaptive = state.range(0) == 1;
+  const Scenario s = sens_scenario(adaptive);
+  const std::vector<std::string> keys = sens_keys(adaptive);
+  SensitivityResult::Settings settings;
+  settings.error_control = state.range(1) == 1;
+  settings.staggered = state.range(2) == 1;
+  const double plain = plain_seconds(s);
+  long rhs = 0, steps = 0;
+  double total = 0.0;
+  long n = 0;
+  for (auto _ : state) {
+    const SensitivityResult r = simulate_sensitivities(s, keys, {}, settings);
+    if (r.run.summary.status != RunStatus::ok) state.SkipWithError(r.run.summary.message.c_str());
+    rhs = r.run.summary.stats.rhs_evals;
+    steps = r.run.summary.stats.steps;
+    total += r.run.summary.wall_time;
+    ++n;
+  }
+  state.counters["rhs_evals"] = static_cast<double>(rhs);
+  state.counters["steps"] = static_cast<double>(steps);
+  // One gradient in plain runs (the target: <= N + 1 = 5; central differences 2N = 8).
+  state.counters["plain_runs"] = n ? total / n / plain : 0.0;
+}
+BENCHMARK(BM_Sensitivities)
+    ->ArgNames({"adaptive", "errcon", "staggered"})
+    ->Args({0, 1, 0})
+    ->Args({0, 1, 1})
+    ->Args({0, 0, 0})
+    ->Args({0, 0, 1})
+    ->Args({1, 1, 0})
+    ->Args({1, 1, 1})
+    ->Args({1, 0, 0})
+    ->Args({1, 0, 1})
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
