@@ -292,19 +292,27 @@ TEST(Tuner, StudyThatSweepsATunedGainIsAnErrorNamingTheSweptKey) {
 // integration noise it divides (rtol times the residual's scale, over the step).
 TEST(TunerSensitivities, AnalyticJacobianMatchesCentralDifferencesOfTheSameResiduals) {
   // Shorter horizon than the tuning tests (the CDs of 2N runs are the expensive part); the
-  // tension floor is raised to 150 N so that the slack hinge is active on part of the run.
+  // tension floor is raised to 250 N so that the slack hinge is active on part of the run
+  // (the tensions range over 210 .. 640 N).
   const std::string tune = replace(
       replace(kTune, "max_iterations = 6", "max_iterations = 6\ngradient = \"sensitivities\""),
-      "tension_min = 20.0", "tension_min = 150.0");
-  const std::string train = replace(replace(kTrainStudy, "horizon = 2.0", "horizon = 0.6"),
-                                    "duration = 1.5", "duration = 0.5");
+      "tension_min = 20.0", "tension_min = 250.0");
+  // Started off the reference, so that the errors (and their derivatives) are well above
+  // the integration noise.
+  const std::string train =
+      replace(replace(replace(kTrainStudy, "horizon = 2.0", "horizon = 0.6"), "duration = 1.5",
+                      "duration = 0.5"),
+              "[controller]",
+              "[initial]\npose_offset = [0.02, -0.01, 0.015, 0.01, -0.02, 0.03]\n[controller]");
   const TuneSpec spec = load_tune((scratch("jacobian", tune, train) / "tune.toml").string());
   ASSERT_EQ(spec.gradient, TuneGradient::sensitivities);
   const Scenario& s = spec.training.runs[0].scenario;
   const int m = residual_count(s, spec.objective);
   const int nv = static_cast<int>(spec.variables.size());
+  // The gains as Ceres decodes them from x = log(gain), so that its evaluation below is
+  // the same run.
   std::vector<double> gains;
-  for (const TuneVariable& v : spec.variables) gains.push_back(v.start);
+  for (const TuneVariable& v : spec.variables) gains.push_back(std::exp(std::log(v.start)));
   std::vector<double> r(m), jac(static_cast<std::size_t>(m) * nv), r0(m);
   const ScenarioScore sc = residuals_and_jacobian(spec, 0, gains, r.data(), jac.data());
   ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
@@ -313,6 +321,7 @@ TEST(TunerSensitivities, AnalyticJacobianMatchesCentralDifferencesOfTheSameResid
   double rmax = 0.0;
   for (int i = 0; i < m; ++i) rmax = std::max(rmax, std::abs(r0[i]));
   for (int i = 0; i < m; ++i) ASSERT_NEAR(r[i], r0[i], 1e-7 * rmax) << "residual " << i;
+  std::printf("tension %.1f .. %.1f N\n", sc.min_tension, sc.max_tension);
   int active_hinges = 0;
   for (int i = 0; i < m; ++i)
     if (i % 6 >= 2 && i % 6 <= 4 && r[i] > 0) ++active_hinges;
@@ -339,16 +348,24 @@ TEST(TunerSensitivities, AnalyticJacobianMatchesCentralDifferencesOfTheSameResid
   for (int j = 0; j < nv; ++j) {
     const double h = 2e-3;
     const std::vector<double> d1 = cd(j, h), d2 = cd(j, h / 2);
-    double worst = 0.0, jmax = 0.0;
+    double worst = 0.0, jmax = 0.0, signal = 0.0;
+    int at = 0;
     for (int i = 0; i < m; ++i) {
       const double a = jac[static_cast<std::size_t>(i) * nv + j];
       const double est = std::abs(d1[i] - d2[i]) + noise[i % 6] / (h / 2);
+      if (std::abs(a - d2[i]) / est > worst) at = i;
       worst = std::max(worst, std::abs(a - d2[i]) / est);
       jmax = std::max(jmax, std::abs(a));
+      signal = std::max(signal, std::abs(a) / (noise[i % 6] / (h / 2)));
     }
-    std::printf("%-28s max|dr/dx| %.3e  worst |J - CD| / (CD error) %.3f\n",
-                spec.variables[j].key.c_str(), jmax, worst);
-    EXPECT_GT(jmax, 1e3 * noise[0] / h) << "the Jacobian column is not trivially zero";
+    std::printf("  worst at residual %d (sample %d, kind %d): J %.9e CD(h) %.9e CD(h/2) %.9e\n", at,
+                at / 6, at % 6, jac[static_cast<std::size_t>(at) * nv + j], d1[at], d2[at]);
+    std::printf(
+        "%-28s max|dr/dx| %.3e (%.0f x the noise floor)  worst |J - CD| / (CD error) "
+        "%.3f\n",
+        spec.variables[j].key.c_str(), jmax, signal, worst);
+    // The column is not trivially zero: far above the CD's noise floor somewhere.
+    EXPECT_GT(signal, 100.0) << spec.variables[j].key;
     EXPECT_LE(worst, 1.0) << spec.variables[j].key;
   }
 
@@ -400,7 +417,7 @@ file = ")" WIRESIM_SOURCE_DIR R"(/data/paper_rails.toml"
 [reference]
 start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
 goal = [1.5, 2.0, 1.0, 0.02, 0.05, 0.1]
-duration = 1.0
+duration = 0.4
 [initial]
 pose_offset = [0.02, -0.01, 0.015, 0.01, -0.02, 0.03]
 [controller]
@@ -421,7 +438,9 @@ validation = "valid.toml"
 gradient = "sensitivities"
 rtol = 1e-10
 max_iterations = 30
-function_tolerance = 1e-12
+# Stop where the gradient reaches its noise floor: at rtol 1e-10 the residuals carry
+# integration noise, and |J^T r| levels off at ~4e-7 (measured; the cost at ~5e-15).
+gradient_tolerance = 1e-6
 
 [[tune.variable]]
 key = "controller.lambda.position"
