@@ -9,6 +9,7 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -42,15 +43,14 @@ std::vector<std::string> sens_keys(bool adaptive) {
           "controller.boundary_layer.attitude"};
 }
 
-double plain_seconds(const Scenario& s, long* rhs = nullptr, long* steps = nullptr) {
-  double best = 1e300;
-  for (int i = 0; i < 3; ++i) {
-    const RunResult r = simulate(s);
-    best = std::min(best, r.summary.wall_time);
-    if (rhs) *rhs = r.summary.stats.rhs_evals;
-    if (steps) *steps = r.summary.stats.steps;
-  }
-  return best;
+// Process CPU time (the machine is shared: wall time is not a measure of work).
+double cpu_now() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+
+// CPU seconds of one plain run (mean of 5).
+double plain_seconds(const Scenario& s) {
+  const double t0 = cpu_now();
+  for (int i = 0; i < 5; ++i) benchmark::DoNotOptimize(simulate(s));
+  return (cpu_now() - t0) / 5;
 }
 
 void BM_PlainRun(benchmark::State& state) {
@@ -78,16 +78,17 @@ void BM_Sensitivities(benchmark::State& state) {
   double total = 0.0;
   long n = 0;
   for (auto _ : state) {
+    const double t0 = cpu_now();
     const SensitivityResult r = simulate_sensitivities(s, keys, {}, settings);
+    total += cpu_now() - t0;
     if (r.run.summary.status != RunStatus::ok) state.SkipWithError(r.run.summary.message.c_str());
     rhs = r.run.summary.stats.rhs_evals;
     steps = r.run.summary.stats.steps;
-    total += r.run.summary.wall_time;
     ++n;
   }
   state.counters["rhs_evals"] = static_cast<double>(rhs);
   state.counters["steps"] = static_cast<double>(steps);
-  // One gradient in plain runs (the target: <= N + 1 = 5; central differences 2N = 8).
+  // One gradient in plain runs, CPU time (the target: <= N + 1 = 5; central differences 2N = 8).
   state.counters["plain_runs"] = n ? total / n / plain : 0.0;
 }
 BENCHMARK(BM_Sensitivities)

@@ -228,10 +228,11 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     if (const toml::node* n = root.get("tune")) rd.fail(n, "tune", "expected a table [tune]");
     throw StudyError(path, 1, 0, "tune", "missing table [tune]");
   }
-  rd.check_keys(*tune, "tune",
-                {"name", "description", "study", "validation", "rtol", "relative_step",
-                 "check_step", "max_iterations", "function_tolerance", "gradient_tolerance",
-                 "parameter_tolerance", "gradient", "output", "results", "variable", "objective"});
+  rd.check_keys(
+      *tune, "tune",
+      {"name", "description", "study", "validation", "rtol", "relative_step", "check_step",
+       "max_iterations", "function_tolerance", "gradient_tolerance", "parameter_tolerance",
+       "gradient", "sensitivity_error_control", "output", "results", "variable", "objective"});
   const auto missing = [&](const char* key, const std::string& why) {
     throw StudyError(path, static_cast<int>(tune->source().begin.line), 0,
                      std::string("tune.") + key, "missing required key" + why);
@@ -265,6 +266,11 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       rd.real(*tune, "tune", "parameter_tolerance", spec.parameter_tolerance);
   if (!(spec.parameter_tolerance > 0))
     rd.fail(tune->get("parameter_tolerance"), "tune.parameter_tolerance", "must be > 0");
+  if (const toml::node* n = tune->get("sensitivity_error_control")) {
+    const auto* b = n->as_boolean();
+    if (!b) rd.fail(n, "tune.sensitivity_error_control", "expected true or false");
+    spec.sensitivity_error_control = b->get();
+  }
   if (const auto g = rd.text(*tune, "tune", "gradient")) {
     if (*g == "central")
       spec.gradient = TuneGradient::central;
@@ -679,7 +685,10 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
       return score_run(scenario, simulate(scenario, opt), spec.objective, residuals, ref);
     std::vector<std::string> keys;
     for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
-    const SensitivityResult sens = simulate_sensitivities(scenario, keys, opt);
+    SensitivityResult::Settings settings;  // docs/tuning.md: cost of one gradient
+    settings.error_control = spec.sensitivity_error_control;
+    settings.staggered = true;
+    const SensitivityResult sens = simulate_sensitivities(scenario, keys, opt, settings);
     const ScenarioScore sc =
         score_run(scenario, sens.run, spec.objective, residuals, ref, &sens, jacobian);
     // dr/dx = dr/dg * dg/dx; dg/dx = g for a log variable (x = log g).

@@ -116,6 +116,7 @@ struct Case {
   ControllerKind kind;
   SwitchRealisation realisation;
   std::vector<std::string> keys;
+  SensitivityResult::Settings settings = {};
 };
 
 class Sensitivities : public ::testing::TestWithParam<Case> {};
@@ -123,7 +124,7 @@ class Sensitivities : public ::testing::TestWithParam<Case> {};
 TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
   const Case& c = GetParam();
   const Scenario s = base(c.kind, c.realisation);
-  const SensitivityResult r = simulate_sensitivities(s, c.keys);
+  const SensitivityResult r = simulate_sensitivities(s, c.keys, {}, c.settings);
   ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
   {
     // The cost of one gradient (issue 12's target, printed, not asserted: timings are not
@@ -189,12 +190,25 @@ INSTANTIATE_TEST_SUITE_P(
                            SwitchRealisation::boundary_layer,
                            {"controller.lambda.position", "controller.kd.attitude",
                             "controller.eta.position", "controller.boundary_layer.attitude"}},
-                      Case{
-                          "adaptive",
-                          ControllerKind::adaptive,
-                          SwitchRealisation::filippov,
-                          {"controller.lambda.attitude", "controller.kd.position",
-                           "controller.adaptation_rate.mass", "controller.adaptation_rate.force"}}),
+                      Case{"adaptive",
+                           ControllerKind::adaptive,
+                           SwitchRealisation::filippov,
+                           {"controller.lambda.attitude", "controller.kd.position",
+                            "controller.adaptation_rate.mass", "controller.adaptation_rate.force"}},
+                      // The cheap settings (docs/tuning.md, cost of one gradient): the
+                      // sensitivities out of the local error test, staggered corrector.
+                      Case{"boundary_layer_staggered_no_errcon",
+                           ControllerKind::robust,
+                           SwitchRealisation::boundary_layer,
+                           {"controller.lambda.position", "controller.kd.attitude",
+                            "controller.eta.position", "controller.boundary_layer.attitude"},
+                           {false, true}},
+                      Case{"adaptive_staggered_no_errcon",
+                           ControllerKind::adaptive,
+                           SwitchRealisation::filippov,
+                           {"controller.lambda.attitude", "controller.kd.position",
+                            "controller.adaptation_rate.mass", "controller.adaptation_rate.force"},
+                           {false, true}}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
 
 TEST(Sensitivities, RefuseTheSampledRealisation) {

@@ -438,9 +438,10 @@ validation = "valid.toml"
 gradient = "sensitivities"
 rtol = 1e-10
 max_iterations = 30
-# Stop where the gradient reaches its noise floor: at rtol 1e-10 the residuals carry
-# integration noise, and |J^T r| levels off at ~4e-7 (measured; the cost at ~5e-15).
-gradient_tolerance = 1e-6
+# Stop at the noise floor: at rtol 1e-10 the residuals carry integration noise (~1e-8 here,
+# cost ~5e-17), so |J^T r| cannot fall much below |J| 1e-8 ~ 3e-9 (measured); Ceres' default
+# 1e-10 is then never reached and the run ends by the parameter tolerance one step later.
+gradient_tolerance = 1e-7
 
 [[tune.variable]]
 key = "controller.lambda.position"

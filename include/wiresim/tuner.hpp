@@ -92,6 +92,11 @@ struct TuneSpec {
   double gradient_tolerance = 1e-10;  ///< Ceres: stop when max|projected gradient| < this
   double parameter_tolerance = 1e-8;  ///< Ceres: stop when |dx| < this (|x| + this)
   TuneGradient gradient = TuneGradient::central;
+  /// `tune.sensitivity_error_control`: the sensitivities in CVODES' local error test. Default
+  /// false (with the staggered corrector): 3-4 plain runs per gradient instead of 5-18, the
+  /// Jacobian within ~4e-6 relative of the error-controlled one (docs/tuning.md); the residuals
+  /// are the run's own either way.
+  bool sensitivity_error_control = false;
   /// Trajectory objective: per run, q on the sample grid (6 per sample), simulated at the
   /// variables' reference values (load_tune) or set by the caller.
   std::vector<std::vector<double>> training_reference, validation_reference;
