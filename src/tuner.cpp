@@ -623,6 +623,10 @@ std::string sensitivity_refusal(const Scenario& s) {
       s.controller.realisation != SwitchRealisation::boundary_layer)
     return "uses the exact sgn (Filippov sliding: not differentiable in the gains); the "
            "boundary-layer realisation is";
+  if (s.plant.kind == PlantKind::elastic)
+    return "runs on the elastic plant, whose sensitivities are not validated yet (the jump "
+           "through a trolley's stop is not implemented, and the boundary-layer rig run fails "
+           "with them: docs/tuning.md)";
   return "";
 }
 

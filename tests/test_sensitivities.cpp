@@ -18,7 +18,17 @@
 namespace wiresim {
 namespace {
 
-Scenario base(ControllerKind kind, SwitchRealisation r) {
+Scenario base(ControllerKind kind, SwitchRealisation r, bool elastic = false) {
+  if (elastic) {
+    // The rig of MODEL.md §11 (elastic plant, its own gains and layout), off its reference.
+    Scenario s = rig_scenario(kind, r);
+    s.solver.horizon = 0.44;
+    s.solver.rtol = 1e-10;
+    s.solver.atol = 1e-13;
+    s.output.interval = 0.02;
+    s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
+    return s;
+  }
   Scenario s = paper_scenario();
   s.controller.kind = kind;
   s.controller.realisation = r;
@@ -117,13 +127,14 @@ struct Case {
   SwitchRealisation realisation;
   std::vector<std::string> keys;
   SensitivityResult::Settings settings = {};
+  bool elastic = false;
 };
 
 class Sensitivities : public ::testing::TestWithParam<Case> {};
 
 TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
   const Case& c = GetParam();
-  const Scenario s = base(c.kind, c.realisation);
+  const Scenario s = base(c.kind, c.realisation, c.elastic);
   const SensitivityResult r = simulate_sensitivities(s, c.keys, {}, c.settings);
   ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
   {
@@ -142,6 +153,14 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
     EXPECT_GT(r.run.summary.stats.events, 0) << "the run should cross layer boundaries";
     std::printf("events %ld restarts %ld\n", r.run.summary.stats.events,
                 r.run.summary.stats.restarts);
+  }
+  if (r.run.summary.rig.present) {
+    const RigSummary& g = r.run.summary.rig;
+    std::printf(
+        "rig: slack events %d %d %d, arrivals %d %d %d, clipped %d %d %d, min t %.1f %.1f %.1f\n",
+        g.slack_events[0], g.slack_events[1], g.slack_events[2], g.arrivals[0], g.arrivals[1],
+        g.arrivals[2], g.clipped_intervals[0], g.clipped_intervals[1], g.clipped_intervals[2],
+        g.min_tension[0], g.min_tension[1], g.min_tension[2]);
   }
   const std::size_t n_out = r.t.size();
   ASSERT_EQ(n_out, channel(r.run, "q").samples());
@@ -209,6 +228,29 @@ INSTANTIATE_TEST_SUITE_P(
                            {"controller.lambda.attitude", "controller.kd.position",
                             "controller.adaptation_rate.mass", "controller.adaptation_rate.force"},
                            {false, true}}),
+    [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
+
+// The elastic plant (the rig of MODEL.md §11), DISABLED: not yet passing (docs/tuning.md). The
+// boundary-layer run with sensitivities fails at t = 0.29 s (CVODES error test, h -> hmin); the
+// adaptive run's tension derivatives exceed the central differences' own error by up to 28 %
+// (worst ratio 1.28; q within 0.44). Neither crosses a slack/taut event or a stop. Run with
+// --gtest_also_run_disabled_tests.
+INSTANTIATE_TEST_SUITE_P(
+    DISABLED_ElasticPlant, Sensitivities,
+    ::testing::Values(Case{"elastic_boundary_layer",
+                           ControllerKind::robust,
+                           SwitchRealisation::boundary_layer,
+                           {"controller.lambda.position", "controller.kd.attitude",
+                            "controller.eta.position", "controller.boundary_layer.attitude"},
+                           {},
+                           true},
+                      Case{"elastic_adaptive",
+                           ControllerKind::adaptive,
+                           SwitchRealisation::boundary_layer,
+                           {"controller.lambda.attitude", "controller.kd.position",
+                            "controller.adaptation_rate.mass", "controller.adaptation_rate.force"},
+                           {},
+                           true}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
 
 TEST(Sensitivities, RefuseTheSampledRealisation) {
