@@ -490,8 +490,10 @@ int main(int argc, char** argv) {
   tune->add_option("-j,--threads", tune_threads, "threads for the residual evaluations (default 1)")
       ->check(CLI::PositiveNumber);
   tune->add_option("-o,--output", tune_results, "HDF5 report (default: tune.results)");
-  tune->add_flag("--gradient-check", gradient_only,
-                 "only compare the gradient at the two relative steps at the start");
+  tune->add_flag(
+      "--gradient-check", gradient_only,
+      "only compare the gradient at the start (two relative steps, or with tune.gradient = "
+      "\"sensitivities\" the exact gradient against central differences)");
   tune->add_flag("--progress", tune_progress, "Ceres' per-iteration log");
 #endif
 
