@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 #include "sundials_callbacks.hpp"
@@ -17,8 +19,17 @@ namespace wiresim {
 
 namespace {
 
+// CVodeGetReturnFlagName returns a malloc'd copy (SUNDIALS 6): take it into a std::string and
+// free it.
+std::string cvode_flag_name(int flag) {
+  char* name = CVodeGetReturnFlagName(flag);
+  std::string copy = name != nullptr ? name : "unknown CVODE flag";
+  std::free(name);
+  return copy;
+}
+
 void check(int flag, const char* call) {
-  if (flag < 0) throw IntegratorError(call, flag, CVodeGetReturnFlagName(flag));
+  if (flag < 0) throw IntegratorError(call, flag, cvode_flag_name(flag).c_str());
 }
 
 int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
@@ -48,6 +59,7 @@ struct CvodeIntegrator::Impl {
   N_Vector* ys_dense = nullptr;  // interpolated sensitivities (CVodeGetSensDky)
   int ns = 0;
   void* mem = nullptr;
+  std::string failure_flag_name;  // owns the name a failed step's StepResult points at
   std::string message;    // CVODE's own words for its last error
   SolverStatistics done;  // counters of the finished segments
 
@@ -194,7 +206,8 @@ StepResult CvodeIntegrator::step(double tout, double t_now) {
   r.t = tret;
   if (flag < 0) {
     r.outcome = StepOutcome::failure;
-    r.flag_name = CVodeGetReturnFlagName(flag);
+    impl_->failure_flag_name = cvode_flag_name(flag);
+    r.flag_name = impl_->failure_flag_name.c_str();
   } else if (flag == CV_ROOT_RETURN) {
     r.outcome = StepOutcome::root;
   } else if (flag == CV_TSTOP_RETURN) {

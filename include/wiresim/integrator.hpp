@@ -84,7 +84,8 @@ enum class StepOutcome {
 struct StepResult {
   StepOutcome outcome = StepOutcome::step;
   double t = 0.0;
-  const char* flag_name = "";  ///< CVODE's name for the flag (failure)
+  /// The solver's name for the flag (failure); owned by the integrator, valid until its next step.
+  const char* flag_name = "";
 };
 
 /// The integrator interface the simulator uses (one virtual call per step or event, never
