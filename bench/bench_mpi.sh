@@ -4,7 +4,8 @@
 #   bench/bench_mpi.sh [WIRESIM] [STUDY]     (default build/wiresim, studies/gait_throughput.toml)
 #
 # Prints, for the study: wall time and runs/s at 1 rank x 1 thread, 2 ranks x 1 thread and
-# 1 rank x 2 threads (MPI executor), and 2 threads without MPI; the parallel efficiency
+# 1 rank x 2 threads (MPI executor), and 2 threads and 1 thread without MPI; the parallel
+# efficiency at 1 and 2 ranks against one process without MPI (rate0), and the scaling
 # rate(2 ranks) / (2 rate(1 rank)); then the assembly alone (a --resume that finds every run
 # file done) as seconds per 1000 runs, and the sizes of the run files and of the study file.
 set -euo pipefail
@@ -33,9 +34,16 @@ measure "mpi 1 rank x 1 thread" "${mpi[@]}" -np 1 "$wiresim" run "$study" -j 1
 measure "mpi 2 ranks x 1 thread" "${mpi[@]}" -np 2 "$wiresim" run "$study" -j 1
 measure "mpi 1 rank x 2 threads" "${mpi[@]}" -np 1 "$wiresim" run "$study" -j 2
 measure "no mpi, 2 threads" "$wiresim" run "$study" -j 2
-awk 'NR == 1 { r1 = $NF } NR == 2 { r2 = $NF }
-     END { printf "parallel efficiency at 2 ranks: %.1f %%  (rate2 / rate1 / 2)\n", 100 * r2 / r1 / 2 }' \
-  "$tmp/table"
+measure "no mpi, 1 thread" "$wiresim" run "$study" -j 1
+# Efficiency against one process without MPI (rate0): at 1 rank it is the MPI executor's own
+# overhead (scheduling through rank 0's queue, run files then assembly), at 2 ranks that and
+# the scaling; the last line is the scaling alone (against 1 rank under MPI).
+awk 'NR == 1 { r1 = $NF } NR == 2 { r2 = $NF } NR == 5 { r0 = $NF }
+     END {
+       printf "parallel efficiency at 1 rank:  %.1f %%  (rate1 / rate0)\n", 100 * r1 / r0
+       printf "parallel efficiency at 2 ranks: %.1f %%  (rate2 / rate0 / 2)\n", 100 * r2 / r0 / 2
+       printf "scaling 1 -> 2 ranks:           %.1f %%  (rate2 / rate1 / 2)\n", 100 * r2 / r1 / 2
+     }' "$tmp/table"
 
 # Assembly alone: every run file present (two shards), then a --resume that only assembles.
 rm -rf "$tmp/o.h5" "$tmp/o.h5.d"

@@ -27,15 +27,46 @@ struct Limit {
   const char* meaning;
   bool (*broken)(const RunSummary&);
 };
+
+bool any(const std::array<int, 3>& v) { return v[0] > 0 || v[1] > 0 || v[2] > 0; }
+bool any(const std::array<double, 3>& v) { return v[0] > 0.0 || v[1] > 0.0 || v[2] > 0.0; }
+
+// On the ideal plant (MODEL.md §3-4) the limits are the commands': a commanded tension below
+// zero, a commanded trolley position outside its travel. On the elastic plant (§10) the wires
+// cannot push and the trolleys cannot pass their stops, so the ideal plant's flags never trip
+// there: what is counted is what the rig did (RunSummary::rig): an actual wire went slack, a
+// trolley arrived at a stop, a tension command was clipped at the pretension floor.
 constexpr Limit kLimits[] = {
-    {"slack", "a commanded wire tension went negative (a wire would have to push)",
-     [](const RunSummary& r) { return !r.assumptions.wires_pulling; }},
-    {"stop", "a trolley left its travel (hit its stop)",
-     [](const RunSummary& r) { return !r.assumptions.trolleys_on_rails; }},
+    {"slack",
+     "a wire went slack (ideal plant: a commanded tension went negative; elastic plant: an "
+     "actual wire lost its tension)",
+     [](const RunSummary& r) {
+       return !r.assumptions.wires_pulling ||
+              (r.rig.present && (any(r.rig.slack_events) || any(r.rig.slack_time)));
+     }},
+    {"stop",
+     "a trolley hit its stop (ideal plant: a commanded trolley position left its travel; "
+     "elastic plant: a trolley arrived at a rail end)",
+     [](const RunSummary& r) {
+       return !r.assumptions.trolleys_on_rails ||
+              (r.rig.present && (any(r.rig.arrivals) || any(r.rig.stop_time)));
+     }},
+    {"clipped",
+     "a tension command was clipped at the pretension floor (elastic plant only; never on "
+     "the ideal plant)",
+     [](const RunSummary& r) {
+       return r.rig.present && (any(r.rig.clipped_intervals) || any(r.rig.clipped_time));
+     }},
     {"pitch_guard", "|pitch| reached the guard (the run was stopped there)",
      [](const RunSummary& r) {
        return r.status == RunStatus::pitch_guard || !r.assumptions.pitch_ok;
      }},
+    {"plant_limit",
+     "the plant left its physical range (elastic plant: a winch wound its wire in; the run "
+     "ended there)",
+     [](const RunSummary& r) { return r.status == RunStatus::plant_limit; }},
+    {"failed", "the run did not finish ok (any status other than ok)",
+     [](const RunSummary& r) { return r.status != RunStatus::ok; }},
 };
 
 }  // namespace

@@ -840,6 +840,36 @@ RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string
       io.check(H5Aread(attr, H5T_NATIVE_DOUBLE, r.sliding_time.data()),
                "reading attribute 'sliding_time'");
   }
+  {
+    // The elastic plant's figures, when the run was on it (write_run_attributes).
+    const htri_t has_rig = H5Aexists(run, "rig_min_tension");
+    if (has_rig < 0) io.fail("looking for attribute 'rig_min_tension'");
+    if (has_rig > 0) {
+      RigSummary& g = r.rig;
+      g.present = true;
+      auto reals = [&](const char* name, std::array<double, 3>& out) {
+        Handle attr = open_attribute(io, run, name);
+        if (attribute_points(io, attr, name) != 3)
+          throw std::runtime_error("results file '" + io.file() + "': attribute '" + name +
+                                   "' does not hold 3 values");
+        io.check(H5Aread(attr, H5T_NATIVE_DOUBLE, out.data()),
+                 std::string("reading attribute '") + name + "'");
+      };
+      auto counts = [&](const char* name, std::array<int, 3>& out) {
+        std::array<double, 3> v{};
+        reals(name, v);
+        for (int i = 0; i < 3; ++i) out[i] = static_cast<int>(v[i]);
+      };
+      reals("rig_min_tension", g.min_tension);
+      reals("rig_max_tension", g.max_tension);
+      reals("rig_slack_time", g.slack_time);
+      counts("rig_slack_events", g.slack_events);
+      reals("rig_stop_time", g.stop_time);
+      counts("rig_stop_arrivals", g.arrivals);
+      counts("rig_clipped_intervals", g.clipped_intervals);
+      reals("rig_clipped_time", g.clipped_time);
+    }
+  }
   if (with_events) r.events = read_events(io, run);
 
   Handle params = open_group(io, run, "parameters");

@@ -949,6 +949,61 @@ void apply_inertia(const toml::node& n, const Cursor& c, Scenario& s) {
   s.body.inertia = read_inertia(n, c);
 }
 
+/// The element keys of J0 (body.inertia_xx ... body.inertia_yz), applied after body.inertia:
+/// each sets one entry (a product of inertia both of its symmetric entries). Whether the
+/// resulting J0 is a rigid body's (positive definite, principal moments obeying the triangle
+/// inequality) is checked in finish(), once every element is set.
+struct InertiaElement {
+  std::string_view key;
+  int row, col;
+};
+constexpr std::array<InertiaElement, 6> kInertiaElements{{{"body.inertia_xx", 0, 0},
+                                                          {"body.inertia_yy", 1, 1},
+                                                          {"body.inertia_zz", 2, 2},
+                                                          {"body.inertia_xy", 0, 1},
+                                                          {"body.inertia_xz", 0, 2},
+                                                          {"body.inertia_yz", 1, 2}}};
+
+Field inertia_element(const InertiaElement& e) {
+  const bool diagonal = e.row == e.col;
+  const Bound bound = diagonal ? kPositive : kAnyNumber;
+  const int r = e.row, k = e.col;
+  Field f{e.key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            const double v = checked(read_real(n, c), bound, c);
+            s.body.inertia(r, k) = v;
+            s.body.inertia(k, r) = v;
+          }};
+  f.value = [=](const Scenario& s) { return record_of(s.body.inertia(r, k)); };
+  f.range = diagonal ? "> 0; J0 a rigid body's (see body.inertia)" : "J0 a rigid body's";
+  f.unit = "kg m^2";
+  f.doc = diagonal ? "one diagonal entry of J0 (overrides body.inertia's)"
+                   : "one product of inertia of J0, both symmetric entries";
+  return f;
+}
+
+/// Why J0 cannot be a rigid body's inertia about its centre of mass, or "" if it can: it must
+/// be positive definite, and its principal moments must obey the triangle inequality
+/// J1 <= J2 + J3 (J2 + J3 - J1 = 2 * integral of x1^2 dm >= 0; equality is a flat plate, as
+/// the paper's diag(0.225, 0.225, 0.45) is). Rounding of the eigenvalues is allowed for by a
+/// relative 1e-12 of the trace.
+std::string inertia_problem(const Mat3& j) {
+  // The principal moments in increasing order: a diagonal J0's own entries (exactly, so the
+  // flat plate's equality holds bit for bit), else the eigenvalues (Eigen sorts them).
+  const bool diagonal = j(0, 1) == 0.0 && j(0, 2) == 0.0 && j(1, 2) == 0.0;
+  Vec3 m = diagonal
+               ? Vec3(j.diagonal())
+               : Vec3(Eigen::SelfAdjointEigenSolver<Mat3>(j, Eigen::EigenvaluesOnly).eigenvalues());
+  std::sort(m.data(), m.data() + 3);
+  const std::string moments = num(m[0]) + ", " + num(m[1]) + ", " + num(m[2]) + " kg m^2";
+  if (!(m[0] > 0.0))
+    return "the inertia matrix is not positive definite (principal moments " + moments + ")";
+  if (m[2] > m[0] + m[1] + 1e-12 * (m[0] + m[1] + m[2]))
+    return "the inertia matrix breaks the triangle inequality of a rigid body's principal "
+           "moments (J1 <= J2 + J3): principal moments " +
+           moments + ", and " + num(m[2]) + " > " + num(m[0]) + " + " + num(m[1]);
+  return "";
+}
+
 void apply_description(const toml::node& n, const Cursor& c, Scenario&) { read_text(n, c); }
 
 /// Every key of a study file, in the order it is applied. Keys not listed are errors.
@@ -1005,6 +1060,12 @@ const std::vector<Field>& schema() {
           .admits("diagonal > 0, or SPD 3x3")
           .records("body/inertia")
           .says("J0, body-frame inertia"),
+      inertia_element(kInertiaElements[0]),
+      inertia_element(kInertiaElements[1]),
+      inertia_element(kInertiaElements[2]),
+      inertia_element(kInertiaElements[3]),
+      inertia_element(kInertiaElements[4]),
+      inertia_element(kInertiaElements[5]),
 
       table("reference"),
       vector<6>("reference.start", kAnyNumber, WIRESIM_MEMBER(reference.start), Need::required)
@@ -1256,7 +1317,8 @@ const std::vector<Field>& schema() {
       table("solver"),
       choice("solver.method", WIRESIM_MEMBER(solver.method))
           .records("solver/method")
-          .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk (ARKODE)"),
+          .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk "
+                "(ARKODE)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
       real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
       real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon))
@@ -1677,6 +1739,25 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
                              " s) must be <= solver.horizon (" + num(s.solver.horizon) + " s)";
     if (root.at_path("output.interval")) loc.fail("output.interval", "output.interval", what);
     loc.fail("solver.horizon", "solver.horizon", what);
+  }
+
+  // J0 must be a rigid body's (MODEL.md §3; issue 13: a drawn J0 that breaks the triangle
+  // inequality is an invalid run). Blame the element key of the largest diagonal entry if the
+  // study sets it (for a diagonal J0, the moment that is too large), else the first element key
+  // the study sets, else body.inertia; name every key that set J0.
+  if (const std::string why = inertia_problem(s.body.inertia); !why.empty()) {
+    std::string blamed, keys;
+    int largest = 0;
+    for (int i = 1; i < 3; ++i)
+      if (s.body.inertia(i, i) > s.body.inertia(largest, largest)) largest = i;
+    for (const InertiaElement& e : kInertiaElements)
+      if (root.at_path(e.key)) {
+        if (blamed.empty() || (e.row == largest && e.col == largest)) blamed = e.key;
+        keys += (keys.empty() ? "" : ", ") + std::string(e.key);
+      }
+    if (blamed.empty()) loc.fail("body.inertia", "body.inertia", why);
+    if (root.at_path("body.inertia")) keys = "body.inertia, " + keys;
+    loc.fail(blamed, blamed, why + "; J0 set by " + keys);
   }
 
   // Roll-pitch-yaw is singular at pitch = +-90 deg (MODEL.md §1). The quintic's pitch is

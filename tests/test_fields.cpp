@@ -94,6 +94,26 @@ TEST(FieldTable, SetFieldEqualsLoadingTheSameValue) {
   EXPECT_EQ(s.controller.kd[3], 50.0);  // the attitude half is untouched
 }
 
+// The element keys of J0 through the field table: set_field and ParameterVector set one entry
+// (a product of inertia both of its symmetric entries), as loading the key does.
+TEST(FieldTable, InertiaElementKeysGetAndSetOneEntryOfJ0) {
+  Scenario s = paper_scenario();
+  set_field(s, "body.inertia_zz", 0.4);
+  set_field(s, "body.inertia_xy", 0.01);
+  const Scenario t = loaded("[body]\ninertia_zz = 0.4\ninertia_xy = 0.01\n");
+  EXPECT_EQ(s.body.inertia, t.body.inertia);
+  EXPECT_EQ(s.body.inertia(1, 0), 0.01);
+  EXPECT_EQ(s.body.inertia(0, 0), 0.225);
+  const ParameterVector p({"body.inertia_xx", "body.inertia_yy", "body.inertia_zz",
+                           "body.inertia_xy", "body.inertia_xz", "body.inertia_yz"});
+  EXPECT_EQ(p.get(s), (std::vector<double>{0.225, 0.225, 0.4, 0.01, 0.0, 0.0}));
+  EXPECT_THROW(set_field(s, "body.inertia_yy", 0.0), StudyError);  // > 0
+  const FieldInfo f = study_field("body.inertia_zz");
+  EXPECT_TRUE(f.sweepable);
+  EXPECT_EQ(f.unit, "kg m^2");
+  EXPECT_EQ(f.default_value, "0.45");
+}
+
 TEST(FieldTable, SetFieldRefusesWhatTheLoaderRefuses) {
   Scenario s = paper_scenario();
   try {

@@ -4,15 +4,23 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 
 #include "wiresim/batch.hpp"
+#include "wiresim/dynamics.hpp"
+#include "wiresim/elastic.hpp"
+#include "wiresim/ideal_plant.hpp"
 #include "wiresim/monte_carlo.hpp"
 #include "wiresim/results_file.hpp"
+#include "wiresim/rotation.hpp"
 #include "wiresim/sampling.hpp"
+#include "wiresim/scenario.hpp"
 #include "wiresim/study.hpp"
 
 namespace fs = std::filesystem;
@@ -254,14 +262,22 @@ TEST(MonteCarlo, StatisticsCountEachLimitOverSimulatedRunsAndErrorsOverOkRuns) {
   EXPECT_EQ(p0.invalid, 1);
   EXPECT_EQ(p0.failed, 2);
   EXPECT_EQ(p0.ok, 17);
-  ASSERT_EQ(p0.limits.size(), 3u);
+  ASSERT_EQ(p0.limits.size(), 6u);
   EXPECT_EQ(p0.limits[0].name, "slack");
   EXPECT_EQ(p0.limits[0].broken, 3);
   EXPECT_EQ(p0.limits[0].runs, 19);
   EXPECT_EQ(p0.limits[0].wilson.upper, sampling::wilson_interval(3, 19).upper);
   EXPECT_EQ(p0.limits[0].clopper_pearson.lower, sampling::clopper_pearson_interval(3, 19).lower);
   EXPECT_EQ(p0.limits[1].broken, 1);
-  EXPECT_EQ(p0.limits[2].broken, 2);
+  EXPECT_EQ(p0.limits[2].name, "clipped");
+  EXPECT_EQ(p0.limits[2].broken, 0);  // ideal-plant summaries: no rig figures
+  EXPECT_EQ(p0.limits[3].name, "pitch_guard");
+  EXPECT_EQ(p0.limits[3].broken, 2);
+  EXPECT_EQ(p0.limits[4].name, "plant_limit");
+  EXPECT_EQ(p0.limits[4].broken, 0);
+  EXPECT_EQ(p0.limits[5].name, "failed");
+  EXPECT_EQ(p0.limits[5].broken, 2);  // the two pitch_guard runs
+  EXPECT_EQ(p0.limits[5].runs, 19);
   // Errors over the 17 ok runs: rms_position 0, 0.001, 0.002, 0.003, 0.007, ..., 0.019.
   const ErrorStatistics& e = p0.errors[0];
   EXPECT_EQ(e.name, "rms_position");
@@ -273,6 +289,211 @@ TEST(MonteCarlo, StatisticsCountEachLimitOverSimulatedRunsAndErrorsOverOkRuns) {
   EXPECT_EQ(stats[1].limits[0].broken, 0);
   EXPECT_EQ(stats[1].limits[0].wilson.lower, 0.0);
   EXPECT_GT(stats[1].limits[0].wilson.upper, 0.1);
+}
+
+// The elastic plant's limits are what the rig did (RunSummary::rig): its wires cannot push and
+// its trolleys cannot pass their stops, so the ideal plant's flags never trip there.
+TEST(MonteCarlo, OnTheElasticPlantTheLimitsCountWhatTheRigDid) {
+  const Study s = load_study_text(study_text(kWeight), "mc.toml");
+  std::vector<RunSummary> sums(s.runs.size());
+  for (auto& r : sums) r.rig.present = true;
+  sums[0].rig.slack_events[1] = 2;  // wire 2 went slack twice
+  sums[1].rig.arrivals[0] = 1;      // trolley 1 reached a stop
+  sums[2].rig.clipped_intervals[2] = 1;
+  sums[2].rig.clipped_time[2] = 0.01;
+  sums[3].status = RunStatus::plant_limit;
+  const auto stats = monte_carlo_statistics(s, sums);
+  const auto& l = stats[0].limits;
+  EXPECT_EQ(l[0].broken, 1);  // slack
+  EXPECT_EQ(l[1].broken, 1);  // stop
+  EXPECT_EQ(l[2].broken, 1);  // clipped
+  EXPECT_EQ(l[3].broken, 0);  // pitch_guard
+  EXPECT_EQ(l[4].broken, 1);  // plant_limit
+  EXPECT_EQ(l[5].broken, 1);  // failed
+  EXPECT_EQ(l[4].runs, 4);
+  EXPECT_EQ(l[4].clopper_pearson.lower, sampling::clopper_pearson_interval(1, 4).lower);
+  for (const auto& x : stats[1].limits) EXPECT_EQ(x.broken, 0) << x.name;
+}
+
+// A draw of body.inertia_zz above J_xx + J_yy = 0.45 breaks the triangle inequality: an invalid
+// run with the loader's reason, at every sweep point (paired), never redrawn.
+TEST(MonteCarlo, InvalidInertiaDrawIsAnInvalidRunWithItsReason) {
+  std::string text = study_text("");
+  text.replace(text.find("samples = 4"), 11, "samples = 40");
+  text.replace(text.find("\"body.mass\""), 11, "\"body.inertia_zz\"");
+  text.replace(text.find("mean = 8.0"), 10, "mean = 0.45");
+  text.replace(text.find("sd = 1.0"), 8, "sd = 0.05");
+  const Study s = load_study_text(text, "mc.toml");
+  const sampling::Sampler direct(7, 40, false, s.monte_carlo.keys);
+  int broken = 0, invalid = 0;
+  for (const RunSpec& r : s.runs) {
+    const double zz = r.draws[0];
+    EXPECT_EQ(zz, direct.draw(r.sample, 0));  // the keyed draw itself: nothing redrawn
+    ASSERT_GT(std::abs(zz - 0.45), 1e-9) << "a draw on the boundary would make the test unsafe";
+    const bool breaks = zz > 0.45;
+    broken += breaks;
+    EXPECT_EQ(r.invalid.empty(), !breaks) << r.id << ": zz = " << zz << ": " << r.invalid;
+    // Paired: sample j is invalid at both points or at neither.
+    EXPECT_EQ(r.invalid.empty(), s.runs[r.sample].invalid.empty());
+    if (breaks) {
+      ++invalid;
+      EXPECT_EQ(r.invalid.rfind("mc.toml:14:", 0), 0u) << r.invalid;  // its [[sample]] table
+      for (const char* part : {"key 'body.inertia_zz'", "breaks the triangle inequality",
+                               "J0 set by body.inertia_zz", "(drawn by sample[0]: sample "})
+        EXPECT_NE(r.invalid.find(part), std::string::npos) << r.invalid;
+      EXPECT_NE(r.invalid.find(toml_float_text(zz) + " > 0.225 + 0.225"), std::string::npos)
+          << r.invalid;
+      EXPECT_EQ(r.scenario.body.inertia(2, 2), 0.45);  // the point's scenario, no draws
+    } else {
+      EXPECT_EQ(r.scenario.body.inertia(2, 2), zz);
+    }
+  }
+  EXPECT_GT(broken, 0) << "the test needs draws that break the inequality";
+  EXPECT_LT(broken, static_cast<int>(s.runs.size())) << "and draws that do not";
+  EXPECT_EQ(invalid, broken);
+}
+
+// A sampled inertia element reaches the plant: M(theta) = diag(m I, R J0 R^T) has that entry.
+TEST(MonteCarlo, SampledInertiaElementReachesThePlantsMassMatrix) {
+  // A sweep over inertia_xx doubles it exactly: M's (3, 3) entry doubles, nothing else moves.
+  const Study sw = load_study_text(R"([study]
+name = "j"
+[[sweep]]
+key = "body.inertia_xx"
+values = [0.225, 0.45]
+)",
+                                   "j.toml");
+  ASSERT_EQ(sw.runs.size(), 2u);
+  auto mass_of = [](const Scenario& sc, const Mat3& rot) {
+    const IdealPlant plant(sc);
+    return Mat6(plant.inverse_mass_times_gain(rot, Vec6::Ones()).inverse());
+  };
+  const Mat6 m1 = mass_of(sw.runs[0].scenario, Mat3::Identity());
+  const Mat6 m2 = mass_of(sw.runs[1].scenario, Mat3::Identity());
+  EXPECT_NEAR(m1(3, 3), 0.225, 1e-15);
+  EXPECT_NEAR(m2(3, 3), 2.0 * m1(3, 3), 1e-15);
+  Mat6 diff = m2 - m1;
+  diff(3, 3) = 0.0;
+  EXPECT_LT(diff.cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_EQ(mass_matrix(sw.runs[1].scenario.body, Mat3::Identity())(3, 3), 0.45);
+
+  // Drawn: every valid run's M at a tilted pose is diag(m I, R J0 R^T) with the drawn J_xx.
+  std::string text = study_text("");
+  text.replace(text.find("\"body.mass\""), 11, "\"body.inertia_xx\"");
+  text.replace(text.find("mean = 8.0"), 10, "mean = 0.3");
+  text.replace(text.find("sd = 1.0"), 8, "sd = 0.03");
+  const Study s = load_study_text(text, "mc.toml");
+  const Mat3 rot = rotation_matrix(Vec3(0.1, 0.3, 0.7));
+  for (const RunSpec& r : s.runs) {
+    ASSERT_TRUE(r.invalid.empty()) << r.invalid;
+    const Mat3 j0 = Vec3(r.draws[0], 0.225, 0.45).asDiagonal();
+    const Mat6 m = mass_of(r.scenario, rot);
+    EXPECT_LT((m.bottomRightCorner<3, 3>() - rot * j0 * rot.transpose()).cwiseAbs().maxCoeff(),
+              1e-14);
+    EXPECT_LT((m - mass_matrix(r.scenario.body, rot)).cwiseAbs().maxCoeff(), 1e-14);
+    EXPECT_NEAR(m(0, 0), 10.0, 1e-13);
+  }
+}
+
+// studies/monte_carlo.toml: the rig of MODEL.md §11 (elastic plant, its rails, gains and
+// boundary layer), >= 1000 runs, two controllers on paired samples, drawing body mass and
+// inertia, the controller's initial estimates, cadence and gait level.
+const std::string kRigStudy = std::string(WIRESIM_SOURCE_DIR) + "/studies/monte_carlo.toml";
+
+TEST(MonteCarloRig, ShippedStudyIsTheRigWithAtLeast1000PairedRuns) {
+  const Study s = load_study(kRigStudy);
+  ASSERT_GE(s.runs.size(), 1000u);
+  EXPECT_EQ(s.monte_carlo.points, 2);
+  std::vector<std::string> keys;
+  for (const auto& k : s.monte_carlo.keys) keys.push_back(k.key);
+  for (const char* k :
+       {"body.mass", "body.inertia_xx", "body.inertia_yy", "body.inertia_zz",
+        "controller.initial_estimate.mass", "controller.initial_estimate.inertia_fraction",
+        "loads.cadence", "loads.level"})
+    EXPECT_NE(std::find(keys.begin(), keys.end(), k), keys.end()) << k;
+  const Scenario rig = rig_scenario();
+  const Geometry g = rig_geometry();
+  const std::size_t n = s.monte_carlo.samples;
+  int invalid = 0;
+  for (const RunSpec& r : s.runs) {
+    const Scenario& sc = r.scenario;
+    EXPECT_EQ(sc.plant.kind, PlantKind::elastic);
+    EXPECT_EQ(sc.controller.kind, r.point == 0 ? ControllerKind::adaptive : ControllerKind::robust);
+    EXPECT_EQ(sc.controller.realisation, SwitchRealisation::boundary_layer);
+    EXPECT_EQ(sc.controller.lambda, rig.controller.lambda);
+    EXPECT_EQ(sc.controller.kd, rig.controller.kd);
+    EXPECT_EQ(sc.controller.eta, rig.controller.eta);
+    EXPECT_EQ(sc.controller.boundary_layer, rig.controller.boundary_layer);
+    EXPECT_EQ(sc.controller.adaptation_rate.inertia, rig.controller.adaptation_rate.inertia);
+    EXPECT_EQ(sc.plant.elastic.ea, rig.plant.elastic.ea);
+    EXPECT_EQ(sc.reference.goal, rig.reference.goal);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR((sc.geometry.rails[i].origin - g.rails[i].origin).norm(), 0.0, 1e-12);
+      EXPECT_NEAR((sc.geometry.attachments[i] - g.attachments[i]).norm(), 0.0, 1e-12);
+    }
+    EXPECT_EQ(r.draws, s.runs[r.sample].draws);  // paired: the same person at both points
+    if (r.invalid.empty()) {
+      EXPECT_EQ(sc.body.mass, r.draws[0]);
+      EXPECT_EQ(sc.body.inertia.diagonal(), Vec3(r.draws[1], r.draws[2], r.draws[3]));
+    } else {
+      ++invalid;
+      const Vec3 d(r.draws[1], r.draws[2], r.draws[3]);
+      EXPECT_GT(2.0 * d.maxCoeff(), d.sum()) << "only an impossible J0 is invalid here";
+      EXPECT_NE(r.invalid.find("triangle inequality"), std::string::npos) << r.invalid;
+    }
+  }
+  // About 16 % of the bodies break the triangle inequality (the header's estimate).
+  EXPECT_GT(invalid, static_cast<int>(0.08 * 2 * n));
+  EXPECT_LT(invalid, static_cast<int>(0.25 * 2 * n));
+}
+
+// The shipped study at N = 3 (the full one is 1200 rig runs, minutes on this machine; the test
+// suite runs this small version): the same file at 1 and 2 threads, and the rig's figures
+// survive the run files (the statistics are computed from them).
+TEST(MonteCarloRig, SmallVersionOfTheShippedStudyIsTheSameAtOneAndTwoThreads) {
+  std::ifstream in(kRigStudy);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto at = text.find("samples = 600");
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, 13, "samples = 3");
+  const Study s = load_study_text(text, kRigStudy);
+  ASSERT_EQ(s.runs.size(), 6u);
+  const fs::path dir =
+      fs::path(::testing::TempDir()) / ("wiresim_mcrig_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  BatchOptions one, two;
+  one.output = (dir / "one.h5").string();
+  one.threads = 1;
+  two.output = (dir / "two.h5").string();
+  two.threads = 2;
+  const BatchReport r1 = run_study(s, one);
+  run_study(s, two);
+  const StudyFileContents a = read_study_file(one.output), b = read_study_file(two.output);
+  ASSERT_EQ(a.runs.size(), 6u);
+  EXPECT_EQ(a.swept, b.swept);
+  for (std::size_t i = 0; i < s.runs.size(); ++i) {
+    SCOPED_TRACE(s.runs[i].id);
+    EXPECT_EQ(a.runs[i].status, b.runs[i].status);
+    EXPECT_EQ(a.runs[i].metrics.rms_position, b.runs[i].metrics.rms_position);
+    EXPECT_EQ(a.runs[i].metrics.max_attitude, b.runs[i].metrics.max_attitude);
+    if (!s.runs[i].invalid.empty()) continue;
+    // The elastic plant's figures are in the file and read back as they were computed.
+    ASSERT_TRUE(a.runs[i].rig.present);
+    EXPECT_EQ(a.runs[i].rig.min_tension, r1.summaries[i].rig.min_tension);
+    EXPECT_EQ(a.runs[i].rig.slack_events, r1.summaries[i].rig.slack_events);
+    EXPECT_EQ(a.runs[i].rig.arrivals, r1.summaries[i].rig.arrivals);
+    EXPECT_EQ(a.runs[i].rig.clipped_time, r1.summaries[i].rig.clipped_time);
+    EXPECT_EQ(a.runs[i].rig.min_tension, b.runs[i].rig.min_tension);
+  }
+  // The statistics from the files equal those from the runs in memory.
+  const auto from_runs = monte_carlo_statistics(s, r1.summaries);
+  const auto from_file = monte_carlo_statistics(s, a.runs);
+  for (std::size_t p = 0; p < 2; ++p)
+    for (std::size_t l = 0; l < from_runs[p].limits.size(); ++l)
+      EXPECT_EQ(from_runs[p].limits[l].broken, from_file[p].limits[l].broken)
+          << from_runs[p].limits[l].name;
+  fs::remove_all(dir);
 }
 
 }  // namespace

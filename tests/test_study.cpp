@@ -603,6 +603,41 @@ TEST(StudyErrors, InertiaMustBeSymmetricPositiveDefinite) {
                "body.inertia", "not positive definite (smallest eigenvalue -");
 }
 
+// body.inertia_xx ... _yz (issue 13): one entry of J0 each, after body.inertia; the final J0
+// must be a rigid body's (positive definite, principal moments obeying the triangle inequality).
+TEST(StudyErrors, InertiaMustObeyTheTriangleInequalityWhicheverKeysSetIt) {
+  // The paper's flat plate, J_zz = J_xx + J_yy exactly, is admitted (equality).
+  EXPECT_EQ(base_of("[body]\ninertia = [0.225, 0.225, 0.45]\n").body.inertia(2, 2), 0.45);
+  expect_error(error_of(kHead + "[body]\ninertia = [0.1, 0.2, 0.5]\n"), 4, "body.inertia",
+               "breaks the triangle inequality of a rigid body's principal moments (J1 <= J2 + "
+               "J3): principal moments 0.1, 0.2, 0.5 kg m^2, and 0.5 > 0.1 + 0.2");
+  // An element key: blamed at its own line, and every key that set J0 is named.
+  expect_error(error_of(kHead + "[body]\ninertia = [0.225, 0.225, 0.45]\ninertia_zz = 0.46\n"), 5,
+               "body.inertia_zz",
+               "and 0.46 > 0.225 + 0.225; J0 set by body.inertia, body.inertia_zz");
+  expect_error(error_of(kHead + "[body]\ninertia_xx = 0.1\n"), 4, "body.inertia_xx",
+               "principal moments 0.1, 0.225, 0.45 kg m^2, and 0.45 > 0.1 + 0.225; J0 set by "
+               "body.inertia_xx");
+  expect_error(error_of(kHead + "[body]\ninertia_yy = -0.1\n"), 4, "body.inertia_yy",
+               "must be > 0, found -0.1");
+  // A product of inertia too large for the diagonal: not positive definite.
+  expect_error(error_of(kHead + "[body]\ninertia_xy = 0.3\n"), 4, "body.inertia_xy",
+               "the inertia matrix is not positive definite (principal moments -0.07");
+  expect_error(error_of(kHead + "[body]\ninertia_xz = \"big\"\n"), 4, "body.inertia_xz",
+               "expected a number, found string");
+}
+
+TEST(StudyValues, InertiaElementKeysSetOneEntryAfterTheMatrix) {
+  const Scenario s = base_of(
+      "[body]\ninertia = [0.3, 0.3, 0.5]\ninertia_yy = 0.35\ninertia_xz = 0.02\n"
+      "inertia_yz = -0.01\n");
+  Mat3 j;
+  j << 0.3, 0.0, 0.02, 0.0, 0.35, -0.01, 0.02, -0.01, 0.5;
+  EXPECT_EQ(s.body.inertia, j);  // symmetric: both entries of each product
+  const Scenario d = base_of("[body]\ninertia_xx = 0.25\n");  // over the default J0
+  EXPECT_EQ(d.body.inertia, Vec3(0.25, 0.225, 0.45).asDiagonal().toDenseMatrix());
+}
+
 TEST(StudyErrors, RailDirectionMustBeAUnitVector) {
   const std::string rest = "travel = [0, 1]\nattachment = [0, 0, 0]\norigin = [0, 0, 0]\n";
   const std::string good = "[[geometry.rail]]\ndirection = [0, 1, 0]\n" + rest;  // 5 lines
