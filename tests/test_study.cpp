@@ -624,7 +624,7 @@ TEST(StudyErrors, InertiaMustObeyTheTriangleInequalityWhicheverKeysSetIt) {
   expect_error(error_of(kHead + "[body]\ninertia_xy = 0.3\n"), 4, "body.inertia_xy",
                "the inertia matrix is not positive definite (principal moments -0.07");
   expect_error(error_of(kHead + "[body]\ninertia_xz = \"big\"\n"), 4, "body.inertia_xz",
-               "expected a number, found string");
+               "expected a number, found a string");
 }
 
 TEST(StudyValues, InertiaElementKeysSetOneEntryAfterTheMatrix) {
