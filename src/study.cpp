@@ -974,7 +974,7 @@ Field inertia_element(const InertiaElement& e) {
             s.body.inertia(k, r) = v;
           }};
   f.value = [=](const Scenario& s) { return record_of(s.body.inertia(r, k)); };
-  f.range = diagonal ? "> 0; J0 a rigid body's (see body.inertia)" : "J0 a rigid body's";
+  f.range = diagonal ? "> 0 (J0: see body.inertia)" : "(J0: see body.inertia)";
   f.unit = "kg m^2";
   f.doc = diagonal ? "one diagonal entry of J0 (overrides body.inertia's)"
                    : "one product of inertia of J0, both symmetric entries";
@@ -1057,7 +1057,7 @@ const std::vector<Field>& schema() {
           .says("body mass m"),
       custom("body.inertia", Shape::inertia, apply_inertia, value_of(WIRESIM_MEMBER(body.inertia)))
           .in("kg m^2")
-          .admits("diagonal > 0, or SPD 3x3")
+          .admits("SPD, triangle inequality")
           .records("body/inertia")
           .says("J0, body-frame inertia"),
       inertia_element(kInertiaElements[0]),
