@@ -809,6 +809,19 @@ Field group3(std::string_view key, Bound bound, Member member) {
   return f;
 }
 
+/// One axis of a per-axis group value (controller.initial_estimate.force_z): a number that
+/// sets entry `axis` of the group, applied after the group's own key; read back, not recorded
+/// (the group's record holds the vector).
+template <class Member>
+Field axis_element(std::string_view key, Member member, int axis, std::string_view group) {
+  Field f{key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s)[axis] = read_real(n, c);
+          }};
+  f.value = [=](const Scenario& s) { return record_of(member(const_cast<Scenario&>(s))[axis]); };
+  f.doc = group;
+  return f;
+}
+
 Geometry read_rails(const toml::node& n, const Cursor& c);
 Geometry read_rail_file(const std::string& name, const Cursor& c);
 
@@ -1270,6 +1283,25 @@ const std::vector<Field>& schema() {
              WIRESIM_MEMBER(controller.initial_estimate.torque))
           .in("N m")
           .records("controller/initial_estimate/torque"),
+      // One axis each, so that a [[sample]] can draw it (p_hat(0) of f_d, tau_d; issue 13).
+      axis_element("controller.initial_estimate.force_x",
+                   WIRESIM_MEMBER(controller.initial_estimate.force), 0, "x entry of f_hat_d(0)")
+          .in("N"),
+      axis_element("controller.initial_estimate.force_y",
+                   WIRESIM_MEMBER(controller.initial_estimate.force), 1, "y entry of f_hat_d(0)")
+          .in("N"),
+      axis_element("controller.initial_estimate.force_z",
+                   WIRESIM_MEMBER(controller.initial_estimate.force), 2, "z entry of f_hat_d(0)")
+          .in("N"),
+      axis_element("controller.initial_estimate.torque_x",
+                   WIRESIM_MEMBER(controller.initial_estimate.torque), 0, "x entry of tau_hat_d(0)")
+          .in("N m"),
+      axis_element("controller.initial_estimate.torque_y",
+                   WIRESIM_MEMBER(controller.initial_estimate.torque), 1, "y entry of tau_hat_d(0)")
+          .in("N m"),
+      axis_element("controller.initial_estimate.torque_z",
+                   WIRESIM_MEMBER(controller.initial_estimate.torque), 2, "z entry of tau_hat_d(0)")
+          .in("N m"),
       real("controller.initial_estimate.inertia_fraction", kPositive,
            WIRESIM_MEMBER(controller.initial_estimate.inertia))
           .records("controller/initial_estimate/inertia")

@@ -13,6 +13,7 @@
 #include <string>
 
 #include "wiresim/batch.hpp"
+#include "wiresim/controller.hpp"
 #include "wiresim/dynamics.hpp"
 #include "wiresim/elastic.hpp"
 #include "wiresim/ideal_plant.hpp"
@@ -392,6 +393,62 @@ values = [0.225, 0.45]
               1e-14);
     EXPECT_LT((m - mass_matrix(r.scenario.body, rot)).cwiseAbs().maxCoeff(), 1e-14);
     EXPECT_NEAR(m(0, 0), 10.0, 1e-13);
+  }
+}
+
+// The controller's initial estimates p_hat(0) can be sampled: mass, the J0 fraction (of the
+// run's own, here sampled, J0; J_yy only upwards: the default J0 is a flat plate) and single axes
+// of f_hat_d, tau_hat_d. The paper18 vector is [m, f_x, m, f_y, m, f_z, tau_x, tau_y, tau_z, J0_11
+// ... J0_33] (MODEL.md §6).
+TEST(MonteCarlo, SampledInitialEstimatesReachTheControllersInitialParameters) {
+  std::string text = study_text(R"(
+[[sample]]
+key = "controller.initial_estimate.inertia_fraction"
+distribution = "uniform"
+low = 0.25
+high = 0.75
+
+[[sample]]
+key = "controller.initial_estimate.force_z"
+distribution = "normal"
+mean = 450.0
+sd = 50.0
+
+[[sample]]
+key = "body.inertia_yy"
+distribution = "uniform"
+low = 0.225
+high = 0.3
+
+[[sample]]
+key = "controller.initial_estimate.torque_x"
+distribution = "normal"
+mean = 5.0
+sd = 1.0
+)");
+  text.replace(text.find("\"body.mass\""), 11, "\"controller.initial_estimate.mass\"");
+  const Study s = load_study_text(text, "mc.toml");
+  ASSERT_EQ(s.runs.size(), 8u);
+  for (const RunSpec& r : s.runs) {
+    ASSERT_TRUE(r.invalid.empty()) << r.invalid;
+    const Scenario& sc = r.scenario;
+    const Load load(sc.loads, walking_frame(sc.reference.start, sc.reference.goal));
+    const ControlLaw law = make_control_law(sc, load);
+    ASSERT_EQ(law.initial.size(), 18);
+    const double m = r.draws[0], frac = r.draws[1], fz = r.draws[2], jyy = r.draws[3],
+                 tx = r.draws[4];
+    EXPECT_EQ(law.initial[0], m);
+    EXPECT_EQ(law.initial[2], m);
+    EXPECT_EQ(law.initial[4], m);
+    EXPECT_EQ(law.initial[1], 25.0);  // the other axes keep the group's value
+    EXPECT_EQ(law.initial[3], 0.0);
+    EXPECT_EQ(law.initial[5], fz);
+    EXPECT_EQ(law.initial[6], tx);
+    EXPECT_EQ(law.initial[7], 0.0);
+    EXPECT_EQ(law.initial[9], frac * 0.225);  // J0_11
+    EXPECT_EQ(law.initial[13], frac * jyy);   // J0_22: the run's sampled inertia
+    EXPECT_EQ(law.initial[17], frac * 0.45);  // J0_33
+    EXPECT_EQ(law.initial[10], 0.0);
   }
 }
 
