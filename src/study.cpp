@@ -2011,6 +2011,10 @@ void check_sample_key(const std::string& key, const Cursor& c, const Sweeps& swe
     c.fail("'" + key + "' cannot be sampled: only a key a [[sweep]] could set can be sampled");
   if (f->shape == Shape::integer)
     c.fail("'" + key + "' holds an integer; a [[sample]] draws real numbers");
+  if (f->shape == Shape::inertia)
+    c.fail("'" + key +
+           "' is a matrix; a [[sample]] draws one real number per run: sample its entries "
+           "body.inertia_xx, _yy, _zz, _xy, _xz, _yz");
   if (f->shape != Shape::real && f->shape != Shape::axes6 && f->shape != Shape::group3)
     c.fail("'" + key + "' does not hold a number; a [[sample]] draws one real number per run");
   for (const Axis& a : sweeps.axes)

@@ -194,6 +194,11 @@ TEST(MonteCarlo, BadSampleTablesAreRefusedWithFileKeyAndLine) {
   expect_error(study_text(second("key = \"controller.kind\"\ndistribution = \"normal\"\n"
                                  "mean = 1.0\nsd = 2.0\n")),
                21, "sample[1].key", "does not hold a number");
+  expect_error(study_text(second("key = \"body.inertia\"\ndistribution = \"normal\"\n"
+                                 "mean = 1.0\nsd = 2.0\n")),
+               21, "sample[1].key",
+               "is a matrix; a [[sample]] draws one real number per run: "
+               "sample its entries body.inertia_xx, _yy, _zz, _xy, _xz, _yz");
   expect_error(study_text(second("key = \"study.name\"\ndistribution = \"normal\"\n"
                                  "mean = 1.0\nsd = 2.0\n")),
                21, "sample[1].key", "cannot be sampled");
