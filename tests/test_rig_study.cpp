@@ -3,6 +3,7 @@
 // through everything /parameters records of a run (the field table), key by key.
 #include <gtest/gtest.h>
 
+#include <sstream>
 #include <string>
 
 #include "wiresim/fields.hpp"
@@ -12,10 +13,12 @@ namespace wiresim {
 namespace {
 
 std::string record_text(const ParameterRecord& r) {
-  std::string t = r.text;
-  for (const std::string& s : r.texts) t += "|" + s;
-  for (double v : r.reals) t += " " + toml_float_text(v);
-  return t + " " + std::to_string(r.integer) + (r.flag ? " true" : " false");
+  std::ostringstream t;
+  t << r.text;
+  for (const std::string& s : r.texts) t << '|' << s;
+  for (double v : r.reals) t << ' ' << toml_float_text(v);
+  t << ' ' << r.integer << (r.flag ? " true" : " false");
+  return t.str();
 }
 
 TEST(RigStudy, StudyFileRunsAreRigScenarioOnTheElasticPlant) {
