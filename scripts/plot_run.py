@@ -10,6 +10,12 @@ its position lambda_i (m) between the ends of its travel [lambda_min, lambda_max
 outside), with a triangle where it left its travel (`trolley_limit`). Needs the series
 `tension` and `trolley` (recorded by default, also in sweeps). Prints the paths written.
 
+A run on the elastic plant (MODEL.md §10; it records `tension_cmd`) shows instead the actual rope
+tensions t_i >= 0 (solid) with the commanded t_i* (dashed), a triangle where each wire first
+went slack (its first `slack` event), and the trolley commands λ_i* (dashed) with a triangle
+where each trolley first reached a rail end (`stop_arrive`). `--time T0 T1` shows only that
+window (e.g. a few samples of a sampled controller's held commands).
+
 Needs Debian's python3-h5py, python3-numpy, python3-pandas and python3-matplotlib
 (/usr/bin/python3). Layout of the file: docs/results-format.md.
 """
@@ -34,6 +40,18 @@ def run_title(run):
     details = ", ".join(f"{k}={v}" for k, v in run.swept.items() if k not in CONTROLLER_KEYS)
     a = run.attrs
     verdict = []
+    if "rig_min_tension" in a:  # the elastic plant: a rope never pushes; slack and stops count
+        slack = np.asarray(a["rig_slack_events"], dtype=float)
+        slack_time = np.asarray(a["rig_slack_time"], dtype=float)
+        stops = np.asarray(a["rig_stop_arrivals"], dtype=float)
+        lo = np.asarray(a["rig_min_tension"], dtype=float)
+        hi = np.asarray(a["rig_max_tension"], dtype=float)
+        rig = [f"actual tension {lo.min():.1f}..{hi.max():.1f} N"]
+        rig.append(f"{int(slack.sum())} slack events ({slack_time.sum():.3g} s slack)"
+                   if slack.sum() else "every wire taut")
+        rig.append(f"{int(stops.sum())} stop arrivals" if stops.sum() else "no trolley at a stop")
+        details += ("; " if details else "") + "rig: " + ", ".join(rig)
+        return first, details
     if "wires_pulling" in a and not a["wires_pulling"]:
         verdict.append(f"wire {int(a['min_tension_wire']) + 1} pushes {a['min_tension']:.1f} N "
                        f"at t = {a['min_tension_time']:.3g} s")
@@ -58,8 +76,11 @@ def first_time(t, y, outside, events, j):
     return min(found) if found else None
 
 
-def run_figure(run):
-    """The figure of one run's tensions and trolley positions (see __doc__)."""
+def run_figure(run, window=None):
+    """The figure of one run's tensions and trolley positions (see __doc__); `window`: (t0, t1)
+    to show only that time span."""
+    if "tension_cmd" in run.channels:
+        return elastic_run_figure(run, window)
     for name in ("tension", "trolley"):
         if name not in run.channels:
             raise wr.ResultsError(f"{run.id}: no series '{name}' (series: "
@@ -136,6 +157,130 @@ def run_figure(run):
         row[0].grid(True, alpha=0.3)
     wp.put_legend(legend_ax, handles, labels, title="wire / trolley")
     wp.title(fig, *run_title(run))
+    if window is not None:
+        for row in axes:
+            row[0].set_xlim(*window)
+    return fig
+
+
+def _windowed(series, window):
+    """The rows of a series inside the window (all of them without one)."""
+    if window is None:
+        return series.t, series.values
+    keep = (series.t >= window[0]) & (series.t <= window[1])
+    return series.t[keep], series.values[keep]
+
+
+def elastic_run_figure(run, window=None):
+    """A run on the elastic plant: actual and commanded tensions, trolleys and their commands
+    against the travel, first slack and first stop arrival per wire / trolley."""
+    for name in ("tension", "tension_cmd", "trolley", "trolley_cmd"):
+        if name not in run.channels:
+            raise wr.ResultsError(f"{run.id}: no series '{name}' (series: "
+                                  f"{', '.join(run.channels) or 'none'})")
+    tension, command = run.series("tension"), run.series("tension_cmd")
+    trolley, trolley_cmd = run.series("trolley"), run.series("trolley_cmd")
+    travel = np.asarray(run.parameter("geometry/rail_travel"), dtype=float).reshape(3, 2)
+    ev = run.events()
+    if window is not None:
+        ev = ev[(ev["t"] >= window[0]) & (ev["t"] <= window[1])]
+    slack = ev[ev["kind"] == "slack"]
+    arrive = ev[ev["kind"] == "stop_arrive"]
+    first_slack = [float(slack[slack["index"] == j]["t"].iloc[0])
+                   if (slack["index"] == j).any() else None for j in range(3)]
+    first_stop = [(float(arrive[arrive["index"] == j]["t"].iloc[0]),
+                   float(arrive[arrive["index"] == j]["value"].iloc[0]))
+                  if (arrive["index"] == j).any() else None for j in range(3)]
+
+    # A sampled controller's commands are held from each sample: drawn as steps.
+    try:
+        sampled = wr.text(run.parameter("controller/realisation")) == "sampled"
+    except (KeyError, wr.ResultsError):
+        sampled = False
+    held = dict(drawstyle="steps-post") if sampled else {}
+    colours = wp.distinct_colours(3)
+    # in a window the axes show the data's own range: no zero line or travel ends to name
+    labels = list(tension.labels) + ["commanded (dashed)"] + (
+        [] if window is not None else [wp.ZERO_TENSION_LABEL, "travel [λmin, λmax]"])
+    if any(t is not None for t in first_slack):
+        labels.append("a wire first goes slack")
+    if any(t is not None for t in first_stop):
+        labels.append("a trolley first reaches a rail end")
+    fig, axes, legend_ax = wp.grid_with_legend(7.5, 9.0, 4, 1, labels, "wire / trolley",
+                                               height_ratios=[2.2, 1, 1, 1])
+    from matplotlib.lines import Line2D
+
+    top = axes[0][0]
+    handles = []
+    t_act, v_act = _windowed(tension, window)
+    t_cmd, v_cmd = _windowed(command, window)
+    for j in range(3):
+        handles += top.plot(t_act, v_act[:, j], color=colours[j], lw=1.2)
+    for j in range(3):
+        top.plot(t_cmd, v_cmd[:, j], color=colours[j], lw=0.9, ls="--", alpha=0.9, **held)
+    handles.append(Line2D([], [], color="0.3", lw=0.9, ls="--"))
+    zero = top.axhline(0.0, color="black", lw=1.0, zorder=1)
+    if window is None:
+        handles.append(zero)
+    if window is not None and len(t_act):  # the window's own range (0 need not be in it)
+        both = np.concatenate([v_act.ravel(), v_cmd.ravel()])
+        lo, hi = float(np.nanmin(both)), float(np.nanmax(both))
+        pad = 0.05 * max(hi - lo, 1e-6)
+        top.set_ylim(lo - pad, hi + pad)
+    elif len(t_act):
+        # A lost body commands (and stretches) far beyond the rig's working range: a symmetric
+        # log axis, linear up to the 90th percentile of the actual tensions, keeps both visible.
+        typical = float(np.nanpercentile(v_act, 90))
+        peak = float(np.nanmax(np.concatenate([v_act.ravel(), v_cmd.ravel()])))
+        if typical > 0 and peak > 50.0 * typical:
+            top.set_yscale("symlog", linthresh=typical)
+    top.set_ylabel(wp.axis_label("actual tension t_i", tension.units[0]))
+    top.set_title("actual rope tensions (solid; a rope never pushes, 0 = slack) and the "
+                  "commanded t_i* (dashed)", fontsize="medium")
+    slack_handle = None
+    for j, t0 in enumerate(first_slack):
+        if t0 is not None:
+            (slack_handle,) = top.plot([t0], [0.0], color=colours[j], **wp.LIMIT_MARKER)
+
+    band_handle = stop_handle = None
+    t_lam, v_lam = _windowed(trolley, window)
+    t_lcmd, v_lcmd = _windowed(trolley_cmd, window)
+    for j in range(3):
+        ax = axes[j + 1][0]
+        lmin, lmax = travel[j]
+        ax.plot(t_lam, v_lam[:, j], color=colours[j], lw=1.2)
+        ax.plot(t_lcmd, v_lcmd[:, j], color=colours[j], lw=0.9, ls="--", alpha=0.9, **held)
+        band_handle = ax.axhline(lmin, color="0.35", ls=":", lw=1.0)
+        ax.axhline(lmax, color="0.35", ls=":", lw=1.0)
+        span = max(lmax - lmin, 1e-9)
+        ax.set_ylim(lmin - 0.05 * span, lmax + 0.05 * span)
+        if window is not None and len(t_lam):  # the window's own range
+            both = np.concatenate([v_lam[:, j], v_lcmd[:, j]])
+            lo, hi = float(np.nanmin(both)), float(np.nanmax(both))
+            pad = 0.1 * max(hi - lo, 1e-6)
+            ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(wp.axis_label(f"{trolley.labels[j]}: λ{j + 1}", trolley.units[j]))
+        if first_stop[j] is not None:
+            (stop_handle,) = ax.plot([first_stop[j][0]], [first_stop[j][1]], color=colours[j],
+                                     **wp.LIMIT_MARKER)
+    if window is None:
+        handles.append(band_handle)
+
+    def black(h):
+        return Line2D([], [], color="black", marker=h.get_marker(), markersize=h.get_markersize(),
+                      markerfacecolor="none", markeredgewidth=h.get_markeredgewidth(), ls="none")
+
+    if slack_handle is not None:
+        handles.append(black(slack_handle))
+    if stop_handle is not None:
+        handles.append(black(stop_handle))
+    for row in axes:
+        row[0].set_xlabel(wp.axis_label("time", "s"))
+        row[0].grid(True, alpha=0.3)
+        if window is not None:
+            row[0].set_xlim(*window)
+    wp.put_legend(legend_ax, handles, labels, title="wire / trolley")
+    wp.title(fig, *run_title(run))
     return fig
 
 
@@ -153,7 +298,13 @@ def main(argv=None):
     parser.add_argument("--run", nargs="+", metavar="ID", help="these runs (e.g. run-00003)")
     parser.add_argument("--where", type=_condition, action="append", default=[],
                         metavar="KEY=VALUE", help="the runs with these swept values (repeatable)")
+    parser.add_argument("--time", nargs=2, type=float, metavar=("T0", "T1"),
+                        help="show only this time window (s); the file name gets -T0-T1")
+    parser.add_argument("--suffix", default="limits",
+                        help="file name ending, STEM-RUN-SUFFIX.png (default: limits)")
     args = parser.parse_args(argv)
+    if args.time is not None and not args.time[0] < args.time[1]:
+        parser.error("--time needs T0 < T1")
 
     outdir = args.outdir or os.path.dirname(os.path.abspath(args.results))
     stem = os.path.splitext(os.path.basename(args.results))[0]
@@ -170,9 +321,11 @@ def main(argv=None):
             else:
                 runs = list(res)
             os.makedirs(outdir, exist_ok=True)
+            window = tuple(args.time) if args.time else None
+            tail = f"-{args.time[0]:g}-{args.time[1]:g}" if args.time else ""
             for run in runs:
-                path = os.path.join(outdir, f"{stem}-{run.id}-limits.png")
-                wp.save(run_figure(run), path)
+                path = os.path.join(outdir, f"{stem}-{run.id}-{args.suffix}{tail}.png")
+                wp.save(run_figure(run, window), path)
                 written.append(path)
     except wr.ResultsError as e:
         sys.exit(f"plot_run: error: {e}")

@@ -77,6 +77,14 @@ double uniform_draw(std::uint64_t seed, std::uint64_t sample, std::string_view k
   return uniform_open01(block(stream_key(seed, key), sample, Purpose::value));
 }
 
+PhiloxKey noise_stream(std::uint64_t seed, std::uint64_t run) {
+  return stream_key(seed, "controller.noise#" + std::to_string(run));
+}
+
+double noise_normal(const PhiloxKey& stream, std::uint64_t k, std::uint32_t component) {
+  return normal_quantile(uniform_open01(block(stream, k, Purpose::noise, component)));
+}
+
 // ---------------------------------------------------------------------------------------------
 // The standard normal: AS 241 (Wichura 1988), PPND16
 // ---------------------------------------------------------------------------------------------

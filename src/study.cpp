@@ -1159,6 +1159,34 @@ const std::vector<Field>& schema() {
           .in("Hz")
           .records("controller/sample_rate")
           .says("f_c (sgn = sampled)"),
+      choice("controller.computation_delay", WIRESIM_MEMBER(controller.computation_delay))
+          .records("controller/computation_delay")
+          .says("one_sample: u_k computed at t_k is applied from t_{k+1} (sgn = sampled only)"),
+      axes6("controller.noise_pose", kNonNegative, WIRESIM_MEMBER(controller.noise_pose))
+          .in("m, rad")
+          .records("controller/noise_pose")
+          .says("std dev of the noise on the measured pose: scalar, [6] or { position, "
+                "attitude } (sgn = sampled only)"),
+      axes_part("controller.noise_pose.position", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_pose), 0)
+          .in("m"),
+      axes_part("controller.noise_pose.attitude", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_pose), 3)
+          .in("rad"),
+      axes6("controller.noise_twist", kNonNegative, WIRESIM_MEMBER(controller.noise_twist))
+          .in("m/s, rad/s")
+          .records("controller/noise_twist")
+          .says("std dev of the noise on the measured twist (v, omega) (sgn = sampled only)"),
+      axes_part("controller.noise_twist.position", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_twist), 0)
+          .in("m/s"),
+      axes_part("controller.noise_twist.attitude", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_twist), 3)
+          .in("rad/s"),
+      integer("controller.noise_seed", 0, WIRESIM_MEMBER(controller.noise_seed))
+          .records("controller/noise_seed")
+          .says("seed of the measurement noise, keyed on (seed, Monte Carlo sample, k, "
+                "component)"),
       real("controller.gain_smoothing", kNonNegative, WIRESIM_MEMBER(controller.gain_smoothing))
           .records("controller/gain_smoothing")
           .says("eps of sqrt(y^2 + eps^2) >= |y| in k_i"),
@@ -1256,7 +1284,8 @@ const std::vector<Field>& schema() {
       table("solver"),
       choice("solver.method", WIRESIM_MEMBER(solver.method))
           .records("solver/method")
-          .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk (ARKODE)"),
+          .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk "
+                "(ARKODE)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
       real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
       real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon))
@@ -1699,6 +1728,24 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
   guard(s.reference.goal[4], "reference.goal", "the goal");
   guard(s.reference.start[4] + s.initial.pose_offset[4], "initial.pose_offset",
         "the initial (start + pose_offset)");
+
+  // The computation delay and the measurement noise are the sampled controller's (docs/model.md,
+  // "The sampled controller on the rig"): a continuous controller has no samples.
+  if (s.controller.realisation != SwitchRealisation::sampled) {
+    const std::string why =
+        " is the sampled controller's: it needs controller.sgn = \"sampled\" (found \"" +
+        std::string(enum_name(s.controller.realisation)) + "\")";
+    if (s.controller.computation_delay != ComputationDelay::none)
+      loc.fail("controller.computation_delay", "controller.computation_delay",
+               "a computation delay" + why);
+    for (const char* key : {"controller.noise_pose", "controller.noise_twist"}) {
+      const Vec6& sd = std::string_view(key) == "controller.noise_pose" ? s.controller.noise_pose
+                                                                        : s.controller.noise_twist;
+      if ((sd.array() != 0.0).any()) loc.fail(key, key, "measurement noise" + why);
+    }
+    if (root.at_path("controller.noise_seed"))
+      loc.fail("controller.noise_seed", "controller.noise_seed", "the noise seed" + why);
+  }
 
   if (s.loads.model == LoadModel::table) {
     if (s.loads.table_file.empty())
@@ -2300,6 +2347,9 @@ Study load_study_text(const std::string& text, const std::string& path) {
         run.invalid = e.what();
         run.scenario = build_scenario(point_table, point_loc, ctx);
       }
+      // The measurement noise of sample j: the same at every sweep point (common random
+      // numbers), independent between samples (docs/model.md).
+      run.scenario.controller.noise_stream = run.sample;
     } else {
       run.scenario = sweeps.axes.empty() ? study.base : build_scenario(table, run_loc, ctx);
     }

@@ -23,6 +23,7 @@
 #include "wiresim/plant.hpp"
 #include "wiresim/results.hpp"
 #include "wiresim/rotation.hpp"
+#include "wiresim/sampling.hpp"
 #include "wiresim/scenario.hpp"
 #include "wiresim/state_layout.hpp"
 #include "wiresim/switching.hpp"
@@ -38,6 +39,12 @@ struct LoopContext {
   Vec9 held_u = Vec9::Zero();          ///< sampled controller: tension vectors u_k held since t_k
   typename Plant::Input held_input{};  ///< sampled controller: the plant inputs derived from u_k
   typename Plant::Modes plant_modes{};
+  long next_sample = 0;  ///< sampled controller: the index k of the next sample
+  /// Sampled controller with a computation delay of one sample: the command computed at the
+  /// last sample, applied (moved to held_*) at the next one.
+  Vec9 pending_u = Vec9::Zero();
+  typename Plant::Input pending_input{};
+  Vec6 pending_sigma = Vec6::Zero();
 };
 
 template <class Plant>
@@ -67,6 +74,18 @@ class ClosedLoop {
     adapt_in_state_ = !sampled_;
     layout_ = StateLayout::make(Plant::kName, Plant::kStates, adapt_in_state_ ? law_.n_adapted : 0);
     projection_ = s.controller.projection_set ? s.controller.projection : sampled_;
+    // The sampled controller on the rig (docs/model.md): computation delay, measurement noise.
+    delay_ = s.controller.computation_delay == ComputationDelay::one_sample;
+    noise_sd_ << s.controller.noise_pose, s.controller.noise_twist;
+    noisy_ = (noise_sd_.array() != 0.0).any();
+    if ((delay_ || noisy_) && !sampled_)
+      throw std::invalid_argument(
+          "controller.computation_delay and controller.noise_* need sgn = \"sampled\" (a "
+          "continuous controller has no samples to delay or to measure at)");
+    if ((noise_sd_.array() < 0.0).any() || !noise_sd_.allFinite())
+      throw std::invalid_argument("controller.noise_*: standard deviations must be finite, >= 0");
+    noise_ = sampling::noise_stream(static_cast<std::uint64_t>(s.controller.noise_seed),
+                                    static_cast<std::uint64_t>(s.controller.noise_stream));
   }
 
   const StateLayout& layout() const { return layout_; }
@@ -78,6 +97,8 @@ class ClosedLoop {
   const Load& load() const { return load_; }
   bool switching() const { return rule_.active; }
   bool sampled() const { return sampled_; }
+  bool delayed() const { return delay_; }
+  bool noisy() const { return noisy_; }
   SwitchRealisation realisation() const { return realisation_; }
   const SwitchingRule& switching_rule() const { return rule_; }
 
@@ -319,23 +340,63 @@ class ClosedLoop {
     return wiresim::decide_modes(rule_, c.modes, ts.s, fired, initial, dynamics, changes);
   }
 
-  /// Controller sample at t_k (sampled realisation): u_k = B^{-1}[w_k; 0] with sgn(s_k), the
-  /// plant's held inputs from u_k, then p_hat_{k+1} = proj(p_hat_k + dt * dp_hat/dt). Returns
-  /// the number of projection clips.
+  /// What the sampled controller measures at sample k: the true pose and twist plus the
+  /// measurement noise n_k,c = sd_c * N(0, 1)_(seed, stream, k, c) (sampling.hpp,
+  /// noise_normal); c = 0..5 the pose q, 6..11 the twist nu. Only the controller reads it: the
+  /// plant's state y is never changed. Allocates nothing.
+  void measure(long k, const double* y, Vec6& q, Vec6& nu) const {
+    for (int i = 0; i < 6; ++i) {
+      q(i) = y[layout_.pose.offset + i];
+      nu(i) = y[layout_.twist.offset + i];
+    }
+    if (!noisy_) return;
+    const auto kk = static_cast<std::uint64_t>(k);
+    for (int c = 0; c < 12; ++c) {
+      if (noise_sd_(c) == 0.0) continue;
+      const double n =
+          noise_sd_(c) * sampling::noise_normal(noise_, kk, static_cast<std::uint32_t>(c));
+      (c < 6 ? q(c) : nu(c - 6)) += n;
+    }
+  }
+
+  /// Controller sample k at t_k (sampled realisation): from the measurement at t_k (measure),
+  /// u_k = B^{-1}[w_k; 0] with sgn(s_k) and the plant's held inputs from u_k, then
+  /// p_hat_{k+1} = proj(p_hat_k + dt * dp_hat/dt). Without a computation delay the plant holds
+  /// u_k from t_k; with one sample of delay it holds u_{k-1} during [t_k, t_{k+1}) (and u_0
+  /// during [t_0, t_1): the command before the start is the first one, so the plant still
+  /// starts at the controller's first commands, MODEL.md §10). The estimator is not delayed.
+  /// Returns the number of projection clips.
   int sample(Context& c, double t, const double* y, double dt) const {
-    const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
+    const long k = c.next_sample++;
+    Vec6 q, nu;
+    measure(k, y, q, nu);
     const TrackingState ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
     const ControlOutput ctrl = control_output(law_, ts, nu.tail<3>(), c.p_hat);
-    for (int i = 0; i < 6; ++i) c.modes.sigma(i) = ts.s(i) > 0 ? 1.0 : (ts.s(i) < 0 ? -1.0 : 0.0);
-    const Vec6 w = ctrl.w0 - ctrl.k.cwiseProduct(c.modes.sigma);
+    Vec6 sigma;
+    for (int i = 0; i < 6; ++i) sigma(i) = ts.s(i) > 0 ? 1.0 : (ts.s(i) < 0 ? -1.0 : 0.0);
+    const Vec6 w = ctrl.w0 - ctrl.k.cwiseProduct(sigma);
     Evaluation ev;
     ev.ts = ts;
     ev.load = load_.at(t);
     ev.frame = wire_frame(s_.geometry, q.head<3>(), ts.rotation);
     ev.command = w;
-    c.held_u = wire_tension_vectors(distribution_matrix(ev.frame), w);
-    ev.u = c.held_u;
-    c.held_input = plant_.hold(plant_args(c, ev, t, y, true), c.held_u);
+    const Vec9 u = wire_tension_vectors(distribution_matrix(ev.frame), w);
+    ev.u = u;
+    const typename Plant::Input input = plant_.hold(plant_args(c, ev, t, y, true), u);
+    if (!delay_ || k == 0) {
+      c.modes.sigma = sigma;
+      c.held_u = u;
+      c.held_input = input;
+    } else {
+      c.modes.sigma = c.pending_sigma;
+      c.held_u = c.pending_u;
+      c.held_input = c.pending_input;
+    }
+    if (delay_) {
+      c.pending_sigma = sigma;
+      c.pending_u = u;
+      c.pending_input = input;
+    }
     int clips = 0;
     for (int a = 0; a < law_.n_adapted; ++a) {
       const int j = law_.adapted[a];
@@ -418,6 +479,9 @@ class ClosedLoop {
   SwitchingRule rule_;
   SwitchRealisation realisation_ = SwitchRealisation::filippov;
   bool sampled_ = false, adapt_in_state_ = true, projection_ = false;
+  bool delay_ = false, noisy_ = false;
+  Eigen::Matrix<double, 12, 1> noise_sd_ = Eigen::Matrix<double, 12, 1>::Zero();
+  sampling::PhiloxKey noise_{};
 };
 
 /// `ClosedLoop sys(scenario)` is the ideal plant's closed loop.

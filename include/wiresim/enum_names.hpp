@@ -70,6 +70,14 @@ inline constexpr std::array<EnumName<PlantKind>, 2> kPlantKindNames{{
 }};
 constexpr std::span<const EnumName<PlantKind>> enum_names(PlantKind) { return kPlantKindNames; }
 
+inline constexpr std::array<EnumName<ComputationDelay>, 2> kComputationDelayNames{{
+    {ComputationDelay::none, "none"},
+    {ComputationDelay::one_sample, "one_sample"},
+}};
+constexpr std::span<const EnumName<ComputationDelay>> enum_names(ComputationDelay) {
+  return kComputationDelayNames;
+}
+
 constexpr std::span<const EnumName<ControllerKind>> enum_names(ControllerKind) {
   return kControllerKindNames;
 }

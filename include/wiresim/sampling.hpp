@@ -43,9 +43,10 @@ std::uint64_t splitmix64(std::uint64_t x);
 /// splitmix64(splitmix64(seed) XOR fnv1a64(key)), low word first.
 PhiloxKey stream_key(std::uint64_t seed, std::string_view key);
 
-/// What a Philox block is used for, the third counter word: the value of a sample, or the
-/// Latin-hypercube permutation of a key. Distinct purposes never share a block.
-enum class Purpose : std::uint32_t { value = 0, permutation = 1 };
+/// What a Philox block is used for, the third counter word: the value of a sample, the
+/// Latin-hypercube permutation of a key, or the sampled controller's measurement noise.
+/// Distinct purposes never share a block.
+enum class Purpose : std::uint32_t { value = 0, permutation = 1, noise = 2 };
 
 /// The raw block for (stream, index, purpose, word): counter = {index lo, index hi, purpose, word}.
 PhiloxCounter block(const PhiloxKey& stream, std::uint64_t index, Purpose purpose,
@@ -71,6 +72,19 @@ double normal_cdf(double x);
 double normal_ccdf(double x);
 /// φ(x) = exp(−x²/2) / √(2π).
 double normal_pdf(double x);
+
+// ---------------------------------------------------------------------------------------------
+// Measurement noise of the sampled controller (docs/model.md, "The sampled controller on the rig")
+// ---------------------------------------------------------------------------------------------
+
+/// The Philox key of one run's measurement noise: stream_key(seed, "controller.noise#" + run).
+/// No study key contains '#', so the stream is never a Monte Carlo draw's.
+PhiloxKey noise_stream(std::uint64_t seed, std::uint64_t run);
+
+/// The standard normal draw of controller sample k, component c (0-5 pose, 6-11 twist):
+/// Φ⁻¹(uniform_open01(block(stream, k, Purpose::noise, c))). A pure function of its arguments
+/// (no generator state): the same in any thread, in any order. Allocates nothing.
+double noise_normal(const PhiloxKey& stream, std::uint64_t k, std::uint32_t component);
 
 // ---------------------------------------------------------------------------------------------
 // Distributions over a study key

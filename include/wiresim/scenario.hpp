@@ -25,6 +25,11 @@ enum class SwitchRealisation {
   sampled,         ///< sampled-data controller at sample_rate with zero-order hold of u
 };
 
+/// The sampled controller's computation delay (docs/model.md, "The sampled controller on the
+/// rig"): none (u_k computed from the measurement at t_k is applied from t_k) or one sample
+/// (applied from t_{k+1}; during [t_k, t_{k+1}) the plant holds u_{k-1}, and u_{-1} = u_0).
+enum class ComputationDelay { none, one_sample };
+
 /// A value per parameter group (mass, force, torque, inertia); force and torque are per axis.
 struct GroupValues {
   double mass = 0.0;
@@ -48,6 +53,18 @@ struct ControllerSpec {
   Vec6 eta = (Vec6() << 5, 5, 5, 1, 1, 1).finished();             ///< eta: N, N m
   Vec6 boundary_layer = Vec6::Constant(0.01);  ///< phi: m/s (position), rad/s (attitude)
   double sample_rate = 1000.0;                 ///< f_c, Hz (sampled realisation)
+  /// Sampled realisation only (docs/model.md, "The sampled controller on the rig").
+  ComputationDelay computation_delay = ComputationDelay::none;
+  /// Standard deviations of the measurement noise the sampled controller reads: on the pose q
+  /// (m for x, y, z; rad for roll, pitch, yaw) and on the twist nu = (v, omega) (m/s, rad/s).
+  /// Zero-mean normal, independent per sample k and component, keyed on (noise_seed,
+  /// noise_stream, k, component) (sampling.hpp, measurement_noise).
+  Vec6 noise_pose = Vec6::Zero();
+  Vec6 noise_twist = Vec6::Zero();
+  long noise_seed = 0;
+  /// The run's noise stream: the Monte Carlo sample index j (0 outside Monte Carlo), set by
+  /// the loader, so the runs of one sample share their noise at every sweep point.
+  long noise_stream = 0;
   /// Gamma^{-1} per group (mass, force, torque, inertia).
   GroupValues adaptation_rate{1e3, Vec3::Constant(1e5), Vec3::Constant(2e3), 10.0};
   /// Initial estimates: mass (kg, every mass entry), force (N), torque (N m) and the J0
