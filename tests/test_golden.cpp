@@ -43,8 +43,10 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // Format 2 (issue 10, physical limits): the per-trolley extents, the per-run limits verdict
 // and its text in /summary, the study's per-limit report as a root attribute. Nothing else
 // changed: the old data stay proven equal.
-const std::vector<std::string> kAllowedAdditions{R"(/summary#trolley_(min|max)_[123])",
-                                                 R"(/summary#limits(_ok)?)", R"(/@limits_report)"};
+const std::vector<std::string> kAllowedAdditions{
+    R"(/summary#trolley_(min|max)_[123])", R"(/summary#limits(_ok)?)", R"(/@limits_report)",
+    // the sampled controller on the rig (docs/model.md): delay and noise keys, off by default
+    R"(.*/parameters/controller@(computation_delay|noise_pose|noise_twist|noise_seed))"};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {
   std::string key, golden, now;

@@ -121,26 +121,36 @@ TEST(SampledDelay, RunsStartFromTheSameCommandsAndThenDiffer) {
 }
 
 // The delay on the rig's sampled run (adaptive law; the robust one loses the body at 1 kHz
-// without any delay, docs/verdict.md): what it costs in tracking, at 1 kHz and at 100 Hz.
-TEST(SampledDelay, MakesTheRigsSampledRunTrackWorse) {
-  for (const double rate : {1000.0, 100.0}) {
-    Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::sampled);
-    s.controller.sample_rate = rate;
-    Scenario d = s;
-    d.controller.computation_delay = ComputationDelay::one_sample;
-    const RunResult r0 = simulate(s), r1 = simulate(d);
-    ASSERT_EQ(r0.summary.status, RunStatus::ok) << r0.summary.message;
-    ASSERT_EQ(r1.summary.status, RunStatus::ok) << r1.summary.message;
-    const TrackingMetrics& m0 = r0.summary.metrics;
-    const TrackingMetrics& m1 = r1.summary.metrics;
-    std::printf(
-        "rig, adaptive sampled at %g Hz: rms |e_x| %.6e -> %.6e m, rms |e_th| %.6e -> %.6e rad "
-        "(no delay -> one sample); max |e_th| %.6e -> %.6e rad\n",
-        rate, m0.rms_position, m1.rms_position, m0.rms_attitude, m1.rms_attitude, m0.max_attitude,
-        m1.max_attitude);
-    EXPECT_GT(m1.rms_attitude, m0.rms_attitude);
-    EXPECT_GT(m1.max_attitude, m0.max_attitude);
-  }
+// without any delay, docs/verdict.md). At 1 kHz one sample (1 ms) of delay costs attitude
+// tracking; at 100 Hz the undelayed run is ok and one sample (10 ms) of delay loses the body.
+TEST(SampledDelay, MakesTheRigsSampledRunWorseAndAt100HzLosesTheBody) {
+  Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::sampled);
+  s.controller.sample_rate = 1000.0;
+  Scenario d = s;
+  d.controller.computation_delay = ComputationDelay::one_sample;
+  const RunResult r0 = simulate(s), r1 = simulate(d);
+  ASSERT_EQ(r0.summary.status, RunStatus::ok) << r0.summary.message;
+  ASSERT_EQ(r1.summary.status, RunStatus::ok) << r1.summary.message;
+  const TrackingMetrics& m0 = r0.summary.metrics;
+  const TrackingMetrics& m1 = r1.summary.metrics;
+  std::printf(
+      "rig, adaptive sampled at 1 kHz: rms |e_x| %.6e -> %.6e m, rms |e_th| %.6e -> %.6e rad, "
+      "max |e_th| %.6e -> %.6e rad (no delay -> one sample)\n",
+      m0.rms_position, m1.rms_position, m0.rms_attitude, m1.rms_attitude, m0.max_attitude,
+      m1.max_attitude);
+  EXPECT_GT(m1.rms_attitude, 1.01 * m0.rms_attitude);
+  EXPECT_GT(m1.max_attitude, 1.01 * m0.max_attitude);
+
+  s.controller.sample_rate = d.controller.sample_rate = 100.0;
+  const RunResult r2 = simulate(s), r3 = simulate(d);
+  ASSERT_EQ(r2.summary.status, RunStatus::ok) << r2.summary.message;
+  EXPECT_NE(r3.summary.status, RunStatus::ok);
+  EXPECT_LT(r3.summary.t_end, 5.0);
+  std::printf(
+      "rig, adaptive sampled at 100 Hz: no delay ok (rms |e_th| %.6e rad); one sample: "
+      "%s at t = %.4f s (%s)\n",
+      r2.summary.metrics.rms_attitude, to_string(r3.summary.status), r3.summary.t_end,
+      r3.summary.message.c_str());
 }
 
 // --- measurement noise ------------------------------------------------------------------------
@@ -290,9 +300,9 @@ TEST(SampledRigKeys, AreReadForTheSampledControllerAndListedByKeys) {
   // `wiresim keys` lists them from the field table
   for (const auto& [key, def] : std::vector<std::pair<std::string, std::string>>{
            {"controller.computation_delay", "\"none\""},
-           {"controller.noise_pose", "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"},
+           {"controller.noise_pose", "0.0"},
            {"controller.noise_pose.position", ""},
-           {"controller.noise_twist", "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"},
+           {"controller.noise_twist", "0.0"},
            {"controller.noise_twist.attitude", ""},
            {"controller.noise_seed", "0"}}) {
     const FieldInfo f = study_field(key);
