@@ -1743,7 +1743,7 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
                                                                         : s.controller.noise_twist;
       if ((sd.array() != 0.0).any()) loc.fail(key, key, "measurement noise" + why);
     }
-    if (root.at_path("controller.noise_seed"))
+    if (s.controller.noise_seed != 0)  // the defaults are accepted (`key = default` is no key)
       loc.fail("controller.noise_seed", "controller.noise_seed", "the noise seed" + why);
   }
 

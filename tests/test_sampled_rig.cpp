@@ -3,6 +3,7 @@
 // keys, off by default, on either plant, refused for a continuous controller.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -268,7 +269,8 @@ TEST(MeasurementNoise, DegradesTheRigsSampledTracking) {
       "%.6e -> %.6e m, rms |e_th| %.6e -> %.6e rad; min tension %.2f -> %.2f N\n",
       r0.summary.metrics.rms_position, r1.summary.metrics.rms_position,
       r0.summary.metrics.rms_attitude, r1.summary.metrics.rms_attitude,
-      r0.summary.rig.min_tension.minCoeff(), r1.summary.rig.min_tension.minCoeff());
+      *std::min_element(r0.summary.rig.min_tension.begin(), r0.summary.rig.min_tension.end()),
+      *std::min_element(r1.summary.rig.min_tension.begin(), r1.summary.rig.min_tension.end()));
   EXPECT_GT(r1.summary.metrics.rms_attitude, r0.summary.metrics.rms_attitude);
 }
 
@@ -307,7 +309,9 @@ TEST(SampledRigKeys, AreReadForTheSampledControllerAndListedByKeys) {
            {"controller.noise_seed", "0"}}) {
     const FieldInfo f = study_field(key);
     EXPECT_EQ(f.key, key);
-    if (!def.empty()) EXPECT_EQ(f.default_value, def) << key;
+    if (!def.empty()) {
+      EXPECT_EQ(f.default_value, def) << key;
+    }
   }
   EXPECT_EQ(study_field("controller.computation_delay").range, "one of: none, one_sample");
   EXPECT_EQ(study_field("controller.noise_pose").unit, "m, rad");
