@@ -11,7 +11,8 @@ outside), with a triangle where it left its travel (`trolley_limit`). Needs the 
 `tension` and `trolley` (recorded by default, also in sweeps). Prints the paths written.
 
 A run on the elastic plant (MODEL.md §10; it records `tension_cmd`) shows instead the actual rope
-tensions t_i >= 0 (solid) with the commanded t_i* (dashed), a triangle where each wire first
+tensions t_i >= 0 (solid) with the commanded t_i* (dashed, its own colour; drawn as steps for a
+sampled controller, which holds them from each sample), a triangle where each wire first
 went slack (its first `slack` event), and the trolley commands λ_i* (dashed) with a triangle
 where each trolley first reached a rail end (`stop_arrive`). `--time T0 T1` shows only that
 window (e.g. a few samples of a sampled controller's held commands).
@@ -198,9 +199,11 @@ def elastic_run_figure(run, window=None):
     except (KeyError, wr.ResultsError):
         sampled = False
     held = dict(drawstyle="steps-post") if sampled else {}
-    colours = wp.distinct_colours(3)
+    # the actual values in colours 0-2, the commands (dashed) in colours 3-5: no colour twice;
     # in a window the axes show the data's own range: no zero line or travel ends to name
-    labels = list(tension.labels) + ["commanded (dashed)"] + (
+    colours = wp.distinct_colours(6)
+    labels = list(tension.labels) + [f"{w}: commanded t{j + 1}*, λ{j + 1}*"
+                                     for j, w in enumerate(tension.labels)] + (
         [] if window is not None else [wp.ZERO_TENSION_LABEL, "travel [λmin, λmax]"])
     if any(t is not None for t in first_slack):
         labels.append("a wire first goes slack")
@@ -217,8 +220,7 @@ def elastic_run_figure(run, window=None):
     for j in range(3):
         handles += top.plot(t_act, v_act[:, j], color=colours[j], lw=1.2)
     for j in range(3):
-        top.plot(t_cmd, v_cmd[:, j], color=colours[j], lw=0.9, ls="--", alpha=0.9, **held)
-    handles.append(Line2D([], [], color="0.3", lw=0.9, ls="--"))
+        handles += top.plot(t_cmd, v_cmd[:, j], color=colours[3 + j], lw=0.9, ls="--", **held)
     zero = top.axhline(0.0, color="black", lw=1.0, zorder=1)
     if window is None:
         handles.append(zero)
@@ -249,7 +251,7 @@ def elastic_run_figure(run, window=None):
         ax = axes[j + 1][0]
         lmin, lmax = travel[j]
         ax.plot(t_lam, v_lam[:, j], color=colours[j], lw=1.2)
-        ax.plot(t_lcmd, v_lcmd[:, j], color=colours[j], lw=0.9, ls="--", alpha=0.9, **held)
+        ax.plot(t_lcmd, v_lcmd[:, j], color=colours[3 + j], lw=0.9, ls="--", **held)
         band_handle = ax.axhline(lmin, color="0.35", ls=":", lw=1.0)
         ax.axhline(lmax, color="0.35", ls=":", lw=1.0)
         span = max(lmax - lmin, 1e-9)

@@ -59,7 +59,7 @@ set(WIRESIM_PYTHON_TESTS
   "results_reader|test_results_reader.py"
   "plot_errors|test_plots.py PlotErrors"
   "plot_summary|test_plots.py PlotSummary Palette TheChecksThemselves"
-  "plot_run|test_plots.py PlotRun"
+  "plot_run|test_plots.py PlotRun PlotRunElastic"
   "docs_example|test_docs_example.py")
 foreach(entry IN LISTS WIRESIM_PYTHON_TESTS)
   string(REPLACE "|" ";" parts "${entry}")

@@ -266,6 +266,130 @@ class PlotRun(FigureChecks):
         self.assertEqual(r.stdout.split(), [STUDY.file("r/small-run-00006-limits.png")])
 
 
+ELASTIC = None  # the elastic study below, written once by the first test that needs it
+
+ELASTIC_STUDY = """\
+[study]
+name = "rigsmall"
+[geometry]
+file = "{rails}"
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [5.0, 6.0, 1.0, 0.1, 0.3, 0.7]
+duration = 8.0
+[loads]
+model = "harmonic"
+force_mean = [33.45, 37.16, 450.0]
+force_amplitude = [0.0, 0.0, 150.0]
+torque_mean = [5.0, 5.0, 0.0]
+torque_amplitude = [0.0, 0.0, 0.0]
+frequency = 3.141592653589793
+[plant]
+kind = "elastic"
+[controller]
+sgn = "sampled"
+lambda = 5.0
+kd = {{ position = 300.0, attitude = 8.0 }}
+[controller.adaptation_rate]
+mass = 10.0
+force = 1e3
+torque = 20.0
+inertia = 0.1
+[controller.initial_estimate]
+force = [33.45, 37.16, 450.0]
+torque = [5.0, 5.0, 0.0]
+[controller.robust_bounds]
+nominal = {{ mass = 8.0, force = [33.45, 37.16, 450.0], torque = [5.0, 5.0, 0.0] }}
+bound = {{ mass = 3.0, force = [50.0, 50.0, 200.0], torque = [10.0, 10.0, 10.0] }}
+[solver]
+horizon = 8.0
+[output]
+interval = 0.001
+[[sweep]]
+key = "controller.kind"
+values = ["adaptive", "robust"]
+"""
+
+
+def elastic_study():
+    """Two sampled runs on the §11 rig (elastic plant): the adaptive law, taut for 8 s, and the
+    robust law, whose wires go slack within 0.05 s and which loses the body at 0.38 s
+    (status plant_limit: wiresim exits 3, a run failed; docs/verdict.md)."""
+    global ELASTIC
+    if ELASTIC is None:
+        path = os.path.join(STUDY.dir, "rigsmall.h5")
+        study = os.path.join(STUDY.dir, "rigsmall.toml")
+        with open(study, "w") as f:
+            f.write(ELASTIC_STUDY.format(rails=os.path.join(fixture.SOURCE, "data",
+                                                            "rig_rails.toml")))
+        r = fixture.wiresim("run", study, "-o", path, "-q", "-j", "1")
+        assert r.returncode in (0, 3) and os.path.exists(path), r.stdout + r.stderr
+        ELASTIC = path
+    return ELASTIC
+
+
+class PlotRunElastic(FigureChecks):
+    def test_actual_and_commanded_tensions_slack_and_trolley_commands(self):
+        with wr.open(elastic_study()) as res:
+            run = res["run-00001"]  # robust, sampled: slack within 0.05 s
+            fig = plot_run.run_figure(run)
+            tension, command = run.series("tension"), run.series("tension_cmd")
+            trolley, trolley_cmd = run.series("trolley"), run.series("trolley_cmd")
+            travel = run.parameter("geometry/rail_travel")
+            ev = run.events()
+        axes = self.check_figure(fig, "run-00001: robust/sampled [plant_limit]")
+        self.assertEqual(len(axes), 4)
+        top = axes[0]
+        self.assertEqual(top.get_ylabel(), "actual tension t_i (N)")
+        self.assertGreaterEqual(float(tension.values.min()), 0.0)  # a rope never pushes
+        lines = data_lines(top)
+        self.assertEqual(len(lines), 6)
+        for j in range(3):
+            np.testing.assert_array_equal(lines[j].get_ydata(), tension.values[:, j])
+            np.testing.assert_array_equal(lines[3 + j].get_ydata(), command.values[:, j])
+            self.assertEqual(lines[3 + j].get_drawstyle(), "steps-post")  # held commands
+        slack = ev[ev["kind"] == "slack"]
+        self.assertGreater(len(slack), 0)
+        marks = markers(top, "v")
+        went_slack = sorted(set(int(i) for i in slack["index"]))
+        self.assertEqual(len(marks), len(went_slack))
+        for m, j in zip(marks, went_slack):
+            self.assertEqual(float(m.get_xdata()[0]), float(slack[slack["index"] == j]["t"].iloc[0]))
+            self.assertEqual(float(m.get_ydata()[0]), 0.0)
+        for j, ax in enumerate(axes[1:]):
+            curves = data_lines(ax)
+            np.testing.assert_array_equal(curves[0].get_ydata(), trolley.values[:, j])
+            np.testing.assert_array_equal(curves[1].get_ydata(), trolley_cmd.values[:, j])
+            self.assertEqual(len(hlines_at(ax, travel[j, 0])), 1, "no line at λmin")
+            self.assertEqual(len(hlines_at(ax, travel[j, 1])), 1, "no line at λmax")
+        self.assertIn("slack events", fig._suptitle.get_text())
+
+    def test_a_taut_run_and_a_time_window(self):
+        with wr.open(elastic_study()) as res:
+            run = res["run-00000"]  # adaptive, sampled: every wire taut
+            fig = plot_run.run_figure(run, window=(4.0, 4.05))
+            tension = run.series("tension")
+        axes = self.check_figure(fig, "run-00000: adaptive/sampled")
+        self.assertIn("every wire taut", fig._suptitle.get_text())
+        self.assertEqual(sum(len(markers(ax, "v")) for ax in axes), 0)
+        inside = (tension.t >= 4.0) & (tension.t <= 4.05)
+        for ax in axes:
+            self.assertEqual(ax.get_xlim(), (4.0, 4.05))
+        np.testing.assert_array_equal(data_lines(axes[0])[0].get_ydata(), tension.values[inside, 0])
+        lo, hi = axes[0].get_ylim()
+        self.assertGreater(lo, 0.0)  # the window's own range: zero is not forced in
+        self.assertLessEqual(lo, float(tension.values[inside].min()))
+        self.assertGreaterEqual(hi, float(tension.values[inside].max()))
+
+    def test_script_writes_the_window_png(self):
+        path = elastic_study()
+        r = subprocess.run([sys.executable, os.path.join(fixture.SCRIPTS, "plot_run.py"), path,
+                            "--run", "run-00000", "--time", "4", "4.05", "-o", STUDY.file("e")],
+                           capture_output=True, text=True)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertEqual(r.stdout.split(), [STUDY.file("e/rigsmall-run-00000-limits-4-4.05.png")])
+
+
 class TheChecksThemselves(FigureChecks):
     """The figure checks fail on figures that break the rules (so they can fail at all)."""
 
