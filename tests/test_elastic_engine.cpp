@@ -129,9 +129,10 @@ TEST(ElasticRig, ConvergesToTheIdealPlantAtOrderOneAsTheRigStiffens) {
         EXPECT_GE(o, 0.8);
         EXPECT_LE(o, 1.2);
       }
-      // Position: from c = 2 on. Between c = 1 and 2 the observed order is 1.76: the position
-      // error at c = 1 still holds a part that falls faster than 1/c (pre-asymptotic; reported,
-      // not hidden: docs/model.md).
+      // Position: from c = 2 on. Between c = 1 and 2 the observed order is 1.76: at c = 1 the
+      // largest position error (t = 3.79 s) is the winch's lag, which falls as 1/omega_w = 1/c^2
+      // under §10's scaling; from c = 2 on the 1/c part (t = 5.89 s) is the larger one. The arm
+      // below with omega_w scaled by c proves it (docs/model.md, "Convergence").
       EXPECT_GT(ox[0], 0.8);
       for (std::size_t k = 1; k < ox.size(); ++k) {
         EXPECT_GE(ox[k], 0.8) << k;
@@ -144,6 +145,29 @@ TEST(ElasticRig, ConvergesToTheIdealPlantAtOrderOneAsTheRigStiffens) {
       EXPECT_GE(err[3].first / err[2].first, 0.8);
       EXPECT_GT(err.back().first, 2.0 * scaled_c8);
     }
+  }
+  // The diagnosis of the c = 1 -> 2 position order: with omega_w scaled by c instead of c^2
+  // (EA, omega_t by c, beta by 1/c as above) every lag goes as 1/c, and the position error at
+  // c = 1 (the same run as above) falls at order 1 from the first step (observed 1.001, 1.001,
+  // 1.000; max at t = 3.79 s throughout).
+  std::vector<double> ex;
+  for (const double c : {1.0, 2.0, 4.0, 8.0}) {
+    Scenario s = base;
+    ElasticParams& p = s.plant.elastic;
+    p.ea *= c;
+    p.omega_t *= c;
+    p.omega_w *= c;
+    p.beta /= c;
+    const RunResult r = simulate(s);
+    ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+    ex.push_back(grid_error(r, ri).first);
+  }
+  for (std::size_t k = 1; k < ex.size(); ++k) {
+    const double order = std::log2(ex[k - 1] / ex[k]);
+    std::printf("  omega_w x c: position order c = %g -> %g: %.3f\n", std::pow(2.0, k - 1.0),
+                std::pow(2.0, 1.0 * k), order);
+    EXPECT_GE(order, 0.8) << k;
+    EXPECT_LE(order, 1.2) << k;
   }
 }
 
