@@ -365,6 +365,11 @@ ElasticStability elastic_stability_at_start(const Scenario& s0) {
       (s.controller.kind == ControllerKind::robust &&
        s.controller.realisation == SwitchRealisation::filippov))
     s.controller.realisation = SwitchRealisation::boundary_layer;
+  // The continuous law has no samples: its linearisation ignores the sampled controller's
+  // computation delay and measurement noise (docs/model.md).
+  s.controller.computation_delay = ComputationDelay::none;
+  s.controller.noise_pose.setZero();
+  s.controller.noise_twist.setZero();
   const ClosedLoop<ElasticPlant> sys(s, ElasticPlant(s));
   auto ctx = sys.make_context();
   const int n = sys.state_size();

@@ -274,6 +274,22 @@ TEST(MeasurementNoise, DegradesTheRigsSampledTracking) {
   EXPECT_GT(r1.summary.metrics.rms_attitude, r0.summary.metrics.rms_attitude);
 }
 
+// `wiresim check` linearises a sampled controller as its continuous law, which has no samples:
+// the delay and the noise are ignored there (not refused), so the verdict is the undelayed one.
+TEST(SampledDelay, CheckLinearisesTheContinuousLawIgnoringDelayAndNoise) {
+  Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::sampled);
+  Scenario d = s;
+  d.controller.computation_delay = ComputationDelay::one_sample;
+  d.controller.noise_pose.setConstant(1e-3);
+  d.controller.noise_twist.setConstant(1e-2);
+  const ElasticStability a = elastic_stability_at_start(s);
+  ElasticStability b;
+  ASSERT_NO_THROW(b = elastic_stability_at_start(d));
+  EXPECT_EQ(b.max_real_servos, a.max_real_servos);
+  EXPECT_EQ(b.max_real_held, a.max_real_held);
+  EXPECT_TRUE(b.stable_servos());
+}
+
 // --- the keys ---------------------------------------------------------------------------------
 
 const char* kHead =
