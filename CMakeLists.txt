@@ -87,6 +87,7 @@ add_library(wiresim_io
   src/study.cpp
   src/results_file.cpp
   src/monte_carlo.cpp
+  src/sweep_check.cpp
 )
 add_dependencies(wiresim_io wiresim_version)
 target_link_libraries(wiresim_io PUBLIC wiresim_sim wiresim_sampling

@@ -23,6 +23,7 @@ file: docs/results-format.md.
 """
 
 import argparse
+import re
 import sys
 
 import h5py
@@ -104,6 +105,24 @@ SUMMARY_UNITS = {
 }
 
 
+# Units of the per-wire and per-trolley /summary columns NAME_1..NAME_3 (one-based in the name;
+# format 2: trolley extents; format 3: max_tension and the elastic plant's rig_* figures, NaN on
+# the ideal plant).
+PER_INDEX_UNITS = {
+    "trolley_min": "m",
+    "trolley_max": "m",
+    "max_tension": "N",
+    "rig_min_tension": "N",
+    "rig_max_tension": "N",
+    "rig_slack_time": "s",
+    "rig_slack_events": "count",
+    "rig_clipped_intervals": "count",
+    "rig_clipped_time": "s",
+    "rig_stop_time": "s",
+    "rig_stop_arrivals": "count",
+}
+
+
 class ResultsError(Exception):
     """A file, run, series or key that is not there; the message says what is."""
 
@@ -125,8 +144,11 @@ def unit_of_column(name):
     (flags), "index" (zero-based indices) or, for a swept key, the key's unit ("" if unknown)."""
     if name in SUMMARY_UNITS:
         return SUMMARY_UNITS[name]
-    if name.endswith("_label") or name in ("id", "status", "message"):
+    if name.endswith("_label") or name in ("id", "status", "message", "limits"):
         return ""
+    per_index = re.fullmatch(r"(.+)_([123])", name)
+    if per_index and per_index.group(1) in PER_INDEX_UNITS:
+        return PER_INDEX_UNITS[per_index.group(1)]
     if "." in name:
         return unit_of_key(name)
     if "position" in name:
@@ -140,7 +162,7 @@ def unit_of_column(name):
     if name.endswith("_time"):
         return "s"
     if name in ("wires_pulling", "trolleys_on_rails", "loads_within_bounds", "pitch_ok",
-                "projection_active"):
+                "projection_active", "limits_ok"):
         return "0/1"
     if name in ("index",) or name.endswith(("_wire", "_trolley")):
         return "index"

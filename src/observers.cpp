@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <string_view>
 
+#include "wiresim/regressor.hpp"
+
 namespace wiresim {
 
 // --- MetricAccumulator -------------------------------------------------------------------------
@@ -41,6 +43,7 @@ void MetricAccumulator::finish(TrackingMetrics& m) const {
 // --- WireMonitor -------------------------------------------------------------------------------
 
 void WireMonitor::note_tension(double t, int wire, double tension) {
+  as_.max_tension(wire) = std::max(as_.max_tension(wire), tension);
   if (tension < as_.min_tension) {
     as_.min_tension = tension;
     as_.min_tension_wire = wire;
@@ -121,10 +124,40 @@ void BoundsMonitor::on_grid(double t) {
 
 // --- Recorder ----------------------------------------------------------------------------------
 
-int Recorder::add(const char* name, const char* unit, const char* desc, int width, std::size_t n) {
+std::string repeated_unit(const std::string& unit, int width) {
+  std::string out;
+  for (int i = 0; i < width; ++i) out += (i ? ", " : "") + unit;
+  return out;
+}
+
+std::string parameter_units(ParameterLayout layout) {
+  std::string out;
+  for (int j = 0; j < parameter_count(layout); ++j) {
+    const char* unit = "kg";
+    switch (parameter_group(layout, j)) {
+      case ParameterGroup::mass:
+        unit = "kg";
+        break;
+      case ParameterGroup::force:
+        unit = "N";
+        break;
+      case ParameterGroup::torque:
+        unit = "N m";
+        break;
+      case ParameterGroup::inertia:
+        unit = "kg m^2";
+        break;
+    }
+    out += (j ? ", " : "") + std::string(unit);
+  }
+  return out;
+}
+
+int Recorder::add(const char* name, std::string unit, const char* desc, int width,
+                  std::size_t n) {
   Channel c;
   c.name = name;
-  c.unit = unit;
+  c.unit = std::move(unit);
   c.description = desc;
   c.width = width;
   c.data.reserve(n * width);
@@ -142,24 +175,30 @@ Recorder::Recorder(const Scenario& s, const ControlLaw& law, std::size_t n, bool
     return true;  // a plant channel without a selection bit is always stored
   };
   channels_.reserve(16 + n_plant);
+  // One unit per column, comma-separated (docs/results-format.md, format 3).
   c_t_ = add("t", "s", "time", 1, n);  // always
-  if (want("q"))
-    c_q_ = add("q", "m, m, m, rad, rad, rad", "pose (x, y, z, roll, pitch, yaw)", 6, n);
-  if (want("q_d")) c_qd_ = add("q_d", "m, m, m, rad, rad, rad", "reference pose", 6, n);
-  if (want("e")) c_e_ = add("e", "m, m, m, rad, rad, rad", "tracking error q - q_d", 6, n);
+  const std::string pose = "m, m, m, rad, rad, rad";
+  if (want("q")) c_q_ = add("q", pose, "pose (x, y, z, roll, pitch, yaw)", 6, n);
+  if (want("q_d")) c_qd_ = add("q_d", pose, "reference pose", 6, n);
+  if (want("e")) c_e_ = add("e", pose, "tracking error q - q_d", 6, n);
   if (want("s"))
     c_s_ = add("s", "m/s, m/s, m/s, rad/s, rad/s, rad/s", "sliding variable nu - nu_r", 6, n);
   if (want("p_hat"))
-    c_p_ = add("p_hat", "layout order (kg, N, N m, kg m^2)",
+    c_p_ = add("p_hat", parameter_units(law.layout),
                "parameters used by the controller (adapted estimates, robust nominals)",
                law.n_params, n);
-  if (want("u")) c_u_ = add("u", "N", "commanded tension vectors T1, T2, T3 (world frame)", 9, n);
+  if (want("u"))
+    c_u_ = add("u", repeated_unit("N", 9), "commanded tension vectors T1, T2, T3 (world frame)", 9,
+               n);
   if (want("tension"))
-    c_ten_ = add("tension", "N", "signed wire tensions (negative: the wire would push)", 3, n);
+    c_ten_ = add("tension", repeated_unit("N", 3),
+                 "signed wire tensions (negative: the wire would push)", 3, n);
   if (want("trolley"))
-    c_lam_ = add("trolley", "m", "trolley positions lambda_i along their rails", 3, n);
-  if (want("length")) c_len_ = add("length", "m", "wire lengths", 3, n);
-  if (want("sigma")) c_sig_ = add("sigma", "1", "switching values (sgn, sigma_eq, sat)", 6, n);
+    c_lam_ = add("trolley", repeated_unit("m", 3), "trolley positions lambda_i along their rails",
+                 3, n);
+  if (want("length")) c_len_ = add("length", repeated_unit("m", 3), "wire lengths", 3, n);
+  if (want("sigma"))
+    c_sig_ = add("sigma", repeated_unit("1", 6), "switching values (sgn, sigma_eq, sat)", 6, n);
   if (want("k")) c_k_ = add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n);
   if (want("cond_B")) c_cond_ = add("cond_B", "1", "1-norm condition estimate of B", 1, n);
   int width = 0;
@@ -168,8 +207,9 @@ Recorder::Recorder(const Scenario& s, const ControlLaw& law, std::size_t n, bool
     plant_offset_.push_back(width);
     width += plant_specs[p].width;
     if (want(plant_specs[p].name)) {
-      add(plant_specs[p].name, plant_specs[p].unit, plant_specs[p].description,
-          plant_specs[p].width, n);
+      // A plant channel's spec gives the unit of one column; every column has it.
+      add(plant_specs[p].name, repeated_unit(plant_specs[p].unit, plant_specs[p].width),
+          plant_specs[p].description, plant_specs[p].width, n);
     } else {
       plant_offset_.back() = -1 - plant_offset_.back();  // not stored
     }

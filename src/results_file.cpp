@@ -94,8 +94,9 @@ const char* to_string(RunStatus status) {
 
 namespace {
 
-constexpr const char* kStudyFormat = "wiresim-study-2";  // 2: limit columns, limits_report
-constexpr const char* kRunFormat = "wiresim-run-1";
+constexpr const char* kStudyFormat = "wiresim-study-3";  // 2: limit columns, limits_report;
+// 3: one unit per column, max_tension (attribute and columns), the elastic figures as columns
+constexpr const char* kRunFormat = "wiresim-run-2";  // 2: as study format 3
 constexpr hsize_t kSeriesChunkRows = 1024;
 constexpr unsigned kDeflateLevel = 1;         // doubles barely compress: favour speed
 constexpr std::size_t kEventKindLength = 24;  // longest kind, "surface_crossing", fits
@@ -354,6 +355,12 @@ Vec3 read_vec3(const Io& io, hid_t loc, const char* name) {
   Vec3 v;
   read_numeric(io, loc, name, H5T_NATIVE_DOUBLE, v.data(), 3);
   return v;
+}
+
+bool has_attribute(const Io& io, hid_t loc, const char* name) {
+  const htri_t e = H5Aexists(loc, name);
+  if (e < 0) io.fail(std::string("looking for attribute '") + name + "'");
+  return e > 0;
 }
 
 /// Reads a string attribute, scalar or 1-D, variable- or fixed-length.
@@ -736,6 +743,7 @@ void write_run_attributes(const Io& io, hid_t run, const RunSpec& spec, const Ru
   attr_bool(io, run, "trolleys_on_rails", a.trolleys_on_rails);
   attr_vec3(io, run, "trolley_min", a.trolley_min);
   attr_vec3(io, run, "trolley_max", a.trolley_max);
+  attr_vec3(io, run, "max_tension", a.max_tension);
   attr_bool(io, run, "pitch_ok", a.pitch_ok);
   attr_double(io, run, "worst_condition", a.worst_condition);
   attr_bool(io, run, "projection_active", a.projection_active);
@@ -824,6 +832,9 @@ RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string
   a.trolleys_on_rails = read_bool(io, run, "trolleys_on_rails");
   a.trolley_min = read_vec3(io, run, "trolley_min");
   a.trolley_max = read_vec3(io, run, "trolley_max");
+  // Run files of format 1 (resumed from an older engine's work directory) have no max_tension.
+  a.max_tension = has_attribute(io, run, "max_tension") ? read_vec3(io, run, "max_tension")
+                                                        : Vec3::Constant(std::nan(""));
   a.pitch_ok = read_bool(io, run, "pitch_ok");
   a.worst_condition = read_double(io, run, "worst_condition");
   a.projection_active = read_bool(io, run, "projection_active");
@@ -839,6 +850,27 @@ RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string
     if (n > 0)
       io.check(H5Aread(attr, H5T_NATIVE_DOUBLE, r.sliding_time.data()),
                "reading attribute 'sliding_time'");
+  }
+  if (has_attribute(io, run, "rig_min_tension")) {
+    // The elastic plant's figures (write_run_attributes); counts are stored as float64.
+    RigSummary& g = r.rig;
+    g.present = true;
+    auto reals = [&](const char* name, std::array<double, 3>& out) {
+      read_numeric(io, run, name, H5T_NATIVE_DOUBLE, out.data(), 3);
+    };
+    auto counts = [&](const char* name, std::array<int, 3>& out) {
+      std::array<double, 3> v{};
+      reals(name, v);
+      for (int i = 0; i < 3; ++i) out[i] = static_cast<int>(v[i]);
+    };
+    reals("rig_min_tension", g.min_tension);
+    reals("rig_max_tension", g.max_tension);
+    reals("rig_slack_time", g.slack_time);
+    counts("rig_slack_events", g.slack_events);
+    reals("rig_stop_time", g.stop_time);
+    counts("rig_stop_arrivals", g.arrivals);
+    counts("rig_clipped_intervals", g.clipped_intervals);
+    reals("rig_clipped_time", g.clipped_time);
   }
   if (with_events) r.events = read_events(io, run);
 
@@ -968,12 +1000,13 @@ bool is_number(const std::string& text) {
 }
 
 constexpr const char* kColumnsDoc =
-    "One row per run, in run order.\n"
+    "One row per run, in run order. Wires and trolleys are numbered 1-3 in column names, 0-2 in "
+    "index columns.\n"
     "id, index: the run's id (run-NNNNN) and Cartesian index in the sweep.\n"
     "<dotted key> (one per swept key): the run's value, float64 if every run's value is a "
     "number, else a string.\n"
-    "status: ok, solver_failure, chattering, pitch_guard or invalid; message: why (cut to 160 "
-    "bytes; the full text is the run group's attribute).\n"
+    "status: ok, solver_failure, chattering, pitch_guard, invalid or plant_limit; message: why "
+    "(cut to 160 bytes; the full text is the run group's attribute).\n"
     "rms_/max_/final_position[_manoeuvre]: |x - x_d| in m on the 1 ms grid, over [0, T_f] "
     "(_manoeuvre) or [0, horizon]; final = at the horizon.\n"
     "rms_/max_/final_attitude[_manoeuvre]: |theta - theta_d| (roll-pitch-yaw) in rad, same.\n"
@@ -987,8 +1020,39 @@ constexpr const char* kColumnsDoc =
     "projection_clips: how often the p_hat projection clipped an entry.\n"
     "events: the solver's mode changes (switching, sliding entry/exit, boundary layer).\n"
     "sliding_time_total: s, sliding time summed over the six components.\n"
-    "solver_*: CVODE counters summed over every restart; solver_last_step in s.\n"
-    "wall_time: s.";
+    "solver_*: solver counters summed over every restart; solver_last_step in s.\n"
+    "wall_time: s.\n"
+    "trolley_min_1..3, trolley_max_1..3: m, least and greatest position of trolley 1-3 "
+    "(+-1e300: never recorded).\n"
+    "limits_ok: uint8 0/1, the run broke no physical limit of its plant; limits: the verdict "
+    "text.\n"
+    "max_tension_1..3: N, greatest tension of wire 1-3 (the tension series: signed commanded "
+    "tension on the ideal plant, actual rope tension on the elastic plant; -1e300: never "
+    "recorded).\n"
+    "rig_* (elastic plant; NaN on the ideal plant, which has none of these): "
+    "rig_min_tension_1..3, rig_max_tension_1..3: N, range of wire 1-3's actual tension; "
+    "rig_slack_time_1..3: s slack; rig_slack_events_1..3: taut-to-slack transitions (count); "
+    "rig_clipped_intervals_1..3: intervals with the tension command held at t_floor (count); "
+    "rig_clipped_time_1..3: s; rig_stop_time_1..3: s trolley 1-3 spent at a rail end; "
+    "rig_stop_arrivals_1..3: its arrivals there (count). Counts are float64.";
+
+/// The elastic plant's per-wire and per-trolley figures (RigSummary) as /summary columns
+/// NAME_1..3, in the order of the run attributes.
+struct RigField {
+  const char* name;
+  double (*value)(const RigSummary&, int);
+};
+constexpr RigField kRigFields[] = {
+    {"rig_min_tension", [](const RigSummary& g, int i) { return g.min_tension[i]; }},
+    {"rig_max_tension", [](const RigSummary& g, int i) { return g.max_tension[i]; }},
+    {"rig_slack_time", [](const RigSummary& g, int i) { return g.slack_time[i]; }},
+    {"rig_slack_events", [](const RigSummary& g, int i) { return double(g.slack_events[i]); }},
+    {"rig_clipped_intervals",
+     [](const RigSummary& g, int i) { return double(g.clipped_intervals[i]); }},
+    {"rig_clipped_time", [](const RigSummary& g, int i) { return g.clipped_time[i]; }},
+    {"rig_stop_time", [](const RigSummary& g, int i) { return g.stop_time[i]; }},
+    {"rig_stop_arrivals", [](const RigSummary& g, int i) { return double(g.arrivals[i]); }},
+};
 
 void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swept_keys,
                    const std::vector<RunRecord>& records,
@@ -1045,6 +1109,13 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
   std::size_t limits_length = 1;
   for (const auto& v : verdicts) limits_length = std::max(limits_length, v.text().size());
   table.add("limits", Field::Kind::str, limits_length);
+  // Format 3: the greatest tension per wire, and the elastic plant's figures per wire and per
+  // trolley (the rig_* run attributes), NaN on the ideal plant: not "no slack" but "no such
+  // thing", so that a sum or mean over a mixed study skips the ideal runs.
+  for (int j = 1; j <= 3; ++j) table.add("max_tension_" + std::to_string(j), Field::Kind::f64);
+  for (const auto& f : kRigFields)
+    for (int j = 1; j <= 3; ++j)
+      table.add(std::string(f.name) + "_" + std::to_string(j), Field::Kind::f64);
 
   table.resize(records.size());
   for (std::size_t i = 0; i < records.size(); ++i) {
@@ -1088,6 +1159,12 @@ void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swe
     }
     table.set_bool(i, "limits_ok", verdicts[i].ok());
     table.set_text(i, "limits", verdicts[i].text());
+    for (int j = 0; j < 3; ++j)
+      table.set(i, "max_tension_" + std::to_string(j + 1), a.max_tension(j));
+    for (const auto& f : kRigFields)
+      for (int j = 0; j < 3; ++j)
+        table.set(i, std::string(f.name) + "_" + std::to_string(j + 1),
+                  r.rig.present ? f.value(r.rig, j) : std::nan(""));
   }
   Handle set = table.write(io, file, "summary");
   attr_string(io, set, "columns_doc", kColumnsDoc);

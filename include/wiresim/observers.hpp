@@ -75,6 +75,12 @@ class BoundsMonitor {
   Assumptions& as_;
 };
 
+/// "N, N, N" for ("N", 3): a channel's `unit` attribute, one unit per column (format 3).
+std::string repeated_unit(const std::string& unit, int width);
+/// The units of a layout's parameters in its order, comma-separated: "kg, N, kg, N, ..." for
+/// paper18 (mass kg, force N, torque N m, inertia kg m^2; regressor.hpp).
+std::string parameter_units(ParameterLayout layout);
+
 /// The time series on the output grid, for the channels output.channels selects.
 class Recorder {
  public:
@@ -93,7 +99,7 @@ class Recorder {
   std::vector<Channel> take() { return std::move(channels_); }
 
  private:
-  int add(const char* name, const char* unit, const char* desc, int width, std::size_t n);
+  int add(const char* name, std::string unit, const char* desc, int width, std::size_t n);
   bool enabled_;
   std::vector<Channel> channels_;
   int c_t_ = -1, c_q_ = -1, c_qd_ = -1, c_e_ = -1, c_s_ = -1, c_p_ = -1, c_u_ = -1, c_ten_ = -1,

@@ -72,7 +72,7 @@ enum class Observation {
 /// A recorded time series a plant adds (results.hpp's Channel without the data).
 struct ChannelSpec {
   const char* name;
-  const char* unit;
+  const char* unit;  ///< of one column; the recorder repeats it for each of the `width` columns
   const char* description;
   int width;
 };

@@ -88,6 +88,10 @@ struct Assumptions {
   bool trolleys_on_rails = true;
   Vec3 trolley_min = Vec3::Constant(1e300);
   Vec3 trolley_max = Vec3::Constant(-1e300);
+  /// N, greatest tension of each wire over the run: the same quantity and instants as
+  /// min_tension (output samples and restarts); the signed commanded tension on the ideal plant,
+  /// the actual rope tension on the elastic plant. -1e300 if never recorded.
+  Vec3 max_tension = Vec3::Constant(-1e300);
   bool pitch_ok = true;            ///< |pitch| below the guard throughout
   double worst_condition = 0.0;    ///< max 1-norm condition estimate of B (LU rcond)
   bool projection_active = false;  ///< p_hat projection clipped some entry

@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -20,6 +21,7 @@
 #include "wiresim/results.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
+#include "wiresim/sweep_check.hpp"
 #include "wiresim/version.hpp"
 #ifdef WIRESIM_HAVE_MPI
 #include <cstdlib>
@@ -115,24 +117,159 @@ int cmd_keys(const std::string& prefix) {
   return 0;
 }
 
-int cmd_check(const std::string& path) {
+// The swept values a terminal table shows (issue 10): one column per swept or drawn key whose
+// value differs between the runs, in the study's order. controller.kind and controller.sgn are
+// left out: the controller column spells them (kind_name).
+struct SweptColumns {
+  std::vector<std::string> keys;
+  std::vector<std::size_t> widths;
+  std::vector<std::vector<std::string>> values;  ///< values[run][column]
+};
+
+using SweptValues = std::vector<std::pair<std::string, std::string>>;
+
+SweptColumns swept_columns(const std::vector<const SweptValues*>& runs) {
+  SweptColumns c;
+  std::vector<std::string> keys;
+  for (const SweptValues* sw : runs)
+    for (const auto& kv : *sw)
+      if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
+  auto value = [](const SweptValues& sw, const std::string& key) {
+    for (const auto& [k, v] : sw)
+      if (k == key) return v;
+    return std::string("-");
+  };
+  for (const std::string& key : keys) {
+    if (key == "controller.kind" || key == "controller.sgn") continue;
+    std::set<std::string> distinct;
+    for (const SweptValues* sw : runs) distinct.insert(value(*sw, key));
+    if (distinct.size() < 2) continue;
+    c.keys.push_back(key);
+  }
+  c.widths.assign(c.keys.size(), 0);
+  for (std::size_t k = 0; k < c.keys.size(); ++k) c.widths[k] = c.keys[k].size();
+  for (const SweptValues* sw : runs) {
+    std::vector<std::string> row;
+    for (std::size_t k = 0; k < c.keys.size(); ++k) {
+      row.push_back(value(*sw, c.keys[k]));
+      c.widths[k] = std::max(c.widths[k], row.back().size());
+    }
+    c.values.push_back(std::move(row));
+  }
+  return c;
+}
+
+// The header cells of the swept columns (or the units line's blanks), each followed by a space.
+std::string swept_header(const SweptColumns& c, bool blank) {
+  std::string out;
+  for (std::size_t k = 0; k < c.keys.size(); ++k) {
+    std::string cell = blank ? std::string() : c.keys[k];
+    cell.resize(c.widths[k], ' ');
+    out += cell + " ";
+  }
+  return out;
+}
+
+std::string swept_cells(const SweptColumns& c, std::size_t run) {
+  std::string out;
+  for (std::size_t k = 0; k < c.keys.size(); ++k) {
+    std::string cell = c.values[run][k];
+    cell.resize(std::max(cell.size(), c.widths[k]), ' ');
+    out += cell + " ";
+  }
+  return out;
+}
+
+// Warnings before a study runs: swept keys that change nothing (sweep_check.hpp).
+void warn_ineffective_sweeps(const Study& study) {
+  if (!prints()) return;
+  for (const std::string& w : ineffective_sweep_warnings(study))
+    std::fprintf(stderr, "wiresim: warning: %s\n", w.c_str());
+}
+
+// How `wiresim check` prints: the full report per distinct reference (full), one line per
+// run (brief), or brief when the runs' reports differ in more than the controller (automatic).
+enum class CheckMode { automatic, brief, full };
+
+int cmd_check(const std::string& path, CheckMode mode) {
   const Study study = load(path);
-  std::set<std::string> printed;
-  bool all_feasible = true;
+  warn_ineffective_sweeps(study);
+  struct Checked {
+    const RunSpec* run;
+    FeasibilityReport report;
+    std::string text;
+  };
+  std::vector<Checked> checked;
+  std::set<std::string> bodies;
   for (const RunSpec& run : study.runs) {
-    FeasibilityReport r;
+    Checked c{&run, {}, {}};
     try {
-      r = check_feasibility(run.scenario, 1e-3, 0.0);
+      c.report = check_feasibility(run.scenario, 1e-3, 0.0);
     } catch (const std::domain_error& e) {
       std::fprintf(stderr, "wiresim: error: %s:%d: key 'geometry': %s\n", study.path.c_str(),
                    study.line_of("geometry"), e.what());
       return 2;
     }
-    std::string text = format_report(run.scenario, r);
+    c.text = format_report(run.scenario, c.report);
+    bodies.insert(c.text.substr(c.text.find('\n') + 1));
+    checked.push_back(std::move(c));
+  }
+  const bool brief = mode == CheckMode::brief || (mode == CheckMode::automatic && bodies.size() > 1);
+  bool all_feasible = true;
+  if (brief) {
+    std::vector<const SweptValues*> sw;
+    for (const Checked& c : checked) sw.push_back(&c.run->swept);
+    const SweptColumns cols = swept_columns(sw);
+    std::printf("feasibility of study '%s', one line per run: feedforward with the true parameters "
+                "on a 1 ms grid\n",
+                study.name.c_str());
+    std::printf("%-10s %-17s %s%10s %4s %10s %4s %9s  %s\n", "run", "controller",
+                swept_header(cols, false).c_str(), "min t[N]", "wire", "max t[N]", "wire",
+                "cond(B)", "verdict");
+    for (std::size_t r = 0; r < checked.size(); ++r) {
+      const Checked& c = checked[r];
+      int lo = 0, hi = 0;
+      for (int i = 1; i < 3; ++i) {
+        if (c.report.wires[i].min_tension < c.report.wires[lo].min_tension) lo = i;
+        if (c.report.wires[i].max_tension > c.report.wires[hi].max_tension) hi = i;
+      }
+      std::string verdict = c.report.feasible() ? "FEASIBLE" : "INFEASIBLE";
+      if (!c.report.feasible()) {
+        std::string v;
+        for (const std::string& x : c.report.violations) v += (v.empty() ? "" : "; ") + x;
+        verdict += " (" + v + ")";
+      }
+      all_feasible = all_feasible && c.report.feasible();
+      if (c.run->scenario.plant.kind == PlantKind::elastic) {
+        const ElasticStability st = elastic_stability_at_start(c.run->scenario);
+        if (!st.stable_servos() || !st.stable_held()) {
+          verdict += std::string("; elastic plant unstable at t = 0 (") +
+                     (st.stable_held() ? "servo" : "passive") + " mode)";
+          all_feasible = false;
+        } else {
+          verdict += "; elastic plant stable at t = 0";
+        }
+      }
+      std::printf("%-10s %-17s %s%10.2f %4d %10.2f %4d %9.3f  %s\n", c.run->id.c_str(),
+                  kind_name(c.run->scenario), swept_cells(cols, r).c_str(),
+                  c.report.wires[lo].min_tension, lo + 1, c.report.wires[hi].max_tension, hi + 1,
+                  c.report.worst_condition, verdict.c_str());
+    }
+    return all_feasible ? 0 : 1;
+  }
+  std::set<std::string> printed;
+  for (const Checked& c : checked) {
+    const RunSpec& run = *c.run;
+    const FeasibilityReport& r = c.report;
+    const std::string& text = c.text;
     // Runs that differ only in the controller share one report.
     const std::string body = text.substr(text.find('\n') + 1);
     if (!printed.insert(body).second) continue;
-    if (study.runs.size() > 1) std::printf("[%s] ", run.id.c_str());
+    if (study.runs.size() > 1) {
+      std::printf("[%s", run.id.c_str());
+      for (const auto& [k, v] : run.swept) std::printf(" %s=%s", k.c_str(), v.c_str());
+      std::printf("] ");
+    }
     std::fputs(text.c_str(), stdout);
     all_feasible = all_feasible && r.feasible();
     if (run.scenario.plant.kind == PlantKind::elastic) {
@@ -158,19 +295,23 @@ int cmd_check(const std::string& path) {
 
 /// The summary table; `labels[i]` names run i's controller; `verdicts[i]`, when given, is run
 /// i's physical-limits verdict (printed instead of the bare push/travel flags).
+/// `swept` gives the swept values to show after the controller (swept_columns).
 void print_summary_table(const std::vector<RunSummary>& runs,
-                         const std::vector<std::string>& labels,
+                         const std::vector<std::string>& labels, const SweptColumns& swept,
                          const std::vector<LimitsVerdict>* verdicts = nullptr) {
-  std::printf("\n%-10s %-17s %-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run",
-              "controller", "status", "rms|e_x|", "max|e_x|", "rms|e_th|", "max|e_th|", "min t[N]",
-              "events", "slide[s]", "steps", "rhs", "wall[ms]");
-  std::printf("%-10s %-17s %-13s %10s %10s %10s %10s\n", "", "", "", "m", "m", "rad", "rad");
+  std::printf("\n%-10s %-17s %s%-13s %10s %10s %10s %10s %9s %6s %8s %7s %8s %8s\n", "run",
+              "controller", swept_header(swept, false).c_str(), "status", "rms|e_x|", "max|e_x|",
+              "rms|e_th|", "max|e_th|", "min t[N]", "events", "slide[s]", "steps", "rhs",
+              "wall[ms]");
+  std::printf("%-10s %-17s %s%-13s %10s %10s %10s %10s\n", "", "", swept_header(swept, true).c_str(),
+              "", "m", "m", "rad", "rad");
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunSummary& s = runs[i];
     double slide = 0.0;
     for (double v : s.sliding_time) slide += v;
-    std::printf("%-10s %-17s %-13s %10.3e %10.3e %10.3e %10.3e %9.2f %6ld %8.2f %7ld %8ld %8.1f\n",
-                s.id.c_str(), labels[i].c_str(), to_string(s.status), s.metrics.rms_position,
+    std::printf("%-10s %-17s %s%-13s %10.3e %10.3e %10.3e %10.3e %9.2f %6ld %8.2f %7ld %8ld %8.1f\n",
+                s.id.c_str(), labels[i].c_str(), swept_cells(swept, i).c_str(), to_string(s.status),
+                s.metrics.rms_position,
                 s.metrics.max_position, s.metrics.rms_attitude, s.metrics.max_attitude,
                 s.assumptions.min_tension, s.stats.events, slide, s.stats.steps, s.stats.rhs_evals,
                 s.wall_time * 1e3);
@@ -235,6 +376,7 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
   // -o is checked before anything is loaded or run (issue 10, defect 3).
   if (output_given) check_output_location(output);
   const Study study = load(path);
+  warn_ineffective_sweeps(study);
   int shard_index = 0, shard_count = 1;
   if (!shard.empty()) {
     char rest = 0;
@@ -307,7 +449,13 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
       const auto it = by_id.find(s.id);
       labels.emplace_back(it != by_id.end() ? kind_name(it->second->scenario) : "?");
     }
-    print_summary_table(rep.summaries, labels, &verdicts);
+    std::vector<const SweptValues*> sw;
+    const SweptValues none;
+    for (const auto& x : rep.summaries) {
+      const auto it = by_id.find(x.id);
+      sw.push_back(it != by_id.end() ? &it->second->swept : &none);
+    }
+    print_summary_table(rep.summaries, labels, swept_columns(sw), &verdicts);
   }
   if (violating > 0) {
     std::printf("\nphysical limits: %d of %d runs violated them\n", violating, rep.total);
@@ -386,7 +534,9 @@ int cmd_inspect(const std::string& path, bool show_study, bool csv, bool verify)
     else
       labels.push_back(kind);
   }
-  print_summary_table(f.runs, labels);
+  std::vector<const SweptValues*> sw;
+  for (const auto& x : f.swept) sw.push_back(&x);
+  print_summary_table(f.runs, labels, swept_columns(sw));
   if (show_study) std::printf("\n--- study text ---\n%s", p.study_text.c_str());
   return 0;
 }
@@ -469,6 +619,12 @@ int main(int argc, char** argv) {
   auto* check = app.add_subcommand(
       "check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
   check->add_option("study", check_path, "study file (TOML)")->check(CLI::ExistingFile);
+  bool check_brief = false, check_full = false;
+  auto* brief_flag = check->add_flag(
+      "--brief", check_brief,
+      "one line per run with its swept values (the default when the runs' references differ)");
+  check->add_flag("--full", check_full, "the full report of every distinct reference")
+      ->excludes(brief_flag);
 
 #ifdef WIRESIM_HAVE_TUNER
   std::string tune_path, tune_results;
@@ -520,7 +676,10 @@ int main(int argc, char** argv) {
   }
 #endif
   try {
-    if (*check) return cmd_check(check_path);
+    if (*check)
+      return cmd_check(check_path, check_brief  ? CheckMode::brief
+                                   : check_full ? CheckMode::full
+                                                : CheckMode::automatic);
     if (*keys) return cmd_keys(keys_prefix);
     if (*inspect) return cmd_inspect(inspect_path, show_study, inspect_csv, inspect_verify);
 #ifdef WIRESIM_HAVE_TUNER

@@ -58,6 +58,37 @@ class Summary(unittest.TestCase):
         self.assertEqual(units["solver_steps"], "count")
         self.assertEqual(units["wires_pulling"], "0/1")
 
+    def test_format_3_columns_max_tension_and_the_elastic_figures(self):
+        # max_tension_1..3 (N) is the greatest value of each wire's tension series (at least:
+        # the summary also sees restarts between samples); the rig_* columns are NaN on the
+        # ideal plant; every new column has its unit.
+        with wr.open(STUDY.path) as res:
+            self.assertEqual(res.provenance["format"], "wiresim-study-3")
+            df = res.summary
+            units = df.attrs["units"]
+            for run_id in df["id"]:
+                ten = res[run_id].series("tension")
+                row = df[df["id"] == run_id].iloc[0]
+                for j in (1, 2, 3):
+                    self.assertGreaterEqual(row[f"max_tension_{j}"],
+                                            ten.column(f"wire {j}").max())
+                    if row["solver_restarts"] == 0:
+                        self.assertEqual(row[f"max_tension_{j}"], ten.column(f"wire {j}").max())
+        for j in (1, 2, 3):
+            self.assertEqual(units[f"max_tension_{j}"], "N")
+            self.assertEqual(units[f"rig_min_tension_{j}"], "N")
+            self.assertEqual(units[f"rig_slack_time_{j}"], "s")
+            self.assertEqual(units[f"rig_slack_events_{j}"], "count")
+            self.assertEqual(units[f"rig_clipped_intervals_{j}"], "count")
+            self.assertEqual(units[f"rig_stop_arrivals_{j}"], "count")
+            self.assertEqual(units[f"rig_stop_time_{j}"], "s")
+            self.assertEqual(units[f"trolley_max_{j}"], "m")
+            for name in ("rig_min_tension", "rig_max_tension", "rig_slack_time",
+                         "rig_slack_events", "rig_clipped_intervals", "rig_clipped_time",
+                         "rig_stop_time", "rig_stop_arrivals"):
+                self.assertTrue(df[f"{name}_{j}"].isna().all(), name)
+        self.assertEqual(units["limits_ok"], "0/1")
+
     def test_one_based_wire_label_beside_the_zero_based_index(self):
         with wr.open(STUDY.path) as res:
             df = res.summary
@@ -187,6 +218,19 @@ class Series(unittest.TestCase):
         self.assertEqual((p.unit_of("tau_dx"), p.column("tau_dx")[0]), ("N m", 25.0))
         for label, v in (("J0_xx", 0.1125), ("J0_yy", 0.1125), ("J0_zz", 0.225), ("J0_xy", 0)):
             self.assertEqual((p.unit_of(label), p.column(label)[0]), ("kg m^2", v))
+
+    def test_the_files_unit_attribute_has_one_unit_per_column(self):
+        # Format 3: the attribute itself, not only the reader, has one unit per column.
+        import h5py
+        with h5py.File(STUDY.path, "r") as f:
+            series = f["runs/run-00000/series"]
+            for name in series:
+                ds = series[name]
+                width = ds.shape[1] if ds.ndim > 1 else 1
+                parts = [u.strip() for u in wr.text(ds.attrs["unit"]).split(",")]
+                self.assertEqual(len(parts), width, name)
+            self.assertEqual(wr.text(series["tension"].attrs["unit"]), "N, N, N")
+            self.assertEqual(len(wr.text(series["u"].attrs["unit"]).split(",")), 9)
 
     def test_units_of_either_form_are_split_into_one_per_column(self):
         self.assertEqual(wr.split_units("N", 3), ["N", "N", "N"])
