@@ -15,7 +15,12 @@ bool is_key_or_under(const std::string& key, const std::string& table) {
                           key[table.size()] == '.');
 }
 
-std::string quoted(std::string_view name) { return "\"" + std::string(name) + "\""; }
+std::string quoted(std::string_view name) {
+  std::string q(1, '"');
+  q.append(name);
+  q += '"';
+  return q;
+}
 
 }  // namespace
 

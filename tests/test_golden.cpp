@@ -40,16 +40,18 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 
 // Regular expressions over keys: "/path" (object), "/path@attr" (attribute),
 // "/path#column" or "/path@attr#column" (compound column).
-// Format 2 (issue 10, physical limits): the per-trolley extents, the per-run limits verdict
-// and its text in /summary, the study's per-limit report as a root attribute. Nothing else
-// changed: the old data stay proven equal.
-const std::vector<std::string> kAllowedAdditions{R"(/summary#trolley_(min|max)_[123])",
-                                                 R"(/summary#limits(_ok)?)", R"(/@limits_report)"};
+// Empty since the golden files were regenerated for format 3 (issue 10, results: one unit per
+// column, max_tension, the elastic plant's rig_* columns, the full columns_doc). Before that
+// they were format 1 and these lists allowed format 2's additions (the trolley extents and the
+// limits verdict in /summary, /@limits_report) and the /@format change; the regeneration was
+// checked object by object to differ from the format-1 files in exactly format 2's and format
+// 3's items (the commit that regenerated them lists them). Add an entry only with its reason.
+const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {
   std::string key, golden, now;
 };
-const std::vector<ChangedValue> kChangedValues{{"/@format", "wiresim-study-1", "wiresim-study-2"}};
+const std::vector<ChangedValue> kChangedValues{};
 const std::vector<std::string> kRelaxed{};
 
 bool matches_any(const std::vector<std::string>& patterns, const std::string& key) {

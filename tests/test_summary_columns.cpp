@@ -317,10 +317,12 @@ TEST_F(IdealStudyFile, RunAndInspectTablesShowTheSweptValues) {
   EXPECT_NE(in.out.find("run-00001  adaptive          minimal13"), std::string::npos) << in.out;
 }
 
-// The elastic plant: the rig_* columns are the run's rig_* attributes, the slack and stop counts
-// are the slack and stop_arrive events of the run's event table, rig_max_tension is at least the
-// maximum of the (actual) tension series and max_tension_j equals rig_max_tension_j (the same
-// rope tension at the same instants).
+// The elastic plant (the paper's scenario on it, studies/paper_elastic.toml: both runs end early,
+// with slack, clipped commands and unrealisable commands): the rig_* columns are the run's rig_*
+// attributes, the slack and stop counts are the slack and stop_arrive events of the run's event
+// table, and max_tension_j (output samples and restarts) lies between the maximum of the actual
+// tension series and rig_max_tension_j (which also sees the located events, such as the one
+// that ended the run).
 TEST(ElasticStudyFile, RigColumnsAreTheRunsFiguresAndCountItsEvents) {
   const std::string dir = temp_dir("summary-cols-rig");
   std::ifstream in(std::string(WIRESIM_SOURCE_DIR) + "/studies/paper_elastic.toml");
@@ -400,9 +402,11 @@ TEST(ElasticStudyFile, RigColumnsAreTheRunsFiguresAndCountItsEvents) {
         series_min = std::min(series_min, ten.at(k, j));
       }
       const double rig_max = summary_column(f, "rig_max_tension_" + n)[r];
-      EXPECT_GE(rig_max, series_max) << ids[r];
+      const double max_tension = summary_column(f, "max_tension_" + n)[r];
+      EXPECT_GE(max_tension, series_max) << ids[r];
+      EXPECT_GE(rig_max, max_tension) << ids[r];  // the plant's figures also see the events
       EXPECT_LE(summary_column(f, "rig_min_tension_" + n)[r], series_min) << ids[r];
-      EXPECT_EQ(summary_column(f, "max_tension_" + n)[r], rig_max) << ids[r];
+      EXPECT_GE(summary_column(f, "rig_min_tension_" + n)[r], 0.0) << ids[r];  // ropes only pull
     }
   }
   EXPECT_GT(any_figure, 0.0) << "every slack, stop and clip figure is 0: the study tests nothing";
@@ -482,7 +486,7 @@ TEST(SweepWarnings, BodyWeightUnderThePaperLoadsIsWarnedAboutAndStillRun) {
   const Output o = cli("run " + dir + "/w.toml -o " + out + " -q");
   EXPECT_EQ(o.status, 0) << o.out << o.err;
   EXPECT_NE(o.err.find("wiresim: warning: " + dir +
-                       "/w.toml:15: the sweep of 'loads.body_weight' changes nothing: "
+                       "/w.toml:11: the sweep of 'loads.body_weight' changes nothing: "
                        "loads.model = \"paper\" does not use it (only gait, passive and material "
                        "do); every value is run, but the rows of runs that differ only in it "
                        "will be identical"),

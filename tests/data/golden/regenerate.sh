@@ -14,4 +14,10 @@ for s in paper paper_adaptive paper_robust gait_sweep verdict tune_base tune_che
   rm -f "tests/data/golden/$s.h5"
   "$bin" run "studies/$s.toml" -o "tests/data/golden/$s.h5" -q -j 2
 done
-ls -l tests/data/golden/*.h5
+# The pinned copy (tests/data/golden/bdf/NAME.toml: studies/NAME.toml with solver.method = "bdf";
+# GoldenFiles.SampledBdfPathUnchanged), run from the source root the same way.
+for s in tune_check; do
+  rm -f "tests/data/golden/bdf/$s.h5"
+  "$bin" run "tests/data/golden/bdf/$s.toml" -o "tests/data/golden/bdf/$s.h5" -q -j 2
+done
+ls -l tests/data/golden/*.h5 tests/data/golden/bdf/*.h5
