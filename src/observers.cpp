@@ -153,8 +153,7 @@ std::string parameter_units(ParameterLayout layout) {
   return out;
 }
 
-int Recorder::add(const char* name, std::string unit, const char* desc, int width,
-                  std::size_t n) {
+int Recorder::add(const char* name, std::string unit, const char* desc, int width, std::size_t n) {
   Channel c;
   c.name = name;
   c.unit = std::move(unit);
@@ -188,14 +187,14 @@ Recorder::Recorder(const Scenario& s, const ControlLaw& law, std::size_t n, bool
                "parameters used by the controller (adapted estimates, robust nominals)",
                law.n_params, n);
   if (want("u"))
-    c_u_ = add("u", repeated_unit("N", 9), "commanded tension vectors T1, T2, T3 (world frame)", 9,
-               n);
+    c_u_ =
+        add("u", repeated_unit("N", 9), "commanded tension vectors T1, T2, T3 (world frame)", 9, n);
   if (want("tension"))
     c_ten_ = add("tension", repeated_unit("N", 3),
                  "signed wire tensions (negative: the wire would push)", 3, n);
   if (want("trolley"))
-    c_lam_ = add("trolley", repeated_unit("m", 3), "trolley positions lambda_i along their rails",
-                 3, n);
+    c_lam_ =
+        add("trolley", repeated_unit("m", 3), "trolley positions lambda_i along their rails", 3, n);
   if (want("length")) c_len_ = add("length", repeated_unit("m", 3), "wire lengths", 3, n);
   if (want("sigma"))
     c_sig_ = add("sigma", repeated_unit("1", 6), "switching values (sgn, sigma_eq, sat)", 6, n);

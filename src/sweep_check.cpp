@@ -37,8 +37,8 @@ bool key_affects(const std::string& key, const Scenario& s, std::string& why) {
   if (is_key_or_under(key, "loads.cadence") || is_key_or_under(key, "loads.level") ||
       is_key_or_under(key, "loads.foot_lever")) {
     if (walking) return true;
-    why = "loads.model = " + quoted(enum_name(model)) +
-          " does not use it (only gait and passive do)";
+    why =
+        "loads.model = " + quoted(enum_name(model)) + " does not use it (only gait and passive do)";
     return false;
   }
   if (is_key_or_under(key, "controller.boundary_layer")) {
@@ -71,8 +71,8 @@ std::vector<std::string> ineffective_sweep_warnings(const Study& study) {
       if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
   std::vector<std::string> out;
   for (const std::string& key : keys) {
-    const bool drawn = std::find(study.swept_keys.begin(), study.swept_keys.end(), key) ==
-                       study.swept_keys.end();
+    const bool drawn =
+        std::find(study.swept_keys.begin(), study.swept_keys.end(), key) == study.swept_keys.end();
     int inert = 0, total = 0;
     std::set<std::string> reasons;
     for (const RunSpec& r : study.runs) {

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -235,15 +236,55 @@ TEST_F(IdealStudyFile, MaxTensionPerWireIsTheTensionSeriesMaximumAndRigColumnsAr
     }
   }
   EXPECT_GT(exact, 0) << "no run without restarts: the exact comparison never ran";
-  for (const char* name : {"rig_min_tension", "rig_max_tension", "rig_slack_time",
-                           "rig_slack_events", "rig_clipped_intervals", "rig_clipped_time",
-                           "rig_stop_time", "rig_stop_arrivals"})
+  for (const char* name :
+       {"rig_min_tension", "rig_max_tension", "rig_slack_time", "rig_slack_events",
+        "rig_clipped_intervals", "rig_clipped_time", "rig_stop_time", "rig_stop_arrivals"})
     for (int j = 1; j <= 3; ++j) {
-      const std::vector<double> col = summary_column(f, std::string(name) + "_" + std::to_string(j));
+      const std::vector<double> col =
+          summary_column(f, std::string(name) + "_" + std::to_string(j));
       ASSERT_EQ(col.size(), 4u) << name << j;
       for (double v : col) EXPECT_TRUE(std::isnan(v)) << name << j << " = " << v;
     }
   H5Fclose(f);
+}
+
+// /summary@columns_doc documents every column of the table (by name, or as NAME_1..3, solver_*,
+// or the rms_/max_/final_ pattern of the tracking metrics) and every run status.
+TEST_F(IdealStudyFile, ColumnsDocDocumentsEveryColumnAndStatus) {
+  ASSERT_EQ(run_.status, 0) << run_.out << run_.err;
+  const hid_t f = H5Fopen(out_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  const hid_t d = H5Dopen2(f, "summary", H5P_DEFAULT);
+  const std::string doc = string_attribute(d, "columns_doc");
+  const hid_t type = H5Dget_type(d);
+  std::vector<std::string> columns;
+  for (int k = 0; k < H5Tget_nmembers(type); ++k) {
+    char* name = H5Tget_member_name(type, static_cast<unsigned>(k));
+    columns.emplace_back(name);
+    H5free_memory(name);
+  }
+  H5Tclose(type);
+  H5Dclose(d);
+  H5Fclose(f);
+  ASSERT_GT(columns.size(), 80u);
+  const std::regex metric(R"((rms|max|final)_(position|attitude)(_manoeuvre)?)");
+  const std::regex per_index(R"((.+)_[123])");
+  for (const std::string& c : columns) {
+    if (c == "controller.kind" || c == "controller.layout") continue;  // "<dotted key>"
+    std::smatch m;
+    const bool documented =
+        doc.find(c) != std::string::npos ||
+        (std::regex_match(c, m, per_index) &&
+         doc.find(m[1].str() + "_1..3") != std::string::npos) ||
+        (c.rfind("solver_", 0) == 0 && doc.find("solver_*") != std::string::npos) ||
+        (std::regex_match(c, m, metric) &&
+         doc.find("rms_/max_/final_" + m[2].str()) != std::string::npos);
+    EXPECT_TRUE(documented) << "column '" << c << "' is not in columns_doc:\n" << doc;
+  }
+  for (const char* status :
+       {"ok", "solver_failure", "chattering", "pitch_guard", "invalid", "plant_limit"})
+    EXPECT_NE(doc.find(status), std::string::npos) << status;
+  EXPECT_NE(doc.find("NaN on the ideal plant"), std::string::npos) << doc;
 }
 
 // Every series carries one unit per column (format 3): u 9, tension/trolley/length 3, sigma 6,
@@ -440,7 +481,8 @@ TEST(CliCheckBrief, OneLinePerRunWithTheSweptValues) {
     if (line.rfind(last.id, 0) == 0) last_line = line;
   for (const auto& [k, v] : last.swept)
     if (k != "controller.kind" && k != "controller.sgn")
-      EXPECT_NE(last_line.find(" " + v + " "), std::string::npos) << k << "=" << v << ": " << last_line;
+      EXPECT_NE(last_line.find(" " + v + " "), std::string::npos)
+          << k << "=" << v << ": " << last_line;
 
   const Output full = cli("check --full " + study);
   EXPECT_EQ(full.status, 0);
@@ -449,7 +491,8 @@ TEST(CliCheckBrief, OneLinePerRunWithTheSweptValues) {
   const Output paper = cli(std::string("check ") + WIRESIM_SOURCE_DIR + "/studies/paper.toml");
   EXPECT_EQ(paper.status, 0);
   EXPECT_NE(paper.out.find("verdict: FEASIBLE"), std::string::npos) << paper.out;
-  const Output brief = cli(std::string("check --brief ") + WIRESIM_SOURCE_DIR + "/studies/paper.toml");
+  const Output brief =
+      cli(std::string("check --brief ") + WIRESIM_SOURCE_DIR + "/studies/paper.toml");
   EXPECT_EQ(brief.status, 0);
   EXPECT_NE(brief.out.find("run-00001  robust/filippov"), std::string::npos) << brief.out;
   EXPECT_EQ(cli("check --brief --full " + study).status, 2);
@@ -524,8 +567,9 @@ TEST(SweepWarnings, BoundaryLayerAndSampleRateAndPartlyInertSweeps) {
   auto warnings = [&](const std::string& body) {
     return ineffective_sweep_warnings(load_study_text(head + body, "x.toml"));
   };
-  auto w = warnings("sgn = \"filippov\"\n[[sweep]]\nkey = \"controller.boundary_layer\"\n"
-                    "values = [0.01, 0.02]\n");
+  auto w = warnings(
+      "sgn = \"filippov\"\n[[sweep]]\nkey = \"controller.boundary_layer\"\n"
+      "values = [0.01, 0.02]\n");
   ASSERT_EQ(w.size(), 1u);
   EXPECT_NE(w[0].find("the sweep of 'controller.boundary_layer' changes nothing: controller.sgn "
                       "= \"filippov\" does not use it (only sgn = \"boundary_layer\" does)"),
@@ -534,8 +578,9 @@ TEST(SweepWarnings, BoundaryLayerAndSampleRateAndPartlyInertSweeps) {
   EXPECT_TRUE(warnings("sgn = \"boundary_layer\"\n[[sweep]]\nkey = \"controller.boundary_layer\"\n"
                        "values = [0.01, 0.02]\n")
                   .empty());
-  w = warnings("sgn = \"boundary_layer\"\n[[sweep]]\nkey = \"controller.sample_rate\"\n"
-               "values = [500.0, 1000.0]\n");
+  w = warnings(
+      "sgn = \"boundary_layer\"\n[[sweep]]\nkey = \"controller.sample_rate\"\n"
+      "values = [500.0, 1000.0]\n");
   ASSERT_EQ(w.size(), 1u);
   EXPECT_NE(w[0].find("'controller.sample_rate' changes nothing: controller.sgn = "
                       "\"boundary_layer\" does not use it (only sgn = \"sampled\" does)"),
@@ -545,8 +590,9 @@ TEST(SweepWarnings, BoundaryLayerAndSampleRateAndPartlyInertSweeps) {
                        "values = [500.0, 1000.0]\n")
                   .empty());
   // The weight under two load models: inert in the paper half.
-  w = warnings("[[sweep]]\nkey = \"loads.model\"\nvalues = [\"paper\", \"gait\"]\n[[sweep]]\n"
-               "key = \"loads.body_weight\"\nvalues = [800.0, 1200.0]\n");
+  w = warnings(
+      "[[sweep]]\nkey = \"loads.model\"\nvalues = [\"paper\", \"gait\"]\n[[sweep]]\n"
+      "key = \"loads.body_weight\"\nvalues = [800.0, 1200.0]\n");
   ASSERT_EQ(w.size(), 1u);
   EXPECT_NE(w[0].find("'loads.body_weight' changes nothing in 2 of 4 runs: loads.model = "
                       "\"paper\" does not use it"),

@@ -11,12 +11,13 @@
 
 namespace wiresim {
 
-/// Whether `key` (a dotted study key, e.g. "loads.body_weight", "controller.boundary_layer.position")
-/// has an effect on scenario `s`. false, with `why` set to the setting that makes it inert
+/// Whether `key` (a dotted study key, e.g. "loads.body_weight",
+/// "controller.boundary_layer.position") has an effect on scenario `s`. false, with `why` set to
+/// the setting that makes it inert
 /// (`loads.model = "paper"`), for:
-///   loads.body_weight                                 unless loads.model is gait, passive or material;
-///   loads.cadence, loads.level, loads.foot_lever      unless loads.model is gait or passive;
-///   controller.boundary_layer[.position|.attitude]    unless controller.kind = robust and
+///   loads.body_weight                                 unless loads.model is gait, passive or
+///   material; loads.cadence, loads.level, loads.foot_lever      unless loads.model is gait or
+///   passive; controller.boundary_layer[.position|.attitude]    unless controller.kind = robust and
 ///                                                     controller.sgn = boundary_layer;
 ///   controller.sample_rate                            unless controller.sgn = sampled.
 /// Every other key is taken to have an effect.

@@ -214,15 +214,17 @@ int cmd_check(const std::string& path, CheckMode mode) {
     bodies.insert(c.text.substr(c.text.find('\n') + 1));
     checked.push_back(std::move(c));
   }
-  const bool brief = mode == CheckMode::brief || (mode == CheckMode::automatic && bodies.size() > 1);
+  const bool brief =
+      mode == CheckMode::brief || (mode == CheckMode::automatic && bodies.size() > 1);
   bool all_feasible = true;
   if (brief) {
     std::vector<const SweptValues*> sw;
     for (const Checked& c : checked) sw.push_back(&c.run->swept);
     const SweptColumns cols = swept_columns(sw);
-    std::printf("feasibility of study '%s', one line per run: feedforward with the true parameters "
-                "on a 1 ms grid\n",
-                study.name.c_str());
+    std::printf(
+        "feasibility of study '%s', one line per run: feedforward with the true parameters "
+        "on a 1 ms grid\n",
+        study.name.c_str());
     std::printf("%-10s %-17s %s%10s %4s %10s %4s %9s  %s\n", "run", "controller",
                 swept_header(cols, false).c_str(), "min t[N]", "wire", "max t[N]", "wire",
                 "cond(B)", "verdict");
@@ -303,18 +305,18 @@ void print_summary_table(const std::vector<RunSummary>& runs,
               "controller", swept_header(swept, false).c_str(), "status", "rms|e_x|", "max|e_x|",
               "rms|e_th|", "max|e_th|", "min t[N]", "events", "slide[s]", "steps", "rhs",
               "wall[ms]");
-  std::printf("%-10s %-17s %s%-13s %10s %10s %10s %10s\n", "", "", swept_header(swept, true).c_str(),
-              "", "m", "m", "rad", "rad");
+  std::printf("%-10s %-17s %s%-13s %10s %10s %10s %10s\n", "", "",
+              swept_header(swept, true).c_str(), "", "m", "m", "rad", "rad");
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunSummary& s = runs[i];
     double slide = 0.0;
     for (double v : s.sliding_time) slide += v;
-    std::printf("%-10s %-17s %s%-13s %10.3e %10.3e %10.3e %10.3e %9.2f %6ld %8.2f %7ld %8ld %8.1f\n",
-                s.id.c_str(), labels[i].c_str(), swept_cells(swept, i).c_str(), to_string(s.status),
-                s.metrics.rms_position,
-                s.metrics.max_position, s.metrics.rms_attitude, s.metrics.max_attitude,
-                s.assumptions.min_tension, s.stats.events, slide, s.stats.steps, s.stats.rhs_evals,
-                s.wall_time * 1e3);
+    std::printf(
+        "%-10s %-17s %s%-13s %10.3e %10.3e %10.3e %10.3e %9.2f %6ld %8.2f %7ld %8ld %8.1f\n",
+        s.id.c_str(), labels[i].c_str(), swept_cells(swept, i).c_str(), to_string(s.status),
+        s.metrics.rms_position, s.metrics.max_position, s.metrics.rms_attitude,
+        s.metrics.max_attitude, s.assumptions.min_tension, s.stats.events, slide, s.stats.steps,
+        s.stats.rhs_evals, s.wall_time * 1e3);
   }
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunSummary& s = runs[i];
