@@ -118,6 +118,7 @@ PER_INDEX_UNITS = {
     "rig_slack_events": "count",
     "rig_clipped_intervals": "count",
     "rig_clipped_time": "s",
+    "rig_unrealisable_intervals": "count",
     "rig_stop_time": "s",
     "rig_stop_arrivals": "count",
 }

@@ -303,6 +303,9 @@ void ElasticPlant::observe(const PlantArgs<ElasticPlant>& a, Observation, Report
     const bool clipped = commands(a)[i].clipped;
     if (clipped && (!r.started || !r.last_clipped[i])) ++r.clipped_intervals[i];
     r.last_clipped[i] = clipped;
+    const bool unrealisable = a.modes->unrealisable[i];
+    if (unrealisable && (!r.started || !r.last_unrealisable[i])) ++r.unrealisable_intervals[i];
+    r.last_unrealisable[i] = unrealisable;
   }
   r.last_modes = a.modes->plant;
   r.last_t = a.t;
@@ -321,6 +324,7 @@ void ElasticPlant::finish(const Report& r, RunSummary& sum) const {
     g.arrivals[i] = r.arrivals[i];
     g.clipped_intervals[i] = r.clipped_intervals[i];
     g.clipped_time[i] = r.clipped_time(i);
+    g.unrealisable_intervals[i] = r.unrealisable_intervals[i];
   }
 }
 

@@ -17,10 +17,42 @@ std::string fmt(const char* f, double v) {
 
 bool recorded(double v) { return std::isfinite(v) && std::abs(v) < 1e299; }
 
+// The elastic plant's items measure time (s) or count intervals: "for 0.12 s", "3 times".
+bool timed(const LimitViolation& v) { return v.unit == "s"; }
+bool counted(const LimitViolation& v) { return v.unit == "times"; }
+
+std::string amount_text(const LimitViolation& v, double amount) {
+  if (counted(v)) return fmt("%.0f", amount) + " times";
+  return (v.limit == "wire_push" ? fmt("%.0f", amount) : timed(v) ? fmt("%.3g", amount)
+                                                                  : fmt("%.2f", amount)) +
+         " " + v.unit;
+}
+
 std::string describe(const LimitViolation& v) {
   if (v.limit == "wire_push")
     return "wire " + std::to_string(v.index + 1) + " pushes " + fmt("%.0f", -v.amount) + " N";
-  return v.what + " by " + fmt("%.2f", v.amount) + " " + v.unit;
+  return v.what + (timed(v) ? " for " : counted(v) ? " " : " by ") + amount_text(v, v.amount);
+}
+
+// The elastic plant (MODEL.md §10): its wires cannot push and its trolleys stay inside their
+// travel by construction, so the ideal plant's items do not arise; what a rig meets instead is
+// a wire going slack, a trolley at its rail end, a tension command clipped to t_floor and a
+// command the drive cannot realise (T_i along its rail, or lambda_i* beyond the travel).
+void elastic_limits(const RigSummary& g, LimitsVerdict& v) {
+  for (int i = 0; i < 3; ++i) {
+    const std::string wire = "wire " + std::to_string(i + 1);
+    const std::string trolley = "trolley " + std::to_string(i + 1);
+    if (g.slack_events[i] > 0 || g.slack_time[i] > 0.0)
+      v.violations.push_back({"slack", i, g.slack_time[i], wire + " slack", "s"});
+    if (g.arrivals[i] > 0 || g.stop_time[i] > 0.0)
+      v.violations.push_back({"stop", i, g.stop_time[i], trolley + " at its rail end", "s"});
+    if (g.clipped_intervals[i] > 0 || g.clipped_time[i] > 0.0)
+      v.violations.push_back(
+          {"clipped", i, g.clipped_time[i], wire + "'s tension command clipped", "s"});
+    if (g.unrealisable_intervals[i] > 0)
+      v.violations.push_back({"unrealisable", i, double(g.unrealisable_intervals[i]),
+                              wire + "'s command unrealisable", "times"});
+  }
 }
 
 }  // namespace
@@ -35,6 +67,10 @@ std::string LimitsVerdict::text() const {
 
 LimitsVerdict physical_limits(const Geometry& geometry, const RunSummary& summary) {
   LimitsVerdict v;
+  if (summary.rig.present) {
+    elastic_limits(summary.rig, v);
+    return v;
+  }
   const Assumptions& a = summary.assumptions;
   // Wires only pull (MODEL.md §4): the minimum signed commanded tension.
   if (recorded(a.min_tension) && a.min_tension < 0.0)
@@ -51,7 +87,6 @@ LimitsVerdict physical_limits(const Geometry& geometry, const RunSummary& summar
       v.violations.push_back(
           {"trolley_min", i, r.travel_min - a.trolley_min(i), t + " below λmin", "m"});
   }
-  // The elastic plant's items (issue 9) go here.
   return v;
 }
 
@@ -77,10 +112,10 @@ std::vector<std::string> limits_report(const std::vector<std::string>& ids,
     }
   std::vector<std::string> lines;
   for (const auto& [key, it] : items) {
-    const std::string amount =
-        it.limit == "wire_push" ? fmt("%.0f", it.worst) : fmt("%.2f", it.worst);
+    LimitViolation like{it.limit, 0, it.worst, it.what, it.unit};
+    const char* join = timed(like) ? " for up to " : counted(like) ? " up to " : " by up to ";
     lines.push_back(std::to_string(it.runs) + "/" + std::to_string(total) + " runs: " + it.what +
-                    " by up to " + amount + " " + it.unit + " (worst " + it.worst_run + ")");
+                    join + amount_text(like, it.worst) + " (worst " + it.worst_run + ")");
   }
   return lines;
 }

@@ -759,7 +759,8 @@ void write_run_attributes(const Io& io, hid_t run, const RunSpec& spec, const Ru
       return std::array<double, 3>{double(c[0]), double(c[1]), double(c[2])};
     };
     const auto slack_events = counts(g.slack_events), arrivals = counts(g.arrivals),
-               clipped = counts(g.clipped_intervals);
+               clipped = counts(g.clipped_intervals),
+               unrealisable = counts(g.unrealisable_intervals);
     attr_doubles(io, run, "rig_min_tension", g.min_tension.data(), {3});
     attr_doubles(io, run, "rig_max_tension", g.max_tension.data(), {3});
     attr_doubles(io, run, "rig_slack_time", g.slack_time.data(), {3});
@@ -768,6 +769,7 @@ void write_run_attributes(const Io& io, hid_t run, const RunSpec& spec, const Ru
     attr_doubles(io, run, "rig_stop_arrivals", arrivals.data(), {3});
     attr_doubles(io, run, "rig_clipped_intervals", clipped.data(), {3});
     attr_doubles(io, run, "rig_clipped_time", g.clipped_time.data(), {3});
+    attr_doubles(io, run, "rig_unrealisable_intervals", unrealisable.data(), {3});
   }
 }
 
@@ -871,6 +873,11 @@ RunRecord read_run_group(const Io& io, hid_t file, hid_t runs, const std::string
     counts("rig_stop_arrivals", g.arrivals);
     counts("rig_clipped_intervals", g.clipped_intervals);
     reals("rig_clipped_time", g.clipped_time);
+    // since format 4; a run file of format 3 has none (0 intervals are not claimed: -1)
+    if (has_attribute(io, run, "rig_unrealisable_intervals"))
+      counts("rig_unrealisable_intervals", g.unrealisable_intervals);
+    else
+      g.unrealisable_intervals = {-1, -1, -1};
   }
   if (with_events) r.events = read_events(io, run);
 
@@ -1034,7 +1041,9 @@ constexpr const char* kColumnsDoc =
     "rig_slack_time_1..3: s slack; rig_slack_events_1..3: taut-to-slack transitions (count); "
     "rig_clipped_intervals_1..3: intervals with the tension command held at t_floor (count); "
     "rig_clipped_time_1..3: s; rig_stop_time_1..3: s trolley 1-3 spent at a rail end; "
-    "rig_stop_arrivals_1..3: its arrivals there (count). Counts are float64.";
+    "rig_stop_arrivals_1..3: its arrivals there (count); rig_unrealisable_intervals_1..3: "
+    "intervals with wire 1-3's command unrealisable (T_i along its rail or lambda_i* beyond the "
+    "travel; count). Counts are float64.";
 
 /// The elastic plant's per-wire and per-trolley figures (RigSummary) as /summary columns
 /// NAME_1..3, in the order of the run attributes.
@@ -1052,6 +1061,8 @@ constexpr RigField kRigFields[] = {
     {"rig_clipped_time", [](const RigSummary& g, int i) { return g.clipped_time[i]; }},
     {"rig_stop_time", [](const RigSummary& g, int i) { return g.stop_time[i]; }},
     {"rig_stop_arrivals", [](const RigSummary& g, int i) { return double(g.arrivals[i]); }},
+    {"rig_unrealisable_intervals",
+     [](const RigSummary& g, int i) { return double(g.unrealisable_intervals[i]); }},
 };
 
 void write_summary(const Io& io, hid_t file, const std::vector<std::string>& swept_keys,

@@ -15,6 +15,7 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/limits.hpp"
 #include "wiresim/results_file.hpp"
+#include "wiresim/simulation.hpp"
 
 namespace {
 
@@ -90,6 +91,77 @@ TEST(Limits, StudyReportCountsRunsAndNamesTheWorst) {
   ASSERT_EQ(lines.size(), 2u);
   EXPECT_EQ(lines[0], "3/6 runs: trolley 3 beyond λmax by up to 0.99 m (worst run-00002)");
   EXPECT_EQ(lines[1], "1/6 runs: wire 1 pushes by up to 80 N (worst run-00003)");
+}
+
+TEST(Limits, ElasticPlantVerdictCountsSlackStopsClippedAndUnrealisableCommands) {
+  const wiresim::Geometry g = rails();
+  wiresim::RunSummary s = on_rails("run-00000");
+  s.rig.present = true;
+  // the ideal plant's items do not apply on the elastic plant (it cannot push or leave the
+  // travel): a negative commanded tension there is a clipped command
+  s.assumptions.min_tension = -40.0;
+  EXPECT_TRUE(wiresim::physical_limits(g, s).ok()) << wiresim::physical_limits(g, s).text();
+  s.rig.slack_events[1] = 2;
+  s.rig.slack_time[1] = 0.125;
+  s.rig.arrivals[0] = 1;
+  s.rig.stop_time[0] = 0.5;
+  s.rig.clipped_intervals[2] = 1;
+  s.rig.clipped_time[2] = 0.02;
+  s.rig.unrealisable_intervals[2] = 3;
+  const wiresim::LimitsVerdict v = wiresim::physical_limits(g, s);
+  ASSERT_EQ(v.violations.size(), 4u);
+  EXPECT_EQ(v.text(),
+            "limits: violated (trolley 1 at its rail end for 0.5 s; wire 2 slack for 0.125 s; "
+            "wire 3's tension command clipped for 0.02 s; wire 3's command unrealisable 3 "
+            "times)");
+  // format-3 files recorded no unrealisable intervals (-1): not a violation
+  s.rig.unrealisable_intervals[2] = -1;
+  EXPECT_EQ(wiresim::physical_limits(g, s).violations.size(), 3u);
+
+  const auto lines = wiresim::limits_report({"run-00000"}, {v}, 4);
+  ASSERT_EQ(lines.size(), 4u);
+  EXPECT_EQ(lines[0], "1/4 runs: wire 3's tension command clipped for up to 0.02 s (worst run-00000)");
+  EXPECT_EQ(lines[1], "1/4 runs: wire 2 slack for up to 0.125 s (worst run-00000)");
+  EXPECT_EQ(lines[2], "1/4 runs: trolley 1 at its rail end for up to 0.5 s (worst run-00000)");
+  EXPECT_EQ(lines[3], "1/4 runs: wire 3's command unrealisable up to 3 times (worst run-00000)");
+}
+
+// On the engine: the robust law sampled at 1 kHz on the §11 rig goes slack within 30 ms and its
+// commands turn unrealisable (docs/model.md); the verdict says so with the run's own figures,
+// and the rig's continuous adaptive run breaks nothing.
+TEST(Limits, ElasticRunsVerdictIsWhatTheRigDid) {
+  const wiresim::Scenario ok = wiresim::rig_scenario(wiresim::ControllerKind::adaptive,
+                                                     wiresim::SwitchRealisation::boundary_layer);
+  const wiresim::RunResult good = wiresim::simulate(ok);
+  EXPECT_TRUE(wiresim::physical_limits(ok.geometry, good.summary).ok())
+      << wiresim::physical_limits(ok.geometry, good.summary).text();
+
+  wiresim::Scenario bad =
+      wiresim::rig_scenario(wiresim::ControllerKind::robust, wiresim::SwitchRealisation::sampled);
+  bad.controller.sample_rate = 1000.0;
+  bad.solver.horizon = 1.0;
+  const wiresim::RunResult r = wiresim::simulate(bad);
+  const wiresim::LimitsVerdict v = wiresim::physical_limits(bad.geometry, r.summary);
+  int slack = 0, unrealisable = 0, unrealisable_events = 0;
+  for (const wiresim::LimitViolation& x : v.violations) {
+    if (x.limit == "slack") {
+      ++slack;
+      EXPECT_EQ(x.amount, r.summary.rig.slack_time[x.index]);
+      EXPECT_GT(r.summary.rig.slack_events[x.index], 0);
+    }
+    if (x.limit == "unrealisable") ++unrealisable;
+  }
+  for (const wiresim::Event& e : r.summary.events)
+    unrealisable_events += e.kind == wiresim::EventKind::unrealisable ? 1 : 0;
+  EXPECT_GT(slack, 0) << v.text();
+  EXPECT_GT(unrealisable_events, 0);
+  EXPECT_GT(unrealisable, 0) << v.text();
+  int intervals = 0;
+  for (int i = 0; i < 3; ++i) intervals += r.summary.rig.unrealisable_intervals[i];
+  // every unrealisable event opens an interval; an interval seen at an observation without its
+  // event can only be one that opened at t = 0
+  EXPECT_GE(intervals, 1);
+  EXPECT_LE(intervals, unrealisable_events + 3);
 }
 
 namespace {

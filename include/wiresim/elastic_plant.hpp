@@ -73,10 +73,10 @@ class ElasticPlant {
   struct Report {
     Vec3 min_tension = Vec3::Constant(1e300), max_tension = Vec3::Constant(-1e300);
     Vec3 slack_time = Vec3::Zero(), stop_time = Vec3::Zero(), clipped_time = Vec3::Zero();
-    std::array<int, 3> slack_events{}, arrivals{}, clipped_intervals{}, unrealisable_events{};
+    std::array<int, 3> slack_events{}, arrivals{}, clipped_intervals{}, unrealisable_intervals{};
     double last_t = 0.0;
     ElasticModes last_modes;
-    std::array<bool, 3> last_clipped{};
+    std::array<bool, 3> last_clipped{}, last_unrealisable{};
     bool started = false;
   };
 

@@ -114,6 +114,9 @@ struct RigSummary {
   std::array<int, 3> arrivals{};
   std::array<int, 3> clipped_intervals{};  ///< tension command held at t_floor: entries
   std::array<double, 3> clipped_time{};    ///< and total time, s
+  /// intervals with wire i's command unrealisable (T_i along its rail or lambda_i* beyond the
+  /// travel, MODEL.md §10): entries into the `unrealisable` mode seen at observations
+  std::array<int, 3> unrealisable_intervals{};
 };
 
 struct RunSummary {
