@@ -1,7 +1,14 @@
 #include "wiresim/loads.hpp"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <fstream>
 #include <numbers>
 #include <sstream>
@@ -210,9 +217,46 @@ Load::Envelope Load::envelope() const {
   return e;
 }
 
+std::string read_input_file(const std::string& path, std::size_t max_bytes) {
+  // O_NONBLOCK: opening a FIFO without a writer must not block; fstat() then refuses it.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(path + ": cannot open: " + std::strerror(errno));
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0)
+    throw std::runtime_error(path + ": cannot stat: " + std::strerror(errno));
+  if (!S_ISREG(st.st_mode)) {
+    const char* kind = S_ISFIFO(st.st_mode)   ? "a FIFO"
+                       : S_ISCHR(st.st_mode)  ? "a character device"
+                       : S_ISBLK(st.st_mode)  ? "a block device"
+                       : S_ISDIR(st.st_mode)  ? "a directory"
+                       : S_ISSOCK(st.st_mode) ? "a socket"
+                                              : "not a plain file";
+    throw std::runtime_error(path + ": is not a regular file (it is " + std::string(kind) + ")");
+  }
+  const auto too_large = [&] {
+    return std::runtime_error(path + ": is larger than the limit of " + std::to_string(max_bytes) +
+                              " bytes");
+  };
+  if (static_cast<std::uintmax_t>(st.st_size) > max_bytes) throw too_large();
+  std::string text;
+  char buf[65536];
+  for (;;) {
+    const ssize_t n = ::read(fd, buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) throw std::runtime_error(path + ": cannot read: " + std::strerror(errno));
+    if (n == 0) break;
+    if (text.size() + static_cast<std::size_t>(n) > max_bytes) throw too_large();
+    text.append(buf, static_cast<std::size_t>(n));
+  }
+  return text;
+}
+
 std::vector<LoadSample> read_load_table(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open load table");
+  std::istringstream in(read_input_file(path, kMaxLoadTableBytes));
   std::vector<LoadSample> out;
   std::string line;
   int lineno = 0;

@@ -88,6 +88,8 @@ const char* to_string(RunStatus status) {
       return "invalid";
     case RunStatus::plant_limit:
       return "plant_limit";
+    case RunStatus::non_finite:
+      return "non_finite";
   }
   return "unknown";
 }
@@ -108,8 +110,9 @@ std::mutex& hdf5_mutex() {
 }
 
 RunStatus parse_status(const std::string& text, const std::string& file) {
-  for (RunStatus s : {RunStatus::ok, RunStatus::solver_failure, RunStatus::chattering,
-                      RunStatus::pitch_guard, RunStatus::invalid, RunStatus::plant_limit})
+  for (RunStatus s :
+       {RunStatus::ok, RunStatus::solver_failure, RunStatus::chattering, RunStatus::pitch_guard,
+        RunStatus::invalid, RunStatus::plant_limit, RunStatus::non_finite})
     if (text == to_string(s)) return s;
   throw std::runtime_error("results file '" + file + "': unknown run status '" + text + "'");
 }

@@ -35,6 +35,7 @@
 
 #include "wiresim/enum_names.hpp"
 #include "wiresim/fields.hpp"
+#include "wiresim/loads.hpp"
 
 namespace wiresim {
 
@@ -74,8 +75,21 @@ constexpr const char* kEmbeddedPath = "<embedded default>";
 constexpr std::size_t kMaxRuns = 100000;  // a larger Cartesian product is almost surely a typo
 constexpr int kMaxIncludeDepth = 16;
 constexpr double kMetricGrid = 1e-3;     // s: metrics are evaluated on a 1 ms grid (MODEL.md)
-constexpr double kUnitTolerance = 1e-6;  // | |s_i| - 1 | allowed for a rail direction
+constexpr double kUnitTolerance = 1e-5;  // | |s_i| - 1 | accepted (and normalised) for a direction
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.14159265358979323846;
+// solver.horizon and output.interval are at most 1e12 s: the 1 ms grid index (horizon / 1 ms)
+// then stays an exact integer in a double and in a long (issue 10, defect 6: an interval of 9e15 s
+// overflowed std::lround and silently gave a 1 ms grid).
+constexpr double kMaxHorizon = 1e12;
+// The stored series of one run may take at most this much memory (issue 10, defect 4:
+// horizon = 2147483647 ended in std::bad_alloc). Several runs are in memory at once (-j).
+constexpr double kGiB = 1024.0 * 1024.0 * 1024.0;
+constexpr double kMaxSeriesBytes = 1.0 * kGiB;
+// An unknown key is compared (nearest-key search) and echoed by its start only (issue 10,
+// defect 4: a 1 MB key took 111 s and was echoed whole).
+constexpr std::size_t kMaxComparedKey = 256;
+constexpr std::size_t kMaxShownKey = 80;
 
 // ---------------------------------------------------------------------------------------------
 // Small text and path helpers
@@ -93,6 +107,14 @@ std::string float_text(double v) {
   std::string s = num(v);
   if (std::isfinite(v) && s.find_first_of(".e") == std::string::npos) s += ".0";
   return s;
+}
+
+/// A key or name as a message shows it: at most kMaxShownKey bytes, then "... (N bytes)".
+std::string shown(std::string_view text) {
+  if (text.size() <= kMaxShownKey) return std::string(text);
+  std::size_t cut = kMaxShownKey;
+  while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0u) == 0x80u) --cut;  // UTF-8
+  return std::string(text.substr(0, cut)) + "... (" + std::to_string(text.size()) + " bytes)";
 }
 
 std::string join(std::string_view parent, std::string_view key) {
@@ -146,7 +168,10 @@ std::string plural(std::size_t n, std::string_view one, std::string_view many) {
 }
 
 /// Optimal-string-alignment edit distance (Levenshtein plus adjacent transpositions).
+/// Both strings are compared by their first kMaxComparedKey bytes (the work is bounded).
 std::size_t edit_distance(std::string_view a, std::string_view b) {
+  a = a.substr(0, kMaxComparedKey);
+  b = b.substr(0, kMaxComparedKey);
   const std::size_t n = a.size(), m = b.size();
   std::vector<std::vector<std::size_t>> d(n + 1, std::vector<std::size_t>(m + 1));
   for (std::size_t i = 0; i <= n; ++i) d[i][0] = i;
@@ -162,14 +187,24 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
   return d[n][m];
 }
 
-std::optional<std::string> read_text_file(const fs::path& path) {
-  std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) return std::nullopt;
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return std::nullopt;
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
+/// The largest study, include or rail file read (bytes): valid studies are a few kB; the
+/// limit bounds the memory of the parse (issue 10, defect 4).
+constexpr std::size_t kMaxStudyBytes = 16u << 20;
+
+/// A study, include or rail file's text (a regular file, at most kMaxStudyBytes; loads.hpp's
+/// read_input_file), or the reason it cannot be read.
+std::optional<std::string> read_text_file(const fs::path& path, std::string* why = nullptr) {
+  try {
+    return read_input_file(path.string(), kMaxStudyBytes);
+  } catch (const std::exception& e) {
+    if (why) {
+      // read_input_file says "PATH: reason"; the caller names the path itself.
+      const std::string what = e.what();
+      const std::string prefix = path.string() + ": ";
+      *why = what.rfind(prefix, 0) == 0 ? what.substr(prefix.size()) : what;
+    }
+    return std::nullopt;
+  }
 }
 
 std::string_view type_name(const toml::node& n) {
@@ -296,11 +331,16 @@ class Locator {
 
   /// Throws "FILE:LINE:COL: key 'key': what", located at `path`.
   [[noreturn]] void fail(std::string_view key, std::string_view path, std::string what) const {
+    throw error(key, path, std::move(what));
+  }
+
+  /// The StudyError fail() throws (a warning is its text).
+  StudyError error(std::string_view key, std::string_view path, std::string what) const {
     const Place place = at(path);
     if (place.note) what += " (" + *place.note + ")";
     const int line = place.region ? static_cast<int>(place.region->begin.line) : 0;
     const int column = place.region ? static_cast<int>(place.region->begin.column) : 0;
-    throw StudyError(file_of(place), line, column, std::string(key), what);
+    return StudyError(file_of(place), line, column, shown(key), what);
   }
 
   /// A file name given at `path`, relative to the directory of the file that holds `path`.
@@ -326,6 +366,13 @@ class Locator {
 struct Context {
   std::map<std::string, Geometry> rail_files;
   std::map<std::string, std::vector<LoadSample>> load_tables;
+  std::vector<std::string> warnings;  ///< "FILE:LINE:COL: key 'k': what", each once
+
+  void warn(const Locator& loc, std::string_view key, std::string_view path, std::string what) {
+    std::string text = loc.error(key, path, std::move(what)).what();
+    if (std::find(warnings.begin(), warnings.end(), text) == warnings.end())
+      warnings.push_back(std::move(text));
+  }
 };
 
 /// A node being read: the key named in messages and the path that locates it.
@@ -481,12 +528,26 @@ std::pair<double, double> read_interval(const toml::node& n, const Cursor& c) {
   return {v[0], v[1]};
 }
 
+/// A direction: within kUnitTolerance of unit length it is accepted and normalised (five-digit
+/// directions such as [0.70711, 0.70711, 0] pass); beyond, the message gives the normalised
+/// vector to copy (issue 10).
 Vec3 read_unit_vector(const toml::node& n, const Cursor& c) {
   const Vec3 v = read_vector<3>(n, c, kAnyNumber);
   const double norm = v.norm();
-  if (!(std::abs(norm - 1.0) <= kUnitTolerance))
-    c.fail("not a unit vector (|s| = " + num(norm) + ")");
-  return v;  // used as given (within 1e-6 of unit length)
+  if (!(std::abs(norm - 1.0) <= kUnitTolerance)) {
+    std::string what =
+        "not a unit vector (|s| = " + num(norm) + ", more than " + num(kUnitTolerance) + " from 1)";
+    if (norm > 0.0 && std::isfinite(norm)) {
+      const Vec3 u = v / norm;
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "[%.9g, %.9g, %.9g]", u[0], u[1], u[2]);
+      what += "; normalised it is " + std::string(buf);
+    }
+    c.fail(what);
+  }
+  // Spelled to full precision (|s| = 1 to about 1e-12): used exactly as written, so that
+  // files written before the normalisation give the same runs bit for bit.
+  return std::abs(norm - 1.0) > 1e-12 ? Vec3(v / norm) : v;
 }
 
 /// J0: its diagonal [3] (entries > 0), or a 3x3 array of arrays, symmetric positive definite.
@@ -884,7 +945,7 @@ void apply_load_table(const toml::node& n, const Cursor& c, Scenario& s) {
 }
 
 void apply_output_interval(const toml::node& n, const Cursor& c, Scenario& s) {
-  const double v = checked(read_real(n, c), kPositive, c);
+  const double v = checked(read_real(n, c), Bound{0.0, kMaxHorizon, true, false}, c);
   const double steps = v / kMetricGrid;
   const double k = std::round(steps);
   if (k < 1.0 || std::abs(steps - k) > 1e-9 * k)
@@ -983,7 +1044,7 @@ const std::vector<Field>& schema() {
           .says("rail origin r_i0 (world frame)"),
       part("geometry.rail.direction", Shape::vector, false)
           .typed("[3 numbers]")
-          .admits("unit vector (within 1e-6)")
+          .admits("unit vector (within 1e-5 of unit length; normalised)")
           .says("rail direction s_i"),
       part("geometry.rail.travel", Shape::vector, false)
           .typed("[2 numbers]")
@@ -1256,13 +1317,16 @@ const std::vector<Field>& schema() {
       table("solver"),
       choice("solver.method", WIRESIM_MEMBER(solver.method))
           .records("solver/method")
-          .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk (ARKODE)"),
+          .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk "
+                "(ARKODE)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
       real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
-      real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon))
+      // At least one step of the 1 ms metric grid (issue 10: duration = horizon = 1e-6 ran "ok"
+      // with t_end = 0); at most kMaxHorizon (the grid index stays exact).
+      real("solver.horizon", Bound{kMetricGrid, kMaxHorizon}, WIRESIM_MEMBER(solver.horizon))
           .in("s")
           .records("solver/horizon")
-          .admits("> 0 and >= reference.duration"),
+          .admits("in [0.001, 1e12], >= reference.duration, stored series <= 1 GiB"),
       integer("solver.max_steps", 1, WIRESIM_MEMBER(solver.max_steps)).records("solver/max_steps"),
       real("solver.max_step", kNonNegative, WIRESIM_MEMBER(solver.max_step))
           .in("s")
@@ -1287,7 +1351,7 @@ const std::vector<Field>& schema() {
              value_of(WIRESIM_MEMBER(output.interval)))
           .in("s")
           .records("output/interval")
-          .admits("a positive multiple of 0.001, <= solver.horizon")
+          .admits("a positive multiple of 0.001, <= solver.horizon (<= 1e12)")
           .says("stored time-series grid (sweeps: 0.02 unless set)"),
       custom("output.channels", Shape::texts, apply_output_channels, output_channels_value)
           .admits(
@@ -1484,12 +1548,13 @@ void check_keys(const toml::table& t, const std::string& at, const Locator& loc)
     rest += "." + first->first;
     n = first->second;
   }
-  const std::string key = join(u.parent, u.segment) + rest;
+  const std::string full_key = join(u.parent, u.segment) + rest;
+  const std::string key = shown(full_key);  // a 1 MB key is named by its start
   std::string hint = suggestion(u.parent, schema_name(u.parent), u.segment, rest,
                                 [](const Field&) { return true; });
   // A key put in the wrong table (issue 10: '[gait] level'): its name is a key of another
   // table. Suggest that key, and name every table that has a key of this name.
-  const std::string_view leaf = leaf_of(key);
+  const std::string_view leaf = leaf_of(full_key);
   std::string tables;
   std::string first;
   for (const Field& f : schema())
@@ -1498,7 +1563,7 @@ void check_keys(const toml::table& t, const std::string& at, const Locator& loc)
       tables += (tables.empty() ? "[" : ", [") + parent_of(f.key) + "]";
     }
   std::string where;
-  if (!first.empty() && schema_name(key) != first) {
+  if (!first.empty() && schema_name(full_key) != first) {
     if (leaf_of(hint) != leaf) hint = first;
     where = " ('" + std::string(leaf) + "' is a key of " + tables + ")";
   }
@@ -1544,11 +1609,38 @@ void merge(toml::table& dst, toml::table& src, const std::string& at, const Loca
   }
 }
 
+/// Refuses an array longer than the run limit anywhere in a freshly parsed document, before
+/// anything is built from it (issue 10, defect 4: a 10^7-element `values` list took 5 GB before
+/// the 100,000-run limit was checked). No array of a valid study is that long.
+void check_array_sizes(const toml::node& node, const std::string& path, const std::string& file) {
+  if (const toml::table* t = node.as_table()) {
+    for (const auto& [k, v] : *t)
+      if (v.is_table() || v.is_array()) check_array_sizes(v, join(path, k.str()), file);
+  } else if (const toml::array* a = node.as_array()) {
+    if (a->size() > kMaxRuns) {
+      const auto& b = a->source().begin;
+      throw StudyError(file, static_cast<int>(b.line), static_cast<int>(b.column), shown(path),
+                       "an array of " + std::to_string(a->size()) + " values: more than " +
+                           std::to_string(kMaxRuns) +
+                           ", the limit on the runs of a study (a sweep axis or the product of "
+                           "the axes)");
+    }
+    for (std::size_t i = 0; i < a->size(); ++i)
+      if ((*a)[i].is_table() || (*a)[i].is_array())
+        check_array_sizes((*a)[i], indexed(path, i), file);
+  }
+}
+
 /// Parses a document and, recursively, its includes (relative to it), merged into one table.
 /// `sources` receives the positions of every key, each in its own file.
+/// `included`: every file included so far in this study (canonical path -> where), so that a
+/// file included twice is named as such (issue 10, defect 8: it said "set both here and in
+/// d.toml:2:1" about the same line).
 toml::table read_document(const std::string& text, const std::string& path, Sources& sources,
-                          std::vector<std::string>& chain) {
+                          std::vector<std::string>& chain,
+                          std::map<std::string, std::string>& included) {
   toml::table doc = parse_document(text, path);
+  check_array_sizes(doc, "", path);
   for (const auto& entry : sources_of(doc, path)) sources.insert(entry);
   const toml::node* include = doc.get("include");
   if (!include) return doc;
@@ -1574,14 +1666,21 @@ toml::table read_document(const std::string& text, const std::string& path, Sour
     if (chain.size() >= static_cast<std::size_t>(kMaxIncludeDepth))
       loc.fail("include", at,
                "includes are nested more than " + std::to_string(kMaxIncludeDepth) + " deep");
-    const auto included_text = read_text_file(file);
-    if (!included_text) loc.fail("include", at, "cannot read '" + name + "' (" + display + ")");
+    if (const auto it = included.find(id); it != included.end())
+      loc.fail("include", at,
+               "'" + name + "' (" + display + ") is included twice: it is already included at " +
+                   it->second + "; include each file once");
+    included.emplace(id, place_text(loc, at));
+    std::string why;
+    const auto included_text = read_text_file(file, &why);
+    if (!included_text)
+      loc.fail("include", at, "cannot read '" + name + "' (" + display + "): " + why);
     chain.push_back(id);
     Sources included_sources;
-    toml::table included = read_document(*included_text, display, included_sources, chain);
+    toml::table part = read_document(*included_text, display, included_sources, chain, included);
     chain.pop_back();
-    included.erase("include");
-    merge(doc, included, "", loc, Locator(included_sources, display));
+    part.erase("include");
+    merge(doc, part, "", loc, Locator(included_sources, display));
     for (const auto& entry : included_sources) sources.insert(entry);  // keeps the first position
   }
   doc.erase("include");
@@ -1610,22 +1709,35 @@ Geometry read_rails(const toml::node& n, const Cursor& c) {
   return g;
 }
 
-/// geometry.file: a TOML file holding exactly three [[rail]] tables.
+Geometry read_rail_document(const std::string& display, const std::string& text, const Cursor& c);
+
+/// geometry.file: a TOML file holding exactly three [[rail]] tables. An error inside it names
+/// the rail file and its line, and then the study's geometry.file key and line (a /proc file or
+/// an empty file gave a message without them; issue 10, defect 8).
 Geometry read_rail_file(const std::string& name, const Cursor& c) {
   const fs::path file = c.loc.resolve(c.at, name);
   const std::string display = file.string();
   if (const auto it = c.ctx->rail_files.find(display); it != c.ctx->rail_files.end())
     return it->second;
-  std::error_code ec;
-  if (!fs::is_regular_file(file, ec))
-    c.fail("cannot read the rail file '" + name + "' (" + display + ")");
-  toml::table doc;
+  std::string why;
+  const auto text = read_text_file(file, &why);
+  if (!text) c.fail("cannot read the rail file '" + name + "' (" + display + "): " + why);
   try {
-    doc = toml::parse_file(display);
-  } catch (const toml::parse_error& e) {
-    throw StudyError(display, static_cast<int>(e.source().begin.line),
-                     static_cast<int>(e.source().begin.column), "", std::string(e.description()));
+    Geometry g = read_rail_document(display, *text, c);
+    c.ctx->rail_files.emplace(display, g);
+    return g;
+  } catch (const StudyError& e) {
+    const std::string prefix =
+        format_error(e.file(), e.line(), e.column(), e.key(), "");  // "FILE:L:C: key 'k': "
+    const std::string what = std::string(e.what()).substr(prefix.size());
+    throw StudyError(
+        e.file(), e.line(), e.column(), e.key(),
+        what + " (in the rail file named by geometry.file at " + place_text(c.loc, c.at) + ")");
   }
+}
+
+Geometry read_rail_document(const std::string& display, const std::string& text, const Cursor& c) {
+  toml::table doc = parse_document(text, display);
   const Sources sources = sources_of(doc, display);
   const Locator loc(sources, display);
   for (const auto& [k, v] : doc)
@@ -1650,9 +1762,7 @@ Geometry read_rail_file(const std::string& name, const Cursor& c) {
       }
     }
   }
-  Geometry g = read_rails(*rails, Cursor{loc, c.ctx, "rail", "rail", ""});
-  c.ctx->rail_files.emplace(display, g);
-  return g;
+  return read_rails(*rails, Cursor{loc, c.ctx, "rail", "rail", ""});
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1699,6 +1809,68 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
   guard(s.reference.goal[4], "reference.goal", "the goal");
   guard(s.reference.start[4] + s.initial.pose_offset[4], "initial.pose_offset",
         "the initial (start + pose_offset)");
+
+  // Angles in degrees (issue 10: a roll of 45 "ran ok" with a min tension of -791,487 N). A
+  // roll beyond +-pi is refused: no attitude of a body hung from three wires rolls past a half
+  // turn. A yaw beyond +-pi is only warned about: a real turn can pass 180 deg.
+  auto angles = [&](double roll, double yaw, const char* key, const char* what) {
+    auto deg_to_rad = [](double deg) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.6g", deg * kPi / 180.0);
+      return std::string(buf);
+    };
+    if (std::abs(roll) > kPi)
+      loc.fail(key, key,
+               std::string(what) + " roll " + num(roll) +
+                   " rad is beyond +-pi (180 deg): angles are in radians; were degrees meant? (" +
+                   num(roll) + " deg is " + deg_to_rad(roll) + " rad)");
+    if (std::abs(yaw) > kPi)
+      ctx.warn(loc, key, key,
+               std::string(what) + " yaw " + num(yaw) +
+                   " rad is beyond +-pi (180 deg): fine for a turn past half a revolution, but "
+                   "angles are in radians; were degrees meant? (" +
+                   num(yaw) + " deg is " + deg_to_rad(yaw) + " rad)");
+  };
+  angles(s.reference.start[3], s.reference.start[5], "reference.start", "the start");
+  angles(s.reference.goal[3], s.reference.goal[5], "reference.goal", "the goal");
+  angles(s.reference.start[3] + s.initial.pose_offset[3],
+         s.reference.start[5] + s.initial.pose_offset[5], "initial.pose_offset",
+         "the initial (start + pose_offset)");
+
+  // A body weight given in kg (issue 10: "80"): the gait and passive loads scale with W in N.
+  if ((s.loads.model == LoadModel::gait || s.loads.model == LoadModel::passive) &&
+      s.loads.body_weight < 100.0)
+    ctx.warn(loc, "loads.body_weight", "loads.body_weight",
+             "body weight " + num(s.loads.body_weight) +
+                 " N is below 100 N: the weight is in newtons; was a mass in kg meant? (" +
+                 num(s.loads.body_weight) + " kg weighs " + num(s.loads.body_weight * 9.81) +
+                 " N)");
+
+  // The stored series must fit in memory (issue 10: horizon = 2147483647 ended in
+  // std::bad_alloc). Samples on the output grid x values per sample x 8 bytes; the widths are
+  // the channels' (results.hpp; p_hat at its largest layout, 18; the elastic plant adds 6
+  // channels of 3).
+  {
+    static constexpr std::array<int, 13> kWidth{1, 6, 6, 6, 6, 18, 9, 3, 3, 3, 6, 6, 1};
+    static_assert(kWidth.size() == kChannelNames.size());
+    int width = s.plant.kind == PlantKind::elastic ? 18 : 0;
+    for (std::size_t i = 0; i < kWidth.size(); ++i)
+      if (i == 0 || (s.output.channels >> i) & 1u) width += kWidth[i];
+    const double samples = std::floor(s.solver.horizon / s.output.interval + 1e-9) + 1.0;
+    const double bytes = samples * width * 8.0;
+    if (bytes > kMaxSeriesBytes) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf,
+                    "the stored series would take %.3g GiB (%.4g samples every %s s x %d values x "
+                    "8 bytes), more than the limit of %.3g GiB per run",
+                    bytes / kGiB, samples, num(s.output.interval).c_str(), width,
+                    kMaxSeriesBytes / kGiB);
+      loc.fail("solver.horizon", "solver.horizon",
+               std::string(buf) +
+                   "; shorten solver.horizon, raise output.interval or store fewer "
+                   "output.channels");
+    }
+  }
 
   if (s.loads.model == LoadModel::table) {
     if (s.loads.table_file.empty())
@@ -1766,9 +1938,16 @@ struct Sweeps {
 void check_sweep_key(const std::string& key, const Cursor& c, const std::vector<Axis>& axes,
                      const std::vector<std::string>& zipped) {
   const Field* f = key.find('[') == std::string::npos ? find_field(key) : nullptr;
+  // A key with an index ("geometry.rail[0].origin") exists in a study but names one element
+  // of an array of tables: say that it cannot be swept rather than that it is not a key.
+  if (const Field* g = find_field(schema_name(key)); !f && g && key.find('[') != std::string::npos)
+    c.fail(
+        "'" + shown(key) + "' cannot be swept: it is '" + std::string(g->key) +
+        "' in one table of an array of tables, which a sweep does not set" +
+        (covers("geometry.rail", g->key) ? "; sweep geometry.file over rail files instead" : ""));
   if (!f) {
     const std::string hint = suggestion("", "", key, "", is_sweepable);
-    c.fail("'" + key + "' is not a study key; did you mean '" + hint + "'?");
+    c.fail("'" + shown(key) + "' is not a study key; did you mean '" + hint + "'?");
   }
   if (!is_sweepable(*f))
     c.fail("'" + key +
@@ -1825,6 +2004,9 @@ Sweeps read_sweeps(const toml::table& root, const Locator& loc) {
       const Cursor vc = c.member("values");
       const toml::array& a = read_array(*values, vc, "an array of values");
       if (a.empty()) vc.fail("is empty: a sweep axis needs at least one value");
+      if (a.size() > kMaxRuns)
+        vc.fail("has " + std::to_string(a.size()) + " values: more than the limit of " +
+                std::to_string(kMaxRuns) + " runs");
       for (std::size_t j = 0; j < a.size(); ++j) {
         const std::string at = indexed(vc.at, j);
         if (!keys) {
@@ -1892,7 +2074,7 @@ void check_sample_key(const std::string& key, const Cursor& c, const Sweeps& swe
   const Field* f = key.find('[') == std::string::npos ? find_field(key) : nullptr;
   if (!f) {
     const std::string hint = suggestion("", "", key, "", is_sweepable);
-    c.fail("'" + key + "' is not a study key; did you mean '" + hint + "'?");
+    c.fail("'" + shown(key) + "' is not a study key; did you mean '" + hint + "'?");
   }
   if (!is_sweepable(*f))
     c.fail("'" + key + "' cannot be sampled: only a key a [[sweep]] could set can be sampled");
@@ -2159,8 +2341,9 @@ std::string nearest_key(std::string_view key, const std::vector<std::string>& ca
 }
 
 std::string read_study_text(const std::string& path) {
-  const auto text = read_text_file(path);
-  if (!text) throw StudyError(path, 0, 0, "", "cannot read the study file");
+  std::string why;
+  const auto text = read_text_file(path, &why);
+  if (!text) throw StudyError(path, 0, 0, "", "cannot read the study file: " + why);
   return *text;
 }
 
@@ -2177,7 +2360,8 @@ Study load_study_text(const std::string& text, const std::string& path) {
     std::error_code ec;
     chain.push_back(fs::weakly_canonical(path, ec).string());
   }
-  const toml::table root = read_document(text, path, sources, chain);
+  std::map<std::string, std::string> included;
+  const toml::table root = read_document(text, path, sources, chain, included);
   const Locator loc(sources, path);
   check_keys(root, "", loc);
   const Sweeps sweeps = read_sweeps(root, loc);  // points into `root`, which stays intact
@@ -2306,6 +2490,7 @@ Study load_study_text(const std::string& text, const std::string& path) {
     run.scenario.name = count == 1 ? study.name : study.name + "/" + run.id;
     study.runs.push_back(std::move(run));
   }
+  study.warnings = std::move(ctx.warnings);
   return study;
 }
 

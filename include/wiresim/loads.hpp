@@ -2,6 +2,7 @@
 // harmonic load of MODEL.md §11.
 #pragma once
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -85,8 +86,18 @@ double gait_vertical_profile(double phase);
 double gait_anterior_profile(double phase);
 double gait_lateral_profile(double phase);
 
-/// Reads a CSV load table with header t,fx,fy,fz,tx,ty,tz. Throws std::runtime_error naming
-/// the file and line on a malformed row, a missing file, or times that do not increase.
+/// The largest load table read_load_table() accepts, bytes (about a million rows).
+inline constexpr std::size_t kMaxLoadTableBytes = 64u << 20;
+
+/// The whole text of an input file named by a study: a regular file (a FIFO, a device such as
+/// /dev/zero or a directory is refused without blocking) of at most `max_bytes` bytes (read
+/// at most max_bytes + 1 bytes, so a /proc file that grows while read is bounded too). Throws
+/// std::runtime_error saying why ("PATH: is not a regular file (a FIFO)"; issue 10, defect 4).
+std::string read_input_file(const std::string& path, std::size_t max_bytes);
+
+/// Reads a CSV load table with header t,fx,fy,fz,tx,ty,tz (read_input_file, at most
+/// kMaxLoadTableBytes). Throws std::runtime_error naming the file and line on a malformed
+/// row, a missing or non-regular file, or times that do not increase.
 std::vector<LoadSample> read_load_table(const std::string& path);
 
 }  // namespace wiresim

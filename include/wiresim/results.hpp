@@ -96,7 +96,18 @@ struct Assumptions {
 
 /// plant_limit: the plant left its physical range (elastic plant: a winch wound its wire in to
 /// kMinWireLength, MODEL.md §10; the message names the wire and the commanded tension).
-enum class RunStatus { ok, solver_failure, chattering, pitch_guard, invalid, plant_limit };
+/// non_finite: a quantity the run is judged by became NaN or infinite (a singular B from
+/// parallel rails or coincident attachments, a pose out of numeric range; issue 10, defect 5):
+/// the message names the quantity, its value and the time. Never "ok" with such a number.
+enum class RunStatus {
+  ok,
+  solver_failure,
+  chattering,
+  pitch_guard,
+  invalid,
+  plant_limit,
+  non_finite
+};
 
 const char* to_string(RunStatus status);
 

@@ -196,8 +196,8 @@ class Simulator {
     sys_.initial_state(ctx_, y_);
     if (std::abs(y_[sys_.layout().pose.offset + 4]) >= s_.pitch_guard)  // pitch
       throw std::invalid_argument("the initial pitch is at or beyond the pitch guard");
-    start();
     try {
+      start();
       while (next_k_ <= grid_.n_metric)
         if (!advance()) break;
     } catch (const IntegratorError& e) {
@@ -446,13 +446,18 @@ class Simulator {
     const Eigen::Map<const Vec6> q(y + sys_.layout().pose.offset);
     const ReferencePoint ref = reference_at(s_.reference, t);
     const Vec6 e = q - ref.q;
-    acc_.add(sum_.metrics, t, s_.reference.duration, e.head<3>().norm(), e.tail<3>().norm());
+    const double ex = e.head<3>().norm(), eth = e.tail<3>().norm();
+    if (!std::isfinite(ex) || !std::isfinite(eth))
+      non_finite(t, !std::isfinite(ex) ? "|e_x|" : "|e_theta|", !std::isfinite(ex) ? ex : eth,
+                 "the pose is out of numeric range (q = " + vector_text(q) + ")");
+    acc_.add(sum_.metrics, t, s_.reference.duration, ex, eth);
     bounds_.on_grid(t);
     if (k % grid_.out_every != 0) return;
     if (sens_) observe_sensitivities(t, y, dense);
     const Evaluation ev = sys_.evaluate(ctx_, t, y, true);
     const double cond = condition_estimate(ev.b);
     const auto w = sys_.wires(ctx_, ev, t, y);
+    check_finite(t, w, cond);
     wires_.on_sample(t, w, cond);
     observe_plant(ev, t, y, Observation::grid);
     if (!recorder_.enabled()) return;
@@ -497,6 +502,42 @@ class Simulator {
   }
 
   static bool on_grid(double a, double b) { return std::abs(a - b) <= 1e-12 * std::max(1.0, b); }
+
+  // --- numbers that lie (issue 10, defect 5): NaN or inf ends the run with status non_finite
+  static std::string vector_text(const Eigen::Ref<const Eigen::VectorXd>& v) {
+    std::string out = "(";
+    char buf[32];
+    for (Eigen::Index i = 0; i < v.size(); ++i) {
+      std::snprintf(buf, sizeof buf, "%s%.6g", i ? ", " : "", v[i]);
+      out += buf;
+    }
+    return out + ")";
+  }
+  [[noreturn]] void non_finite(double t, const char* what, double value, const std::string& why) {
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "%s = %g at t = %.9g s", what, value, t);
+    stop(RunStatus::non_finite, std::string(buf) + ": " + why, t);
+  }
+  // cond(B) (1-norm estimate, MODEL.md §4) and every wire's tension, trolley position and length
+  // on the output grid. cond(B) = inf or NaN: B is singular (parallel rails, coincident
+  // attachments) or out of range (rails 1e200 m away); the tensions are then meaningless.
+  void check_finite(double t, const std::array<WireState, 3>& w, double cond) {
+    if (!std::isfinite(cond))
+      non_finite(t, "cond(B)", cond,
+                 "the wire matrix B is singular or out of numeric range (parallel rails, "
+                 "coincident attachments, or a geometry far beyond metres)");
+    for (int i = 0; i < 3; ++i) {
+      const std::pair<const char*, double> v[] = {{"tension", w[i].signed_tension},
+                                                  {"trolley position", w[i].trolley},
+                                                  {"wire length", w[i].length}};
+      for (const auto& [name, x] : v)
+        if (!std::isfinite(x)) {
+          char what[48];
+          std::snprintf(what, sizeof what, "wire %d %s", i + 1, name);
+          non_finite(t, what, x, "cond(B) = " + std::to_string(cond));
+        }
+    }
+  }
 
   // Grid points strictly before tlimit, interpolated within the last step (dense output: root
   // functions are evaluated once per step, not once per grid point).
@@ -675,7 +716,41 @@ class Simulator {
     acc_.finish(sum_.metrics);
     Assumptions& as = sum_.assumptions;
     as.projection_active = as.projection_clips > 0;
-    if (as.min_tension > 1e299) as.min_tension = 0.0;
+    // No tension sample (the run ended before its first grid point could be evaluated): say
+    // so with NaN rather than claim 0 N (issue 10, defect 5); likewise the trolley extents.
+    constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
+    if (as.min_tension > 1e299) as.min_tension = kNone;
+    for (int i = 0; i < 3; ++i) {
+      if (as.trolley_min(i) > 1e299) as.trolley_min(i) = kNone;
+      if (as.trolley_max(i) < -1e299) as.trolley_max(i) = kNone;
+    }
+    // A run that reached its end "ok" with a metric that is NaN or infinite has not shown
+    // anything: it fails with the quantity named (the grid checks above catch the usual
+    // causes first; this catches an overflow in an accumulated metric).
+    if (sum_.status == RunStatus::ok) {
+      const TrackingMetrics& m = sum_.metrics;
+      const std::pair<const char*, double> figures[] = {
+          {"rms_position_manoeuvre", m.rms_position_manoeuvre},
+          {"max_position_manoeuvre", m.max_position_manoeuvre},
+          {"rms_position", m.rms_position},
+          {"max_position", m.max_position},
+          {"final_position", m.final_position},
+          {"rms_attitude_manoeuvre", m.rms_attitude_manoeuvre},
+          {"max_attitude_manoeuvre", m.max_attitude_manoeuvre},
+          {"rms_attitude", m.rms_attitude},
+          {"max_attitude", m.max_attitude},
+          {"final_attitude", m.final_attitude},
+          {"min_tension", as.min_tension},
+          {"worst_condition", as.worst_condition},
+          {"worst_bound_ratio", as.worst_bound_ratio}};
+      for (const auto& [name, v] : figures)
+        if (!std::isfinite(v)) {
+          char buf[160];
+          std::snprintf(buf, sizeof buf, "the summary figure %s is %g: not a result", name, v);
+          end(RunStatus::non_finite, buf, sum_.t_end);
+          break;
+        }
+    }
     result_.series = recorder_.take();
   }
 

@@ -68,6 +68,9 @@ struct Study {
   MonteCarloSpec monte_carlo;           ///< enabled: every sweep point x N samples
   /// Source line of every key and table that was set, by dotted key ("geometry", "body.mass").
   std::map<std::string, int> key_lines;
+  /// Inputs that parse but look wrong ("FILE:LINE:COL: key 'k': ..."), each once: a yaw beyond
+  /// +-pi, a body weight below 100 N under gait or passive loads (docs/study-format.md).
+  std::vector<std::string> warnings;
   /// Line of a dotted key or, failing that, of its nearest enclosing table; 0 if unknown.
   int line_of(const std::string& key) const;
 };

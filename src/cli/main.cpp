@@ -6,6 +6,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <map>
@@ -71,9 +72,62 @@ std::string format_duration(double s) {
   return buf;
 }
 
+// Whether `path` is an HDF5 file (its signature at offset 0): `run RESULTS.h5` reruns from the
+// study text stored in it.
+bool is_hdf5(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return false;
+  char sig[8] = {};
+  const bool ok = std::fread(sig, 1, 8, f) == 8 && std::memcmp(sig, "\x89HDF\r\n\x1a\n", 8) == 0;
+  std::fclose(f);
+  return ok;
+}
+
+// The study's warnings (inputs that parse but look wrong), once, on stderr.
+void print_warnings(const Study& study) {
+  if (!prints()) return;
+  for (const std::string& w : study.warnings)
+    std::fprintf(stderr, "wiresim: warning: %s\n", w.c_str());
+}
+
 Study load(const std::string& path) {
-  return path.empty() ? load_study_text(default_study_text(), "<embedded default>")
-                      : load_study(path);
+  Study study;
+  if (path.empty()) {
+    study = load_study_text(default_study_text(), "<embedded default>");
+  } else if (is_hdf5(path)) {
+    // A results file: its study, from the text stored in it (files it names are found
+    // relative to the study's stored path, as when it ran).
+    const Provenance p = read_study_file(path).provenance;
+    if (p.study_text.empty())
+      throw std::runtime_error("results file '" + path + "' holds no study text to rerun");
+    study = load_study_text(p.study_text, p.study_path);
+  } else {
+    study = load_study(path);
+  }
+  print_warnings(study);
+  return study;
+}
+
+// --run ID: only that run of the study (its id "run-00044" or its index "44"), storing every
+// channel; the study text gains a comment saying so, so that the file is never taken for the
+// whole study (its hash differs) and `run FILE --run ID` on it works again.
+void select_run(Study& study, const std::string& id) {
+  const RunSpec* found = nullptr;
+  for (const RunSpec& r : study.runs)
+    if (r.id == id || std::to_string(r.index) == id) found = &r;
+  if (!found) {
+    std::vector<std::string> ids;
+    for (const RunSpec& r : study.runs) ids.push_back(r.id);
+    throw std::runtime_error("--run " + id + ": study '" + study.name + "' has no such run (" +
+                             std::to_string(study.runs.size()) + " runs, run-00000 to " +
+                             study.runs.back().id + "; nearest: " + nearest_key(id, ids) + ")");
+  }
+  RunSpec run = *found;
+  run.scenario.output.channels = (1u << kChannelNames.size()) - 1;  // all its series
+  study.runs = {std::move(run)};
+  study.monte_carlo.enabled = false;  // one draw: its values are in the run's swept keys
+  study.text += "\n# wiresim run --run " + study.runs[0].id +
+                ": this file holds that one run of the study above, with every channel\n";
 }
 
 const char* kind_name(const Scenario& s) {
@@ -116,7 +170,7 @@ int cmd_keys(const std::string& prefix) {
 }
 
 int cmd_check(const std::string& path) {
-  const Study study = load(path);
+  const Study study = load(path);  // prints the study's warnings
   std::set<std::string> printed;
   bool all_feasible = true;
   for (const RunSpec& run : study.runs) {
@@ -231,10 +285,12 @@ void print_monte_carlo(const Study& study, const std::vector<RunSummary>& summar
 
 int cmd_run(const std::string& path, std::string output, bool output_given, bool dry_run,
             bool resume, bool force, bool strict, int threads, bool quiet, bool progress,
-            const std::string& shard, const std::string& command_line) {
+            const std::string& shard, const std::string& only_run,
+            const std::string& command_line) {
   // -o is checked before anything is loaded or run (issue 10, defect 3).
   if (output_given) check_output_location(output);
-  const Study study = load(path);
+  Study study = load(path);
+  if (!only_run.empty()) select_run(study, only_run);
   int shard_index = 0, shard_count = 1;
   if (!shard.empty()) {
     char rest = 0;
@@ -251,7 +307,8 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
     }
     return 0;
   }
-  if (output.empty()) output = "results/" + study.name + ".h5";
+  if (output.empty())
+    output = "results/" + study.name + (only_run.empty() ? "" : "-" + study.runs[0].id) + ".h5";
 #ifdef WIRESIM_HAVE_MPI
   // Under MPI one thread per rank unless -j or OMP_NUM_THREADS says otherwise (docs/batch.md).
   if (g_mpi && threads == 0 && !std::getenv("OMP_NUM_THREADS")) threads = 1;
@@ -446,7 +503,8 @@ int main(int argc, char** argv) {
   std::signal(SIGXFSZ, SIG_IGN);
   auto* run = app.add_subcommand(
       "run", "run a study (default: the embedded paper scenario, both controllers)");
-  run->add_option("study", study_path, "study file (TOML)")->check(CLI::ExistingFile);
+  run->add_option("study", study_path, "study file (TOML), or a results file (HDF5) to rerun")
+      ->check(CLI::ExistingFile);
   auto* output_option =
       run->add_option("-o,--output", output, "result file (HDF5); default results/<study name>.h5");
   run->add_flag("--dry-run", dry_run, "list the runs without running them");
@@ -461,6 +519,10 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   run->add_flag("-q,--quiet", quiet, "no progress and no table (errors still print)");
   run->add_flag("--progress", progress, "progress on stderr even when it is not a terminal");
+  std::string only_run;
+  run->add_option("--run", only_run,
+                  "only this run (run-00044 or 44), with every channel; STUDY may be a results "
+                  "file: its stored study text is rerun");
   std::string shard;
   run->add_option("--shard", shard,
                   "K/N: run only runs with index % N == K (one machine of N); --resume assembles");
@@ -527,7 +589,7 @@ int main(int argc, char** argv) {
     if (*tune) return cmd_tune(tune_path, tune_threads, gradient_only, tune_progress, tune_results);
 #endif
     return cmd_run(study_path, output, output_option->count() > 0, dry_run, resume, force, strict,
-                   threads, quiet, progress, shard, command_line);
+                   threads, quiet, progress, shard, only_run, command_line);
   } catch (const wiresim::StudyError& e) {
     if (prints()) std::fprintf(stderr, "wiresim: error: %s\n", e.what());
     return 2;
