@@ -1567,7 +1567,7 @@ void check_keys(const toml::table& t, const std::string& at, const Locator& loc)
     if (leaf_of(hint) != leaf) hint = first;
     where = " ('" + std::string(leaf) + "' is a key of " + tables + ")";
   }
-  loc.fail(key, join(u.parent, u.segment),
+  loc.fail(full_key, join(u.parent, u.segment),
            "unknown key '" + key + "'; did you mean '" + hint + "'?" + where);
 }
 
@@ -1838,12 +1838,17 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
          "the initial (start + pose_offset)");
 
   // A body weight given in kg (issue 10: "80"): the gait and passive loads scale with W in N.
+  auto weight_text = [](double kg) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.4g", kg * 9.81);
+    return std::string(buf);
+  };
   if ((s.loads.model == LoadModel::gait || s.loads.model == LoadModel::passive) &&
       s.loads.body_weight < 100.0)
     ctx.warn(loc, "loads.body_weight", "loads.body_weight",
              "body weight " + num(s.loads.body_weight) +
                  " N is below 100 N: the weight is in newtons; was a mass in kg meant? (" +
-                 num(s.loads.body_weight) + " kg weighs " + num(s.loads.body_weight * 9.81) +
+                 num(s.loads.body_weight) + " kg weighs " + weight_text(s.loads.body_weight) +
                  " N)");
 
   // The stored series must fit in memory (issue 10: horizon = 2147483647 ended in

@@ -167,7 +167,9 @@ TEST(EnumNames, EachTableIsOneToOneAndAnUnnamedValueIsAnError) {
 
 TEST(FieldRanges, OutputIntervalBeyondTheHorizonIsRefusedAtTheInterval) {
   try {
-    load_study_text(kHead + "[solver]\nhorizon = 10.0\n[output]\ninterval = 9e15\n", "t.toml");
+    // (9e15 s, the interval of issue 10's report, is now out of the field's range itself:
+    // test_hostile.cpp, FieldRanges.HorizonAndOutputIntervalAreBounded...)
+    load_study_text(kHead + "[solver]\nhorizon = 10.0\n[output]\ninterval = 20.0\n", "t.toml");
     FAIL() << "expected a StudyError";
   } catch (const StudyError& e) {
     EXPECT_EQ(e.key(), "output.interval") << e.what();

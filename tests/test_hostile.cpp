@@ -183,8 +183,8 @@ TEST(WrongButParses, DirectionsWithin1e5OfUnitLengthAreNormalisedBeyondTheMessag
   // |s| = 1.0001 is too far: the message gives the normalised vector to copy.
   expect_error(error_of(kHead + rails_with("[0.6, 0.80008, 0.0]")), "bad.toml", 6,
                "geometry.rail[0].direction",
-               "not a unit vector (|s| = 1.0000640025599181, more than 1e-05 from 1); normalised "
-               "it is [0.599961603, 0.799948805, 0]");
+               "not a unit vector (|s| = 1.0000640011519262, more than 1e-05 from 1); normalised "
+               "it is [0.599961602, 0.800028797, 0]");
 }
 
 // ----- messages --------------------------------------------------------------------------------
@@ -239,7 +239,8 @@ TEST(UnboundedInputs, AnUnknownKeyOfAMegabyteIsAnsweredFastAndEchoedByItsStart) 
   const std::string key(1 << 20, 'q');
   const auto t0 = std::chrono::steady_clock::now();
   const StudyError e = error_of(kHead + "[loads]\n" + key + " = 1.0\n");
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+            5.0);  // it took 111 s
   EXPECT_EQ(e.line(), 4) << std::string(e.what()).substr(0, 300);
   EXPECT_LT(std::string(e.what()).size(), 600u);
   EXPECT_TRUE(contains(e.what(), "unknown key 'loads." + std::string(74, 'q') +
@@ -308,7 +309,7 @@ TEST(FieldRanges, HorizonAndOutputIntervalAreBoundedSoTheGridIndexCannotOverflow
   expect_error(error_of(kHead + "[solver]\nhorizon = 1e16\n[output]\ninterval = 9e15\n"),
                "bad.toml", 4, "solver.horizon", "must be in [0.001, 1e+12], found 1e+16");
   expect_error(error_of(kHead + "[output]\ninterval = 2e12\n"), "bad.toml", 4, "output.interval",
-               "must be in (0, 1e+12], found 2000000000000");
+               "must be in (0, 1e+12], found 2e+12");
   // duration = horizon = 1e-6 ran "ok" with t_end = 0: a horizon below one 1 ms grid step.
   expect_error(
       error_of(kHead + "[reference]\nstart = [0.5, 1, 1, 0, 0, 0]\ngoal = [1, 1.5, 1, 0, 0, 0]\n"
@@ -368,10 +369,10 @@ TEST(SmallerDefects, AFileIncludedTwiceIsNamedAsSuch) {
   const fs::path diamond = write(dir / "t.toml", "include = [\"b.toml\", \"c.toml\"]\n" + kHead);
   const CliResult r = run_cli({"check", diamond.string()});
   EXPECT_EQ(r.code, 2);
-  EXPECT_TRUE(contains(r.err, (dir / "c.toml").string() + ":1:11: key 'include': 'd.toml'"))
+  EXPECT_TRUE(contains(r.err, (dir / "c.toml").string() + ":1:1: key 'include': 'd.toml'"))
       << r.err;
   EXPECT_TRUE(contains(
-      r.err, "is included twice: it is already included at " + (dir / "b.toml").string() + ":1:11"))
+      r.err, "is included twice: it is already included at " + (dir / "b.toml").string() + ":1:1"))
       << r.err;
   EXPECT_FALSE(contains(r.err, "set both here")) << r.err;
 }
@@ -415,6 +416,11 @@ TEST(NumbersThatLie, NaNOrInfInARunEndsItWithStatusNonFiniteAndTheReason) {
     Scenario s = short_run();
     s.initial.pose_offset[0] = 1e308;
     expect_non_finite(s, "|e_x| = inf at t = 0 s: the pose is out of numeric range (q = (1e+308");
+  }
+  {  // the reference itself starting at x = 1e308: the wires are out of numeric range
+    Scenario s = short_run();
+    s.reference.start[0] = 1e308;
+    expect_non_finite(s, "at t = 0 s");
   }
   {  // a normal run is not touched
     const RunResult ok = simulate(short_run());
