@@ -518,8 +518,7 @@ TEST(StudyErrors, KeyInATableThatDoesNotExistNamesTheTableItBelongsTo) {
                "[loads])");
   // A name found in several tables lists them all.
   const StudyError e = error_of(kHead + "[gait]\nmass = 1.0\n");
-  EXPECT_NE(std::string(e.what()).find("did you mean 'body.mass'?"), std::string::npos)
-      << e.what();
+  EXPECT_NE(std::string(e.what()).find("did you mean 'body.mass'?"), std::string::npos) << e.what();
   EXPECT_NE(std::string(e.what()).find("[body], [controller.adaptation_rate]"), std::string::npos)
       << e.what();
   // A typo of a key in its own table is not sent elsewhere.
@@ -608,9 +607,11 @@ TEST(StudyErrors, RailDirectionMustBeAUnitVector) {
   const std::string good = "[[geometry.rail]]\ndirection = [0, 1, 0]\n" + rest;  // 5 lines
   expect_error(
       error_of(kHead + "[[geometry.rail]]\ndirection = [0.5, 0, 0]\n" + rest + good + good), 4,
-      "geometry.rail[0].direction", "not a unit vector (|s| = 0.5)");
+      "geometry.rail[0].direction",
+      "not a unit vector (|s| = 0.5, more than 1e-05 from 1); normalised it is [1, 0, 0]");
   expect_error(error_of(kHead + good + "[[geometry.rail]]\ndirection = [0, 0, 0]\n" + rest + good),
-               9, "geometry.rail[1].direction", "not a unit vector (|s| = 0)");
+               9, "geometry.rail[1].direction",
+               "not a unit vector (|s| = 0, more than 1e-05 from 1)");
 }
 
 TEST(StudyErrors, RailCountTravelAndSource) {
@@ -835,8 +836,12 @@ TEST(StudyFiles, ErrorInARailFileNamesThatFileAndLine) {
     load_study((dir / "s" / "study.toml").string());
     FAIL() << "expected a StudyError";
   } catch (const StudyError& e) {
-    expect_error(e, 8, "rail[1].direction", "not a unit vector (|s| = 1.4142135623730951)",
-                 (dir / "rails.toml").string());
+    expect_error(
+        e, 8, "rail[1].direction",
+        "not a unit vector (|s| = 1.4142135623730951, more than 1e-05 from 1); normalised it "
+        "is [0.707106781, 0.707106781, 0] (in the rail file named by geometry.file at " +
+            (dir / "s" / "study.toml").string() + ":4:1)",
+        (dir / "rails.toml").string());
   }
   const StudyError missing = error_of(kHead + "[geometry]\nfile = \"no-rails.toml\"\n");
   expect_error(missing, 4, "geometry.file", "cannot read the rail file 'no-rails.toml'");
