@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 #include "sundials_callbacks.hpp"
@@ -17,8 +19,17 @@ namespace wiresim {
 
 namespace {
 
+// CVodeGetReturnFlagName returns a malloc'd copy (SUNDIALS 6): take it into a std::string and
+// free it.
+std::string cvode_flag_name(int flag) {
+  char* name = CVodeGetReturnFlagName(flag);
+  std::string copy = name != nullptr ? name : "unknown CVODE flag";
+  std::free(name);
+  return copy;
+}
+
 void check(int flag, const char* call) {
-  if (flag < 0) throw IntegratorError(call, flag, CVodeGetReturnFlagName(flag));
+  if (flag < 0) throw IntegratorError(call, flag, cvode_flag_name(flag).c_str());
 }
 
 int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
@@ -48,8 +59,10 @@ struct CvodeIntegrator::Impl {
   N_Vector* ys_dense = nullptr;  // interpolated sensitivities (CVodeGetSensDky)
   int ns = 0;
   void* mem = nullptr;
+  std::string failure_flag_name;  // owns the name a failed step's StepResult points at
   std::string message;    // CVODE's own words for its last error
   SolverStatistics done;  // counters of the finished segments
+  int sens_method() const { return opt.sens_staggered ? CV_STAGGERED : CV_SIMULTANEOUS; }
 
   ~Impl() {
     if (mem) CVodeFree(&mem);
@@ -151,9 +164,9 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.sensitivities) {
     // s_j(t0) as the caller wrote it into sensitivity(j) (zero unless written).
     if (m.sys.sens_rhs) {
-      check(CVodeSensInit1(m.mem, m.ns, CV_SIMULTANEOUS, sens_callback, m.ys), "CVodeSensInit1");
+      check(CVodeSensInit1(m.mem, m.ns, m.sens_method(), sens_callback, m.ys), "CVodeSensInit1");
     } else {
-      check(CVodeSensInit(m.mem, m.ns, CV_SIMULTANEOUS, nullptr, m.ys), "CVodeSensInit");
+      check(CVodeSensInit(m.mem, m.ns, m.sens_method(), nullptr, m.ys), "CVodeSensInit");
       check(
           CVodeSetSensParams(m.mem, m.sys.params, const_cast<double*>(m.sys.param_scales), nullptr),
           "CVodeSetSensParams");
@@ -168,7 +181,8 @@ void CvodeIntegrator::initialise(double t0) {
         atol_s[j] = std::max(m.opt.atol, m.opt.sens_atol) / m.sys.param_scales[j];
       check(CVodeSensSStolerances(m.mem, m.opt.rtol, atol_s.data()), "CVodeSensSStolerances");
     }
-    check(CVodeSetSensErrCon(m.mem, SUNTRUE), "CVodeSetSensErrCon");
+    check(CVodeSetSensErrCon(m.mem, m.opt.sens_error_control ? SUNTRUE : SUNFALSE),
+          "CVodeSetSensErrCon");
   }
 }
 
@@ -194,7 +208,8 @@ StepResult CvodeIntegrator::step(double tout, double t_now) {
   r.t = tret;
   if (flag < 0) {
     r.outcome = StepOutcome::failure;
-    r.flag_name = CVodeGetReturnFlagName(flag);
+    impl_->failure_flag_name = cvode_flag_name(flag);
+    r.flag_name = impl_->failure_flag_name.c_str();
   } else if (flag == CV_ROOT_RETURN) {
     r.outcome = StepOutcome::root;
   } else if (flag == CV_TSTOP_RETURN) {
@@ -220,7 +235,7 @@ void CvodeIntegrator::restart(double t) {
   impl_->add_segment(impl_->done);
   check(CVodeReInit(impl_->mem, t, impl_->y), "CVodeReInit");
   if (impl_->ns > 0)
-    check(CVodeSensReInit(impl_->mem, CV_SIMULTANEOUS, impl_->ys), "CVodeSensReInit");
+    check(CVodeSensReInit(impl_->mem, impl_->sens_method(), impl_->ys), "CVodeSensReInit");
 }
 
 long CvodeIntegrator::total_steps() const {
