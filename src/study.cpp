@@ -76,6 +76,7 @@ constexpr std::size_t kMaxRuns = 100000;  // a larger Cartesian product is almos
 constexpr int kMaxIncludeDepth = 16;
 constexpr double kMetricGrid = 1e-3;     // s: metrics are evaluated on a 1 ms grid (MODEL.md)
 constexpr double kUnitTolerance = 1e-5;  // | |s_i| - 1 | accepted (and normalised) for a direction
+constexpr double kUsedAsWritten = 1e-6;  // | |s_i| - 1 | up to which it is used as written
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kPi = 3.14159265358979323846;
 // solver.horizon and output.interval are at most 1e12 s: the 1 ms grid index (horizon / 1 ms)
@@ -545,9 +546,11 @@ Vec3 read_unit_vector(const toml::node& n, const Cursor& c) {
     }
     c.fail(what);
   }
-  // Spelled to full precision (|s| = 1 to about 1e-12): used exactly as written, so that
-  // files written before the normalisation give the same runs bit for bit.
-  return std::abs(norm - 1.0) > 1e-12 ? Vec3(v / norm) : v;
+  // Within the former tolerance (1e-6; e.g. the rig's nine-digit directions, which
+  // rig_scenario() spells the same way): used exactly as written, so that every study accepted
+  // before gives the same runs bit for bit. Between 1e-6 and 1e-5 (five-digit spellings, newly
+  // accepted): normalised.
+  return std::abs(norm - 1.0) > kUsedAsWritten ? Vec3(v / norm) : v;
 }
 
 /// J0: its diagonal [3] (entries > 0), or a 3x3 array of arrays, symmetric positive definite.

@@ -177,9 +177,13 @@ TEST(WrongButParses, DirectionsWithin1e5OfUnitLengthAreNormalisedBeyondTheMessag
   EXPECT_NEAR(d.norm(), 1.0, 1e-15);
   EXPECT_NEAR(d[0], std::sqrt(0.5), 1e-15);
   EXPECT_EQ(d[0], d[1]);
-  // A direction spelled to full precision is used exactly as written (bit for bit).
+  // Within 1e-6 (as accepted before) a direction is used exactly as written (bit for bit):
+  // full precision, or nine digits as in data/rig_rails.toml (|s| - 1 = 3.3e-10).
   const Study exact = load_study_text(kHead + rails_with("[0.6, 0.8, 0.0]"), "u.toml");
   EXPECT_EQ(exact.base.geometry.rails[0].direction, Vec3(0.6, 0.8, 0.0));
+  const Study nine =
+      load_study_text(kHead + rails_with("[0.919734174, 0.392541781, 0.0]"), "u.toml");
+  EXPECT_EQ(nine.base.geometry.rails[0].direction, Vec3(0.919734174, 0.392541781, 0.0));
   // |s| = 1.0001 is too far: the message gives the normalised vector to copy.
   expect_error(error_of(kHead + rails_with("[0.6, 0.80008, 0.0]")), "bad.toml", 6,
                "geometry.rail[0].direction",

@@ -374,9 +374,9 @@ int cmd_run(const std::string& path, std::string output, bool output_given, bool
   if (rep.interrupted) {
     std::fprintf(stderr,
                  "wiresim: interrupted: %d of %d runs done and kept in %s; finish with "
-                 "'wiresim run %s --resume -o %s'\n",
+                 "'wiresim run %s%s%s --resume -o %s'\n",
                  rep.completed, rep.total, rep.work_dir.c_str(), path.empty() ? "" : path.c_str(),
-                 output.c_str());
+                 only_run.empty() ? "" : " --run ", only_run.c_str(), output.c_str());
     return 130;
   }
   if (rep.sharded) {
