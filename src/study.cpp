@@ -873,6 +873,19 @@ Field group3(std::string_view key, Bound bound, Member member) {
   return f;
 }
 
+/// One axis of a per-axis group value (controller.initial_estimate.force_z): a number that
+/// sets entry `axis` of the group, applied after the group's own key; read back, not recorded
+/// (the group's record holds the vector).
+template <class Member>
+Field axis_element(std::string_view key, Member member, int axis, std::string_view group) {
+  Field f{key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            member(s)[axis] = read_real(n, c);
+          }};
+  f.value = [=](const Scenario& s) { return record_of(member(const_cast<Scenario&>(s))[axis]); };
+  f.doc = group;
+  return f;
+}
+
 Geometry read_rails(const toml::node& n, const Cursor& c);
 Geometry read_rail_file(const std::string& name, const Cursor& c);
 
@@ -1013,6 +1026,61 @@ void apply_inertia(const toml::node& n, const Cursor& c, Scenario& s) {
   s.body.inertia = read_inertia(n, c);
 }
 
+/// The element keys of J0 (body.inertia_xx ... body.inertia_yz), applied after body.inertia:
+/// each sets one entry (a product of inertia both of its symmetric entries). Whether the
+/// resulting J0 is a rigid body's (positive definite, principal moments obeying the triangle
+/// inequality) is checked in finish(), once every element is set.
+struct InertiaElement {
+  std::string_view key;
+  int row, col;
+};
+constexpr std::array<InertiaElement, 6> kInertiaElements{{{"body.inertia_xx", 0, 0},
+                                                          {"body.inertia_yy", 1, 1},
+                                                          {"body.inertia_zz", 2, 2},
+                                                          {"body.inertia_xy", 0, 1},
+                                                          {"body.inertia_xz", 0, 2},
+                                                          {"body.inertia_yz", 1, 2}}};
+
+Field inertia_element(const InertiaElement& e) {
+  const bool diagonal = e.row == e.col;
+  const Bound bound = diagonal ? kPositive : kAnyNumber;
+  const int r = e.row, k = e.col;
+  Field f{e.key, Shape::real, [=](const toml::node& n, const Cursor& c, Scenario& s) {
+            const double v = checked(read_real(n, c), bound, c);
+            s.body.inertia(r, k) = v;
+            s.body.inertia(k, r) = v;
+          }};
+  f.value = [=](const Scenario& s) { return record_of(s.body.inertia(r, k)); };
+  f.range = diagonal ? "> 0 (J0: see body.inertia)" : "(J0: see body.inertia)";
+  f.unit = "kg m^2";
+  f.doc = diagonal ? "one diagonal entry of J0 (overrides body.inertia's)"
+                   : "one product of inertia of J0, both symmetric entries";
+  return f;
+}
+
+/// Why J0 cannot be a rigid body's inertia about its centre of mass, or "" if it can: it must
+/// be positive definite, and its principal moments must obey the triangle inequality
+/// J1 <= J2 + J3 (J2 + J3 - J1 = 2 * integral of x1^2 dm >= 0; equality is a flat plate, as
+/// the paper's diag(0.225, 0.225, 0.45) is). Rounding of the eigenvalues is allowed for by a
+/// relative 1e-12 of the trace.
+std::string inertia_problem(const Mat3& j) {
+  // The principal moments in increasing order: a diagonal J0's own entries (exactly, so the
+  // flat plate's equality holds bit for bit), else the eigenvalues (Eigen sorts them).
+  const bool diagonal = j(0, 1) == 0.0 && j(0, 2) == 0.0 && j(1, 2) == 0.0;
+  Vec3 m = diagonal
+               ? Vec3(j.diagonal())
+               : Vec3(Eigen::SelfAdjointEigenSolver<Mat3>(j, Eigen::EigenvaluesOnly).eigenvalues());
+  std::sort(m.data(), m.data() + 3);
+  const std::string moments = num(m[0]) + ", " + num(m[1]) + ", " + num(m[2]) + " kg m^2";
+  if (!(m[0] > 0.0))
+    return "the inertia matrix is not positive definite (principal moments " + moments + ")";
+  if (m[2] > m[0] + m[1] + 1e-12 * (m[0] + m[1] + m[2]))
+    return "the inertia matrix breaks the triangle inequality of a rigid body's principal "
+           "moments (J1 <= J2 + J3): principal moments " +
+           moments + ", and " + num(m[2]) + " > " + num(m[0]) + " + " + num(m[1]);
+  return "";
+}
+
 void apply_description(const toml::node& n, const Cursor& c, Scenario&) { read_text(n, c); }
 
 /// Every key of a study file, in the order it is applied. Keys not listed are errors.
@@ -1066,9 +1134,15 @@ const std::vector<Field>& schema() {
           .says("body mass m"),
       custom("body.inertia", Shape::inertia, apply_inertia, value_of(WIRESIM_MEMBER(body.inertia)))
           .in("kg m^2")
-          .admits("diagonal > 0, or SPD 3x3")
+          .admits("SPD, triangle inequality")
           .records("body/inertia")
           .says("J0, body-frame inertia"),
+      inertia_element(kInertiaElements[0]),
+      inertia_element(kInertiaElements[1]),
+      inertia_element(kInertiaElements[2]),
+      inertia_element(kInertiaElements[3]),
+      inertia_element(kInertiaElements[4]),
+      inertia_element(kInertiaElements[5]),
 
       table("reference"),
       vector<6>("reference.start", kAnyNumber, WIRESIM_MEMBER(reference.start), Need::required)
@@ -1223,6 +1297,34 @@ const std::vector<Field>& schema() {
           .in("Hz")
           .records("controller/sample_rate")
           .says("f_c (sgn = sampled)"),
+      choice("controller.computation_delay", WIRESIM_MEMBER(controller.computation_delay))
+          .records("controller/computation_delay")
+          .says("one_sample: u_k computed at t_k is applied from t_{k+1} (sgn = sampled only)"),
+      axes6("controller.noise_pose", kNonNegative, WIRESIM_MEMBER(controller.noise_pose))
+          .in("m, rad")
+          .records("controller/noise_pose")
+          .says("std dev of the noise on the measured pose: scalar, [6] or { position, "
+                "attitude } (sgn = sampled only)"),
+      axes_part("controller.noise_pose.position", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_pose), 0)
+          .in("m"),
+      axes_part("controller.noise_pose.attitude", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_pose), 3)
+          .in("rad"),
+      axes6("controller.noise_twist", kNonNegative, WIRESIM_MEMBER(controller.noise_twist))
+          .in("m/s, rad/s")
+          .records("controller/noise_twist")
+          .says("std dev of the noise on the measured twist (v, omega) (sgn = sampled only)"),
+      axes_part("controller.noise_twist.position", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_twist), 0)
+          .in("m/s"),
+      axes_part("controller.noise_twist.attitude", kNonNegative,
+                WIRESIM_MEMBER(controller.noise_twist), 3)
+          .in("rad/s"),
+      integer("controller.noise_seed", 0, WIRESIM_MEMBER(controller.noise_seed))
+          .records("controller/noise_seed")
+          .says("seed of the measurement noise, keyed on (seed, Monte Carlo sample, k, "
+                "component)"),
       real("controller.gain_smoothing", kNonNegative, WIRESIM_MEMBER(controller.gain_smoothing))
           .records("controller/gain_smoothing")
           .says("eps of sqrt(y^2 + eps^2) >= |y| in k_i"),
@@ -1273,6 +1375,25 @@ const std::vector<Field>& schema() {
              WIRESIM_MEMBER(controller.initial_estimate.torque))
           .in("N m")
           .records("controller/initial_estimate/torque"),
+      // One axis each, so that a [[sample]] can draw it (p_hat(0) of f_d, tau_d; issue 13).
+      axis_element("controller.initial_estimate.force_x",
+                   WIRESIM_MEMBER(controller.initial_estimate.force), 0, "x entry of f_hat_d(0)")
+          .in("N"),
+      axis_element("controller.initial_estimate.force_y",
+                   WIRESIM_MEMBER(controller.initial_estimate.force), 1, "y entry of f_hat_d(0)")
+          .in("N"),
+      axis_element("controller.initial_estimate.force_z",
+                   WIRESIM_MEMBER(controller.initial_estimate.force), 2, "z entry of f_hat_d(0)")
+          .in("N"),
+      axis_element("controller.initial_estimate.torque_x",
+                   WIRESIM_MEMBER(controller.initial_estimate.torque), 0, "x entry of tau_hat_d(0)")
+          .in("N m"),
+      axis_element("controller.initial_estimate.torque_y",
+                   WIRESIM_MEMBER(controller.initial_estimate.torque), 1, "y entry of tau_hat_d(0)")
+          .in("N m"),
+      axis_element("controller.initial_estimate.torque_z",
+                   WIRESIM_MEMBER(controller.initial_estimate.torque), 2, "z entry of tau_hat_d(0)")
+          .in("N m"),
       real("controller.initial_estimate.inertia_fraction", kPositive,
            WIRESIM_MEMBER(controller.initial_estimate.inertia))
           .records("controller/initial_estimate/inertia")
@@ -1792,6 +1913,25 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
     loc.fail("solver.horizon", "solver.horizon", what);
   }
 
+  // J0 must be a rigid body's (MODEL.md §3; issue 13: a drawn J0 that breaks the triangle
+  // inequality is an invalid run). Blame the element key of the largest diagonal entry if the
+  // study sets it (for a diagonal J0, the moment that is too large), else the first element key
+  // the study sets, else body.inertia; name every key that set J0.
+  if (const std::string why = inertia_problem(s.body.inertia); !why.empty()) {
+    std::string blamed, keys;
+    int largest = 0;
+    for (int i = 1; i < 3; ++i)
+      if (s.body.inertia(i, i) > s.body.inertia(largest, largest)) largest = i;
+    for (const InertiaElement& e : kInertiaElements)
+      if (root.at_path(e.key)) {
+        if (blamed.empty() || (e.row == largest && e.col == largest)) blamed = e.key;
+        keys += (keys.empty() ? "" : ", ") + std::string(e.key);
+      }
+    if (blamed.empty()) loc.fail("body.inertia", "body.inertia", why);
+    if (root.at_path("body.inertia")) keys = "body.inertia, " + keys;
+    loc.fail(blamed, blamed, why + "; J0 set by " + keys);
+  }
+
   // Roll-pitch-yaw is singular at pitch = +-90 deg (MODEL.md §1). The quintic's pitch is
   // monotone between start and goal, so checking both ends (and the perturbed start) suffices.
   auto guard = [&](double pitch, const char* key, const char* what) {
@@ -1878,6 +2018,24 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
                    "; shorten solver.horizon, raise output.interval or store fewer "
                    "output.channels");
     }
+  }
+
+  // The computation delay and the measurement noise are the sampled controller's (docs/model.md,
+  // "The sampled controller on the rig"): a continuous controller has no samples.
+  if (s.controller.realisation != SwitchRealisation::sampled) {
+    const std::string why =
+        " is the sampled controller's: it needs controller.sgn = \"sampled\" (found \"" +
+        std::string(enum_name(s.controller.realisation)) + "\")";
+    if (s.controller.computation_delay != ComputationDelay::none)
+      loc.fail("controller.computation_delay", "controller.computation_delay",
+               "a computation delay" + why);
+    for (const char* key : {"controller.noise_pose", "controller.noise_twist"}) {
+      const Vec6& sd = std::string_view(key) == "controller.noise_pose" ? s.controller.noise_pose
+                                                                        : s.controller.noise_twist;
+      if ((sd.array() != 0.0).any()) loc.fail(key, key, "measurement noise" + why);
+    }
+    if (s.controller.noise_seed != 0)  // the defaults are accepted (`key = default` is no key)
+      loc.fail("controller.noise_seed", "controller.noise_seed", "the noise seed" + why);
   }
 
   if (s.loads.model == LoadModel::table) {
@@ -2088,6 +2246,10 @@ void check_sample_key(const std::string& key, const Cursor& c, const Sweeps& swe
     c.fail("'" + key + "' cannot be sampled: only a key a [[sweep]] could set can be sampled");
   if (f->shape == Shape::integer)
     c.fail("'" + key + "' holds an integer; a [[sample]] draws real numbers");
+  if (f->shape == Shape::inertia)
+    c.fail("'" + key +
+           "' is a matrix; a [[sample]] draws one real number per run: sample its entries "
+           "body.inertia_xx, _yy, _zz, _xy, _xz, _yz");
   if (f->shape != Shape::real && f->shape != Shape::axes6 && f->shape != Shape::group3)
     c.fail("'" + key + "' does not hold a number; a [[sample]] draws one real number per run");
   for (const Axis& a : sweeps.axes)
@@ -2492,6 +2654,9 @@ Study load_study_text(const std::string& text, const std::string& path) {
         run.invalid = e.what();
         run.scenario = build_scenario(point_table, point_loc, ctx);
       }
+      // The measurement noise of sample j: the same at every sweep point (common random
+      // numbers), independent between samples (docs/model.md).
+      run.scenario.controller.noise_stream = run.sample;
     } else {
       run.scenario = sweeps.axes.empty() ? study.base : build_scenario(table, run_loc, ctx);
     }
