@@ -8,3 +8,7 @@ target_compile_definitions(wiresim_study_bench PRIVATE WIRESIM_SOURCE_DIR="${CMA
 # Work-precision data (docs/performance.md; scripts/plot_work_precision.py draws it).
 add_executable(wiresim_work_precision bench_work_precision.cpp)
 target_link_libraries(wiresim_work_precision PRIVATE wiresim_lib)
+
+# One realisation N times, for callgrind and perf (docs/performance.md).
+add_executable(wiresim_profile_run profile_run.cpp)
+target_link_libraries(wiresim_profile_run PRIVATE wiresim_lib)

@@ -142,6 +142,40 @@ void BM_MethodRobustSampled1k(benchmark::State& st) {
   paper_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0),
             method_arg(st.range(1)));
 }
+// The physical rig of MODEL.md §11 (rig_scenario(): elastic plant, harmonic load, §11's gains),
+// one run each; issue 11 wants the continuous controllers <= 10 ms (issue 9: <= 30 ms) and the
+// sampled robust controller at 1 kHz <= 150 ms. Argument as above (1: series stored).
+void rig_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series,
+             IntegratorMethod method = IntegratorMethod::automatic) {
+  Scenario s = rig_scenario(kind, r);
+  s.solver.method = method;
+  RunOptions opt;
+  opt.record_series = series;
+  long steps = 0, rhs = 0, jac = 0;
+  for (auto _ : state) {
+    const RunResult res = simulate(s, opt);
+    steps = res.summary.stats.steps;
+    rhs = res.summary.stats.rhs_evals;
+    jac = res.summary.stats.jac_evals;
+    benchmark::DoNotOptimize(res.summary.metrics.rms_position);
+  }
+  state.counters["steps"] = static_cast<double>(steps);
+  state.counters["rhs_evals"] = static_cast<double>(rhs);
+  state.counters["jac_evals"] = static_cast<double>(jac);
+}
+void BM_RigRunAdaptive(benchmark::State& st) {
+  rig_run(st, ControllerKind::adaptive, SwitchRealisation::boundary_layer, st.range(0));
+}
+void BM_RigRunRobustLayer(benchmark::State& st) {
+  rig_run(st, ControllerKind::robust, SwitchRealisation::boundary_layer, st.range(0));
+}
+void BM_RigRunRobustSampled1k(benchmark::State& st) {
+  rig_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0));
+}
+BENCHMARK(BM_RigRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigRunRobustLayer)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigRunRobustSampled1k)->Arg(0)->Unit(benchmark::kMillisecond);
+
 // Argument: 1 = store the time series (10 ms grid), 0 = summary only.
 BENCHMARK(BM_PaperRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PaperRunRobustFilippov)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
