@@ -2,7 +2,8 @@
 // of a run is deterministic, unlike its time on a shared machine (docs/performance.md).
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
-//   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run rig_adaptive
+//   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run
+//   rig_adaptive
 //
 // NAME: paper_adaptive, paper_filippov, paper_layer, paper_sampled (MODEL.md §9) or
 // rig_adaptive, rig_layer, rig_sampled (the §11 rig, rig_scenario()). Prints the solver's

@@ -44,6 +44,26 @@ int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector
   return 0;
 }
 
+// CVodeGetDky (k = 0) sums the Nordsieck array as N_VLinearCombination(q + 1, c, zn, dky),
+// dispatched on dky's own operations. A serial vector without fused operations (the default)
+// takes the generic path: N_VScale(c_0, zn[q], dky), then N_VLinearSum(c_j, zn[j], 1, dky, dky)
+// (its axpy branch, y += a x), i.e. per entry z = c_0 x_0, then z += c_j x_j in order; the
+// scale and axpy special cases (c = +-1) give the same bits. This operation does exactly that
+// for the vector's own length only: a head vector of length n receives y(t)'s first n entries
+// with the bits of a full CVodeGetDky (tested: Integrator.HeadInterpolationIsTheFullOnesBits).
+int head_linear_combination(int nvec, sunrealtype* c, N_Vector* x, N_Vector z) {
+  if (nvec < 1) return -1;
+  const sunindextype n = N_VGetLength_Serial(z);
+  double* zd = N_VGetArrayPointer(z);
+  const double* x0 = N_VGetArrayPointer(x[0]);
+  for (sunindextype i = 0; i < n; ++i) zd[i] = c[0] * x0[i];
+  for (int v = 1; v < nvec; ++v) {
+    const double* xv = N_VGetArrayPointer(x[v]);
+    for (sunindextype i = 0; i < n; ++i) zd[i] += c[v] * xv[i];
+  }
+  return 0;
+}
+
 }  // namespace
 
 struct CvodeIntegrator::Impl {
@@ -52,6 +72,7 @@ struct CvodeIntegrator::Impl {
   SUNContext ctx = nullptr;
   N_Vector y = nullptr;
   N_Vector dense = nullptr;
+  N_Vector head = nullptr;  // the first entries only (interpolate_head)
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
   SUNLinearSolver ls = nullptr;
@@ -60,8 +81,8 @@ struct CvodeIntegrator::Impl {
   int ns = 0;
   void* mem = nullptr;
   std::string failure_flag_name;  // owns the name a failed step's StepResult points at
-  std::string message;    // CVODE's own words for its last error
-  SolverStatistics done;  // counters of the finished segments
+  std::string message;            // CVODE's own words for its last error
+  SolverStatistics done;          // counters of the finished segments
 
   ~Impl() {
     if (mem) CVodeFree(&mem);
@@ -70,6 +91,7 @@ struct CvodeIntegrator::Impl {
     if (ls) SUNLinSolFree(ls);
     if (jac) SUNMatDestroy(jac);
     if (atol) N_VDestroy(atol);
+    if (head) N_VDestroy(head);
     if (dense) N_VDestroy(dense);
     if (y) N_VDestroy(y);
     if (ctx) SUNContext_Free(&ctx);
@@ -227,6 +249,19 @@ void CvodeIntegrator::root_info(int* out) const {
 const double* CvodeIntegrator::interpolate(double t) {
   check(CVodeGetDky(impl_->mem, t, 0, impl_->dense), "CVodeGetDky");
   return N_VGetArrayPointer(impl_->dense);
+}
+
+const double* CvodeIntegrator::interpolate_head(double t, int n) {
+  Impl& m = *impl_;
+  if (n <= 0 || n >= m.sys.size) return interpolate(t);
+  if (!m.head || N_VGetLength_Serial(m.head) != n) {
+    if (m.head) N_VDestroy(m.head);
+    m.head = N_VNew_Serial(n, m.ctx);
+    if (!m.head) throw std::runtime_error("N_VNew_Serial failed");
+    m.head->ops->nvlinearcombination = head_linear_combination;  // this vector's own table
+  }
+  check(CVodeGetDky(m.mem, t, 0, m.head), "CVodeGetDky");
+  return N_VGetArrayPointer(m.head);
 }
 
 void CvodeIntegrator::restart(double t) {

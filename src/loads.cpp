@@ -109,10 +109,14 @@ WalkingFrame walking_frame(const Vec6& start, const Vec6& goal) {
 Load::Load(const LoadSpec& spec, const WalkingFrame& frame) : spec_(spec), frame_(frame) {
   lever_world_ = frame.anterior * spec.foot_lever.x() + frame.lateral * spec.foot_lever.y() +
                  Vec3::UnitZ() * spec.foot_lever.z();
-  // Force the static normalisers now, not inside a right-hand side on some thread.
-  (void)vertical_norm();
-  (void)anterior_norm();
-  (void)lateral_norm();
+  // Force the static normalisers now, not inside a right-hand side on some thread; only for
+  // the models that read them (each costs about 10^7 instructions, once per process: the rig's
+  // harmonic load and the paper's need none).
+  if (spec.model == LoadModel::gait || spec.model == LoadModel::passive) {
+    (void)vertical_norm();
+    (void)anterior_norm();
+    (void)lateral_norm();
+  }
 }
 
 Wrench Load::at(double t) const {

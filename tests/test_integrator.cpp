@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
+#include <vector>
 
 #include "wiresim/integrator.hpp"
 
@@ -125,6 +127,61 @@ TEST(Integrator, DenseOutputInterpolatesWithinTheLastStep) {
   while (t < 0.5) t = integ.step(5.0, t).t;
   const double tm = t - 0.5 * integ.last_step();
   EXPECT_NEAR(integ.interpolate(tm)[0], std::exp(-tm), 1e-8);
+}
+
+// A chain of 12 coupled damped oscillators (24 states): x_i'' = -w_i^2 x_i - c x_i' + (x_{i-1} +
+// x_{i+1} - 2 x_i), smooth and at every BDF order; used for the head interpolation below.
+struct Chain {
+  static constexpr int kN = 12;
+  static int rhs(double, const double* y, double* yd, void*) {
+    for (int i = 0; i < kN; ++i) {
+      const double x = y[i], left = i > 0 ? y[i - 1] : 0.0, right = i + 1 < kN ? y[i + 1] : 0.0;
+      const double w = 1.0 + 0.7 * i;
+      yd[i] = y[kN + i];
+      yd[kN + i] = -w * w * x - 0.3 * y[kN + i] + (left + right - 2.0 * x);
+    }
+    return 0;
+  }
+};
+
+TEST(Integrator, HeadInterpolationIsTheFullOnesBits) {
+  // interpolate_head(t, n) must give exactly the first n entries of interpolate(t) (the metric
+  // grid relies on it: the golden files are bit for bit), at every order BDF reaches, for every
+  // n, between and at the steps' ends; and nothing but y(t) itself.
+  OdeSystem o;
+  o.size = 2 * Chain::kN;
+  o.rhs = &Chain::rhs;
+  IntegratorOptions opt;
+  opt.rtol = 1e-8;
+  opt.atol = 1e-12;
+  CvodeIntegrator integ(o, opt);
+  for (int i = 0; i < o.size; ++i) integ.state()[i] = i < Chain::kN ? std::cos(0.4 * i) : 0.1 * i;
+  integ.initialise(0.0);
+  double t = 0.0;
+  long compared = 0;
+  while (t < 3.0) {
+    const StepResult r = integ.step(10.0, t);
+    ASSERT_EQ(r.outcome, StepOutcome::step);
+    const double h = integ.last_step();
+    for (double f : {0.0, 0.1, 0.37, 0.5, 0.93, 1.0}) {
+      const double tm = r.t - f * h;
+      std::vector<double> full(integ.interpolate(tm), integ.interpolate(tm) + o.size);
+      for (int n : {1, 6, 11, o.size - 1}) {
+        const double* head = integ.interpolate_head(tm, n);
+        for (int i = 0; i < n; ++i) {
+          ASSERT_EQ(std::memcmp(&head[i], &full[i], sizeof(double)), 0)
+              << "t = " << tm << ", n = " << n << ", entry " << i << ": " << head[i]
+              << " != " << full[i];
+          ++compared;
+        }
+      }
+      EXPECT_NEAR(full[0], integ.interpolate_head(tm, 1)[0], 0.0);
+    }
+    t = r.t;
+  }
+  EXPECT_GT(compared, 1000);
+  // The whole state asked for: the full interpolation itself.
+  EXPECT_EQ(integ.interpolate_head(t, o.size), integ.interpolate(t));
 }
 
 TEST(Integrator, ExactJacobianReplacesDifferenceQuotients) {

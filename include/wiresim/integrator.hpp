@@ -107,6 +107,13 @@ class Integrator {
   virtual void root_info(int* out) const = 0;
   /// y(t) within the last step (dense output); the pointer stays valid until the next call.
   virtual const double* interpolate(double t) = 0;
+  /// The first n components of y(t) within the last step: the same values, bit for bit, as
+  /// interpolate(t)'s first n (the 1 ms metric grid reads only the pose, issue 11). The pointer
+  /// stays valid until the next call. Default: interpolate(t).
+  virtual const double* interpolate_head(double t, int n) {
+    (void)n;
+    return interpolate(t);
+  }
   /// Restart from (t, state()) after an event or a sample; the counters of the segment just
   /// ended are added to the run's statistics first.
   virtual void restart(double t) = 0;
@@ -154,6 +161,7 @@ class CvodeIntegrator final : public Integrator {
   StepResult step(double tout, double t_now) override;
   void root_info(int* out) const override;
   const double* interpolate(double t) override;
+  const double* interpolate_head(double t, int n) override;
   void restart(double t) override;
   long total_steps() const override;
   double last_step() const override;

@@ -504,7 +504,11 @@ class Simulator {
     while (next_k_ <= grid_.n_metric) {
       const double tk = Grid::time(next_k_);
       if (tk > tlimit || on_grid(tk, tlimit)) break;
-      observe_grid(tk, next_k_, integ_->interpolate(tk), true);
+      // Between output points only the pose is read (the metric grid): its entries alone.
+      const double* y = next_k_ % grid_.out_every == 0
+                            ? integ_->interpolate(tk)
+                            : integ_->interpolate_head(tk, sys_.layout().pose.end());
+      observe_grid(tk, next_k_, y, true);
       sum_.t_end = tk;
       ++next_k_;
     }
