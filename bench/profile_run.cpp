@@ -2,6 +2,7 @@
 // of a run is deterministic, unlike its time on a shared machine (docs/performance.md).
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
+//                       [--linear-solver auto|sundials|eigen]
 //   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run
 //   rig_adaptive
 //
@@ -60,7 +61,8 @@ bool scenario_by_name(const std::string& name, wiresim::Scenario& s) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: %s NAME [N] [--series] [--method M]\n", argv[0]);
+    std::fprintf(stderr, "usage: %s NAME [N] [--series] [--method M] [--linear-solver L]\n",
+                 argv[0]);
     return 2;
   }
   wiresim::Scenario s;
@@ -75,6 +77,12 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--series") {
       opt.record_series = true;
+    } else if (a == "--linear-solver" && i + 1 < argc) {
+      const std::string l = argv[++i];
+      using wiresim::LinearSolverKind;
+      s.solver.linear_solver = l == "sundials" ? LinearSolverKind::sundials
+                               : l == "eigen"  ? LinearSolverKind::eigen
+                                               : LinearSolverKind::automatic;
     } else if (a == "--method" && i + 1 < argc) {
       const std::string m = argv[++i];
       using wiresim::IntegratorMethod;

@@ -3,9 +3,11 @@
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
+#include <sundials/sundials_linearsolver.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -62,6 +64,67 @@ int head_linear_combination(int nvec, sunrealtype* c, N_Vector* x, N_Vector z) {
     for (sunindextype i = 0; i < n; ++i) zd[i] += c[v] * xv[i];
   }
   return 0;
+}
+
+// Eigen's partial-pivoting LU as a SUNLinearSolver (LinearSolverKind::eigen): a direct solver
+// of CVODE's dense Newton matrices M = I - gamma J (SUNDIALS forms M in the SUNDenseMatrix and
+// scales the solution by 2/(1 + gamrat) itself, as for SUNLinSol_Dense). The same algorithm as
+// SUNDIALS' denseGETRF/GETRS (row pivoting), blocked and vectorised: the rounding differs in
+// the last bits, so results agree to the run's tolerance, not bit for bit
+// (EigenLinearSolver.MatchesSundialsDensePointwiseAtTheStudyTolerance). The storage is allocated
+// once.
+struct EigenLu {
+  explicit EigenLu(int size) : n(size), lu(size), scratch(size) {}
+  int n;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
+  Eigen::VectorXd scratch;
+};
+
+SUNLinearSolver_Type eigen_ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
+SUNLinearSolver_ID eigen_ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
+
+int eigen_ls_setup(SUNLinearSolver s, SUNMatrix a) {
+  auto* c = static_cast<EigenLu*>(s->content);
+  c->lu.compute(Eigen::Map<const Eigen::MatrixXd>(SUNDenseMatrix_Data(a), c->n, c->n));
+  // A zero pivot: the recoverable failure SUNLinSol_Dense reports (CVODE retries smaller).
+  const auto d = c->lu.matrixLU().diagonal();
+  for (int i = 0; i < c->n; ++i)
+    if (d(i) == 0.0) return SUNLS_LUFACT_FAIL;
+  return SUNLS_SUCCESS;
+}
+
+int eigen_ls_solve(SUNLinearSolver s, SUNMatrix, N_Vector x, N_Vector b, sunrealtype) {
+  auto* c = static_cast<EigenLu*>(s->content);
+  Eigen::Map<Eigen::VectorXd> xv(N_VGetArrayPointer(x), c->n);
+  const double* bd = N_VGetArrayPointer(b);
+  if (bd == xv.data()) {  // solved in place: the right-hand side is copied first
+    c->scratch = xv;
+    bd = c->scratch.data();
+  }
+  xv.noalias() = c->lu.permutationP() * Eigen::Map<const Eigen::VectorXd>(bd, c->n);
+  c->lu.matrixLU().triangularView<Eigen::UnitLower>().solveInPlace(xv);
+  c->lu.matrixLU().triangularView<Eigen::Upper>().solveInPlace(xv);
+  return SUNLS_SUCCESS;
+}
+
+int eigen_ls_free(SUNLinearSolver s) {
+  if (s == nullptr) return SUNLS_SUCCESS;
+  delete static_cast<EigenLu*>(s->content);
+  s->content = nullptr;
+  SUNLinSolFreeEmpty(s);
+  return SUNLS_SUCCESS;
+}
+
+SUNLinearSolver eigen_linear_solver(int n, SUNContext ctx) {
+  SUNLinearSolver s = SUNLinSolNewEmpty(ctx);
+  if (!s) return nullptr;
+  s->ops->gettype = eigen_ls_type;
+  s->ops->getid = eigen_ls_id;
+  s->ops->setup = eigen_ls_setup;
+  s->ops->solve = eigen_ls_solve;
+  s->ops->free = eigen_ls_free;
+  s->content = new EigenLu(n);
+  return s;
 }
 
 }  // namespace
@@ -133,6 +196,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
     throw std::invalid_argument("CvodeIntegrator runs bdf or adams only");
   if (options.sensitivities && (system.n_params <= 0 || !system.params || !system.param_scales))
     throw std::invalid_argument("sensitivities were asked for but the system has no parameters");
+  if (options.linear_solver == LinearSolverKind::automatic)
+    throw std::invalid_argument("linear solver 'auto' must be resolved by the scenario");
   if (options.jacobian == JacobianKind::exact && !system.jacobian)
     throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
   if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
@@ -170,7 +235,8 @@ void CvodeIntegrator::initialise(double t0) {
     check(CVodeSVtolerances(m.mem, m.opt.rtol, m.atol), "CVodeSVtolerances");
   }
   m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
-  m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+  m.ls = m.opt.linear_solver == LinearSolverKind::eigen ? eigen_linear_solver(m.sys.size, m.ctx)
+                                                        : SUNLinSol_Dense(m.y, m.jac, m.ctx);
   if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
   check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
   if (m.opt.jacobian == JacobianKind::exact)

@@ -1257,6 +1257,9 @@ const std::vector<Field>& schema() {
       choice("solver.method", WIRESIM_MEMBER(solver.method))
           .records("solver/method")
           .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk (ARKODE)"),
+      choice("solver.linear_solver", WIRESIM_MEMBER(solver.linear_solver))
+          .says("CVODE's Newton linear solver: auto (eigen on the elastic plant, else sundials), "
+                "sundials (SUNLinSol_Dense), eigen (Eigen's partial-pivoting LU)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
       real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
       real("solver.horizon", kPositive, WIRESIM_MEMBER(solver.horizon))

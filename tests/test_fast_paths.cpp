@@ -122,5 +122,62 @@ INSTANTIATE_TEST_SUITE_P(Methods, SampledFastPath,
                            return std::string(info.param == IntegratorMethod::erk ? "erk" : "dirk");
                          });
 
+// CVODE's Newton systems solved by Eigen's LU (the elastic plant's default, solver.linear_solver
+// = "auto") against SUNDIALS' own dense LU (the present path, "sundials"): the same algorithm,
+// different rounding, so the two trajectories agree at the study's tolerance (10 rtol max(1,
+// |q|), |q| <= 7 m on the rig), not bit for bit. The whole 10 s §11 rig run, both continuous
+// controllers; and the ideal paper run, where "sundials" stays the default (golden files).
+struct LinearSolverCase {
+  const char* name;
+  bool rig;
+  ControllerKind kind;
+  SwitchRealisation realisation;
+};
+
+class EigenLinearSolver : public ::testing::TestWithParam<LinearSolverCase> {};
+
+TEST_P(EigenLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
+  const LinearSolverCase c = GetParam();
+  Scenario sun = c.rig ? rig_scenario(c.kind, c.realisation)
+                       : paper(c.kind, c.realisation, IntegratorMethod::automatic);
+  sun.output.interval = 0.01;
+  sun.solver.linear_solver = LinearSolverKind::sundials;
+  Scenario eig = sun;
+  eig.solver.linear_solver = LinearSolverKind::eigen;
+  Scenario automatic = sun;
+  automatic.solver.linear_solver = LinearSolverKind::automatic;
+  EXPECT_EQ(effective_linear_solver(automatic),
+            c.rig ? LinearSolverKind::eigen : LinearSolverKind::sundials);
+  const RunResult a = simulate(sun, {"sundials", true});
+  const RunResult b = simulate(eig, {"eigen", true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  const double d = max_difference(a, b);
+  std::printf("%s: max |q_eigen - q_sundials| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", c.name,
+              d, a.summary.stats.steps, b.summary.stats.steps, a.summary.stats.lin_setups,
+              b.summary.stats.lin_setups);
+  const double bound = 10.0 * sun.solver.rtol * 7.0;
+  EXPECT_LT(d, bound);
+  // Different arithmetic: a bit-identical run would mean the option selected nothing.
+  EXPECT_GT(d, 0.0);
+  EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
+  EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
+  // The same work, give or take the steps a perturbation at the rounding level moves.
+  EXPECT_NEAR(static_cast<double>(b.summary.stats.steps),
+              static_cast<double>(a.summary.stats.steps), 0.05 * a.summary.stats.steps);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Runs, EigenLinearSolver,
+    ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,
+                                       SwitchRealisation::boundary_layer},
+                      LinearSolverCase{"rig_layer", true, ControllerKind::robust,
+                                       SwitchRealisation::boundary_layer},
+                      LinearSolverCase{"paper_adaptive", false, ControllerKind::adaptive,
+                                       SwitchRealisation::filippov},
+                      LinearSolverCase{"paper_layer", false, ControllerKind::robust,
+                                       SwitchRealisation::boundary_layer}),
+    [](const auto& info) { return std::string(info.param.name); });
+
 }  // namespace
 }  // namespace wiresim

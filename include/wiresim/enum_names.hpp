@@ -45,6 +45,11 @@ inline constexpr std::array<EnumName<IntegratorMethod>, 5> kIntegratorMethodName
     {IntegratorMethod::erk, "erk"},
     {IntegratorMethod::dirk, "dirk"},
 }};
+inline constexpr std::array<EnumName<LinearSolverKind>, 3> kLinearSolverKindNames{{
+    {LinearSolverKind::automatic, "auto"},
+    {LinearSolverKind::sundials, "sundials"},
+    {LinearSolverKind::eigen, "eigen"},
+}};
 inline constexpr std::array<EnumName<LoadModel>, 6> kLoadModelNames{{
     {LoadModel::paper, "paper"},
     {LoadModel::gait, "gait"},
@@ -81,6 +86,9 @@ constexpr std::span<const EnumName<RobustBoundsSource>> enum_names(RobustBoundsS
 }
 constexpr std::span<const EnumName<IntegratorMethod>> enum_names(IntegratorMethod) {
   return kIntegratorMethodNames;
+}
+constexpr std::span<const EnumName<LinearSolverKind>> enum_names(LinearSolverKind) {
+  return kLinearSolverKindNames;
 }
 constexpr std::span<const EnumName<LoadModel>> enum_names(LoadModel) { return kLoadModelNames; }
 constexpr std::span<const EnumName<ParameterLayout>> enum_names(ParameterLayout) {

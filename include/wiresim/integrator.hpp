@@ -61,6 +61,9 @@ struct IntegratorOptions {
   std::vector<double> atol_vector;  ///< per-state absolute tolerances; empty: `atol` for all
   double max_step = 0.0;            ///< s, 0 = no limit
   JacobianKind jacobian = JacobianKind::difference_quotient;
+  /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
+  /// here: the scenario resolves it, effective_linear_solver).
+  LinearSolverKind linear_solver = LinearSolverKind::sundials;
   /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;

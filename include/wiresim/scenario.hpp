@@ -77,8 +77,16 @@ struct ControllerSpec {
 /// every other realisation; effective_method() resolves it.
 enum class IntegratorMethod { automatic, bdf, adams, erk, dirk };
 
+/// The dense linear solver of CVODE's Newton iterations (bdf, adams; docs/performance.md):
+/// SUNDIALS' own (SUNLinSol_Dense) or Eigen's partial-pivoting LU behind the same interface.
+/// `automatic` (the default) is eigen on the elastic plant (about 4x fewer instructions for its
+/// 42 x 42 systems) and sundials on the ideal plant (its results are pinned bit for bit by the
+/// golden files); effective_linear_solver() resolves it.
+enum class LinearSolverKind { automatic, sundials, eigen };
+
 struct SolverSpec {
   IntegratorMethod method = IntegratorMethod::automatic;
+  LinearSolverKind linear_solver = LinearSolverKind::automatic;
   double rtol = 1e-6;
   double atol = 1e-9;
   double horizon = 10.0;    ///< s
@@ -150,6 +158,13 @@ inline IntegratorMethod effective_method(const Scenario& s) {
   if (s.solver.method != IntegratorMethod::automatic) return s.solver.method;
   return s.controller.realisation == SwitchRealisation::sampled ? IntegratorMethod::erk
                                                                 : IntegratorMethod::bdf;
+}
+
+/// The Newton systems' linear solver of a run of `s`: solver.linear_solver, with `automatic`
+/// resolved to eigen on the elastic plant and sundials on the ideal one.
+inline LinearSolverKind effective_linear_solver(const Scenario& s) {
+  if (s.solver.linear_solver != LinearSolverKind::automatic) return s.solver.linear_solver;
+  return s.plant.kind == PlantKind::elastic ? LinearSolverKind::eigen : LinearSolverKind::sundials;
 }
 
 }  // namespace wiresim

@@ -257,6 +257,7 @@ class Simulator {
     if (sys_.absolute_tolerances(s_.solver.atol, atol.data())) o.atol_vector = std::move(atol);
     o.max_step = s_.solver.max_step;
     o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
+    o.linear_solver = effective_linear_solver(s_);
     o.sensitivities = sens_ != nullptr;
     return o;
   }
