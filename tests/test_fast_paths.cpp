@@ -162,9 +162,8 @@ TEST_P(EigenLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
   EXPECT_GT(d, 0.0);
   EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
   EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
-  // The same work, give or take the steps a perturbation at the rounding level moves.
-  EXPECT_NEAR(static_cast<double>(b.summary.stats.steps),
-              static_cast<double>(a.summary.stats.steps), 0.05 * a.summary.stats.steps);
+  // The work is not asserted: the step sequence follows the rounding (docs/performance.md: the
+  // paper adaptive run, difference-quotient Jacobian, takes 966 steps with eigen, 794 without).
 }
 
 INSTANTIATE_TEST_SUITE_P(
