@@ -12,3 +12,7 @@ target_link_libraries(wiresim_work_precision PRIVATE wiresim_lib)
 # One realisation N times, for callgrind and perf (docs/performance.md).
 add_executable(wiresim_profile_run profile_run.cpp)
 target_link_libraries(wiresim_profile_run PRIVATE wiresim_lib)
+
+# The cost of one gradient by forward sensitivities (docs/tuning.md).
+add_executable(wiresim_sens_bench bench_sensitivities.cpp)
+target_link_libraries(wiresim_sens_bench PRIVATE wiresim_lib benchmark::benchmark)
