@@ -3,9 +3,11 @@
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
+#include <sundials/sundials_linearsolver.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -44,6 +46,87 @@ int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector
   return 0;
 }
 
+// CVodeGetDky (k = 0) sums the Nordsieck array as N_VLinearCombination(q + 1, c, zn, dky),
+// dispatched on dky's own operations. A serial vector without fused operations (the default)
+// takes the generic path: N_VScale(c_0, zn[q], dky), then N_VLinearSum(c_j, zn[j], 1, dky, dky)
+// (its axpy branch, y += a x), i.e. per entry z = c_0 x_0, then z += c_j x_j in order; the
+// scale and axpy special cases (c = +-1) give the same bits. This operation does exactly that
+// for the vector's own length only: a head vector of length n receives y(t)'s first n entries
+// with the bits of a full CVodeGetDky (tested: Integrator.HeadInterpolationIsTheFullOnesBits).
+int head_linear_combination(int nvec, sunrealtype* c, N_Vector* x, N_Vector z) {
+  if (nvec < 1) return -1;
+  const sunindextype n = N_VGetLength_Serial(z);
+  double* zd = N_VGetArrayPointer(z);
+  const double* x0 = N_VGetArrayPointer(x[0]);
+  for (sunindextype i = 0; i < n; ++i) zd[i] = c[0] * x0[i];
+  for (int v = 1; v < nvec; ++v) {
+    const double* xv = N_VGetArrayPointer(x[v]);
+    for (sunindextype i = 0; i < n; ++i) zd[i] += c[v] * xv[i];
+  }
+  return 0;
+}
+
+// Eigen's partial-pivoting LU as a SUNLinearSolver (LinearSolverKind::eigen): a direct solver
+// of CVODE's dense Newton matrices M = I - gamma J (SUNDIALS forms M in the SUNDenseMatrix and
+// scales the solution by 2/(1 + gamrat) itself, as for SUNLinSol_Dense). The same algorithm as
+// SUNDIALS' denseGETRF/GETRS (row pivoting), blocked and vectorised: the rounding differs in
+// the last bits, so results agree to the run's tolerance, not bit for bit
+// (EigenLinearSolver.MatchesSundialsDensePointwiseAtTheStudyTolerance). The storage is allocated
+// once.
+struct EigenLu {
+  explicit EigenLu(int size) : n(size), lu(size), scratch(size) {}
+  int n;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
+  Eigen::VectorXd scratch;
+};
+
+SUNLinearSolver_Type eigen_ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
+SUNLinearSolver_ID eigen_ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
+
+int eigen_ls_setup(SUNLinearSolver s, SUNMatrix a) {
+  auto* c = static_cast<EigenLu*>(s->content);
+  c->lu.compute(Eigen::Map<const Eigen::MatrixXd>(SUNDenseMatrix_Data(a), c->n, c->n));
+  // A zero pivot: the recoverable failure SUNLinSol_Dense reports (CVODE retries smaller).
+  const auto d = c->lu.matrixLU().diagonal();
+  for (int i = 0; i < c->n; ++i)
+    if (d(i) == 0.0) return SUNLS_LUFACT_FAIL;
+  return SUNLS_SUCCESS;
+}
+
+int eigen_ls_solve(SUNLinearSolver s, SUNMatrix, N_Vector x, N_Vector b, sunrealtype) {
+  auto* c = static_cast<EigenLu*>(s->content);
+  Eigen::Map<Eigen::VectorXd> xv(N_VGetArrayPointer(x), c->n);
+  const double* bd = N_VGetArrayPointer(b);
+  if (bd == xv.data()) {  // solved in place: the right-hand side is copied first
+    c->scratch = xv;
+    bd = c->scratch.data();
+  }
+  xv.noalias() = c->lu.permutationP() * Eigen::Map<const Eigen::VectorXd>(bd, c->n);
+  c->lu.matrixLU().triangularView<Eigen::UnitLower>().solveInPlace(xv);
+  c->lu.matrixLU().triangularView<Eigen::Upper>().solveInPlace(xv);
+  return SUNLS_SUCCESS;
+}
+
+int eigen_ls_free(SUNLinearSolver s) {
+  if (s == nullptr) return SUNLS_SUCCESS;
+  delete static_cast<EigenLu*>(s->content);
+  s->content = nullptr;
+  SUNLinSolFreeEmpty(s);
+  return SUNLS_SUCCESS;
+}
+
+SUNLinearSolver eigen_linear_solver(int n, SUNContext ctx) {
+  SUNLinearSolver s = SUNLinSolNewEmpty(ctx);
+  if (!s) return nullptr;
+  s->ops->gettype = eigen_ls_type;
+  s->ops->getid = eigen_ls_id;
+  s->ops->setup = eigen_ls_setup;
+  s->ops->solve = eigen_ls_solve;
+  s->ops->free = eigen_ls_free;
+  s->content = new EigenLu(n);
+  return s;
+}
+
 }  // namespace
 
 struct CvodeIntegrator::Impl {
@@ -52,6 +135,7 @@ struct CvodeIntegrator::Impl {
   SUNContext ctx = nullptr;
   N_Vector y = nullptr;
   N_Vector dense = nullptr;
+  N_Vector head = nullptr;  // the first entries only (interpolate_head)
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
   SUNLinearSolver ls = nullptr;
@@ -71,6 +155,7 @@ struct CvodeIntegrator::Impl {
     if (ls) SUNLinSolFree(ls);
     if (jac) SUNMatDestroy(jac);
     if (atol) N_VDestroy(atol);
+    if (head) N_VDestroy(head);
     if (dense) N_VDestroy(dense);
     if (y) N_VDestroy(y);
     if (ctx) SUNContext_Free(&ctx);
@@ -112,6 +197,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
     throw std::invalid_argument("CvodeIntegrator runs bdf or adams only");
   if (options.sensitivities && (system.n_params <= 0 || !system.params || !system.param_scales))
     throw std::invalid_argument("sensitivities were asked for but the system has no parameters");
+  if (options.linear_solver == LinearSolverKind::automatic)
+    throw std::invalid_argument("linear solver 'auto' must be resolved by the scenario");
   if (options.jacobian == JacobianKind::exact && !system.jacobian)
     throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
   if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
@@ -149,7 +236,8 @@ void CvodeIntegrator::initialise(double t0) {
     check(CVodeSVtolerances(m.mem, m.opt.rtol, m.atol), "CVodeSVtolerances");
   }
   m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
-  m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+  m.ls = m.opt.linear_solver == LinearSolverKind::eigen ? eigen_linear_solver(m.sys.size, m.ctx)
+                                                        : SUNLinSol_Dense(m.y, m.jac, m.ctx);
   if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
   check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
   if (m.opt.jacobian == JacobianKind::exact)
@@ -229,6 +317,19 @@ void CvodeIntegrator::root_info(int* out) const {
 const double* CvodeIntegrator::interpolate(double t) {
   check(CVodeGetDky(impl_->mem, t, 0, impl_->dense), "CVodeGetDky");
   return N_VGetArrayPointer(impl_->dense);
+}
+
+const double* CvodeIntegrator::interpolate_head(double t, int n) {
+  Impl& m = *impl_;
+  if (n <= 0 || n >= m.sys.size) return interpolate(t);
+  if (!m.head || N_VGetLength_Serial(m.head) != n) {
+    if (m.head) N_VDestroy(m.head);
+    m.head = N_VNew_Serial(n, m.ctx);
+    if (!m.head) throw std::runtime_error("N_VNew_Serial failed");
+    m.head->ops->nvlinearcombination = head_linear_combination;  // this vector's own table
+  }
+  check(CVodeGetDky(m.mem, t, 0, m.head), "CVodeGetDky");
+  return N_VGetArrayPointer(m.head);
 }
 
 void CvodeIntegrator::restart(double t) {

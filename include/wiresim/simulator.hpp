@@ -262,6 +262,7 @@ class Simulator {
     if (sys_.absolute_tolerances(s_.solver.atol, atol.data())) o.atol_vector = std::move(atol);
     o.max_step = s_.solver.max_step;
     o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
+    o.linear_solver = effective_linear_solver(s_);
     o.sensitivities = sens_ != nullptr;
     if (sens_) {
       o.sens_error_control = sens_->settings.error_control;
@@ -567,7 +568,11 @@ class Simulator {
     while (next_k_ <= grid_.n_metric) {
       const double tk = Grid::time(next_k_);
       if (tk > tlimit || on_grid(tk, tlimit)) break;
-      observe_grid(tk, next_k_, integ_->interpolate(tk), true);
+      // Between output points only the pose is read (the metric grid): its entries alone.
+      const double* y = next_k_ % grid_.out_every == 0
+                            ? integ_->interpolate(tk)
+                            : integ_->interpolate_head(tk, sys_.layout().pose.end());
+      observe_grid(tk, next_k_, y, true);
       sum_.t_end = tk;
       ++next_k_;
     }
