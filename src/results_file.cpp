@@ -96,9 +96,11 @@ const char* to_string(RunStatus status) {
 
 namespace {
 
-constexpr const char* kStudyFormat = "wiresim-study-3";  // 2: limit columns, limits_report;
-// 3: one unit per column, max_tension (attribute and columns), the elastic figures as columns
-constexpr const char* kRunFormat = "wiresim-run-2";  // 2: as study format 3
+constexpr const char* kStudyFormat = "wiresim-study-4";  // 2: limit columns, limits_report;
+// 3: one unit per column, max_tension (attribute and columns), the elastic figures as columns;
+// 4: rig_unrealisable_intervals (attribute and columns), status non_finite, the elastic plant's
+// limits verdict
+constexpr const char* kRunFormat = "wiresim-run-3";  // 2: as study format 3; 3: as 4
 constexpr hsize_t kSeriesChunkRows = 1024;
 constexpr unsigned kDeflateLevel = 1;         // doubles barely compress: favour speed
 constexpr std::size_t kEventKindLength = 24;  // longest kind, "surface_crossing", fits
@@ -1015,7 +1017,8 @@ constexpr const char* kColumnsDoc =
     "id, index: the run's id (run-NNNNN) and Cartesian index in the sweep.\n"
     "<dotted key> (one per swept key): the run's value, float64 if every run's value is a "
     "number, else a string.\n"
-    "status: ok, solver_failure, chattering, pitch_guard, invalid or plant_limit; message: why "
+    "status: ok, solver_failure, chattering, pitch_guard, invalid, plant_limit or non_finite; "
+    "message: why "
     "(cut to 160 bytes; the full text is the run group's attribute).\n"
     "rms_/max_/final_position[_manoeuvre]: |x - x_d| in m on the 1 ms grid, over [0, T_f] "
     "(_manoeuvre) or [0, horizon]; final = at the horizon.\n"

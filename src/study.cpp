@@ -1444,6 +1444,7 @@ const std::vector<Field>& schema() {
           .says("integrator: auto (erk for sgn = sampled, else bdf), bdf, adams (CVODE), erk, dirk "
                 "(ARKODE)"),
       choice("solver.linear_solver", WIRESIM_MEMBER(solver.linear_solver))
+          .records("solver/linear_solver")
           .says("CVODE's Newton linear solver: auto (eigen on the elastic plant, else sundials), "
                 "sundials (SUNLinSol_Dense), eigen (Eigen's partial-pivoting LU)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),

@@ -78,7 +78,7 @@ TEST(CliInspect, ShowsProvenanceAndEveryRunOfAStudyFile) {
   ASSERT_EQ(r.status, 0) << r.text;
   const Output o = run("inspect " + out + " --study");
   EXPECT_EQ(o.status, 0) << o.text;
-  EXPECT_NE(o.text.find("wiresim-study-3, 2 runs"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("wiresim-study-4, 2 runs"), std::string::npos) << o.text;
   EXPECT_NE(o.text.find("run-00000  adaptive"), std::string::npos) << o.text;
   EXPECT_NE(o.text.find("run-00001  robust/filippov"), std::string::npos) << o.text;
   EXPECT_NE(o.text.find("name = \"insp\""), std::string::npos) << o.text;  // the study text

@@ -40,15 +40,14 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 
 // Regular expressions over keys: "/path" (object), "/path@attr" (attribute),
 // "/path#column" or "/path@attr#column" (compound column).
-// Empty since the golden files were regenerated for format 3 (issue 10, results: one unit per
+// Empty since the golden files were regenerated for format 4 (see docs/results-format.md; format
+// 3 was issue 10, results: one unit per
 // column, max_tension, the elastic plant's rig_* columns, the full columns_doc). Before that
 // they were format 1 and these lists allowed format 2's additions (the trolley extents and the
 // limits verdict in /summary, /@limits_report) and the /@format change; the regeneration was
 // checked object by object to differ from the format-1 files in exactly format 2's and format
 // 3's items (the commit that regenerated them lists them). Add an entry only with its reason.
-const std::vector<std::string> kAllowedAdditions{
-    // the sampled controller on the rig (docs/model.md): delay and noise keys, off by default
-    R"(.*/parameters/controller@(computation_delay|noise_pose|noise_twist|noise_seed))"};
+const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {
   std::string key, golden, now;
@@ -345,8 +344,9 @@ int run_command(const std::string& cmd, std::string& output) {
 }
 
 // Runs studies/NAME.toml from the source root (so the recorded study_path matches) into a
-// temporary file and compares it with tests/data/golden/NAME.h5.
-void expect_golden(const std::string& name) {
+// temporary file and compares it with tests/data/golden/NAME.h5. `exit_code`: the run's (3 when
+// runs fail and are recorded, as paper_elastic's do).
+void expect_golden(const std::string& name, int exit_code = 0) {
   namespace fs = std::filesystem;
   const fs::path dir =
       fs::path(::testing::TempDir()) / ("golden-" + std::to_string(getpid()) + "-" + name);
@@ -356,7 +356,7 @@ void expect_golden(const std::string& name) {
   std::string text;
   const std::string cmd = std::string("cd '") + WIRESIM_SOURCE_DIR + "' && '" + WIRESIM_BINARY +
                           "' run studies/" + name + ".toml -o '" + out + "' -q -j 2";
-  ASSERT_EQ(run_command(cmd, text), 0) << cmd << "\n" << text;
+  ASSERT_EQ(run_command(cmd, text), exit_code) << cmd << "\n" << text;
   const std::string golden = std::string(WIRESIM_SOURCE_DIR) + "/tests/data/golden/" + name + ".h5";
   const Comparison cmp = compare_files(golden, out);
   std::string report;
@@ -450,3 +450,6 @@ TEST(GoldenFiles, Verdict) { expect_golden("verdict"); }
 TEST(GoldenFiles, TuneBase) { expect_golden("tune_base"); }
 TEST(GoldenFiles, TuneCheck) { expect_golden("tune_check"); }
 TEST(GoldenFiles, TuneValidation) { expect_golden("tune_validation"); }
+// the elastic plant (MODEL.md §10-11): the rig, and the paper's unrealisable scenario on it
+TEST(GoldenFiles, Rig) { expect_golden("rig"); }
+TEST(GoldenFiles, PaperElastic) { expect_golden("paper_elastic", 3); }

@@ -211,7 +211,7 @@ TEST(InspectCsv, IsTheSummaryWithEveryColumnAndFloatsThatReadBackExactly) {
     EXPECT_EQ(row[column(h, "solver_steps")], std::to_string(s.stats.steps));
     EXPECT_EQ(row[column(h, "wires_pulling")], s.assumptions.wires_pulling ? "1" : "0");
   }
-  EXPECT_EQ(o.out.find("wiresim-study-3"), std::string::npos) << "only the CSV on stdout";
+  EXPECT_EQ(o.out.find("wiresim-study-4"), std::string::npos) << "only the CSV on stdout";
 }
 
 TEST(InspectCsv, QuotesCommasQuotesAndLineBreaksAndRefusesAFileWithoutASummary) {

@@ -318,7 +318,7 @@ TEST(ResultsFile, RunFileHoldsTheResolvedScenarioAsParameters) {
   H5Gclose(loads);
   H5Gclose(controller);
   H5Gclose(params);
-  EXPECT_EQ(read_string_attribute(file, "format"), "wiresim-run-2");
+  EXPECT_EQ(read_string_attribute(file, "format"), "wiresim-run-3");
   H5Fclose(file);
 }
 
@@ -437,7 +437,7 @@ TEST(ResultsFile, StudyRootAttributesHoldTheProvenance) {
   EXPECT_EQ(read_string_attribute(file, "study_text"), s.study.text);
   EXPECT_EQ(read_string_attribute(file, "study_path"), "studies/test.toml");
   EXPECT_EQ(read_string_attribute(file, "study_hash"), s.provenance.study_hash);
-  EXPECT_EQ(read_string_attribute(file, "format"), "wiresim-study-3");
+  EXPECT_EQ(read_string_attribute(file, "format"), "wiresim-study-4");
   EXPECT_EQ(read_string_attribute(file, "command_line"), "wiresim run study.toml -o out.h5");
   EXPECT_EQ(read_string_attribute(file, "created"), s.provenance.created);
   EXPECT_FALSE(read_string_attribute(file, "engine_version").empty());
@@ -646,7 +646,7 @@ TEST(ResultsFile, StudyFileOpensWithH5pyAndTheSummaryBecomesATable) {
 import sys
 import h5py, numpy as np
 with h5py.File(sys.argv[1], "r") as f:
-    assert f.attrs["format"] == "wiresim-study-3", f.attrs["format"]
+    assert f.attrs["format"] == "wiresim-study-4", f.attrs["format"]
     assert f.attrs["run_count"] == 3
     table = f["summary"][()]
     assert table.shape == (3,)

@@ -209,7 +209,7 @@ TEST_F(IdealStudyFile, MaxTensionPerWireIsTheTensionSeriesMaximumAndRigColumnsAr
   ASSERT_EQ(run_.status, 0) << run_.out << run_.err;
   const hid_t f = H5Fopen(out_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   ASSERT_GE(f, 0);
-  EXPECT_EQ(string_attribute(f, "format"), "wiresim-study-3");
+  EXPECT_EQ(string_attribute(f, "format"), "wiresim-study-4");
   const std::vector<std::string> ids = child_names(f, "runs");
   ASSERT_EQ(ids.size(), 4u);
   const std::vector<double> restarts = summary_column(f, "solver_restarts");
@@ -266,7 +266,8 @@ TEST_F(IdealStudyFile, ColumnsDocDocumentsEveryColumnAndStatus) {
   H5Tclose(type);
   H5Dclose(d);
   H5Fclose(f);
-  ASSERT_EQ(columns.size(), 78u);  // 2 swept keys, 52 format-2 columns, 3 + 24 of format 3
+  // 2 swept keys, 52 format-2 columns, 3 + 24 of format 3, 3 of format 4
+  ASSERT_EQ(columns.size(), 81u);
   const std::regex metric(R"((rms|max|final)_(position|attitude)(_manoeuvre)?)");
   const std::regex per_index(R"((.+)_[123])");
   for (const std::string& c : columns) {
@@ -282,7 +283,7 @@ TEST_F(IdealStudyFile, ColumnsDocDocumentsEveryColumnAndStatus) {
     EXPECT_TRUE(documented) << "column '" << c << "' is not in columns_doc:\n" << doc;
   }
   for (const char* status :
-       {"ok", "solver_failure", "chattering", "pitch_guard", "invalid", "plant_limit"})
+       {"ok", "solver_failure", "chattering", "pitch_guard", "invalid", "plant_limit", "non_finite"})
     EXPECT_NE(doc.find(status), std::string::npos) << status;
   EXPECT_NE(doc.find("NaN on the ideal plant"), std::string::npos) << doc;
 }
@@ -352,7 +353,7 @@ TEST_F(IdealStudyFile, RunAndInspectTablesShowTheSweptValues) {
   }
   const Output in = cli("inspect " + out_);
   EXPECT_EQ(in.status, 0) << in.err;
-  EXPECT_NE(in.out.find("wiresim-study-3, 4 runs"), std::string::npos) << in.out;
+  EXPECT_NE(in.out.find("wiresim-study-4, 4 runs"), std::string::npos) << in.out;
   EXPECT_NE(in.out.find("controller.layout"), std::string::npos) << in.out;
   EXPECT_NE(in.out.find("run-00002  robust/filippov   paper18"), std::string::npos) << in.out;
   EXPECT_NE(in.out.find("run-00001  adaptive          minimal13"), std::string::npos) << in.out;

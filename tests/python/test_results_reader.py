@@ -63,7 +63,7 @@ class Summary(unittest.TestCase):
         # the summary also sees restarts between samples); the rig_* columns are NaN on the
         # ideal plant; every new column has its unit.
         with wr.open(STUDY.path) as res:
-            self.assertEqual(res.provenance["format"], "wiresim-study-3")
+            self.assertEqual(res.provenance["format"], "wiresim-study-4")
             df = res.summary
             units = df.attrs["units"]
             for run_id in df["id"]:

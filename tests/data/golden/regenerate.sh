@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates the golden result files of tests/test_golden.cpp, BY HAND ONLY (never from a test):
 #   bash tests/data/golden/regenerate.sh [path/to/wiresim]
-# Every shipped study except the 1000-run gait_throughput, at full length (the sampled runs
+# The ideal-plant studies (every shipped one except the 1000-run gait_throughput) and, on the
+# elastic plant, rig and paper_elastic (the other rig studies are long sweeps), at full length (the sampled runs
 # could be shortened to a 1 s horizon, but the loader requires horizon >= reference.duration,
 # and the full studies take about 30 s of CPU in all). Each study runs from the source root with
 # a relative path, as the test does, so that the recorded study_path is the same.
@@ -10,9 +11,13 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/../../.." && pwd)"
 bin="${1:-$root/build/wiresim}"
 cd "$root"
-for s in paper paper_adaptive paper_robust gait_sweep verdict tune_base tune_check tune_validation; do
+for s in paper paper_adaptive paper_robust gait_sweep verdict tune_base tune_check tune_validation \
+  rig paper_elastic; do
   rm -f "tests/data/golden/$s.h5"
-  "$bin" run "studies/$s.toml" -o "tests/data/golden/$s.h5" -q -j 2
+  rc=0
+  "$bin" run "studies/$s.toml" -o "tests/data/golden/$s.h5" -q -j 2 || rc=$?
+  # exit 3: some runs failed and are recorded (paper_elastic's runs end as they should)
+  if [ "$rc" -ne 0 ] && { [ "$rc" -ne 3 ] || [ "$s" != paper_elastic ]; }; then exit "$rc"; fi
 done
 # The pinned copy (tests/data/golden/bdf/NAME.toml: studies/NAME.toml with solver.method = "bdf";
 # GoldenFiles.SampledBdfPathUnchanged), run from the source root the same way.
