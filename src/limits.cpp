@@ -23,8 +23,9 @@ bool counted(const LimitViolation& v) { return v.unit == "times"; }
 
 std::string amount_text(const LimitViolation& v, double amount) {
   if (counted(v)) return fmt("%.0f", amount) + " times";
-  return (v.limit == "wire_push" ? fmt("%.0f", amount) : timed(v) ? fmt("%.3g", amount)
-                                                                  : fmt("%.2f", amount)) +
+  return (v.limit == "wire_push" ? fmt("%.0f", amount)
+          : timed(v)             ? fmt("%.3g", amount)
+                                 : fmt("%.2f", amount)) +
          " " + v.unit;
 }
 

@@ -1,8 +1,8 @@
-// Running the built `wiresim` executable (WIRESIM_BINARY) from a test: the one helper for CLI
-// tests (test_cli_check.cpp, test_fields.cpp and test_output_safety.cpp have older copies of
-// this, to be migrated). No shell: the arguments reach the program exactly as given (a key of a
+// Running the built `wiresim` executable (WIRESIM_BINARY) from a test: the one place for CLI
+// tests. run_cli: no shell, the arguments reach the program exactly as given (a key of a
 // megabyte, quotes, an empty argument), stdout and stderr are kept apart, and a time limit kills
-// a program that blocks (SIGALRM survives exec).
+// a program that blocks (SIGALRM survives exec). run_shell: a shell command line (cd, quoting,
+// redirections written by the test), with stderr merged into stdout or kept apart.
 #pragma once
 
 #include <fcntl.h>
@@ -13,6 +13,7 @@
 #include <cerrno>
 #include <chrono>
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -86,6 +87,37 @@ inline CliResult run_cli(const std::vector<std::string>& args, const CliOptions&
   fs::remove(o);
   fs::remove(e);
   return r;
+}
+
+/// Runs a shell command line; `merge_stderr`: stderr is appended to `out` as the program wrote
+/// it (2>&1), else it is kept apart in `err`. `code` is the exit status, -1 if the command did
+/// not exit normally.
+inline CliResult run_shell(const std::string& command, bool merge_stderr = true) {
+  namespace fs = std::filesystem;
+  static int n = 0;
+  const fs::path err = fs::temp_directory_path() /
+                       ("wiresim_sh_" + std::to_string(::getpid()) + "_" + std::to_string(n++));
+  const std::string cmd = command + (merge_stderr ? " 2>&1" : " 2>'" + err.string() + "'");
+  CliResult r;
+  const auto t0 = std::chrono::steady_clock::now();
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  char buf[4096];
+  std::size_t got = 0;
+  while ((got = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, got);
+  const int st = ::pclose(p);
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  if (!merge_stderr) {
+    r.err = detail::slurp(err);
+    fs::remove(err);
+  }
+  return r;
+}
+
+/// `wiresim ARGS` through the shell (ARGS as one command-line string).
+inline CliResult run_wiresim(const std::string& args, bool merge_stderr = true) {
+  return run_shell(std::string("'") + WIRESIM_BINARY + "' " + args, merge_stderr);
 }
 
 inline bool contains(const std::string& text, const std::string& part) {

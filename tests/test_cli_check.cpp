@@ -7,6 +7,8 @@
 #include <fstream>
 #include <string>
 
+#include "cli_run.hpp"
+
 namespace {
 
 struct Output {
@@ -15,15 +17,8 @@ struct Output {
 };
 
 Output run(const std::string& args) {
-  const std::string cmd = std::string(WIRESIM_BINARY) + " " + args + " 2>&1";
-  Output out;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return out;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p)) out.text += buf;
-  const int st = pclose(p);
-  out.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return out;
+  const wiresim::testing::CliResult r = wiresim::testing::run_wiresim(args);
+  return {r.code, r.out};
 }
 
 TEST(CliCheck, PaperStudyIsFeasibleWithItsFigures) {
@@ -100,8 +95,8 @@ TEST(CliExitCodes, MissingStudyFileExits2NamingTheFile) {
 }
 
 TEST(CliExitCodes, EveryParseErrorExits2AndHelpExits0) {
-  for (const char* args : {"run --no-such-option", "run -j -1", "run -j many", "frobnicate",
-                           "keys a b", "inspect"}) {
+  for (const char* args :
+       {"run --no-such-option", "run -j -1", "run -j many", "frobnicate", "keys a b", "inspect"}) {
     const Output o = run(args);
     EXPECT_EQ(o.status, 2) << args << "\n" << o.text;
     EXPECT_FALSE(o.text.empty()) << args;  // CLI11 says what is wrong

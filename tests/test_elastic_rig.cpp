@@ -6,6 +6,7 @@
 #include <numbers>
 #include <string>
 
+#include "cli_run.hpp"
 #include "wiresim/elastic_plant.hpp"
 #include "wiresim/simulation.hpp"
 #include "wiresim/study.hpp"
@@ -80,15 +81,8 @@ struct CliOutput {
 };
 
 CliOutput run_cli(const std::string& args) {
-  const std::string cmd = std::string(WIRESIM_BINARY) + " " + args + " 2>&1";
-  CliOutput out;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return out;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p)) out.text += buf;
-  const int st = pclose(p);
-  out.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return out;
+  const testing::CliResult r = testing::run_wiresim(args);
+  return {r.code, r.out};
 }
 
 // `wiresim check studies/paper_elastic.toml`: unstable at t = 0 with the servos active and

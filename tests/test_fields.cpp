@@ -8,6 +8,7 @@
 #include <set>
 #include <string>
 
+#include "cli_run.hpp"
 #include "wiresim/enum_names.hpp"
 #include "wiresim/fields.hpp"
 #include "wiresim/study.hpp"
@@ -201,12 +202,9 @@ TEST(FieldRanges, OutputIntervalBeyondTheHorizonIsRefusedAtTheInterval) {
 }
 
 int run(const std::string& cmd, std::string& out) {
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return -1;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p)) out += buf;
-  const int st = pclose(p);
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  const wiresim::testing::CliResult r = wiresim::testing::run_shell(cmd);
+  out += r.out;
+  return r.code;
 }
 
 TEST(KeysCommand, ListsUnitRangeDefaultAndSweepabilityFromTheFieldTable) {

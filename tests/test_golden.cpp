@@ -28,6 +28,8 @@
 #include <string>
 #include <vector>
 
+#include "cli_run.hpp"
+
 namespace {
 
 // Written by when and how the run was made, never compared.
@@ -335,12 +337,9 @@ Comparison compare_files(const std::string& golden, const std::string& current) 
 }
 
 int run_command(const std::string& cmd, std::string& output) {
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return -1;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p)) output += buf;
-  const int st = pclose(p);
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  const wiresim::testing::CliResult r = wiresim::testing::run_shell(cmd);
+  output += r.out;
+  return r.code;
 }
 
 // Runs studies/NAME.toml from the source root (so the recorded study_path matches) into a

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "cli_run.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/scenario.hpp"
 #include "wiresim/study.hpp"
@@ -30,20 +31,11 @@ struct Output {
 };
 
 Output run_cli(const std::string& args) {
-  const std::string err_file =
-      fs::temp_directory_path() / ("wiresim-iv-" + std::to_string(::getpid()) + ".err");
-  const std::string cmd = std::string(WIRESIM_BINARY) + " " + args + " 2>" + err_file;
+  const wiresim::testing::CliResult r = wiresim::testing::run_wiresim(args, false);
   Output o;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return o;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) o.out.append(buf, n);
-  const int st = pclose(p);
-  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  std::ifstream e(err_file);
-  o.err.assign(std::istreambuf_iterator<char>(e), std::istreambuf_iterator<char>());
-  std::remove(err_file.c_str());
+  o.status = r.code;
+  o.out = r.out;
+  o.err = r.err;
   return o;
 }
 

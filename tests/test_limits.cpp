@@ -120,7 +120,8 @@ TEST(Limits, ElasticPlantVerdictCountsSlackStopsClippedAndUnrealisableCommands) 
 
   const auto lines = wiresim::limits_report({"run-00000"}, {v}, 4);
   ASSERT_EQ(lines.size(), 4u);
-  EXPECT_EQ(lines[0], "1/4 runs: wire 3's tension command clipped for up to 0.02 s (worst run-00000)");
+  EXPECT_EQ(lines[0],
+            "1/4 runs: wire 3's tension command clipped for up to 0.02 s (worst run-00000)");
   EXPECT_EQ(lines[1], "1/4 runs: wire 2 slack for up to 0.125 s (worst run-00000)");
   EXPECT_EQ(lines[2], "1/4 runs: trolley 1 at its rail end for up to 0.5 s (worst run-00000)");
   EXPECT_EQ(lines[3], "1/4 runs: wire 3's command unrealisable up to 3 times (worst run-00000)");

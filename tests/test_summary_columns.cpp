@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "cli_run.hpp"
 #include "wiresim/observers.hpp"
 #include "wiresim/regressor.hpp"
 #include "wiresim/scenario.hpp"
@@ -36,21 +37,11 @@ struct Output {
 
 // Runs the CLI with stdout and stderr captured apart.
 Output cli(const std::string& args) {
-  const std::string err_file =
-      ::testing::TempDir() + "/summary-cols-stderr-" + std::to_string(getpid()) + ".txt";
-  const std::string cmd = std::string(WIRESIM_BINARY) + " " + args + " 2>" + err_file;
+  const wiresim::testing::CliResult r = wiresim::testing::run_wiresim(args, false);
   Output o;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return o;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p)) o.out += buf;
-  const int st = pclose(p);
-  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  std::ifstream e(err_file);
-  std::stringstream ss;
-  ss << e.rdbuf();
-  o.err = ss.str();
-  std::remove(err_file.c_str());
+  o.status = r.code;
+  o.out = r.out;
+  o.err = r.err;
   return o;
 }
 
@@ -282,8 +273,8 @@ TEST_F(IdealStudyFile, ColumnsDocDocumentsEveryColumnAndStatus) {
          doc.find("rms_/max_/final_" + m[2].str()) != std::string::npos);
     EXPECT_TRUE(documented) << "column '" << c << "' is not in columns_doc:\n" << doc;
   }
-  for (const char* status :
-       {"ok", "solver_failure", "chattering", "pitch_guard", "invalid", "plant_limit", "non_finite"})
+  for (const char* status : {"ok", "solver_failure", "chattering", "pitch_guard", "invalid",
+                             "plant_limit", "non_finite"})
     EXPECT_NE(doc.find(status), std::string::npos) << status;
   EXPECT_NE(doc.find("NaN on the ideal plant"), std::string::npos) << doc;
 }
@@ -306,11 +297,21 @@ TEST_F(IdealStudyFile, EverySeriesHasOneUnitPerColumn) {
       EXPECT_EQ(units.size(), a.cols) << id << "/" << name << ": '" << unit << "'";
       for (const std::string& u : units) EXPECT_FALSE(u.empty()) << id << "/" << name;
       ++checked;
-      if (name == "u") EXPECT_EQ(units, std::vector<std::string>(9, "N"));
-      if (name == "tension") EXPECT_EQ(unit, "N, N, N");
-      if (name == "trolley" || name == "length") EXPECT_EQ(unit, "m, m, m");
-      if (name == "sigma") EXPECT_EQ(unit, "1, 1, 1, 1, 1, 1");
-      if (name == "k") EXPECT_EQ(unit, "N, N, N, N m, N m, N m");
+      if (name == "u") {
+        EXPECT_EQ(units, std::vector<std::string>(9, "N"));
+      }
+      if (name == "tension") {
+        EXPECT_EQ(unit, "N, N, N");
+      }
+      if (name == "trolley" || name == "length") {
+        EXPECT_EQ(unit, "m, m, m");
+      }
+      if (name == "sigma") {
+        EXPECT_EQ(unit, "1, 1, 1, 1, 1, 1");
+      }
+      if (name == "k") {
+        EXPECT_EQ(unit, "N, N, N, N m, N m, N m");
+      }
     }
     const hid_t c = H5Gopen2(f, ("/runs/" + id + "/parameters/controller").c_str(), H5P_DEFAULT);
     const std::string layout = string_attribute(c, "layout");
@@ -476,18 +477,22 @@ TEST(CliCheckBrief, OneLinePerRunWithTheSweptValues) {
   EXPECT_EQ(lines, static_cast<int>(s.runs.size())) << o.out;
   EXPECT_EQ(o.out.find("verdict:"), std::string::npos) << "full reports in the brief mode";
   // The header names the swept keys; each run's line holds its values.
-  for (const std::string& key : s.swept_keys)
-    if (key != "controller.kind" && key != "controller.sgn")
+  for (const std::string& key : s.swept_keys) {
+    if (key != "controller.kind" && key != "controller.sgn") {
       EXPECT_NE(o.out.find(key), std::string::npos) << key << "\n" << o.out;
+    }
+  }
   const wiresim::RunSpec& last = s.runs.back();
   std::string last_line;
   std::istringstream in2(o.out);
   for (std::string line; std::getline(in2, line);)
     if (line.rfind(last.id, 0) == 0) last_line = line;
-  for (const auto& [k, v] : last.swept)
-    if (k != "controller.kind" && k != "controller.sgn")
+  for (const auto& [k, v] : last.swept) {
+    if (k != "controller.kind" && k != "controller.sgn") {
       EXPECT_NE(last_line.find(" " + v + " "), std::string::npos)
           << k << "=" << v << ": " << last_line;
+    }
+  }
 
   const Output full = cli("check --full " + study);
   EXPECT_EQ(full.status, 1);
