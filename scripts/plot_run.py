@@ -63,6 +63,14 @@ def run_title(run):
     return first, details
 
 
+def black(handle):
+    """A legend entry for a limit marker: the marker's shape, in black (it marks every wire)."""
+    from matplotlib.lines import Line2D
+    return Line2D([], [], color="black", marker=handle.get_marker(),
+                  markersize=handle.get_markersize(), markerfacecolor="none",
+                  markeredgewidth=handle.get_markeredgewidth(), ls="none")
+
+
 def first_time(t, y, outside, events, j):
     """(t, y) where limit j was first broken: its first event (exact, root-located; y = the
     event's value) or, if earlier or without events, the first output sample beyond the limit;
@@ -143,12 +151,6 @@ def run_figure(run, window=None):
             (leave_handle,) = ax.plot([first_exit[j][0]], [first_exit[j][1]], color=colours[j],
                                       **wp.LIMIT_MARKER)
     handles += [band_handle, outside_handle]
-    from matplotlib.lines import Line2D
-
-    def black(h):
-        return Line2D([], [], color="black", marker=h.get_marker(), markersize=h.get_markersize(),
-                      markerfacecolor="none", markeredgewidth=h.get_markeredgewidth(), ls="none")
-
     if push_handle is not None:
         handles.append(black(push_handle))
     if leave_handle is not None:
@@ -211,8 +213,6 @@ def elastic_run_figure(run, window=None):
         labels.append("a trolley first reaches a rail end")
     fig, axes, legend_ax = wp.grid_with_legend(7.5, 9.0, 4, 1, labels, "wire / trolley",
                                                height_ratios=[2.2, 1, 1, 1])
-    from matplotlib.lines import Line2D
-
     top = axes[0][0]
     handles = []
     t_act, v_act = _windowed(tension, window)
@@ -267,10 +267,6 @@ def elastic_run_figure(run, window=None):
                                      **wp.LIMIT_MARKER)
     if window is None:
         handles.append(band_handle)
-
-    def black(h):
-        return Line2D([], [], color="black", marker=h.get_marker(), markersize=h.get_markersize(),
-                      markerfacecolor="none", markeredgewidth=h.get_markeredgewidth(), ls="none")
 
     if slack_handle is not None:
         handles.append(black(slack_handle))
