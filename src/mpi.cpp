@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <stdexcept>
+#include <utility>
 
 namespace wiresim::mpi {
 
@@ -62,34 +63,35 @@ void Session::barrier() const {
   wait_polling(r);
 }
 
-std::string Session::broadcast(std::string value, int root) const {
-  std::lock_guard lock(mutex_);
+namespace {
+
+// Broadcasts a contiguous container from `root`: its size, then its elements (of MPI type
+// `type`), each with a non-blocking call that the caller's thread polls (wait_polling).
+template <class Container>
+Container broadcast_container(Container value, MPI_Datatype type, int root) {
   long long n = static_cast<long long>(value.size());
   MPI_Request r;
   check(MPI_Ibcast(&n, 1, MPI_LONG_LONG, root, MPI_COMM_WORLD, &r), "MPI_Ibcast");
   wait_polling(r);
   value.resize(static_cast<std::size_t>(n));
   if (n > 0) {
-    check(MPI_Ibcast(value.data(), static_cast<int>(n), MPI_CHAR, root, MPI_COMM_WORLD, &r),
+    check(MPI_Ibcast(value.data(), static_cast<int>(n), type, root, MPI_COMM_WORLD, &r),
           "MPI_Ibcast");
     wait_polling(r);
   }
   return value;
 }
 
+}  // namespace
+
+std::string Session::broadcast(std::string value, int root) const {
+  std::lock_guard lock(mutex_);
+  return broadcast_container(std::move(value), MPI_CHAR, root);
+}
+
 std::vector<int> Session::broadcast(std::vector<int> value, int root) const {
   std::lock_guard lock(mutex_);
-  long long n = static_cast<long long>(value.size());
-  MPI_Request r;
-  check(MPI_Ibcast(&n, 1, MPI_LONG_LONG, root, MPI_COMM_WORLD, &r), "MPI_Ibcast");
-  wait_polling(r);
-  value.resize(static_cast<std::size_t>(n));
-  if (n > 0) {
-    check(MPI_Ibcast(value.data(), static_cast<int>(n), MPI_INT, root, MPI_COMM_WORLD, &r),
-          "MPI_Ibcast");
-    wait_polling(r);
-  }
-  return value;
+  return broadcast_container(std::move(value), MPI_INT, root);
 }
 
 void Session::abort(int code) const {
