@@ -77,6 +77,7 @@ add_library(wiresim_sim
   src/integrator_arkode.cpp
   src/observers.cpp
   src/limits.cpp
+  src/results.cpp
 )
 target_link_libraries(wiresim_sim PUBLIC wiresim_core
   SUNDIALS::cvodes_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
