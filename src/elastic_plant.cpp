@@ -68,7 +68,7 @@ void ElasticPlant::initial_state(const PlantArgs<ElasticPlant>& a, Modes& m, dou
     const double ell = (trolley - x - a.frame->lever[i]).norm();
     yp[i] = cmd[i].trolley;
     yp[3 + i] = 0.0;
-    yp[6 + i] = winch_length_command(ell, p_.ea(i), cmd[i].tension);
+    yp[6 + i] = winch_length_command(ell, p_.ea(i), cmd[i].tension) + p_.initial_slack(i);
     yp[9 + i] = 0.0;
   }
   ElasticState y0 = y;

@@ -3,6 +3,13 @@ include(GoogleTest)
 
 # Every tests/test_*.cpp is part of one test executable; each TEST is its own CTest test.
 file(GLOB WIRESIM_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
+# A developer's shortcut on a shared 2-core machine: -DWIRESIM_TEST_ONLY="test_a.cpp;test_b.cpp"
+# builds the test executable from those files only (empty, the default: all of them).
+set(WIRESIM_TEST_ONLY "" CACHE STRING "build wiresim_tests from these tests/ files only")
+if(WIRESIM_TEST_ONLY)
+  list(TRANSFORM WIRESIM_TEST_ONLY PREPEND "${CMAKE_CURRENT_SOURCE_DIR}/"
+       OUTPUT_VARIABLE WIRESIM_TEST_SOURCES)
+endif()
 add_executable(wiresim_tests ${WIRESIM_TEST_SOURCES})
 target_link_libraries(wiresim_tests PRIVATE wiresim_lib hdf5::hdf5 GTest::gtest GTest::gtest_main)
 # test_sampling runs its draws on OpenMP threads (batch links OpenMP privately).

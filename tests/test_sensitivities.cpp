@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "wiresim/elastic_plant.hpp"
+#include "wiresim/rotation.hpp"
 #include "wiresim/scenario.hpp"
 #include "wiresim/simulation.hpp"
 #include "wiresim/simulator.hpp"
@@ -18,8 +20,18 @@
 namespace wiresim {
 namespace {
 
-Scenario base(ControllerKind kind, SwitchRealisation r, bool elastic = false) {
-  if (elastic) {
+// The rail shortened for the rail-stop runs, and its new end (m): see RailStopRunArrives.
+constexpr int kStopRail = 0;
+constexpr double kStopTravel = 0.0;
+
+// Which run: the paper scenario on the ideal plant, or the rig of MODEL.md §11 on the elastic
+// plant, as given (no event), released with its wires slack (slack -> taut events with beta > 0:
+// the right-hand side jumps), or with a rail shortened so that a trolley arrives at its stop
+// (a state reset).
+enum class Rig { none, plain, slack_taut, rail_stop };
+
+Scenario base(ControllerKind kind, SwitchRealisation r, Rig rig = Rig::none) {
+  if (rig != Rig::none) {
     // The rig of MODEL.md §11 (elastic plant, its own gains and layout), off its reference.
     Scenario s = rig_scenario(kind, r);
     s.solver.horizon = 0.44;
@@ -27,6 +39,8 @@ Scenario base(ControllerKind kind, SwitchRealisation r, bool elastic = false) {
     s.solver.atol = 1e-13;
     s.output.interval = 0.02;
     s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
+    if (rig == Rig::slack_taut) s.plant.elastic.initial_slack << 0.07, 0.065, 0.075;
+    if (rig == Rig::rail_stop) s.geometry.rails[kStopRail].travel_max = kStopTravel;
     return s;
   }
   Scenario s = paper_scenario();
@@ -46,8 +60,9 @@ Scenario base(ControllerKind kind, SwitchRealisation r, bool elastic = false) {
   return s;
 }
 
-// The scenario with one gain key set to v (through the law's own key semantics).
-Scenario with_gain(const Scenario& s, const std::string& key, double v) {
+// The scenario with one gain key set to v (through the law's own key semantics); an initial
+// wire length moves from its nominal value p by v - p (the rope paid out beyond the command).
+Scenario with_gain(const Scenario& s, const std::string& key, double v, double p) {
   Scenario t = s;
   const GainParameter g = gain_parameter(key);
   ControllerSpec& c = t.controller;
@@ -84,6 +99,9 @@ Scenario with_gain(const Scenario& s, const std::string& key, double v) {
           break;
       }
       break;
+    case GainParameter::Kind::initial_length:
+      t.plant.elastic.initial_slack(g.wire) += v - p;
+      break;
   }
   return t;
 }
@@ -100,9 +118,15 @@ struct Difference {
   std::vector<double> dq, dt;
   double q_scale = 0.0, t_scale = 0.0;
 };
-Difference central(const Scenario& s, const std::string& key, double p, double h) {
-  const RunResult a = simulate(with_gain(s, key, p * (1 + h)));
-  const RunResult b = simulate(with_gain(s, key, p * (1 - h)));
+// On the elastic plant the reference runs are integrated at rtol 1e-12 (atol 1e-15): a rope's
+// tension is EA/L times a difference of metre-sized lengths, so at rtol 1e-10 its integration
+// noise is ~rtol EA = 1e-6 N, 1e-3 N after division by the step, 40x the floor rtol max|t| / h
+// (docs/tuning.md, "The elastic plant"). The sensitivity run stays at rtol 1e-10.
+Difference central(const Scenario& s0, const std::string& key, double p, double h) {
+  Scenario s = s0;
+  if (s.plant.kind == PlantKind::elastic) s.solver.rtol = 1e-12, s.solver.atol = 1e-15;
+  const RunResult a = simulate(with_gain(s, key, p * (1 + h), p));
+  const RunResult b = simulate(with_gain(s, key, p * (1 - h), p));
   EXPECT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
   EXPECT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
   Difference d;
@@ -127,14 +151,14 @@ struct Case {
   SwitchRealisation realisation;
   std::vector<std::string> keys;
   SensitivityResult::Settings settings = {};
-  bool elastic = false;
+  Rig rig = Rig::none;
 };
 
 class Sensitivities : public ::testing::TestWithParam<Case> {};
 
 TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
   const Case& c = GetParam();
-  const Scenario s = base(c.kind, c.realisation, c.elastic);
+  const Scenario s = base(c.kind, c.realisation, c.rig);
   const SensitivityResult r = simulate_sensitivities(s, c.keys, {}, c.settings);
   ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
   {
@@ -154,6 +178,27 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
     std::printf("events %ld restarts %ld\n", r.run.summary.stats.events,
                 r.run.summary.stats.restarts);
   }
+  int located_jumps = 0;
+  for (const auto& e : r.events) {
+    if (std::getenv("SENS_DEBUG")) {
+      std::printf("event t %.9f %s dtau:", e.t, e.witness.c_str());
+      for (double d : e.dtau) std::printf(" %.4e", d);
+      std::printf("\n");
+    }
+    located_jumps += std::string(e.witness).find("stretch") != std::string::npos ||
+                     std::string(e.witness).find("trolley") != std::string::npos;
+  }
+  if (c.rig == Rig::slack_taut) {
+    // The run crosses slack -> taut events (the RHS jumps there) on every wire.
+    const RigSummary& g = r.run.summary.rig;
+    for (int i = 0; i < 3; ++i) EXPECT_GE(g.slack_events[i], 1) << "wire " << i + 1;
+    EXPECT_GE(located_jumps, 3);
+  }
+  if (c.rig == Rig::rail_stop) {
+    const RigSummary& g = r.run.summary.rig;
+    EXPECT_GE(g.arrivals[kStopRail], 1) << "the trolley should arrive at its stop";
+    EXPECT_GE(located_jumps, 1);
+  }
   if (r.run.summary.rig.present) {
     const RigSummary& g = r.run.summary.rig;
     std::printf(
@@ -170,7 +215,8 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
     const Difference d1 = central(s, c.keys[j], p, h);
     const Difference d2 = central(s, c.keys[j], p, h / 2);
     ASSERT_EQ(d1.dq.size(), 6 * n_out);
-    // Integration noise (rtol |y|) divided by the step: the floor under either difference.
+    // Integration noise (rtol |y|, the sensitivity run's rtol) divided by the step: the floor
+    // under either difference.
     const double q_noise = 1e-10 * d1.q_scale / h, t_noise = 1e-10 * d1.t_scale / h;
     double worst_q = 0.0, worst_t = 0.0, max_q = 0.0, max_t = 0.0;
     for (std::size_t k = 0; k < n_out; ++k) {
@@ -230,28 +276,220 @@ INSTANTIATE_TEST_SUITE_P(
                            {false, true}}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
 
-// The elastic plant (the rig of MODEL.md §11), DISABLED: not yet passing (docs/tuning.md). The
-// boundary-layer run with sensitivities fails at t = 0.29 s (CVODES error test, h -> hmin); the
-// adaptive run's tension derivatives exceed the central differences' own error by up to 28 %
-// (worst ratio 1.28; q within 0.44). Neither crosses a slack/taut event or a stop. Run with
+// The elastic plant (the rig of MODEL.md §11): as given (no event: every wire stays taut, no
+// clip, no stop), released with its wires slack (slack -> taut events, where the right-hand
+// side jumps by the rope's damping term), and with rail 1 ending where its trolley goes (an
+// arrival at the stop: a state reset, lambda_dot := 0). Every tunable kind on each controller,
+// and the initial wire length on the slack release.
+const std::vector<std::string> kRobustKeys = {
+    "controller.lambda.position", "controller.kd.attitude", "controller.eta.position",
+    "controller.boundary_layer.attitude"};
+const std::vector<std::string> kAdaptiveKeys = {
+    "controller.lambda.attitude", "controller.kd.position", "controller.adaptation_rate.mass",
+    "controller.adaptation_rate.force"};
+std::vector<std::string> plus(std::vector<std::string> v, const std::string& k) {
+  v.push_back(k);
+  return v;
+}
+INSTANTIATE_TEST_SUITE_P(
+    ElasticPlant, Sensitivities,
+    ::testing::Values(Case{"elastic_adaptive", ControllerKind::adaptive,
+                           SwitchRealisation::boundary_layer, kAdaptiveKeys, {}, Rig::plain}),
+    [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
+// Not yet passing (docs/tuning.md, "The elastic plant"): runs that pass a command pole (T_3
+// parallel to rail 3: the boundary-layer rig runs) or ... Run with
 // --gtest_also_run_disabled_tests.
 INSTANTIATE_TEST_SUITE_P(
     DISABLED_ElasticPlant, Sensitivities,
-    ::testing::Values(Case{"elastic_boundary_layer",
-                           ControllerKind::robust,
-                           SwitchRealisation::boundary_layer,
-                           {"controller.lambda.position", "controller.kd.attitude",
-                            "controller.eta.position", "controller.boundary_layer.attitude"},
-                           {},
-                           true},
-                      Case{"elastic_adaptive",
-                           ControllerKind::adaptive,
-                           SwitchRealisation::boundary_layer,
-                           {"controller.lambda.attitude", "controller.kd.position",
-                            "controller.adaptation_rate.mass", "controller.adaptation_rate.force"},
-                           {},
-                           true}),
+    ::testing::Values(
+        Case{"elastic_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer,
+             kRobustKeys, {}, Rig::plain},
+        Case{"elastic_slack_taut_boundary_layer", ControllerKind::robust,
+             SwitchRealisation::boundary_layer, plus(kRobustKeys, "initial.wire_length.1"), {},
+             Rig::slack_taut},
+        Case{"elastic_slack_taut_adaptive", ControllerKind::adaptive,
+             SwitchRealisation::boundary_layer, plus(kAdaptiveKeys, "initial.wire_length.3"), {},
+             Rig::slack_taut},
+        Case{"elastic_rail_stop_boundary_layer", ControllerKind::robust,
+             SwitchRealisation::boundary_layer, kRobustKeys, {}, Rig::rail_stop},
+        Case{"elastic_rail_stop_adaptive", ControllerKind::adaptive,
+             SwitchRealisation::boundary_layer, kAdaptiveKeys, {}, Rig::rail_stop},
+        Case{"elastic_slack_taut_adaptive_staggered_no_errcon", ControllerKind::adaptive,
+             SwitchRealisation::boundary_layer, plus(kAdaptiveKeys, "initial.wire_length.3"),
+             {false, true}, Rig::slack_taut}),
     [](const ::testing::TestParamInfo<Case>& i) { return std::string(i.param.name); });
+
+// The elastic plant's sensitivity right-hand side (simulator.hpp's SensBound, exact body and
+// plant rows f_y s + f_u du) against a Richardson-extrapolated directional difference of the
+// closed loop's own right-hand side (steps 1e-3 and 5e-4: error O(1e-12) relative), at a state
+// off the reference and moving, for a gain of each kind. The plain central difference of the
+// whole right-hand side at the step the generic path uses (1e-5) is printed beside it: the
+// rounding of the stiff rope and servo terms divided by the step (docs/tuning.md).
+TEST(ElasticSensitivityRhs, MatchesExtrapolatedDifferencesOfTheClosedLoop) {
+  for (ControllerKind kind : {ControllerKind::robust, ControllerKind::adaptive}) {
+    Scenario s = rig_scenario(kind, SwitchRealisation::boundary_layer);
+    s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
+    s.initial.twist << 0.05, -0.03, 0.02, 0.1, -0.05, 0.08;
+    using Loop = ClosedLoop<ElasticPlant>;
+    Loop loop(s);
+    auto ctx = loop.make_context();
+    const int n = loop.state_size();
+    std::vector<double> y(n), sv(n), scratch(4 * n), f1(n), f2(n), g1(n), g2(n), out(n);
+    loop.initial_state(ctx, y.data());
+    ModeChange ch[6];
+    loop.decide_modes(ctx, 0.0, y.data(), 0, true, ch);
+    loop.initialise_plant(ctx, y.data());
+    // A direction that moves every state (a sensitivity-like vector, scaled per entry).
+    const double t = 0.05;
+    const std::vector<std::string> keys =
+        kind == ControllerKind::robust
+            ? std::vector<std::string>{"controller.lambda.position", "controller.kd.attitude",
+                                       "controller.eta.position",
+                                       "controller.boundary_layer.attitude"}
+            : std::vector<std::string>{"controller.lambda.attitude", "controller.kd.position",
+                                       "controller.adaptation_rate.mass",
+                                       "controller.adaptation_rate.force"};
+    std::vector<GainParameter> gains;
+    std::vector<double> nominal;
+    for (const auto& k : keys) {
+      gains.push_back(gain_parameter(k));
+      nominal.push_back(gain_value(loop.law(), gains.back()));
+    }
+    std::vector<double> p = nominal;
+    detail::SensExact<Loop> exact(n);
+    detail::SensBound<Loop> b{&loop,
+                              &ctx,
+                              gains.data(),
+                              nominal.data(),
+                              p.data(),
+                              static_cast<int>(gains.size()),
+                              scratch.data(),
+                              scratch.data() + n,
+                              scratch.data() + 2 * n,
+                              scratch.data() + 3 * n,
+                              &exact};
+    for (int j = 0; j < static_cast<int>(gains.size()); ++j) {
+      // A sensitivity-like direction: p_j s moves every state by ~1e-2 of its size.
+      for (int i = 0; i < n; ++i)
+        sv[i] = 1e-2 * std::sin(1.3 * i + 0.4 + j) * (1.0 + std::abs(y[i])) / nominal[j];
+      detail::SensBound<Loop>::sens_rhs(t, y.data(), nullptr, j, sv.data(), out.data(), &b);
+      // Directional difference of f along (s, e_j) with relative step e (p e_j moves by e p).
+      auto dd = [&](double e, std::vector<double>& fa, std::vector<double>& fb) {
+        const double h = e * nominal[j];
+        std::vector<double> ya(n), yb(n);
+        for (int i = 0; i < n; ++i) ya[i] = y[i] + h * sv[i], yb[i] = y[i] - h * sv[i];
+        loop.set_gain(gains[j], nominal[j] + h);
+        loop.rhs(ctx, t, ya.data(), fa.data());
+        loop.set_gain(gains[j], nominal[j] - h);
+        loop.rhs(ctx, t, yb.data(), fb.data());
+        loop.set_gain(gains[j], nominal[j]);
+        std::vector<double> d(n);
+        for (int i = 0; i < n; ++i) d[i] = (fa[i] - fb[i]) / (2 * h);
+        return d;
+      };
+      const std::vector<double> d1 = dd(1e-3, f1, f2), d2 = dd(5e-4, g1, g2);
+      const std::vector<double> d5 = dd(1e-5, f1, f2);
+      double scale = 0.0, err = 0.0, err5 = 0.0, richardson = 0.0;
+      for (int i = 0; i < n; ++i) scale = std::max(scale, std::abs((4 * d2[i] - d1[i]) / 3));
+      // Per row, relative to the row's own size (floored at 1e-6 of the largest row).
+      double row = 0.0, row5 = 0.0;
+      int worst_row = 0, worst_row5 = 0;
+      for (int i = 0; i < n; ++i) {
+        const double r = (4 * d2[i] - d1[i]) / 3;
+        err = std::max(err, std::abs(out[i] - r));
+        err5 = std::max(err5, std::abs(d5[i] - r));
+        richardson = std::max(richardson, std::abs(d2[i] - d1[i]) / 3);
+        const double den = std::max(std::abs(r), 1e-6 * scale);
+        if (std::abs(out[i] - r) / den > row) row = std::abs(out[i] - r) / den, worst_row = i;
+        if (std::abs(d5[i] - r) / den > row5) row5 = std::abs(d5[i] - r) / den, worst_row5 = i;
+      }
+      std::printf("    per row: exact %.2e (row %d), whole-RHS difference %.2e (row %d)\n", row,
+                  worst_row, row5, worst_row5);
+      std::printf(
+          "%-36s max|ds/dt| %.3e  exact - extrapolated %.2e (|CD(5e-4) - CD(1e-3)| %.1e)  "
+          "whole-RHS difference at 1e-5: %.2e (relative to max|ds/dt|)\n",
+          keys[j].c_str(), scale, err / scale, 3 * richardson / scale, err5 / scale);
+      EXPECT_LT(err, 1e-8 * scale) << keys[j];
+    }
+  }
+}
+
+// MODEL.md §10 test 3 through the engine, with L_i(0) as sensitivity parameters: the rig's
+// body released from rest with every wire slack (rope paid out beyond the first commands),
+// servos frozen (omega_t = omega_w = 0, feedforwards off: trolleys and winches stay where they
+// start), no loads. It falls on the parabola; its first slack -> taut instant is
+// free_fall_taut_time's, and that instant's derivative with respect to L_i(0) (the engine's
+// dtau/dp at the event, SensitivityResult::events) is the closed form's
+//   dtau/dL = L / (g tau sqrt(d0_z^2 - |d0|^2 + L^2))   (tau = sqrt(2u/g)),
+// and 0 for the other wires' lengths, to 1e-8.
+TEST(ElasticFreeFall, TautInstantAndItsDerivativeInTheWireLengthMatchTheClosedForm) {
+  Scenario s = rig_scenario(ControllerKind::robust, SwitchRealisation::boundary_layer);
+  s.loads.model = LoadModel::harmonic;  // no load
+  s.loads.force_mean.setZero();
+  s.loads.force_amplitude.setZero();
+  s.loads.torque_mean.setZero();
+  s.loads.torque_amplitude.setZero();
+  s.plant.elastic.omega_t = 0.0;
+  s.plant.elastic.omega_w = 0.0;
+  s.plant.elastic.trolley_feedforward = false;
+  s.plant.elastic.winch_feedforward = false;
+  s.plant.elastic.initial_slack << 0.11, 0.09, 0.13;
+  s.solver.horizon = 0.3;
+  s.solver.rtol = 1e-11;
+  s.solver.atol = 1e-13;
+  s.output.interval = 0.001;
+  const std::vector<std::string> keys = {"initial.wire_length.1", "initial.wire_length.2",
+                                         "initial.wire_length.3"};
+  const SensitivityResult r = simulate_sensitivities(s, keys);
+  ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
+  const Channel& lam = channel(r.run, "trolley");
+  const Channel& len = channel(r.run, "winch_length");
+  const auto& q = channel(r.run, "q").data;
+  const Vec3 x0(q[0], q[1], q[2]);
+  const Mat3 rot = rotation_matrix(Vec3(q[3], q[4], q[5]));
+  double tau = 1e300, dtau = 0.0;
+  int wire = -1;
+  Vec3 taus;
+  for (int i = 0; i < 3; ++i) {
+    const Rail& rail = s.geometry.rails[i];
+    const double L = len.data[i];
+    EXPECT_EQ(L, r.p[i]) << "the parameter is L_i(0)";
+    const Vec3 d0 = rail.origin + lam.data[i] * rail.direction - x0 - rot * s.geometry.attachments[i];
+    ASSERT_LT(d0.norm(), L) << "wire " << i + 1 << " must start slack";
+    taus(i) = free_fall_taut_time(d0, L);
+    if (taus(i) < tau) {
+      tau = taus(i);
+      wire = i;
+      const double disc = d0.z() * d0.z() - d0.squaredNorm() + L * L;
+      dtau = L / (9.81 * tau * std::sqrt(disc));
+    }
+  }
+  // The first located root of a wire witness (the boundary layer's own roots are the
+  // controller's: it runs, but its commands move nothing).
+  const SensitivityResult::Event* found = nullptr;
+  for (const auto& e : r.events)
+    if (e.witness.rfind("wire ", 0) == 0) {
+      found = &e;
+      break;
+    }
+  ASSERT_NE(found, nullptr);
+  const SensitivityResult::Event& first = *found;
+  EXPECT_EQ(first.witness, "wire " + std::to_string(wire + 1) + " stretch");
+  EXPECT_NEAR(first.t, tau, 1e-8);
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(first.dtau[j], j == wire ? dtau : 0.0, 1e-8) << j;
+  std::printf("first taut: wire %d at %.12f s (closed form %.12f); dtau/dL %.12f (closed form "
+              "%.12f) s/m; others %.1e %.1e\n",
+              wire + 1, first.t, tau, first.dtau[wire], dtau, first.dtau[(wire + 1) % 3],
+              first.dtau[(wire + 2) % 3]);
+  // Before the catch the body is on the parabola and does not depend on L(0).
+  for (std::size_t k = 0; k < r.t.size() && r.t[k] < first.t; ++k) {
+    const double t = r.t[k];
+    const Vec3 parabola = x0 + 0.5 * t * t * kGravity;
+    EXPECT_LT((Vec3(q[6 * k], q[6 * k + 1], q[6 * k + 2]) - parabola).norm(), 1e-9) << t;
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 6; ++i) EXPECT_EQ(r.pose(k, j, i), 0.0);
+  }
+}
 
 TEST(Sensitivities, RefuseTheSampledRealisation) {
   Scenario s = base(ControllerKind::robust, SwitchRealisation::sampled);

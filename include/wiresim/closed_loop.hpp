@@ -273,6 +273,55 @@ class ClosedLoop {
       ydot[layout_.estimates.offset + a] = ev.ctrl.p_hat_dot(a);
   }
 
+  // --- forward sensitivities on a plant with an exact part (Plant::kSensitivityJacobian) ------
+  static constexpr bool kSensitivityJacobian = requires { Plant::kSensitivityJacobian; };
+
+  /// The plant's commands on the given branch at (t, y), and the estimates' rates dp_hat/dt
+  /// (the right-hand side's last rows; `rates` may be null) (simulator.hpp's sensitivity RHS).
+  template <class Branch, class CommandVec>
+  void sensitivity_commands(const Context& c, double t, const double* y, const Branch& b,
+                            CommandVec& cmd, double* rates) const {
+    const Evaluation ev = evaluate(c, t, y, false);
+    cmd = plant_.sensitivity_commands(plant_args(c, ev, t, y, true), b);
+    if (rates)
+      for (int a = 0; a < layout_.estimates.size; ++a) rates[a] = ev.ctrl.p_hat_dot(a);
+  }
+  /// The branch of the commands, f_y and f_u of the plant's rows (0 .. Plant::kSensRows) at
+  /// (t, y) with the nominal gains.
+  template <class Branch, class StateJacobian, class CommandJacobian>
+  void sensitivity_jacobian(const Context& c, double t, const double* y, Branch& b,
+                            StateJacobian& dfdy, CommandJacobian& dfdu) const {
+    const Evaluation ev = evaluate(c, t, y, false);
+    const PlantArgs<Plant> a = plant_args(c, ev, t, y, true);
+    b = plant_.sensitivity_branch(a);
+    plant_.sensitivity_jacobian(a, dfdy, dfdu);
+  }
+
+  /// At a located root of witness `w` with the modes `before` and the state y after it:
+  /// whether the plant's right-hand side jumps there without a mode change (the elastic
+  /// plant's command poles); then `left` evaluates its left limit at y, and
+  /// sensitivity_witness is the event's continuous witness.
+  bool pole_crossing(const Context& before, const Witness& w, double t, const double* y,
+                     Context& left) const {
+    if constexpr (requires { &Plant::pole_crossing; }) {
+      const Evaluation ev = evaluate(before, t, y, true);
+      left = before;
+      return plant_.pole_crossing(plant_args(before, ev, t, y, true), w, left.plant_modes);
+    } else {
+      (void)before, (void)w, (void)t, (void)y, (void)left;
+      return false;
+    }
+  }
+  double pole_witness(const Context& c, const Witness& w, double t, const double* y) const {
+    if constexpr (requires { &Plant::pole_witness; }) {
+      const Evaluation ev = evaluate(c, t, y, true);
+      return plant_.pole_witness(plant_args(c, ev, t, y, true), w);
+    } else {
+      (void)c, (void)w, (void)t, (void)y;
+      return 0.0;
+    }
+  }
+
   // --- witness functions ----------------------------------------------------------------------
   // Slots: 0..5 the switching components; then the plant's witnesses; last the pitch guard.
   int plant_witness_offset() const { return 6; }

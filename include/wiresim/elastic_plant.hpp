@@ -10,6 +10,9 @@
 // a wire wound in to 1 cm ends the run (status plant_limit, stop_reason()).
 #pragma once
 
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -64,6 +67,10 @@ class ElasticPlant {
     int wound_in = -1;              ///< the winch that reached kMinWireLength, -1 none
     double wound_in_tension = 0.0;  ///< its commanded tension t_i* then, N
     double wound_in_span = 0.0;     ///< its wire length l_i then (attachment to trolley), m
+    /// Forward sensitivities only (simulator.hpp): evaluate wire i's commands on the other side
+    /// of its pole (the signed tension's sign flipped), i.e. the right-hand side's left limit
+    /// just after a pole crossing. Never set in a run's own context.
+    std::array<bool, 3> other_side{};
   };
   /// What a sampled controller holds: lambda*, t* (and the commands' flags).
   struct Input {
@@ -95,7 +102,48 @@ class ElasticPlant {
   /// The commands in force at an evaluation: held (sampled) or from u at the measured pose.
   std::array<WireCommand, 3> commands(const PlantArgs<ElasticPlant>& a) const {
     if (a.held) return a.input->wires;
-    return actuator_commands(s_->geometry, *a.frame, *a.u, p_);
+    auto c = actuator_commands(s_->geometry, *a.frame, *a.u, p_);
+    for (int i = 0; i < 3; ++i)
+      if (a.modes->other_side[i]) {
+        WireCommand& w = c[i];
+        w.signed_tension = -w.signed_tension;
+        w.tension = std::max(w.signed_tension, p_.t_floor);
+        w.clipped = w.signed_tension < p_.t_floor;
+        w.peak_limited = has_limit(p_.winch_peak_tension) && w.tension > p_.winch_peak_tension;
+        if (w.peak_limited) w.tension = p_.winch_peak_tension;
+      }
+    return c;
+  }
+
+  /// Forward sensitivities at a located root of witness `w` (simulator.hpp): whether the
+  /// right-hand side jumps there without a mode of its own. That happens near a command's pole,
+  /// where T_i turns parallel to rail i: mu_i passes through infinity and the signed tension
+  /// flips sign, so t_i* jumps between |T_i| and t_floor (lambda_i* stays clamped at the same
+  /// rail end: its numerator keeps its sign). actuator_commands reports a tension vector
+  /// within |T x s|^2 <= 1e-12 |T|^2 |s|^2 of the rail as "parallel" with a positive signed
+  /// tension, so the jump is where T_i leaves (or enters) that band on its pushing side
+  /// (mu_i < 0), not at the pole itself. The clip witness (signed tension - t_floor) jumps
+  /// through 0 there instead of crossing it, which tells the two apart: at a crossing of the
+  /// floor it is ~0, at a jump more than |T_i| / 2 away from 0. Then `left` (a copy of the
+  /// modes before) evaluates the left limit at y, and pole_witness is the continuous witness
+  /// of the jump.
+  bool pole_crossing(const PlantArgs<ElasticPlant>& a, const Witness& w, Modes& left) const {
+    if (w.index < kClipSlots || w.index >= kLengthSlots || a.held) return false;
+    const int i = w.index - kClipSlots;
+    const WireCommand c = actuator_commands(s_->geometry, *a.frame, *a.u, p_)[i];
+    if (!(std::abs(c.signed_tension - p_.t_floor) > 0.5 * std::abs(c.signed_tension)))
+      return false;
+    left.other_side[i] = true;
+    return true;
+  }
+  /// The jump's witness: |T_i x s_i|^2 / (|T_i|^2 |s_i|^2) - 1e-12 (sin^2 of the angle
+  /// between T_i and the rail, less the "parallel" band of actuator_commands), continuous,
+  /// from the cross product (no cancellation).
+  double pole_witness(const PlantArgs<ElasticPlant>& a, const Witness& w) const {
+    const int i = w.index - kClipSlots;
+    const Vec3 t = a.u->segment<3>(3 * i);
+    const Vec3& s = s_->geometry.rails[i].direction;
+    return t.cross(s).squaredNorm() / (t.squaredNorm() * s.squaredNorm()) - 1e-12;
   }
 
   ElasticInputs inputs(const PlantArgs<ElasticPlant>& a) const {
@@ -117,6 +165,64 @@ class ElasticPlant {
     Vec3 t;
     for (int i = 0; i < 3; ++i) t(i) = a.modes->plant.wire[i] == WireMode::taut ? w[i].force : 0.0;
     return rope_wrench(w, t);
+  }
+
+  // --- forward sensitivities (simulator.hpp, docs/tuning.md) ---------------------------------
+  /// The sensitivity right-hand side's rows of the body and of this plant (states 0..23) are
+  /// exact: ds/dt = f_y s + f_u du, with f_y and f_u from elastic_jacobian (automatic
+  /// differentiation) and du the directional derivative of the commands u = (lambda*, t*)
+  /// along (s, e_p). A difference of the whole right-hand side along s would difference the
+  /// stiff rope and servo terms (EA/L (l - L), omega_w^2 (L* - L): differences of metre-sized
+  /// numbers, times 5e3 N/m and 2.25e4 /s^2), whose rounding divided by the step swamps the
+  /// sensitivities (docs/tuning.md, "The elastic plant").
+  static constexpr bool kSensitivityJacobian = true;
+  /// Where L_1..3 sit in this plant's slice (the sensitivity parameter initial.wire_length.i).
+  static constexpr int kLengthState = 6;
+  using SensStateJacobian = ElasticJacobian;
+  using SensCommandJacobian = ElasticCommandJacobian;
+  using SensCommandVec = ElasticCommandVec;
+  static constexpr int kSensRows = kElasticStates;
+  /// The branch of the commands at the nominal evaluation (the floor t_floor and the travel
+  /// clamp are kinks of the right-hand side, which applies them by value: the derivative is
+  /// that of the branch taken there).
+  struct SensBranch {
+    std::array<bool, 3> clamped{}, clipped{}, peak{};
+    Vec3 clamp = Vec3::Zero();  ///< the clamped trolley commands (rail ends): constants
+    Vec3 side = Vec3::Ones();   ///< the signed tension's sign (its side of the pole)
+  };
+  SensBranch sensitivity_branch(const PlantArgs<ElasticPlant>& a) const {
+    const auto c = commands(a);
+    SensBranch b;
+    for (int i = 0; i < 3; ++i) {
+      b.clamped[i] = c[i].unrealisable();
+      b.clipped[i] = c[i].clipped && !c[i].peak_limited;
+      b.peak[i] = c[i].peak_limited;
+      b.clamp(i) = c[i].trolley;
+      b.side(i) = c[i].signed_tension < 0.0 ? -1.0 : 1.0;
+    }
+    return b;
+  }
+  /// The commands (lambda*, t*) on a given branch, as smooth functions of the evaluation:
+  /// t_i* is t_floor (clipped) or the winch's peak (limited) or the signed tension on the
+  /// branch's side of the pole; lambda_i* is the clamp (unrealisable) or the in-plane solve.
+  ElasticCommandVec sensitivity_commands(const PlantArgs<ElasticPlant>& a,
+                                         const SensBranch& b) const {
+    const auto c = commands(a);
+    ElasticCommandVec v;
+    for (int i = 0; i < 3; ++i) {
+      v(i) = b.clamped[i] ? b.clamp(i) : c[i].trolley_unclamped;
+      // sign(mu_i) |T_i| with the nominal side of the pole: a perturbed evaluation across it
+      // stays on the branch taken
+      v(3 + i) = b.peak[i] ? p_.winch_peak_tension
+                           : (b.clipped[i] ? p_.t_floor : b.side(i) * std::abs(c[i].signed_tension));
+    }
+    return v;
+  }
+  /// f_y and f_u of the plant's right-hand side (with the body's) at an evaluation.
+  void sensitivity_jacobian(const PlantArgs<ElasticPlant>& a, ElasticJacobian& dfdy,
+                            ElasticCommandJacobian& dfdu) const {
+    elastic_jacobian(s_->geometry, s_->body, p_, a.modes->plant, inputs(a), state(a.y), dfdy,
+                     dfdu);
   }
 
   void derivatives(const PlantArgs<ElasticPlant>& a, double* yp_dot) const {

@@ -14,8 +14,11 @@
 namespace wiresim {
 
 struct GainParameter {
-  enum class Kind { lambda, kd, eta, phi, rate };
+  /// `initial_length`: not a gain but an initial state, L_i(0) (the unstretched length of
+  /// wire `wire` at t = 0, elastic plant; key initial.wire_length.1|2|3): s(0) = e_{L_i}.
+  enum class Kind { lambda, kd, eta, phi, rate, initial_length };
   Kind kind = Kind::kd;
+  int wire = 0;                                 ///< initial_length: the wire (0-based)
   unsigned axes = 0x3f;                         ///< lambda/kd/eta/phi: the axes set (bit i)
   ParameterGroup group = ParameterGroup::mass;  ///< rate: the group whose entries are set
   std::string key;
@@ -25,6 +28,15 @@ struct GainParameter {
 inline GainParameter gain_parameter(const std::string& key) {
   GainParameter g;
   g.key = key;
+  const std::string init = "initial.wire_length.";
+  if (key.rfind(init, 0) == 0) {
+    const std::string w = key.substr(init.size());
+    if (w != "1" && w != "2" && w != "3")
+      throw std::invalid_argument("'" + key + "': the wire is 1, 2 or 3");
+    g.kind = GainParameter::Kind::initial_length;
+    g.wire = w[0] - '1';
+    return g;
+  }
   const std::string pre = "controller.";
   if (key.rfind(pre, 0) != 0) throw std::invalid_argument("'" + key + "' is not a tunable gain");
   std::string rest = key.substr(pre.size());
@@ -82,6 +94,7 @@ inline Vec6* gain_vector(ControlLaw& law, GainParameter::Kind k) {
     case GainParameter::Kind::phi:
       return &law.phi;
     case GainParameter::Kind::rate:
+    case GainParameter::Kind::initial_length:
       return nullptr;
   }
   return nullptr;
@@ -89,7 +102,9 @@ inline Vec6* gain_vector(ControlLaw& law, GainParameter::Kind k) {
 }  // namespace detail
 
 /// Sets every law entry the key names to v (no allocation: called inside right-hand sides).
+/// An initial state (Kind::initial_length) sets nothing: f does not depend on it.
 inline void set_gain(ControlLaw& law, const GainParameter& g, double v) {
+  if (g.kind == GainParameter::Kind::initial_length) return;
   if (g.kind == GainParameter::Kind::rate) {
     for (int j = 0; j < law.n_params; ++j)
       if (parameter_group(law.layout, j) == g.group) law.rate(j) = v;
@@ -101,8 +116,10 @@ inline void set_gain(ControlLaw& law, const GainParameter& g, double v) {
 }
 
 /// The law's value of the key (its first entry); throws if the entries the key names differ
-/// (a key that sets several entries is one parameter only if they are equal).
+/// (a key that sets several entries is one parameter only if they are equal). An initial state
+/// is not the law's: 0 here (the simulator reads it from the initial state).
 inline double gain_value(const ControlLaw& law, const GainParameter& g) {
+  if (g.kind == GainParameter::Kind::initial_length) return 0.0;
   double v = 0.0;
   bool first = true;
   auto take = [&](double x) {

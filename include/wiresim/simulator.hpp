@@ -17,6 +17,7 @@
 // simulate() (simulation.cpp) picks the plant from the scenario.
 #pragma once
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <concepts>
@@ -61,6 +62,27 @@ struct Bound {
   }
 };
 
+// Forward sensitivities on a plant with an exact part (Plant::kSensitivityJacobian, the elastic
+// plant): f_y and f_u of its rows at the last (t, y) the sensitivity RHS saw, kept across the
+// N calls CVODES makes there (one per parameter). Fixed-size but for y (sized once).
+template <class Loop, bool = Loop::kSensitivityJacobian>
+struct SensExact {
+  explicit SensExact(int) {}
+  void invalidate() {}
+};
+template <class Loop>
+struct SensExact<Loop, true> {
+  using P = typename Loop::PlantType;
+  explicit SensExact(int n) : y(static_cast<std::size_t>(n)) {}
+  void invalidate() { valid = false; }
+  bool valid = false;
+  double t = 0.0;
+  std::vector<double> y;
+  typename P::SensBranch branch;
+  typename P::SensStateJacobian dfdy;
+  typename P::SensCommandJacobian dfdu;
+};
+
 // Forward sensitivities (docs/tuning.md): the right-hand side reads the tuned gains from the
 // parameter array p that CVODES perturbs in place for its difference quotients; a perturbed
 // p_j is set in the law for that one evaluation and the nominal value restored after it, so
@@ -77,6 +99,7 @@ struct SensBound {
   double* yb;
   double* fa;
   double* fb;
+  SensExact<Loop>* exact;
   // ds_j/dt = f_y s_j + f_p_j as ONE directional central difference of f along (s_j, e_j),
   // with relative step eps = 1e-5 in p_j (error ~ eps^2 + rounding / eps, both ~1e-10 of the
   // scaled sensitivity p_j s_j). CVODES' own quotients scale the y step by the error weights,
@@ -89,6 +112,33 @@ struct SensBound {
     for (int i = 0; i < ny; ++i) {
       b->ya[i] = y[i] + h * s[i];
       b->yb[i] = y[i] - h * s[i];
+    }
+    if constexpr (Loop::kSensitivityJacobian) {
+      // The body's and the plant's rows exact (f_y s_j + f_u du_j, the plant's Jacobians at
+      // (t, y), computed once for the N parameters); du_j, the commands' directional
+      // derivative along (s_j, e_j), and the estimates' rows by central differences.
+      using P = typename Loop::PlantType;
+      constexpr int R = P::kSensRows;
+      SensExact<Loop>& x = *b->exact;
+      if (!x.valid || x.t != t || !std::equal(y, y + ny, x.y.begin())) {
+        b->loop->sensitivity_jacobian(*b->ctx, t, y, x.branch, x.dfdy, x.dfdu);
+        std::copy(y, y + ny, x.y.begin());
+        x.t = t;
+        x.valid = true;
+      }
+      typename P::SensCommandVec ca, cb;
+      const bool rates = ny > R;
+      b->loop->set_gain(b->gains[j], b->nominal[j] + h);
+      b->loop->sensitivity_commands(*b->ctx, t, b->ya, x.branch, ca, rates ? b->fa + R : nullptr);
+      b->loop->set_gain(b->gains[j], b->nominal[j] - h);
+      b->loop->sensitivity_commands(*b->ctx, t, b->yb, x.branch, cb, rates ? b->fb + R : nullptr);
+      b->loop->set_gain(b->gains[j], b->nominal[j]);
+      const typename P::SensCommandVec du = (ca - cb) / (2.0 * h);
+      Eigen::Map<Eigen::Matrix<double, R, 1>> out(sdot);
+      out.noalias() = x.dfdy * Eigen::Map<const Eigen::Matrix<double, R, 1>>(s);
+      out.noalias() += x.dfdu * du;
+      for (int i = R; i < ny; ++i) sdot[i] = (b->fa[i] - b->fb[i]) / (2.0 * h);
+      return 0;
     }
     b->loop->set_gain(b->gains[j], b->nominal[j] + h);
     b->loop->rhs(*b->ctx, t, b->ya, b->fa);
@@ -136,6 +186,14 @@ struct SensitivityResult {
   std::vector<double> t;
   std::vector<double> dq;        ///< [k][j][6]
   std::vector<double> dtension;  ///< [k][j][3]
+  /// Every located root with its event time's derivatives dtau/dp_j (the witness that fired:
+  /// the first mode-changing one; NaN where the witness grazes and f does not jump).
+  struct Event {
+    double t = 0.0;
+    std::string witness;
+    std::vector<double> dtau;
+  };
+  std::vector<Event> events;
   int n() const { return static_cast<int>(keys.size()); }
   double pose(std::size_t k, int j, int i) const { return dq[(k * keys.size() + j) * 6 + i]; }
   double tension(std::size_t k, int j, int i) const {
@@ -167,6 +225,7 @@ class Simulator {
         p_(nominal_),
         pbar_(gain_scales()),
         scratch_(sens ? 4 * static_cast<std::size_t>(sys_.state_size()) : 0),
+        sens_exact_(sys_.state_size()),
         sbound_{&sys_,
                 &ctx_,
                 gains_.data(),
@@ -176,7 +235,8 @@ class Simulator {
                 scratch_.data(),
                 scratch_.data() + sys_.state_size(),
                 scratch_.data() + 2 * sys_.state_size(),
-                scratch_.data() + 3 * sys_.state_size()},
+                scratch_.data() + 3 * sys_.state_size(),
+                &sens_exact_},
         integ_(make_integrator(ode_system(), integrator_options())),
         y_(integ_->state()),
         grid_(s),
@@ -192,6 +252,8 @@ class Simulator {
       work_.resize(static_cast<std::size_t>(sys_.state_size()));
       fminus_.resize(work_.size());
       fplus_.resize(work_.size());
+      yminus_.resize(work_.size());
+      changed_.resize(work_.size());
     }
   }
 
@@ -283,7 +345,13 @@ class Simulator {
           "forward sensitivities need a smooth realisation: use the boundary-layer robust "
           "controller (the exact sgn jumps and slides)");
     if (sens->keys.empty()) throw std::invalid_argument("forward sensitivities for no key");
-    for (const auto& k : sens->keys) g.push_back(gain_parameter(k));
+    for (const auto& k : sens->keys) {
+      g.push_back(gain_parameter(k));
+      if constexpr (!requires { Plant::kLengthState; })
+        if (g.back().kind == GainParameter::Kind::initial_length)
+          throw std::invalid_argument("'" + k + "': the " + std::string(Plant::kName) +
+                                      " plant has no wire length state (plant.kind = elastic)");
+    }
     return g;
   }
   std::vector<double> gain_values() const {
@@ -320,7 +388,17 @@ class Simulator {
       sum_.assumptions.projection_clips += sys_.sample(ctx_, 0.0, y_, sample_dt_);
     }
     sys_.initialise_plant(ctx_, y_);
-    if (sens_) initial_sensitivities();
+    if (sens_) {
+      // An initial state as a parameter (initial.wire_length.i): its value is L_i(0).
+      if constexpr (requires { Plant::kLengthState; })
+        for (std::size_t j = 0; j < gains_.size(); ++j)
+          if (gains_[j].kind == GainParameter::Kind::initial_length) {
+            const double v = y_[length_state(gains_[j])];
+            nominal_[j] = p_[j] = sens_->p[j] = v;
+            pbar_[j] = v != 0.0 ? std::abs(v) : 1.0;
+          }
+      initial_sensitivities();
+    }
     try {
       integ_->initialise(0.0);
       declare_witnesses();
@@ -338,14 +416,27 @@ class Simulator {
   // functions at events, the plant's initial state): central, so O(1e-10) relative error.
   static constexpr double kDirStep = 1e-5;
 
+  // The index of L_i in y for initial.wire_length.i.
+  int length_state(const GainParameter& g) const {
+    if constexpr (requires { Plant::kLengthState; })
+      return sys_.layout().plant.offset + Plant::kLengthState + g.wire;
+    else
+      return (void)g, -1;
+  }
+
   // s_j(0) = dy(0)/dp_j: the body's initial state does not depend on the gains; a plant's
   // initial state from the first commands may (the elastic plant: L(0) = L*(0)), so it is
   // differenced through the same sequence as start() (modes, initialise_plant).
+  // An initial state as the parameter (initial.wire_length.i) has s(0) = e_{L_i}.
   void initial_sensitivities() {
     const int n = sys_.state_size();
     for (std::size_t j = 0; j < gains_.size(); ++j) {
       double* sj = integ_->sensitivity(static_cast<int>(j));
       for (int i = 0; i < n; ++i) sj[i] = 0.0;
+      if (gains_[j].kind == GainParameter::Kind::initial_length) {
+        sj[length_state(gains_[j])] = 1.0;  // s(0) = dy(0)/dL_i(0) = e_{L_i}
+        continue;
+      }
       if constexpr (Plant::kStates > 0) {
         const double h = kDirStep * pbar_[j];
         for (int side = 1; side >= -1; side -= 2) {
@@ -388,72 +479,105 @@ class Simulator {
     }
   }
 
-  // The sensitivities' jump at an event at tau where the right-hand side jumps from f- to f+
-  // (issue 12, docs/tuning.md): s+ = s- + (f- - f+) dtau/dp with
-  // dtau/dp = -(g_y s- + g_p) / (g_y f- + g_t), for the witness g that fired (the first
-  // mode-changing one if several fired at once). Both brackets are directional central
-  // differences of g (with the modes before the event) along (s_j, e_j) and along (f-, 1).
-  // A continuous RHS (boundary-layer corners, taut -> slack) gives f- = f+ and no jump.
-  // Not implemented: a state reset y+ = h(y-) at the event (the elastic plant's stops).
+  // The sensitivities' jump at a restart (issue 12, docs/tuning.md), with the modes and the
+  // state before it (`before`, yminus_) and after it (ctx_, y_). At an event at tau (a located
+  // root of the witness g that fired: the first mode-changing one if several fired at once):
+  //   dtau/dp = -(g_y s- + g_p) / (g_y f- + g_t),
+  //   s+ = h_y s- + h_p + (h_y f- + h_t - f+) dtau/dp,
+  // with f- = f(tau, y-) in the modes before and f+ = f(tau, y+) in the modes after. A plant
+  // resets a state only to a constant (a trolley arriving at its rail end: lambda := its end,
+  // lambda_dot := 0; a speed limit: lambda_dot := +-v_max; plant.hpp), so h_y is the identity
+  // with the reset entries' rows zero and h_p = h_t = 0: the reset entries are those where
+  // y+ differs from y- (an entry reset to the value it had is the same either way: its row of
+  // s+ is s- + (f-_i - f+_i) dtau, which is 0 for the witness's own entry). Without a reset
+  // that is s+ = s- + (f- - f+) dtau (zero where f is continuous: taut -> slack, boundary-layer
+  // corners, the command clip and clamp). At a restart at a fixed time (controller sample,
+  // plant stop time) dtau/dp = 0: s+ = h_y s-. Both brackets of dtau/dp are directional
+  // central differences of g (with the modes before) along (p_j s_j, p_j e_j) and along the
+  // flow (f-, 1); each located root's dtau/dp is recorded (SensitivityResult::events).
   void jump_sensitivities(const typename Loop::Context& before, const int* info) {
     int k = -1;
-    for (int i = 0; i < witnesses_.size(); ++i)
-      if (info[i] != 0 && (witnesses_before_[i].action == WitnessAction::decide_modes ||
-                           witnesses_before_[i].action == WitnessAction::plant_mode)) {
-        k = i;
-        break;
-      }
-    if (k < 0) return;
+    if (info)
+      for (int i = 0; i < witnesses_before_.size(); ++i)
+        if (info[i] != 0 && (witnesses_before_[i].action == WitnessAction::decide_modes ||
+                             witnesses_before_[i].action == WitnessAction::plant_mode)) {
+          k = i;
+          break;
+        }
     const int n = sys_.state_size();
-    sys_.rhs(before, t_, y_, fminus_.data());
+    bool reset = false;
+    for (int i = 0; i < n; ++i) {
+      changed_[i] = y_[i] != yminus_[i];
+      reset = reset || changed_[i];
+    }
+    if (k < 0 && !reset) return;
+    // A jump without a mode change (the elastic plant's command poles): f- is the left limit
+    // at y in the modes `left`, and tau is the root of the plant's continuous pole witness.
+    std::optional<typename Loop::Context> left;
+    bool pole = false;
+    if (k >= 0) {
+      left.emplace(before);
+      pole = sys_.pole_crossing(before, witnesses_before_[k], t_, y_, *left);
+    }
+    sys_.rhs(pole ? *left : before, t_, yminus_.data(), fminus_.data());
     sys_.rhs(ctx_, t_, y_, fplus_.data());
-    bool jumps = false;
+    bool jumps = reset;
     for (int i = 0; i < n; ++i) jumps = jumps || fminus_[i] != fplus_[i];
-    if (!jumps) return;
+    SensitivityResult::Event rec;
+    if (k >= 0) {
+      rec.t = t_;
+      rec.witness = witnesses_before_[k].name;
+      rec.dtau.assign(gains_.size(), 0.0);
+    }
+    double rate = 0.0;
     double g[kMaxWitnesses];
     auto witness = [&](double t, const double* yy) {
+      if (pole) return sys_.pole_witness(before, witnesses_before_[k], t, yy);
       sys_.roots(before, t, yy, g);
       return g[k];
     };
-    const double ht = 1e-7 * std::max(1.0, std::abs(t_));
-    for (int i = 0; i < n; ++i) work_[i] = y_[i] + ht * fminus_[i];
-    const double gp = witness(t_ + ht, work_.data());
-    for (int i = 0; i < n; ++i) work_[i] = y_[i] - ht * fminus_[i];
-    const double gm = witness(t_ - ht, work_.data());
-    const double rate = (gp - gm) / (2.0 * ht);
-    if (!(std::abs(rate) > 0.0) || !std::isfinite(rate))
-      stop(RunStatus::solver_failure,
-           "forward sensitivities: the witness '" + std::string(witnesses_before_[k].name) +
-               "' grazes its root (dg/dt = 0): the event time is not differentiable",
-           t_);
+    if (k >= 0) {
+      const double ht = 1e-7 * std::max(1.0, std::abs(t_));
+      for (int i = 0; i < n; ++i) work_[i] = yminus_[i] + ht * fminus_[i];
+      const double gp = witness(t_ + ht, work_.data());
+      for (int i = 0; i < n; ++i) work_[i] = yminus_[i] - ht * fminus_[i];
+      const double gm = witness(t_ - ht, work_.data());
+      rate = (gp - gm) / (2.0 * ht);
+      if (!(std::abs(rate) > 0.0) || !std::isfinite(rate)) {
+        if (jumps)
+          stop(RunStatus::solver_failure,
+               "forward sensitivities: the witness '" + std::string(witnesses_before_[k].name) +
+                   "' grazes its root (dg/dt = 0): the event time is not differentiable",
+               t_);
+        rate = std::numeric_limits<double>::quiet_NaN();
+      }
+    }
     for (std::size_t j = 0; j < gains_.size(); ++j) {
       double* sj = integ_->sensitivity(static_cast<int>(j));
-      const double h = kDirStep * pbar_[j];
-      double gj[2];
-      for (int side = 0; side < 2; ++side) {
-        const double sg = side == 0 ? 1.0 : -1.0;
-        for (int i = 0; i < n; ++i) work_[i] = y_[i] + sg * h * sj[i];
-        sys_.set_gain(gains_[j], nominal_[j] + sg * h);
-        gj[side] = witness(t_, work_.data());
+      double dtau = 0.0;
+      if (k >= 0) {
+        const double h = kDirStep * pbar_[j];
+        double gj[2];
+        for (int side = 0; side < 2; ++side) {
+          const double sg = side == 0 ? 1.0 : -1.0;
+          for (int i = 0; i < n; ++i) work_[i] = yminus_[i] + sg * h * sj[i];
+          sys_.set_gain(gains_[j], nominal_[j] + sg * h);
+          gj[side] = witness(t_, work_.data());
+        }
+        sys_.set_gain(gains_[j], nominal_[j]);
+        dtau = -((gj[0] - gj[1]) / (2.0 * h)) / rate;
+        rec.dtau[j] = dtau;
       }
-      sys_.set_gain(gains_[j], nominal_[j]);
-      const double dtau = -((gj[0] - gj[1]) / (2.0 * h)) / rate;
-      for (int i = 0; i < n; ++i) sj[i] += (fminus_[i] - fplus_[i]) * dtau;
+      if (!jumps) continue;
+      if (!std::isfinite(dtau)) dtau = 0.0;  // no jump in f: dtau does not enter
+      for (int i = 0; i < n; ++i) {
+        const double hs = changed_[i] ? 0.0 : sj[i];
+        const double hf = changed_[i] ? 0.0 : fminus_[i];
+        sj[i] = hs + (hf - fplus_[i]) * dtau;
+      }
     }
-    ++sens_jumps_;
-  }
-
-  // A state reset y+ = h(y-) (a trolley arriving at its rail stop) needs
-  // s+ = h_y s- + h_p + (h_y f- + h_t - f+) dtau/dp (issue 12), which is not implemented: the
-  // run ends rather than return wrong derivatives.
-  void refuse_reset() {
-    char buf[64];
-    std::snprintf(buf, sizeof buf, " at t = %.6f s", t_);
-    stop(RunStatus::solver_failure,
-         std::string("forward sensitivities: the plant reset its state") + buf +
-             " (a trolley at its rail stop); the sensitivities' jump through a state reset is "
-             "not implemented (docs/tuning.md)",
-         t_);
+    if (k >= 0) sens_->events.push_back(std::move(rec));
+    if (jumps) ++sens_jumps_;
   }
 
   void declare_witnesses() {
@@ -516,8 +640,19 @@ class Simulator {
       (void)ev, (void)t, (void)y, (void)where;
   }
 
-  void restart(double t) {
-    if (sys_.plant_restart(ctx_, t, y_, events_) && sens_) refuse_reset();
+  // `before` and `info`: the modes before an event at t and its root flags (forward
+  // sensitivities, saved with yminus_ by on_roots); null at a restart at a fixed time.
+  void restart(double t, const typename Loop::Context* before = nullptr,
+               const int* info = nullptr) {
+    sens_exact_.invalidate();
+    std::optional<typename Loop::Context> own;
+    if (sens_ && !before) {
+      own = ctx_;
+      before = &*own;
+      std::copy(y_, y_ + sys_.state_size(), yminus_.begin());
+    }
+    sys_.plant_restart(ctx_, t, y_, events_);
+    if (sens_) jump_sensitivities(*before, info);
     integ_->restart(t);
     declare_witnesses();
     ++sum_.stats.restarts;
@@ -693,14 +828,17 @@ class Simulator {
       observe_plant(sys_.evaluate(ctx_, t_, y_, true), t_, y_, Observation::event);
     // The modes before the event (forward sensitivities: f- and the witness that fired).
     std::optional<typename Loop::Context> before;
-    if (sens_) before = ctx_, witnesses_before_ = witnesses_;
-    bool plant_changed = false, plant_reset = false;
+    if (sens_) {
+      before = ctx_;
+      witnesses_before_ = witnesses_;
+      std::copy(y_, y_ + sys_.state_size(), yminus_.begin());
+    }
+    bool plant_changed = false;
     for (int i = 0; i < n; ++i)
       if (info[i] != 0 && witnesses_[i].action == WitnessAction::plant_mode) {
-        plant_reset |= sys_.plant_event(ctx_, witnesses_[i], info[i], t_, y_, events_);
+        sys_.plant_event(ctx_, witnesses_[i], info[i], t_, y_, events_);
         plant_changed = true;
       }
-    if (sens_ && plant_reset) refuse_reset();
     // A plant that left its physical range ends the run with the cause (status plant_limit).
     if constexpr (requires(const Plant& p, std::string& m) {
                     { p.stop_reason(ctx_.plant_modes, m) } -> std::same_as<bool>;
@@ -729,8 +867,7 @@ class Simulator {
       std::string message;
       if (chatter_.check(t_, message)) stop(RunStatus::chattering, message, t_);
     }
-    if (sens_ && (fired || plant_changed)) jump_sensitivities(*before, info);
-    if (fired || plant_changed) restart(t_);
+    if (fired || plant_changed) restart(t_, sens_ ? &*before : nullptr, info);
   }
 
   void finish() {
@@ -793,8 +930,10 @@ class Simulator {
   std::vector<GainParameter> gains_;  // the sensitivity parameters
   std::vector<double> nominal_, p_, pbar_;
   std::vector<double> scratch_;
+  detail::SensExact<Loop> sens_exact_;
   detail::SensBound<Loop> sbound_;
-  std::vector<double> work_, fminus_, fplus_;
+  std::vector<double> work_, fminus_, fplus_, yminus_;
+  std::vector<char> changed_;
   WitnessSet witnesses_before_;
   long sens_jumps_ = 0;
   std::unique_ptr<Integrator> integ_;
