@@ -238,11 +238,7 @@ std::array<WireCommand, 3> actuator_commands(const Geometry& geometry, const Wir
       }
     }
     if (c.parallel) {
-      // The end lambda* = n_lambda / D tends to on either side of the pole (D >= 0 touches 0
-      // there, n_lambda keeps its sign), so that the command does not jump across the rail at
-      // the edges of this band (forward sensitivities, docs/tuning.md); T . s would point to
-      // the other end whenever n_lambda and T . s differ in sign.
-      c.trolley = n_lambda > 0.0 ? rail.travel_max : rail.travel_min;
+      c.trolley = ts > 0.0 ? rail.travel_max : rail.travel_min;
       c.clamped = true;
     } else {
       c.trolley = std::clamp(c.trolley_unclamped, rail.travel_min, rail.travel_max);

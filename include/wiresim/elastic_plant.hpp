@@ -131,8 +131,7 @@ class ElasticPlant {
     if (w.index < kClipSlots || w.index >= kLengthSlots || a.held) return false;
     const int i = w.index - kClipSlots;
     const WireCommand c = actuator_commands(s_->geometry, *a.frame, *a.u, p_)[i];
-    if (!(std::abs(c.signed_tension - p_.t_floor) > 0.5 * std::abs(c.signed_tension)))
-      return false;
+    if (!(std::abs(c.signed_tension - p_.t_floor) > 0.5 * std::abs(c.signed_tension))) return false;
     left.other_side[i] = true;
     return true;
   }
@@ -213,16 +212,16 @@ class ElasticPlant {
       v(i) = b.clamped[i] ? b.clamp(i) : c[i].trolley_unclamped;
       // sign(mu_i) |T_i| with the nominal side of the pole: a perturbed evaluation across it
       // stays on the branch taken
-      v(3 + i) = b.peak[i] ? p_.winch_peak_tension
-                           : (b.clipped[i] ? p_.t_floor : b.side(i) * std::abs(c[i].signed_tension));
+      v(3 + i) = b.peak[i]
+                     ? p_.winch_peak_tension
+                     : (b.clipped[i] ? p_.t_floor : b.side(i) * std::abs(c[i].signed_tension));
     }
     return v;
   }
   /// f_y and f_u of the plant's right-hand side (with the body's) at an evaluation.
   void sensitivity_jacobian(const PlantArgs<ElasticPlant>& a, ElasticJacobian& dfdy,
                             ElasticCommandJacobian& dfdu) const {
-    elastic_jacobian(s_->geometry, s_->body, p_, a.modes->plant, inputs(a), state(a.y), dfdy,
-                     dfdu);
+    elastic_jacobian(s_->geometry, s_->body, p_, a.modes->plant, inputs(a), state(a.y), dfdy, dfdu);
   }
 
   void derivatives(const PlantArgs<ElasticPlant>& a, double* yp_dot) const {
