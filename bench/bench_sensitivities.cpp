@@ -4,8 +4,10 @@
 //   cmake -S . -B build -DWIRESIM_BUILD_BENCHMARKS=ON && cmake --build build -j2 --target
 //   wiresim_sens_bench && build/bench/wiresim_sens_bench
 // The scenario is tests/test_sensitivities.cpp's: the paper scenario off its reference, 0.44 s,
-// rtol 1e-10, atol 1e-13, N = 4 gains. Arguments: realisation (0 boundary layer, 1 adaptive),
-// error control on the sensitivities (0/1), staggered corrector (0/1).
+// rtol 1e-10, atol 1e-13, N = 4 gains. Arguments: realisation (0 boundary layer, 1 adaptive;
+// on the elastic plant, the rig of MODEL.md §11 with the adaptive law as in the sensitivity
+// test: 2 as given, 3 released with its wires slack, slack -> taut events), error control on
+// the sensitivities (0/1), staggered corrector (0/1).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -21,7 +23,18 @@ namespace {
 
 using namespace wiresim;
 
-Scenario sens_scenario(bool adaptive) {
+Scenario sens_scenario(int kind) {
+  if (kind >= 2) {
+    Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer);
+    s.solver.horizon = 0.44;
+    s.solver.rtol = 1e-10;
+    s.solver.atol = 1e-13;
+    s.output.interval = 0.02;
+    s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
+    if (kind == 3) s.plant.elastic.initial_slack << 0.07, 0.065, 0.075;
+    return s;
+  }
+  const bool adaptive = kind == 1;
   Scenario s = paper_scenario();
   s.controller.kind = adaptive ? ControllerKind::adaptive : ControllerKind::robust;
   s.controller.realisation =
@@ -35,8 +48,8 @@ Scenario sens_scenario(bool adaptive) {
   return s;
 }
 
-std::vector<std::string> sens_keys(bool adaptive) {
-  if (adaptive)
+std::vector<std::string> sens_keys(int kind) {
+  if (kind >= 1)
     return {"controller.lambda.attitude", "controller.kd.position",
             "controller.adaptation_rate.mass", "controller.adaptation_rate.force"};
   return {"controller.lambda.position", "controller.kd.attitude", "controller.eta.position",
@@ -54,7 +67,7 @@ double plain_seconds(const Scenario& s) {
 }
 
 void BM_PlainRun(benchmark::State& state) {
-  const Scenario s = sens_scenario(state.range(0) == 1);
+  const Scenario s = sens_scenario(static_cast<int>(state.range(0)));
   long rhs = 0, steps = 0;
   for (auto _ : state) {
     const RunResult r = simulate(s);
@@ -64,12 +77,12 @@ void BM_PlainRun(benchmark::State& state) {
   state.counters["rhs_evals"] = static_cast<double>(rhs);
   state.counters["steps"] = static_cast<double>(steps);
 }
-BENCHMARK(BM_PlainRun)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PlainRun)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond);
 
 void BM_Sensitivities(benchmark::State& state) {
-  const bool adaptive = state.range(0) == 1;
-  const Scenario s = sens_scenario(adaptive);
-  const std::vector<std::string> keys = sens_keys(adaptive);
+  const int kind = static_cast<int>(state.range(0));
+  const Scenario s = sens_scenario(kind);
+  const std::vector<std::string> keys = sens_keys(kind);
   SensitivityResult::Settings settings;
   settings.error_control = state.range(1) == 1;
   settings.staggered = state.range(2) == 1;
@@ -92,7 +105,7 @@ void BM_Sensitivities(benchmark::State& state) {
   state.counters["plain_runs"] = n ? total / n / plain : 0.0;
 }
 BENCHMARK(BM_Sensitivities)
-    ->ArgNames({"adaptive", "errcon", "staggered"})
+    ->ArgNames({"kind", "errcon", "staggered"})
     ->Args({0, 1, 0})
     ->Args({0, 1, 1})
     ->Args({0, 0, 0})
@@ -101,6 +114,10 @@ BENCHMARK(BM_Sensitivities)
     ->Args({1, 1, 1})
     ->Args({1, 0, 0})
     ->Args({1, 0, 1})
+    ->Args({2, 1, 0})
+    ->Args({2, 0, 1})
+    ->Args({3, 1, 0})
+    ->Args({3, 0, 1})
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace
