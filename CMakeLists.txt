@@ -74,11 +74,14 @@ add_library(wiresim_sim
   src/simulation.cpp
   src/elastic_plant.cpp
   src/integrator_cvode.cpp
+  src/sundials_fast.cpp
   src/integrator_arkode.cpp
   src/observers.cpp
   src/limits.cpp
   src/results.cpp
 )
+# SUNDIALS' own bits: no fused multiply-add in its re-implemented kernels (sundials_fast.hpp)
+set_source_files_properties(src/sundials_fast.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 target_link_libraries(wiresim_sim PUBLIC wiresim_core
   SUNDIALS::cvodes_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
   SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared)

@@ -2,7 +2,8 @@
 // of a run is deterministic, unlike its time on a shared machine (docs/performance.md).
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
-//                       [--linear-solver auto|sundials|eigen]
+//                       [--linear-solver auto|sundials|eigen] [--plain-kernels]
+//                       [--rtol R] [--dump FILE]
 //   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run
 //   rig_adaptive
 //
@@ -61,8 +62,10 @@ bool scenario_by_name(const std::string& name, wiresim::Scenario& s) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: %s NAME [N] [--series] [--method M] [--linear-solver L]\n",
-                 argv[0]);
+    std::fprintf(
+        stderr,
+        "usage: %s NAME [N] [--series] [--method M] [--linear-solver L] [--plain-kernels]\n",
+        argv[0]);
     return 2;
   }
   wiresim::Scenario s;
@@ -71,12 +74,20 @@ int main(int argc, char** argv) {
     return 2;
   }
   int n = 1;
+  std::string dump;
   wiresim::RunOptions opt;
   opt.record_series = false;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--series") {
       opt.record_series = true;
+    } else if (a == "--rtol" && i + 1 < argc) {
+      s.solver.rtol = std::atof(argv[++i]);  // atol stays (the rig's own L, lambda atols follow it)
+    } else if (a == "--dump" && i + 1 < argc) {
+      dump = argv[++i];  // the stored q series (10 ms), for errors against a reference run
+      opt.record_series = true;
+    } else if (a == "--plain-kernels") {
+      s.solver.fast_kernels = false;  // SUNDIALS' own operations (sundials_fast.hpp)
     } else if (a == "--linear-solver" && i + 1 < argc) {
       const std::string l = argv[++i];
       using wiresim::LinearSolverKind;
@@ -108,5 +119,15 @@ int main(int argc, char** argv) {
       argv[1], static_cast<int>(r.summary.status), st.steps, st.rhs_evals, st.jac_evals,
       st.lin_setups, st.root_evals, st.restarts, st.events, r.summary.metrics.rms_position);
   std::printf("per run: wall %.3f ms, cpu %.3f ms (%d runs)\n", 1e3 * wall / n, 1e3 * cpu / n, n);
+  if (!dump.empty()) {
+    const wiresim::Channel* q = r.find("q");
+    std::FILE* f = q ? std::fopen(dump.c_str(), "w") : nullptr;
+    if (!f) {
+      std::fprintf(stderr, "cannot write %s\n", dump.c_str());
+      return 1;
+    }
+    for (double v : q->data) std::fprintf(f, "%.17g\n", v);
+    std::fclose(f);
+  }
   return 0;
 }

@@ -19,6 +19,7 @@
 #include <cmath>
 
 #include "sundials_callbacks.hpp"
+#include "sundials_fast.hpp"
 #include "wiresim/integrator.hpp"
 
 namespace wiresim {
@@ -140,6 +141,8 @@ ArkodeIntegrator::ArkodeIntegrator(const OdeSystem& system, const IntegratorOpti
   if (SUNContext_Create(nullptr, &m.ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
   m.y = N_VNew_Serial(system.size, m.ctx);
   if (!m.y) throw std::runtime_error("N_VNew_Serial failed");
+  // before any clone: ARKODE's internal vectors copy y's operation table (sundials_fast.hpp)
+  if (options.fast_kernels) sundials_fast::use_fast_vector_ops(m.y);
 }
 
 ArkodeIntegrator::~ArkodeIntegrator() = default;
@@ -185,8 +188,11 @@ void ArkodeIntegrator::initialise(double t0) {
       check(ARKStepSVtolerances(m.mem, m.opt.rtol, m.atol), "ARKStepSVtolerances");
     }
     m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
-    m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
-    if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
+    if (!m.jac) throw std::runtime_error("dense matrix allocation failed");
+    if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);
+    m.ls = m.opt.fast_kernels ? sundials_fast::fast_dense_linear_solver(m.y, m.jac, m.ctx)
+                              : SUNLinSol_Dense(m.y, m.jac, m.ctx);
+    if (!m.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(ARKStepSetLinearSolver(m.mem, m.ls, m.jac), "ARKStepSetLinearSolver");
     if (m.opt.jacobian == JacobianKind::exact)
       check(ARKStepSetJacFn(m.mem, sundials_callbacks::jacobian), "ARKStepSetJacFn");

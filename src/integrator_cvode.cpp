@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "sundials_callbacks.hpp"
+#include "sundials_fast.hpp"
 #include "wiresim/integrator.hpp"
 
 namespace wiresim {
@@ -206,6 +207,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   if (system.roots > 64) throw std::invalid_argument("more than 64 root functions");
   if (SUNContext_Create(nullptr, &m.ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
   m.y = N_VNew_Serial(system.size, m.ctx);
+  // before any clone: CVODE's internal vectors and the sensitivities copy y's operation table
+  if (m.y && options.fast_kernels) sundials_fast::use_fast_vector_ops(m.y);
   m.mem = CVodeCreate(options.method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, m.ctx);
   if (!m.y || !m.mem) throw std::runtime_error("CVODE allocation failed");
   if (options.sensitivities) {
@@ -236,9 +239,15 @@ void CvodeIntegrator::initialise(double t0) {
     check(CVodeSVtolerances(m.mem, m.opt.rtol, m.atol), "CVodeSVtolerances");
   }
   m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
-  m.ls = m.opt.linear_solver == LinearSolverKind::eigen ? eigen_linear_solver(m.sys.size, m.ctx)
-                                                        : SUNLinSol_Dense(m.y, m.jac, m.ctx);
-  if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
+  if (!m.jac) throw std::runtime_error("dense matrix allocation failed");
+  if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);  // and CVODE's clone of it
+  if (m.opt.linear_solver == LinearSolverKind::eigen)
+    m.ls = eigen_linear_solver(m.sys.size, m.ctx);
+  else if (m.opt.fast_kernels)
+    m.ls = sundials_fast::fast_dense_linear_solver(m.y, m.jac, m.ctx);
+  else
+    m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+  if (!m.ls) throw std::runtime_error("dense linear solver allocation failed");
   check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
   if (m.opt.jacobian == JacobianKind::exact)
     check(CVodeSetJacFn(m.mem, sundials_callbacks::jacobian), "CVodeSetJacFn");

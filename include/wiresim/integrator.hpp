@@ -64,6 +64,9 @@ struct IntegratorOptions {
   /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
   /// here: the scenario resolves it, effective_linear_solver).
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
+  /// CVODE: the engine's own serial-vector, dense-matrix and dense-LU kernels (sundials_fast.hpp,
+  /// the same bits as the library's) instead of the library's; false: SUNDIALS' own.
+  bool fast_kernels = true;
   /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;

@@ -1,0 +1,315 @@
+// The engine's own SUNDIALS kernels (src/sundials_fast.hpp) against the library's: every
+// operation bit for bit on random data, in every special case the library distinguishes, and
+// whole runs (solver.fast_kernels = false selects the library's operations) bit for bit.
+#include <gtest/gtest.h>
+#include <sunlinsol/sunlinsol_dense.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "../src/sundials_fast.hpp"
+#include "../src/wire_solve_reference.hpp"
+#include "wiresim/geometry.hpp"
+#include "wiresim/rotation.hpp"
+#include "wiresim/scenario.hpp"
+#include "wiresim/simulation.hpp"
+
+namespace wiresim {
+namespace {
+
+constexpr sunindextype kN = 42;  // the elastic plant's closed loop with the adaptive law
+
+struct Ctx {
+  Ctx() { SUNContext_Create(nullptr, &ctx); }
+  ~Ctx() { SUNContext_Free(&ctx); }
+  SUNContext ctx = nullptr;
+};
+
+bool same_bits(const double* a, const double* b, std::size_t n) {
+  return std::memcmp(a, b, n * sizeof(double)) == 0;
+}
+
+// Two families of vectors with the same contents: the library's operations and the fast ones.
+struct VectorPair {
+  VectorPair(SUNContext ctx, std::mt19937& rng) {
+    lib = N_VNew_Serial(kN, ctx);
+    fast = N_VNew_Serial(kN, ctx);
+    sundials_fast::use_fast_vector_ops(fast);
+    std::uniform_real_distribution<double> u(-3.0, 3.0);
+    for (sunindextype i = 0; i < kN; ++i) {
+      const double v = u(rng) * std::pow(10.0, static_cast<int>(u(rng) * 3));
+      NV_Ith_S(lib, i) = v;
+      NV_Ith_S(fast, i) = v;
+    }
+  }
+  ~VectorPair() {
+    N_VDestroy(lib);
+    N_VDestroy(fast);
+  }
+  bool same() const { return same_bits(NV_DATA_S(lib), NV_DATA_S(fast), kN); }
+  N_Vector lib, fast;
+};
+
+TEST(FastKernels, LinearSumHasTheLibrarysBitsInEverySpecialCase) {
+  Ctx c;
+  std::mt19937 rng(11);
+  const double k = 0.7310585786300049, m = -2.3e-3;
+  const double coef[][2] = {{1, 1}, {1, -1}, {-1, 1}, {1, k}, {k, 1}, {-1, k},  {k, -1},
+                            {k, k}, {k, -k}, {k, m},  {0, k}, {k, 0}, {-1, -1}, {1, 0}};
+  int cases = 0;
+  for (const auto& ab : coef) {
+    for (int alias = 0; alias < 3; ++alias) {  // z separate, z == x, z == y
+      VectorPair x(c.ctx, rng), y(c.ctx, rng), z(c.ctx, rng);
+      N_Vector zl = alias == 1 ? x.lib : alias == 2 ? y.lib : z.lib;
+      N_Vector zf = alias == 1 ? x.fast : alias == 2 ? y.fast : z.fast;
+      N_VLinearSum(ab[0], x.lib, ab[1], y.lib, zl);
+      N_VLinearSum(ab[0], x.fast, ab[1], y.fast, zf);
+      EXPECT_TRUE(x.same() && y.same() && z.same())
+          << "a = " << ab[0] << ", b = " << ab[1] << ", alias " << alias;
+      ++cases;
+    }
+  }
+  EXPECT_EQ(cases, 42);
+}
+
+TEST(FastKernels, OtherVectorOperationsHaveTheLibrarysBits) {
+  Ctx c;
+  std::mt19937 rng(12);
+  for (const double s : {1.0, -1.0, 0.3, -7.5e4}) {
+    VectorPair x(c.ctx, rng), z(c.ctx, rng);
+    N_VScale(s, x.lib, z.lib);
+    N_VScale(s, x.fast, z.fast);
+    EXPECT_TRUE(z.same()) << "scale " << s;
+    N_VScale(s, x.lib, x.lib);  // in place
+    N_VScale(s, x.fast, x.fast);
+    EXPECT_TRUE(x.same()) << "scale in place " << s;
+  }
+  VectorPair x(c.ctx, rng), y(c.ctx, rng), z(c.ctx, rng);
+  N_VProd(x.lib, y.lib, z.lib), N_VProd(x.fast, y.fast, z.fast);
+  EXPECT_TRUE(z.same());
+  N_VDiv(x.lib, y.lib, z.lib), N_VDiv(x.fast, y.fast, z.fast);
+  EXPECT_TRUE(z.same());
+  N_VAbs(x.lib, z.lib), N_VAbs(x.fast, z.fast);
+  EXPECT_TRUE(z.same());
+  N_VInv(y.lib, z.lib), N_VInv(y.fast, z.fast);
+  EXPECT_TRUE(z.same());
+  N_VAddConst(x.lib, 0.125, z.lib), N_VAddConst(x.fast, 0.125, z.fast);
+  EXPECT_TRUE(z.same());
+  N_VCompare(1.5, x.lib, z.lib), N_VCompare(1.5, x.fast, z.fast);
+  EXPECT_TRUE(z.same());
+  N_VConst(-0.25, z.lib), N_VConst(-0.25, z.fast);
+  EXPECT_TRUE(z.same());
+  // reductions: the same sums in the same order
+  EXPECT_EQ(N_VDotProd(x.lib, y.lib), N_VDotProd(x.fast, y.fast));
+  EXPECT_EQ(N_VMaxNorm(x.lib), N_VMaxNorm(x.fast));
+  EXPECT_EQ(N_VWrmsNorm(x.lib, y.lib), N_VWrmsNorm(x.fast, y.fast));
+  EXPECT_EQ(N_VWSqrSumLocal(x.lib, y.lib), N_VWSqrSumLocal(x.fast, y.fast));
+  // The fast table is inherited by clones (CVODE's internal vectors are clones of y).
+  N_Vector cl = N_VClone(x.fast);
+  EXPECT_EQ(cl->ops->nvlinearsum, x.fast->ops->nvlinearsum);
+  EXPECT_NE(cl->ops->nvlinearsum, x.lib->ops->nvlinearsum);
+  N_VDestroy(cl);
+}
+
+void random_matrix(SUNMatrix a, std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double* d = SUNDenseMatrix_Data(a);
+  for (sunindextype i = 0; i < SUNDenseMatrix_LData(a); ++i) d[i] = u(rng);
+}
+
+TEST(FastKernels, MatrixCopyAndScaleAddIdentityHaveTheLibrarysBits) {
+  Ctx c;
+  std::mt19937 rng(13);
+  SUNMatrix lib = SUNDenseMatrix(kN, kN, c.ctx), fast = SUNDenseMatrix(kN, kN, c.ctx);
+  sundials_fast::use_fast_matrix_ops(fast);
+  random_matrix(lib, rng);
+  SUNMatCopy(lib, fast);  // the library's copy into the fast matrix
+  SUNMatScaleAddI(-0.0123, lib);
+  SUNMatScaleAddI(-0.0123, fast);
+  EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(lib), SUNDenseMatrix_Data(fast), kN * kN));
+  SUNMatrix saved = SUNMatClone(fast);  // what CVODE's savedJ is
+  EXPECT_EQ(saved->ops->scaleaddi, fast->ops->scaleaddi);
+  SUNMatCopy(fast, saved);
+  EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(saved), SUNDenseMatrix_Data(fast), kN * kN));
+  SUNMatZero(saved);
+  EXPECT_EQ(SUNDenseMatrix_Data(saved)[7], 0.0);
+  SUNMatDestroy(saved);
+  SUNMatDestroy(lib);
+  SUNMatDestroy(fast);
+}
+
+// LU and solve as SUNLinSol_Dense: the same factors, pivots and solutions, and the same failure
+// on a singular matrix.
+TEST(FastKernels, DenseLuHasTheLibrarysBits) {
+  Ctx c;
+  std::mt19937 rng(14);
+  N_Vector y = N_VNew_Serial(kN, c.ctx);
+  SUNMatrix al = SUNDenseMatrix(kN, kN, c.ctx), af = SUNDenseMatrix(kN, kN, c.ctx);
+  SUNLinearSolver lib = SUNLinSol_Dense(y, al, c.ctx);
+  SUNLinearSolver fast = sundials_fast::fast_dense_linear_solver(y, af, c.ctx);
+  ASSERT_NE(fast, nullptr);
+  for (int trial = 0; trial < 5; ++trial) {
+    random_matrix(al, rng);
+    if (trial == 1) SUNDenseMatrix_Data(al)[3 * kN + 5] = 0.0;  // the a_kj == 0 branch
+    SUNMatScaleAddI(-0.5, al);                                  // I - gamma J
+    std::memcpy(SUNDenseMatrix_Data(af), SUNDenseMatrix_Data(al), sizeof(double) * kN * kN);
+    ASSERT_EQ(SUNLinSolSetup(lib, al), SUNLinSolSetup(fast, af));
+    EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(al), SUNDenseMatrix_Data(af), kN * kN));
+    VectorPair b(c.ctx, rng), x(c.ctx, rng);
+    ASSERT_EQ(SUNLinSolSolve(lib, al, x.lib, b.lib, 0.0), SUNLS_SUCCESS);
+    ASSERT_EQ(SUNLinSolSolve(fast, af, x.fast, b.fast, 0.0), SUNLS_SUCCESS);
+    EXPECT_TRUE(x.same()) << "trial " << trial;
+    // and the solution solves the system (the test would catch a consistently wrong pair)
+  }
+  // singular: a zero column
+  random_matrix(al, rng);
+  for (sunindextype i = 0; i < kN; ++i) SUNDenseMatrix_Data(al)[4 * kN + i] = 0.0;
+  std::memcpy(SUNDenseMatrix_Data(af), SUNDenseMatrix_Data(al), sizeof(double) * kN * kN);
+  EXPECT_EQ(SUNLinSolSetup(lib, al), SUNLS_LUFACT_FAIL);
+  EXPECT_EQ(SUNLinSolSetup(fast, af), SUNLS_LUFACT_FAIL);
+  EXPECT_EQ(SUNLinSolLastFlag(lib), SUNLinSolLastFlag(fast));
+  SUNLinSolFree(lib);
+  SUNLinSolFree(fast);
+  SUNMatDestroy(al);
+  SUNMatDestroy(af);
+  N_VDestroy(y);
+}
+
+// The fast LU solves: residual of the solution of a well-conditioned system.
+TEST(FastKernels, DenseLuSolvesTheSystem) {
+  Ctx c;
+  std::mt19937 rng(15);
+  N_Vector y = N_VNew_Serial(kN, c.ctx);
+  SUNMatrix a = SUNDenseMatrix(kN, kN, c.ctx), a0 = SUNDenseMatrix(kN, kN, c.ctx);
+  SUNLinearSolver fast = sundials_fast::fast_dense_linear_solver(y, a, c.ctx);
+  random_matrix(a, rng);
+  SUNMatScaleAddI(0.1, a);  // diagonally dominant enough
+  SUNMatCopy(a, a0);
+  VectorPair b(c.ctx, rng), x(c.ctx, rng);
+  ASSERT_EQ(SUNLinSolSetup(fast, a), SUNLS_SUCCESS);
+  ASSERT_EQ(SUNLinSolSolve(fast, a, x.fast, b.fast, 0.0), SUNLS_SUCCESS);
+  N_Vector r = N_VClone(y);
+  SUNMatMatvec(a0, x.fast, r);
+  double worst = 0.0, scale = 0.0;
+  for (sunindextype i = 0; i < kN; ++i) {
+    worst = std::max(worst, std::abs(NV_Ith_S(r, i) - NV_Ith_S(b.fast, i)));
+    scale = std::max(scale, std::abs(NV_Ith_S(b.fast, i)));
+  }
+  EXPECT_LT(worst, 1e-12 * scale);
+  N_VDestroy(r);
+  SUNLinSolFree(fast);
+  SUNMatDestroy(a);
+  SUNMatDestroy(a0);
+  N_VDestroy(y);
+}
+
+// The written-out 9 x 9 LU of the wire distribution (geometry.cpp) against Eigen's
+// PartialPivLU<Mat9>: the same bits, on the distribution matrices of random poses of both
+// geometries and on random dense matrices (every pivoting pattern).
+TEST(GeometryFastLu, HasEigensBits) {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int checked = 0;
+  for (const Geometry& g :
+       {paper_scenario().geometry,
+        rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer).geometry}) {
+    for (int trial = 0; trial < 200; ++trial) {
+      const Vec3 x(0.3 * u(rng), 0.3 * u(rng), 0.3 * u(rng));
+      const Vec3 eul(0.4 * u(rng), 0.4 * u(rng), 0.4 * u(rng));
+      const WireFrame f = wire_frame(g, x, rotation_matrix(eul));
+      const Mat9 b = distribution_matrix(f);
+      Vec6 w;
+      for (int i = 0; i < 6; ++i) w(i) = 100.0 * u(rng);
+      if (trial % 7 == 0) w(trial % 6) = 0.0;  // the solves' zero skips
+      const Vec9 fast = wire_tension_vectors(b, w);
+      const Vec9 ref = wire_tension_vectors_eigen(b, w);
+      EXPECT_TRUE(same_bits(fast.data(), ref.data(), 9)) << "trial " << trial;
+      ++checked;
+    }
+  }
+  for (int trial = 0; trial < 300; ++trial) {
+    Mat9 b;
+    for (int j = 0; j < 9; ++j)
+      for (int i = 0; i < 9; ++i) b(i, j) = u(rng);
+    if (trial % 5 == 0) b.row(trial % 9).setZero(), b(trial % 9, (trial + 1) % 9) = 1.0;
+    Vec6 w;
+    for (int i = 0; i < 6; ++i) w(i) = u(rng);
+    const Vec9 fast = wire_tension_vectors(b, w);
+    const Vec9 ref = wire_tension_vectors_eigen(b, w);
+    EXPECT_TRUE(same_bits(fast.data(), ref.data(), 9)) << "random trial " << trial;
+    // and it solves B u = [w; 0]
+    Vec9 rhs;
+    rhs << w, Vec3::Zero();
+    EXPECT_LT((b * fast - rhs).norm(), 1e-9 * (1.0 + b.norm() * fast.norm())) << trial;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 700);
+}
+
+struct RunCase {
+  const char* name;
+  bool rig;
+  ControllerKind kind;
+  SwitchRealisation realisation;
+  IntegratorMethod method = IntegratorMethod::automatic;
+  double horizon = 10.0;
+};
+
+class FastKernelRuns : public ::testing::TestWithParam<RunCase> {};
+
+// Whole 10 s runs with the library's operations and with the engine's: every stored channel,
+// every counter and the summary the same bits.
+TEST_P(FastKernelRuns, RunsAreBitForBitThoseOfSundialsOwnOperations) {
+  const RunCase c = GetParam();
+  Scenario fast = c.rig ? rig_scenario(c.kind, c.realisation) : paper_scenario();
+  if (!c.rig) {
+    fast.controller.kind = c.kind;
+    fast.controller.realisation = c.realisation;
+  }
+  fast.output.interval = 0.01;
+  fast.solver.method = c.method;
+  fast.solver.horizon = std::min(fast.solver.horizon, c.horizon);
+  Scenario plain = fast;
+  plain.solver.fast_kernels = false;
+  const RunResult a = simulate(plain, {"plain", true});
+  const RunResult b = simulate(fast, {"fast", true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  EXPECT_EQ(a.summary.stats.steps, b.summary.stats.steps);
+  EXPECT_EQ(a.summary.stats.rhs_evals, b.summary.stats.rhs_evals);
+  EXPECT_EQ(a.summary.stats.jac_evals, b.summary.stats.jac_evals);
+  EXPECT_EQ(a.summary.stats.lin_setups, b.summary.stats.lin_setups);
+  EXPECT_EQ(a.summary.stats.nonlin_iters, b.summary.stats.nonlin_iters);
+  EXPECT_EQ(a.summary.stats.err_test_fails, b.summary.stats.err_test_fails);
+  EXPECT_EQ(a.summary.metrics.rms_position, b.summary.metrics.rms_position);
+  EXPECT_EQ(a.summary.metrics.max_attitude, b.summary.metrics.max_attitude);
+  for (const char* name : {"q", "p_hat", "u", "tension"}) {
+    const Channel* ca = a.find(name);
+    const Channel* cb = b.find(name);
+    if (std::string(name) != "q" && !ca && !cb) continue;  // not every law has estimates
+    ASSERT_TRUE(ca && cb) << name;
+    ASSERT_EQ(ca->data.size(), cb->data.size()) << name;
+    ASSERT_FALSE(ca->data.empty()) << name;
+    EXPECT_TRUE(same_bits(ca->data.data(), cb->data.data(), ca->data.size())) << name;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Runs, FastKernelRuns,
+    ::testing::Values(
+        RunCase{"rig_adaptive", true, ControllerKind::adaptive, SwitchRealisation::boundary_layer},
+        RunCase{"rig_layer", true, ControllerKind::robust, SwitchRealisation::boundary_layer},
+        RunCase{"paper_adaptive", false, ControllerKind::adaptive, SwitchRealisation::filippov},
+        RunCase{"paper_filippov", false, ControllerKind::robust, SwitchRealisation::filippov},
+        // ARKODE: the sampled run on ERK (the default), the boundary layer on DIRK (2 s)
+        RunCase{"paper_sampled_erk", false, ControllerKind::robust, SwitchRealisation::sampled},
+        RunCase{"paper_layer_dirk", false, ControllerKind::robust,
+                SwitchRealisation::boundary_layer, IntegratorMethod::dirk, 2.0}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+}  // namespace
+}  // namespace wiresim
