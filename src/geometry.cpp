@@ -48,15 +48,19 @@ Vec9 wire_tension_vectors_eigen(const Mat9& b, const Vec6& wrench) {
 //   b_8 += -1 * c); the upper solve the same from the bottom (b_i /= u_ii, axpys on rows 1..i-1,
 //   then b_0 += -1 * sum_{j=1..8} u_0j b_j, then b_0 /= u_00).
 // Eigen's fixed-size loops are generic (not unrolled): about 3600 instructions for the LU and
-// 1500 for the solves, against about 1000 here.
+// 1500 for the solves. Here every loop is unrolled (constant bounds once the outer loop is).
 Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench) {
   double a[9][9];  // a[j][i]: column-major, as Eigen stores it
+#pragma GCC unroll 9
   for (int j = 0; j < 9; ++j)
+#pragma GCC unroll 9
     for (int i = 0; i < 9; ++i) a[j][i] = b(i, j);
   int piv[9];
+#pragma GCC unroll 9
   for (int k = 0; k < 8; ++k) {
     int p = k;
     double big = std::abs(a[k][k]);
+#pragma GCC unroll 9
     for (int i = k + 1; i < 9; ++i) {
       const double v = std::abs(a[k][i]);
       if (v > big) big = v, p = i;
@@ -64,46 +68,58 @@ Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench) {
     piv[k] = p;
     if (big != 0.0) {
       if (p != k)
+#pragma GCC unroll 9
         for (int j = 0; j < 9; ++j) std::swap(a[j][k], a[j][p]);
       const double d = a[k][k];
+#pragma GCC unroll 9
       for (int i = k + 1; i < 9; ++i) a[k][i] /= d;
     }
+#pragma GCC unroll 9
     for (int j = k + 1; j < 9; ++j) {
       const double u = a[j][k];
+#pragma GCC unroll 9
       for (int i = k + 1; i < 9; ++i) a[j][i] -= a[k][i] * u;
     }
   }
   piv[8] = 8;
   double x[9] = {wrench(0), wrench(1), wrench(2), wrench(3), wrench(4), wrench(5), 0.0, 0.0, 0.0};
+#pragma GCC unroll 9
   for (int k = 0; k < 9; ++k)
     if (piv[k] != k) std::swap(x[k], x[piv[k]]);
-  // L y = P b, L unit lower
+// L y = P b, L unit lower
+#pragma GCC unroll 9
   for (int i = 0; i < 8; ++i) {
     if (x[i] != 0.0) {
       const double xi = x[i];
+#pragma GCC unroll 9
       for (int j = i + 1; j < 8; ++j) x[j] -= xi * a[i][j];
     }
   }
   {
     double c = 0.0;
+#pragma GCC unroll 9
     for (int j = 0; j < 8; ++j) c += a[j][8] * x[j];
     x[8] += -1.0 * c;
   }
-  // U x = y
+// U x = y
+#pragma GCC unroll 9
   for (int i = 8; i >= 1; --i) {
     if (x[i] != 0.0) {
       x[i] /= a[i][i];
       const double xi = x[i];
+#pragma GCC unroll 9
       for (int j = 1; j < i; ++j) x[j] -= xi * a[i][j];
     }
   }
   {
     double c = 0.0;
+#pragma GCC unroll 9
     for (int j = 1; j < 9; ++j) c += a[j][0] * x[j];
     x[0] += -1.0 * c;
   }
   if (x[0] != 0.0) x[0] /= a[0][0];
   Vec9 out;
+#pragma GCC unroll 9
   for (int i = 0; i < 9; ++i) out(i) = x[i];
   return out;
 }
