@@ -177,14 +177,16 @@ class ElasticPlant {
       for (int row = 0; row < kElasticStates; ++row) jac[row + col * n] = dfdy(row, col);
     if (loop.sampled()) return;
     // Controller block: columns of the body state (0..11) and of the estimates (24..n-1).
+    // The estimates' rows are d(p_hat_dot)/dy. ClosedLoop::rhs writes ydot[24 + a] =
+    // ev.ctrl.p_hat_dot(a) from evaluate(), and on this plant evaluate() computes the same
+    // controller output with or without `with_tensions` (kCommandsInRhs): the rates are read
+    // from the evaluations the commands need anyway, not from a second right-hand side per
+    // column (the same numbers, bit for bit; 30 fewer right-hand sides per Jacobian).
     std::vector<double>& yy = scratch_;
-    std::vector<double>& f0 = scratch_f0_;
-    std::vector<double>& f1 = scratch_f1_;
     yy.assign(y, y + n);
-    f0.resize(n);
-    f1.resize(n);
     const bool estimates = n > kElasticStates;
-    if (estimates) loop.rhs(c, t, y, f0.data());
+    if (estimates && ev.ctrl.p_hat_dot.size() != n - kElasticStates)
+      throw std::logic_error("elastic Jacobian: estimates do not follow the plant's states");
     for (int col = 0; col < n; ++col) {
       if (col >= 12 && col < kElasticStates) continue;
       const double h = 1e-7 * std::max(1.0, std::abs(y[col]));
@@ -195,8 +197,10 @@ class ElasticPlant {
       const ElasticState add = dfdu * dcmd;
       for (int row = 0; row < kElasticStates; ++row) jac[row + col * n] += add(row);
       if (estimates) {
-        loop.rhs(c, t, yy.data(), f1.data());
-        for (int row = kElasticStates; row < n; ++row) jac[row + col * n] = (f1[row] - f0[row]) / h;
+        for (int row = kElasticStates; row < n; ++row)
+          jac[row + col * n] =
+              (ep.ctrl.p_hat_dot(row - kElasticStates) - ev.ctrl.p_hat_dot(row - kElasticStates)) /
+              h;
       }
       // the body rows also depend on the estimates only through the commands (done above)
       yy[col] = y[col];
@@ -207,7 +211,7 @@ class ElasticPlant {
   const Scenario* s_;
   ElasticParams p_;
   TrolleyFeedforward ff_;
-  mutable std::vector<double> scratch_, scratch_f0_, scratch_f1_;  // Jacobian only, not the RHS
+  mutable std::vector<double> scratch_;  // Jacobian only, not the RHS
 };
 
 }  // namespace wiresim
