@@ -3,9 +3,7 @@
 #include <Eigen/LU>
 #include <Eigen/SVD>
 #include <cmath>
-#include <utility>
 
-#include "wire_solve_reference.hpp"
 #include "wiresim/rotation.hpp"
 
 namespace wiresim {
@@ -31,97 +29,10 @@ Mat9 distribution_matrix(const WireFrame& frame) {
   return b;
 }
 
-Vec9 wire_tension_vectors_eigen(const Mat9& b, const Vec6& wrench) {
+Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench) {
   Vec9 rhs;
   rhs << wrench, Vec3::Zero();
   return b.partialPivLu().solve(rhs);
-}
-
-// u = B^{-1} [w; 0] (eq. 27). Eigen 3.4's PartialPivLU<Mat9>::compute() and solve(), step for step,
-// so that every entry sees the same roundings (GeometryFastLu.HasEigensBits):
-// - unblocked_lu: for k = 0..7 the first row of largest |a_ik| (i >= k) is the pivot; rows k and
-//   p swapped whole; a_ik /= a_kk (division) unless the pivot is 0; then a_ij -= a_ik a_kj for
-//   i, j > k (one product, one subtraction). k = 8 pivots on itself.
-// - solve: b <- P b (the transpositions in order); the unit-lower solve as
-//   triangular_solve_vector with panels of 8 (axpys inside the panel, skipped where b_i == 0),
-//   then the ninth row by general_matrix_vector_product's scalar tail (c = sum a_8j b_j from 0,
-//   b_8 += -1 * c); the upper solve the same from the bottom (b_i /= u_ii, axpys on rows 1..i-1,
-//   then b_0 += -1 * sum_{j=1..8} u_0j b_j, then b_0 /= u_00).
-// Eigen's fixed-size loops are generic (not unrolled): about 3600 instructions for the LU and
-// 1500 for the solves. Here every loop is unrolled (constant bounds once the outer loop is).
-Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench) {
-  double a[9][9];  // a[j][i]: column-major, as Eigen stores it
-#pragma GCC unroll 9
-  for (int j = 0; j < 9; ++j)
-#pragma GCC unroll 9
-    for (int i = 0; i < 9; ++i) a[j][i] = b(i, j);
-  int piv[9];
-#pragma GCC unroll 9
-  for (int k = 0; k < 8; ++k) {
-    int p = k;
-    double big = std::abs(a[k][k]);
-#pragma GCC unroll 9
-    for (int i = k + 1; i < 9; ++i) {
-      const double v = std::abs(a[k][i]);
-      if (v > big) big = v, p = i;
-    }
-    piv[k] = p;
-    if (big != 0.0) {
-      if (p != k)
-#pragma GCC unroll 9
-        for (int j = 0; j < 9; ++j) std::swap(a[j][k], a[j][p]);
-      const double d = a[k][k];
-#pragma GCC unroll 9
-      for (int i = k + 1; i < 9; ++i) a[k][i] /= d;
-    }
-#pragma GCC unroll 9
-    for (int j = k + 1; j < 9; ++j) {
-      const double u = a[j][k];
-#pragma GCC unroll 9
-      for (int i = k + 1; i < 9; ++i) a[j][i] -= a[k][i] * u;
-    }
-  }
-  piv[8] = 8;
-  double x[9] = {wrench(0), wrench(1), wrench(2), wrench(3), wrench(4), wrench(5), 0.0, 0.0, 0.0};
-#pragma GCC unroll 9
-  for (int k = 0; k < 9; ++k)
-    if (piv[k] != k) std::swap(x[k], x[piv[k]]);
-// L y = P b, L unit lower
-#pragma GCC unroll 9
-  for (int i = 0; i < 8; ++i) {
-    if (x[i] != 0.0) {
-      const double xi = x[i];
-#pragma GCC unroll 9
-      for (int j = i + 1; j < 8; ++j) x[j] -= xi * a[i][j];
-    }
-  }
-  {
-    double c = 0.0;
-#pragma GCC unroll 9
-    for (int j = 0; j < 8; ++j) c += a[j][8] * x[j];
-    x[8] += -1.0 * c;
-  }
-// U x = y
-#pragma GCC unroll 9
-  for (int i = 8; i >= 1; --i) {
-    if (x[i] != 0.0) {
-      x[i] /= a[i][i];
-      const double xi = x[i];
-#pragma GCC unroll 9
-      for (int j = 1; j < i; ++j) x[j] -= xi * a[i][j];
-    }
-  }
-  {
-    double c = 0.0;
-#pragma GCC unroll 9
-    for (int j = 1; j < 9; ++j) c += a[j][0] * x[j];
-    x[0] += -1.0 * c;
-  }
-  if (x[0] != 0.0) x[0] /= a[0][0];
-  Vec9 out;
-#pragma GCC unroll 9
-  for (int i = 0; i < 9; ++i) out(i) = x[i];
-  return out;
 }
 
 Vec6 applied_wrench(const WireFrame& frame, const Vec9& u) {

@@ -190,8 +190,7 @@ void ArkodeIntegrator::initialise(double t0) {
     m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
     if (!m.jac) throw std::runtime_error("dense matrix allocation failed");
     if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);
-    m.ls = m.opt.fast_kernels ? sundials_fast::fast_dense_linear_solver(m.y, m.jac, m.ctx)
-                              : SUNLinSol_Dense(m.y, m.jac, m.ctx);
+    m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
     if (!m.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(ARKStepSetLinearSolver(m.mem, m.ls, m.jac), "ARKStepSetLinearSolver");
     if (m.opt.jacobian == JacobianKind::exact)

@@ -243,8 +243,6 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);  // and CVODE's clone of it
   if (m.opt.linear_solver == LinearSolverKind::eigen)
     m.ls = eigen_linear_solver(m.sys.size, m.ctx);
-  else if (m.opt.fast_kernels)
-    m.ls = sundials_fast::fast_dense_linear_solver(m.y, m.jac, m.ctx);
   else
     m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
   if (!m.ls) throw std::runtime_error("dense linear solver allocation failed");

@@ -8,7 +8,6 @@
 
 #include <cmath>
 #include <cstring>
-#include <new>
 
 namespace wiresim::sundials_fast {
 
@@ -223,106 +222,6 @@ SUNMatrix mat_clone(SUNMatrix a) {
   return b;
 }
 
-// SUNLinSol_Dense: setup = denseGETRF on the matrix's columns (zero pivot at step k:
-// SUNLS_LUFACT_FAIL, last flag k + 1), solve = x <- b, then denseGETRS.
-struct DenseLu {
-  sunindextype n = 0;
-  sunindextype* pivots = nullptr;
-  sunindextype last_flag = 0;
-};
-
-SUNLinearSolver_Type ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
-SUNLinearSolver_ID ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
-
-// denseGETRF (sundials_dense.c): k-th elimination step; pivot = first row of largest |a_ik|;
-// whole rows swapped; multipliers a_ik / a_kk as a_ik * (1 / a_kk); columns updated left to
-// right, skipped when a_kj == 0.
-sunindextype getrf(real** a, sunindextype m, sunindextype n, sunindextype* p) {
-  for (sunindextype k = 0; k < n; ++k) {
-    real* col_k = a[k];
-    sunindextype l = k;
-    for (sunindextype i = k + 1; i < m; ++i)
-      if (std::fabs(col_k[i]) > std::fabs(col_k[l])) l = i;
-    p[k] = l;
-    if (col_k[l] == 0.0) return k + 1;
-    if (l != k) {
-      for (sunindextype i = 0; i < n; ++i) {
-        const real t = a[i][l];
-        a[i][l] = a[i][k];
-        a[i][k] = t;
-      }
-    }
-    const real mult = 1.0 / col_k[k];
-    for (sunindextype i = k + 1; i < m; ++i) col_k[i] *= mult;
-    for (sunindextype j = k + 1; j < n; ++j) {
-      real* __restrict col_j = a[j];
-      const real a_kj = col_j[k];
-      if (a_kj != 0.0) {
-        const real* __restrict ck = col_k;
-        for (sunindextype i = k + 1; i < m; ++i) col_j[i] -= a_kj * ck[i];
-      }
-    }
-  }
-  return 0;
-}
-
-void getrs(real** a, sunindextype n, const sunindextype* p, real* b) {
-  for (sunindextype k = 0; k < n; ++k) {
-    const sunindextype pk = p[k];
-    if (pk != k) {
-      const real t = b[k];
-      b[k] = b[pk];
-      b[pk] = t;
-    }
-  }
-  for (sunindextype k = 0; k < n - 1; ++k) {
-    const real* col_k = a[k];
-    const real bk = b[k];
-    for (sunindextype i = k + 1; i < n; ++i) b[i] -= col_k[i] * bk;
-  }
-  for (sunindextype k = n - 1; k > 0; --k) {
-    const real* col_k = a[k];
-    b[k] /= col_k[k];
-    const real bk = b[k];
-    for (sunindextype i = 0; i < k; ++i) b[i] -= col_k[i] * bk;
-  }
-  b[0] /= a[0][0];
-}
-
-int ls_setup(SUNLinearSolver s, SUNMatrix a) {
-  auto* c = static_cast<DenseLu*>(s->content);
-  if (a == nullptr || SUNMatGetID(a) != SUNMATRIX_DENSE) return SUNLS_ILL_INPUT;
-  c->last_flag =
-      getrf(SUNDenseMatrix_Cols(a), SUNDenseMatrix_Rows(a), SUNDenseMatrix_Columns(a), c->pivots);
-  return c->last_flag > 0 ? SUNLS_LUFACT_FAIL : SUNLS_SUCCESS;
-}
-
-int ls_solve(SUNLinearSolver s, SUNMatrix a, N_Vector x, N_Vector b, real) {
-  auto* c = static_cast<DenseLu*>(s->content);
-  if (a == nullptr || x == nullptr || b == nullptr) return SUNLS_MEM_NULL;
-  real* xd = N_VGetArrayPointer(x);
-  if (x != b) std::memcpy(xd, N_VGetArrayPointer(b), static_cast<std::size_t>(c->n) * sizeof(real));
-  getrs(SUNDenseMatrix_Cols(a), c->n, c->pivots, xd);
-  c->last_flag = 0;
-  return SUNLS_SUCCESS;
-}
-
-sunindextype ls_last_flag(SUNLinearSolver s) {
-  return static_cast<DenseLu*>(s->content)->last_flag;
-}
-
-int ls_free(SUNLinearSolver s) {
-  if (s == nullptr) return SUNLS_SUCCESS;
-  auto* c = static_cast<DenseLu*>(s->content);
-  if (c) {
-    delete[] c->pivots;
-    delete c;
-  }
-  s->content = nullptr;
-  SUNLinSolFreeEmpty(s);
-  return SUNLS_SUCCESS;
-}
-
 }  // namespace
 
 void use_fast_vector_ops(N_Vector v) {
@@ -347,34 +246,6 @@ void use_fast_matrix_ops(SUNMatrix a) {
   a->ops->zero = mat_zero;
   a->ops->scaleaddi = mat_scale_add_identity;
   a->ops->clone = mat_clone;
-}
-
-SUNLinearSolver fast_dense_linear_solver(N_Vector y, SUNMatrix a, SUNContext ctx) {
-  if (!y || !a || SUNMatGetID(a) != SUNMATRIX_DENSE ||
-      SUNDenseMatrix_Rows(a) != SUNDenseMatrix_Columns(a) ||
-      SUNDenseMatrix_Rows(a) != N_VGetLength(y))
-    return nullptr;
-  SUNLinearSolver s = SUNLinSolNewEmpty(ctx);
-  if (!s) return nullptr;
-  s->ops->gettype = ls_type;
-  s->ops->getid = ls_id;
-  s->ops->setup = ls_setup;
-  s->ops->solve = ls_solve;
-  s->ops->lastflag = ls_last_flag;
-  s->ops->free = ls_free;
-  auto* c = new (std::nothrow) DenseLu;
-  if (!c) {
-    SUNLinSolFreeEmpty(s);
-    return nullptr;
-  }
-  c->n = SUNDenseMatrix_Rows(a);
-  c->pivots = new (std::nothrow) sunindextype[static_cast<std::size_t>(c->n)];
-  s->content = c;
-  if (!c->pivots) {
-    ls_free(s);
-    return nullptr;
-  }
-  return s;
 }
 
 }  // namespace wiresim::sundials_fast

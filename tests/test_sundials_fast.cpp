@@ -12,7 +12,6 @@
 #include <vector>
 
 #include "../src/sundials_fast.hpp"
-#include "../src/wire_solve_reference.hpp"
 #include "wiresim/geometry.hpp"
 #include "wiresim/rotation.hpp"
 #include "wiresim/scenario.hpp"
@@ -140,114 +139,6 @@ TEST(FastKernels, MatrixCopyAndScaleAddIdentityHaveTheLibrarysBits) {
   SUNMatDestroy(saved);
   SUNMatDestroy(lib);
   SUNMatDestroy(fast);
-}
-
-// LU and solve as SUNLinSol_Dense: the same factors, pivots and solutions, and the same failure
-// on a singular matrix.
-TEST(FastKernels, DenseLuHasTheLibrarysBits) {
-  Ctx c;
-  std::mt19937 rng(14);
-  N_Vector y = N_VNew_Serial(kN, c.ctx);
-  SUNMatrix al = SUNDenseMatrix(kN, kN, c.ctx), af = SUNDenseMatrix(kN, kN, c.ctx);
-  SUNLinearSolver lib = SUNLinSol_Dense(y, al, c.ctx);
-  SUNLinearSolver fast = sundials_fast::fast_dense_linear_solver(y, af, c.ctx);
-  ASSERT_NE(fast, nullptr);
-  for (int trial = 0; trial < 5; ++trial) {
-    random_matrix(al, rng);
-    if (trial == 1) SUNDenseMatrix_Data(al)[3 * kN + 5] = 0.0;  // the a_kj == 0 branch
-    SUNMatScaleAddI(-0.5, al);                                  // I - gamma J
-    std::memcpy(SUNDenseMatrix_Data(af), SUNDenseMatrix_Data(al), sizeof(double) * kN * kN);
-    ASSERT_EQ(SUNLinSolSetup(lib, al), SUNLinSolSetup(fast, af));
-    EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(al), SUNDenseMatrix_Data(af), kN * kN));
-    VectorPair b(c.ctx, rng), x(c.ctx, rng);
-    ASSERT_EQ(SUNLinSolSolve(lib, al, x.lib, b.lib, 0.0), SUNLS_SUCCESS);
-    ASSERT_EQ(SUNLinSolSolve(fast, af, x.fast, b.fast, 0.0), SUNLS_SUCCESS);
-    EXPECT_TRUE(x.same()) << "trial " << trial;
-    // and the solution solves the system (the test would catch a consistently wrong pair)
-  }
-  // singular: a zero column
-  random_matrix(al, rng);
-  for (sunindextype i = 0; i < kN; ++i) SUNDenseMatrix_Data(al)[4 * kN + i] = 0.0;
-  std::memcpy(SUNDenseMatrix_Data(af), SUNDenseMatrix_Data(al), sizeof(double) * kN * kN);
-  EXPECT_EQ(SUNLinSolSetup(lib, al), SUNLS_LUFACT_FAIL);
-  EXPECT_EQ(SUNLinSolSetup(fast, af), SUNLS_LUFACT_FAIL);
-  EXPECT_EQ(SUNLinSolLastFlag(lib), SUNLinSolLastFlag(fast));
-  SUNLinSolFree(lib);
-  SUNLinSolFree(fast);
-  SUNMatDestroy(al);
-  SUNMatDestroy(af);
-  N_VDestroy(y);
-}
-
-// The fast LU solves: residual of the solution of a well-conditioned system.
-TEST(FastKernels, DenseLuSolvesTheSystem) {
-  Ctx c;
-  std::mt19937 rng(15);
-  N_Vector y = N_VNew_Serial(kN, c.ctx);
-  SUNMatrix a = SUNDenseMatrix(kN, kN, c.ctx), a0 = SUNDenseMatrix(kN, kN, c.ctx);
-  SUNLinearSolver fast = sundials_fast::fast_dense_linear_solver(y, a, c.ctx);
-  random_matrix(a, rng);
-  SUNMatScaleAddI(0.1, a);  // diagonally dominant enough
-  SUNMatCopy(a, a0);
-  VectorPair b(c.ctx, rng), x(c.ctx, rng);
-  ASSERT_EQ(SUNLinSolSetup(fast, a), SUNLS_SUCCESS);
-  ASSERT_EQ(SUNLinSolSolve(fast, a, x.fast, b.fast, 0.0), SUNLS_SUCCESS);
-  N_Vector r = N_VClone(y);
-  SUNMatMatvec(a0, x.fast, r);
-  double worst = 0.0, scale = 0.0;
-  for (sunindextype i = 0; i < kN; ++i) {
-    worst = std::max(worst, std::abs(NV_Ith_S(r, i) - NV_Ith_S(b.fast, i)));
-    scale = std::max(scale, std::abs(NV_Ith_S(b.fast, i)));
-  }
-  EXPECT_LT(worst, 1e-12 * scale);
-  N_VDestroy(r);
-  SUNLinSolFree(fast);
-  SUNMatDestroy(a);
-  SUNMatDestroy(a0);
-  N_VDestroy(y);
-}
-
-// The written-out 9 x 9 LU of the wire distribution (geometry.cpp) against Eigen's
-// PartialPivLU<Mat9>: the same bits, on the distribution matrices of random poses of both
-// geometries and on random dense matrices (every pivoting pattern).
-TEST(GeometryFastLu, HasEigensBits) {
-  std::mt19937 rng(21);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  int checked = 0;
-  for (const Geometry& g :
-       {paper_scenario().geometry,
-        rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer).geometry}) {
-    for (int trial = 0; trial < 200; ++trial) {
-      const Vec3 x(0.3 * u(rng), 0.3 * u(rng), 0.3 * u(rng));
-      const Vec3 eul(0.4 * u(rng), 0.4 * u(rng), 0.4 * u(rng));
-      const WireFrame f = wire_frame(g, x, rotation_matrix(eul));
-      const Mat9 b = distribution_matrix(f);
-      Vec6 w;
-      for (int i = 0; i < 6; ++i) w(i) = 100.0 * u(rng);
-      if (trial % 7 == 0) w(trial % 6) = 0.0;  // the solves' zero skips
-      const Vec9 fast = wire_tension_vectors(b, w);
-      const Vec9 ref = wire_tension_vectors_eigen(b, w);
-      EXPECT_TRUE(same_bits(fast.data(), ref.data(), 9)) << "trial " << trial;
-      ++checked;
-    }
-  }
-  for (int trial = 0; trial < 300; ++trial) {
-    Mat9 b;
-    for (int j = 0; j < 9; ++j)
-      for (int i = 0; i < 9; ++i) b(i, j) = u(rng);
-    if (trial % 5 == 0) b.row(trial % 9).setZero(), b(trial % 9, (trial + 1) % 9) = 1.0;
-    Vec6 w;
-    for (int i = 0; i < 6; ++i) w(i) = u(rng);
-    const Vec9 fast = wire_tension_vectors(b, w);
-    const Vec9 ref = wire_tension_vectors_eigen(b, w);
-    EXPECT_TRUE(same_bits(fast.data(), ref.data(), 9)) << "random trial " << trial;
-    // and it solves B u = [w; 0]
-    Vec9 rhs;
-    rhs << w, Vec3::Zero();
-    EXPECT_LT((b * fast - rhs).norm(), 1e-9 * (1.0 + b.norm() * fast.norm())) << trial;
-    ++checked;
-  }
-  EXPECT_EQ(checked, 700);
 }
 
 struct RunCase {
