@@ -1,0 +1,32 @@
+// Optimised operation tables for SUNDIALS' serial N_Vector and dense SUNMatrix, with the bits of
+// SUNDIALS' own (docs/performance.md, "Third pass (branch perf-rig)").
+//
+// Debian's SUNDIALS 6.4.1 packages are compiled without optimisation (-O0: every operation
+// reloads its operands from the stack), so CVODE's vector operations cost about 20
+// instructions per entry and SUNMatCopy / SUNMatScaleAddI about 25 per matrix entry. SUNDIALS'
+// own extension point for this is a vector's or a matrix's operation table: the entries below
+// replace the elementwise operations and reductions of the serial vector and the copy, zero and
+// scale-add-identity of the dense matrix (SUNDIALS copies the table into every clone, so CVODE's
+// internal vectors and its saved Jacobian inherit them). Each one performs exactly the
+// arithmetic the serial N_Vector's and the dense SUNMatrix's documentation define, in the
+// library's operation order (sequential sums), compiled with -O3 and -ffp-contract=off: the
+// same bits (FastKernels.*). No factorisation is written here: the Newton systems are factored
+// by SUNDIALS' SUNLinSol_Dense or by Eigen's PartialPivLU (solver.linear_solver).
+#pragma once
+
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sundials/sundials_linearsolver.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+namespace wiresim::sundials_fast {
+
+/// Replaces the serial vector's arithmetic operations by the optimised ones (in its own table;
+/// clones made afterwards inherit them). The fused operations stay disabled, as in the default.
+void use_fast_vector_ops(N_Vector v);
+
+/// Replaces the dense matrix's copy, zero and scale-add-identity (and its clone, so that the
+/// clones CVODE makes carry the same table).
+void use_fast_matrix_ops(SUNMatrix a);
+
+}  // namespace wiresim::sundials_fast
