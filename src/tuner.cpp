@@ -624,11 +624,11 @@ std::string sensitivity_refusal(const Scenario& s) {
     return "uses the exact sgn (Filippov sliding: not differentiable in the gains); the "
            "boundary-layer realisation is";
   if (s.plant.kind == PlantKind::elastic)
-    return "runs on the elastic plant, whose sensitivities are validated only for runs that "
-           "pass no command pole (a tension vector turning parallel to its rail, where the "
-           "trolley command jumps across the rail for a few nanoseconds without an event: the "
-           "boundary-layer rig runs do); the engine's simulate_sensitivities covers the rest "
-           "(docs/tuning.md, \"The elastic plant\")";
+    return "runs on the elastic plant, whose forward sensitivities are validated only on runs "
+           "that pass no command pole (a tension vector turning parallel to its rail, as the "
+           "boundary-layer rig runs do: the trolley command then jumps across the rail for "
+           "~50 ns without an event) and no rail stop, which a training run cannot be checked "
+           "for in advance (docs/tuning.md, \"The elastic plant\")";
   return "";
 }
 
