@@ -7,6 +7,9 @@
 //
 // STUDY defaults to studies/gait_throughput.toml in the source tree; --runs N keeps only the
 // first N runs (a quick look); --threads defaults to 1,2.
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -14,9 +17,6 @@
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <sys/resource.h>
-#include <unistd.h>
 
 #include "wiresim/batch.hpp"
 #include "wiresim/study.hpp"
@@ -66,7 +66,8 @@ int main(int argc, char** argv) {
     // the thread count when the machine is shared.
     std::printf("%8s %8s %10s %10s %10s %9s %8s\n", "threads", "runs", "wall[s]", "runs/s",
                 "cpu[s]", "cpu/wall", "failed");
-    std::vector<double> rates, cpus;
+    std::vector<double> rates, cpus, walls;
+    std::vector<wiresim::BatchReport::WriterLoad> writer;
     for (int threads : thread_counts) {
       wiresim::BatchOptions opt;
       opt.output = (tmp / ("out_" + std::to_string(threads) + ".h5")).string();
@@ -75,17 +76,30 @@ int main(int argc, char** argv) {
       const double c0 = cpu_seconds();
       const auto t0 = std::chrono::steady_clock::now();
       const wiresim::BatchReport rep = wiresim::run_study(study, opt);
-      const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double wall =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const double cpu = cpu_seconds() - c0;
       const double rate = rep.total / wall;
       rates.push_back(rate);
       cpus.push_back(cpu);
       std::printf("%8d %8d %10.2f %10.2f %10.2f %9.2f %8d\n", threads, rep.total, wall, rate, cpu,
                   cpu / wall, rep.failed);
+      writer.push_back(rep.writer);
+      walls.push_back(wall);
       std::fflush(stdout);
       fs::remove(opt.output);
     }
     fs::remove_all(tmp);
+    // The writer thread beside the executors: its busy fraction (HDF5 work over the study's
+    // wall time), its CPU, the syncer's fdatasync/rename batches, and how long the executors'
+    // threads waited for room in its queue (0: the writer never held them up).
+    std::printf("%8s %12s %10s %12s %10s %9s %12s %11s\n", "threads", "writer[s]", "busy[%]",
+                "writer_cpu", "sync[s]", "batches", "queue_wait", "assembly");
+    for (std::size_t i = 0; i < writer.size(); ++i)
+      std::printf("%8d %12.3f %10.1f %12.3f %10.3f %9d %12.3f %11.3f\n", thread_counts[i],
+                  writer[i].busy, 100.0 * writer[i].busy / walls[i], writer[i].cpu,
+                  writer[i].sync_busy, writer[i].sync_batches, writer[i].queue_wait,
+                  writer[i].assembly);
     for (std::size_t i = 1; i < rates.size(); ++i)
       std::printf("parallel efficiency at %d threads: %.1f %%  (rate%d / rate%d / %d)\n",
                   thread_counts[i],
@@ -94,8 +108,8 @@ int main(int argc, char** argv) {
     // Parallel overhead alone, whatever the load of the machine: CPU time spent on the same
     // runs at 1 thread over that at N threads (100 %: threads add no work).
     for (std::size_t i = 1; i < cpus.size(); ++i)
-      std::printf("CPU-time efficiency at %d threads: %.1f %%  (cpu%d / cpu%d)\n",
-                  thread_counts[i], 100.0 * cpus[0] / cpus[i], thread_counts[0], thread_counts[i]);
+      std::printf("CPU-time efficiency at %d threads: %.1f %%  (cpu%d / cpu%d)\n", thread_counts[i],
+                  100.0 * cpus[0] / cpus[i], thread_counts[0], thread_counts[i]);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "wiresim_study_bench: error: %s\n", e.what());
     return 2;

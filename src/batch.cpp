@@ -12,6 +12,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -126,11 +127,18 @@ namespace {
 class ResultQueue {
  public:
   explicit ResultQueue(std::size_t capacity) : capacity_(capacity) {}
-  void push(std::pair<int, RunResult>&& item) {
+  /// Returns the time (s) the caller waited for room: the writer was behind.
+  double push(std::pair<int, RunResult>&& item) {
     std::unique_lock lock(mutex_);
-    not_full_.wait(lock, [&] { return items_.size() < capacity_; });
+    double waited = 0.0;
+    if (items_.size() >= capacity_) {
+      const auto t0 = std::chrono::steady_clock::now();
+      not_full_.wait(lock, [&] { return items_.size() < capacity_; });
+      waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
     items_.push_back(std::move(item));
     not_empty_.notify_one();
+    return waited;
   }
   std::optional<std::pair<int, RunResult>> pop() {
     std::unique_lock lock(mutex_);
@@ -158,6 +166,88 @@ class ResultQueue {
 std::string run_file(const std::string& dir, const RunSpec& spec) {
   return dir + "/" + spec.id + ".h5";
 }
+
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// The run files the writer left as NAME.part travel to the syncer, which makes them durable
+// and renames them in batches (commit_run_files: one journal commit per batch instead of two
+// fsyncs per run on the writer's path), then appends their manifest lines.
+class Syncer {
+ public:
+  struct Item {
+    std::string path, id, status;
+  };
+  explicit Syncer(const std::string& work_dir)
+      : manifest_path_(work_dir + "/manifest.txt"), manifest_(manifest_path_, std::ios::app) {
+    thread_ = std::thread([this] { loop(); });
+  }
+  ~Syncer() { close(); }
+  void push(Item&& item) {
+    std::lock_guard lock(mutex_);
+    items_.push_back(std::move(item));
+    ready_.notify_one();
+  }
+  /// Commits everything pushed and joins the thread.
+  void close() {
+    {
+      std::lock_guard lock(mutex_);
+      closed_ = true;
+      ready_.notify_all();
+    }
+    if (thread_.joinable()) thread_.join();
+  }
+  /// After close(): the first error ("" if none), the busy wall time, the batches.
+  const std::string& error() const { return error_; }
+  double busy() const { return busy_; }
+  int batches() const { return batches_; }
+  /// Set once a batch failed: the writer stops taking runs.
+  bool failed() const { return failed_.load(); }
+
+ private:
+  void loop() {
+    for (;;) {
+      std::vector<Item> batch;
+      {
+        std::unique_lock lock(mutex_);
+        ready_.wait(lock, [&] { return !items_.empty() || closed_; });
+        if (items_.empty()) return;
+        batch.swap(items_);
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      if (error_.empty()) {
+        try {
+          std::vector<std::string> paths;
+          for (const auto& item : batch) paths.push_back(item.path);
+          commit_run_files(paths);
+          for (const auto& item : batch) manifest_ << item.id << " " << item.status << "\n";
+          manifest_.flush();
+          if (!manifest_) throw std::runtime_error("cannot write " + manifest_path_);
+        } catch (const std::exception& e) {
+          error_ = e.what();
+          failed_.store(true);
+        }
+      }
+      busy_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      ++batches_;
+    }
+  }
+
+  std::string manifest_path_;
+  std::ofstream manifest_;
+  std::mutex mutex_;
+  std::condition_variable ready_;
+  std::vector<Item> items_;
+  bool closed_ = false;
+  std::thread thread_;
+  std::string error_;
+  std::atomic<bool> failed_{false};
+  double busy_ = 0.0;
+  int batches_ = 0;
+};
 
 }  // namespace
 
@@ -276,7 +366,9 @@ namespace {
 
 // The writer: the one thread that touches HDF5. Besides each run file it builds the study
 // file run by run (OUTPUT.part), so that nothing serial is left when the last run completes.
-// Executors hand it runs through accept() (a bounded queue: memory stays flat).
+// Executors hand it runs through accept() (a bounded queue: memory stays flat). Run files
+// reach their final names through the syncer (above); a shard, which assembles nothing, writes
+// and renames each run file itself (write_run_file).
 class StudyWriter final : public RunSink {
  public:
   StudyWriter(const Study& study, const BatchOptions& opt, BatchPlan& plan, const Provenance& prov)
@@ -295,7 +387,11 @@ class StudyWriter final : public RunSink {
 
   void accept(int i, RunResult&& r) override {
     if (r.summary.status != RunStatus::ok) ++failures_;
-    queue_.push({i, std::move(r)});
+    const double waited = queue_.push({i, std::move(r)});
+    if (waited > 0) {
+      std::lock_guard lock(progress_mutex_);
+      queue_wait_ += waited;
+    }
     const int f = ++finished_;
     if (opt_.progress) {
       const double el =
@@ -316,7 +412,8 @@ class StudyWriter final : public RunSink {
 
   bool stopping() const override { return (opt_.stop && opt_.stop->load()) || failed_.load(); }
 
-  /// Drains the queue and joins the thread; throws the first writing error.
+  /// Drains the queue, joins the thread (every run file is then renamed into place); throws
+  /// the first writing error.
   void finish() {
     queue_.close();
     thread_.join();
@@ -325,10 +422,27 @@ class StudyWriter final : public RunSink {
 
   int failures() const { return failures_.load(); }
   std::unique_ptr<StudyFileAssembler>& assembler() { return assembler_; }
+  /// After finish(): how busy the writer and the syncer were.
+  BatchReport::WriterLoad load() const {
+    BatchReport::WriterLoad w;
+    w.busy = busy_;
+    w.cpu = cpu_;
+    w.sync_busy = sync_busy_;
+    w.sync_batches = sync_batches_;
+    w.queue_wait = queue_wait_;
+    return w;
+  }
 
  private:
   void write_loop() {
-    std::ofstream manifest(plan_.work_dir + "/manifest.txt", std::ios::app);
+    const double cpu0 = thread_cpu_seconds();
+    // Shards write and rename each run file themselves (no assembler).
+    std::optional<Syncer> syncer;
+    std::ofstream manifest;
+    if (plan_.sharded)
+      manifest.open(plan_.work_dir + "/manifest.txt", std::ios::app);
+    else
+      syncer.emplace(plan_.work_dir);
     try {
       if (!plan_.sharded) {
         assembler_ = std::make_unique<StudyFileAssembler>(opt_.output, prov_);
@@ -343,22 +457,45 @@ class StudyWriter final : public RunSink {
       const int i = item->first;
       const RunSpec& spec = study_.runs[i];
       if (failed_.load()) continue;
+      if (syncer && syncer->failed()) {
+        failed_.store(true);
+        continue;
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      const std::string path = run_file(plan_.work_dir, spec);
+      const std::string status = to_string(item->second.summary.status);
+      bool written = false;
       try {
-        write_run_file(run_file(plan_.work_dir, spec), spec, item->second, prov_);
-        if (assembler_) assembler_->add_run(run_file(plan_.work_dir, spec));
-        manifest << spec.id << " " << to_string(item->second.summary.status) << "\n";
-        manifest.flush();
+        if (syncer) {
+          assembler_->write_run(path, spec, item->second, written);
+        } else {
+          write_run_file(path, spec, item->second, prov_);
+          manifest << spec.id << " " << status << "\n";
+          manifest.flush();
+        }
         plan_.summaries[i] = std::move(item->second.summary);
         plan_.done[i] = 1;
       } catch (const std::exception& e) {
         if (error_.empty()) error_ = e.what();
         failed_.store(true);
       }
+      // Complete even when its copy into the study file failed (a full disk): kept for --resume.
+      if (syncer && written) syncer->push({path, spec.id, status});
+      busy_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     }
-    if (!manifest && error_.empty()) {
+    if (syncer) {
+      syncer->close();
+      sync_busy_ = syncer->busy();
+      sync_batches_ = syncer->batches();
+      if (!syncer->error().empty() && error_.empty()) {
+        error_ = syncer->error();
+        failed_.store(true);
+      }
+    } else if (!manifest && error_.empty()) {
       error_ = "cannot write " + plan_.work_dir + "/manifest.txt";
       failed_.store(true);
     }
+    cpu_ = thread_cpu_seconds() - cpu0;
   }
 
   const Study& study_;
@@ -373,6 +510,9 @@ class StudyWriter final : public RunSink {
   std::atomic<int> finished_{0}, failures_{0};
   std::mutex progress_mutex_;
   std::chrono::steady_clock::time_point t_start_;
+  // Written by the writer thread, read after join (queue_wait_ under progress_mutex_).
+  double busy_ = 0.0, cpu_ = 0.0, sync_busy_ = 0.0, queue_wait_ = 0.0;
+  int sync_batches_ = 0;
 };
 
 }  // namespace
@@ -421,7 +561,9 @@ BatchReport run_study(const Study& study, const BatchOptions& opt, Executor& exe
   } else {
     rep.interrupted = rep.completed < rep.total;
   }
+  rep.writer = writer.load();
   if (!rep.interrupted && !rep.sharded) {
+    const auto t_assembly = std::chrono::steady_clock::now();
     writer.assembler()->finish(study);
     // Renamed first, then removed: a kill during the removal leaves OUTPUT.d.removing (removed
     // by the next plan), never a work directory whose runs a --resume would run again.
@@ -430,6 +572,8 @@ BatchReport run_study(const Study& study, const BatchOptions& opt, Executor& exe
     fs::rename(rep.work_dir, removing);
     fs::remove_all(removing);
     rep.output = opt.output;
+    rep.writer.assembly =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_assembly).count();
   }
   writer.assembler().reset();  // unfinished (interrupted, failed): its .part is removed
   rep.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();

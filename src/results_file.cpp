@@ -50,7 +50,14 @@ constexpr const char* kStudyFormat = "wiresim-study-4";  // 2: limit columns, li
 // limits verdict
 constexpr const char* kRunFormat = "wiresim-run-3";  // 2: as study format 3; 3: as 4
 constexpr hsize_t kSeriesChunkRows = 1024;
-constexpr unsigned kDeflateLevel = 1;         // doubles barely compress: favour speed
+constexpr unsigned kDeflateLevel = 1;  // doubles barely compress: favour speed
+// A series smaller than this (rows x width x 8 bytes) is one chunk of the whole series with a
+// Fletcher-32 checksum and no shuffle or deflate: deflate saves a quarter of a few kB there and
+// was most of the writer thread's work (docs/performance.md, "Per-run overhead of a study").
+constexpr hsize_t kSmallSeriesBytes = 64 * 1024;
+// The study file's blocks are reserved this far ahead of what it holds, so that most runs need
+// no reservation (no flush, no syscall): see PartFile::reserve.
+constexpr std::uint64_t kReserveAhead = 16u << 20;
 constexpr std::size_t kEventKindLength = 24;  // longest kind, "surface_crossing", fits
 constexpr std::size_t kStatusLength = 16;
 constexpr std::size_t kMessageLength = 160;
@@ -383,8 +390,10 @@ void write_matrix(const Io& io, hid_t loc, const char* name, const double* data,
            "writing " + what);
 }
 
-/// series/<name>: float64, shape (samples, width) or (samples,) for width 1, chunked by
-/// kSeriesChunkRows rows, shuffled and deflated at kDeflateLevel; attributes unit, description.
+/// series/<name>: float64, shape (samples, width) or (samples,) for width 1; attributes unit,
+/// description. Below kSmallSeriesBytes one chunk of the whole series with a Fletcher-32
+/// checksum; from there chunked by kSeriesChunkRows rows, shuffled and deflated at
+/// kDeflateLevel (docs/results-format.md).
 void write_channel(const Io& io, hid_t series, const Channel& channel) {
   const std::string what = "series '" + channel.name + "'";
   if (channel.name.empty() || channel.name.find('/') != std::string::npos || channel.name == "." ||
@@ -402,12 +411,17 @@ void write_channel(const Io& io, hid_t series, const Channel& channel) {
   Handle space = simple_space(io, dims);
   Handle dcpl = io.own(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating properties of " + what);
   if (rows > 0) {  // a chunk may not exceed a fixed dimension, so empty series stay contiguous
+    const bool small = channel.data.size() * sizeof(double) < kSmallSeriesBytes;
     std::vector<hsize_t> chunk = dims;
-    chunk[0] = std::min(rows, kSeriesChunkRows);
+    chunk[0] = small ? rows : std::min(rows, kSeriesChunkRows);
     io.check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()),
              "setting the chunks of " + what);
-    io.check(H5Pset_shuffle(dcpl), "setting the shuffle filter of " + what);
-    io.check(H5Pset_deflate(dcpl, kDeflateLevel), "setting the deflate filter of " + what);
+    if (small) {
+      io.check(H5Pset_fletcher32(dcpl), "setting the checksum filter of " + what);
+    } else {
+      io.check(H5Pset_shuffle(dcpl), "setting the shuffle filter of " + what);
+      io.check(H5Pset_deflate(dcpl, kDeflateLevel), "setting the deflate filter of " + what);
+    }
   }
   Handle set = io.own(H5Dcreate2(series, channel.name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT,
                                  dcpl, H5P_DEFAULT),
@@ -888,26 +902,47 @@ class PartFile {
 
   /// Makes sure `bytes` more can be written to the file before HDF5 tries: HDF5 1.10 crashes
   /// (SIGSEGV in H5Ocopy, or at exit in H5F__close_cb) when a write fails halfway through an
-  /// object copy (issue 10, defect 2). Flushes what HDF5 holds, then checks RLIMIT_FSIZE and
-  /// reserves the disk blocks (fallocate, size unchanged). Throws naming the file, what was
-  /// being written and the errno; the file stays consistent and is removed as usual.
+  /// object copy (issue 10, defect 2). Checks RLIMIT_FSIZE against the file's allocated size
+  /// (H5Fget_filesize: the end of everything HDF5 has allocated, written or still cached) plus
+  /// `bytes`, and reserves the disk blocks (fallocate, size unchanged) from the end of what is
+  /// on disk to kReserveAhead beyond that need, so that the next runs find their blocks
+  /// reserved already and cost no syscall. Throws naming the file, what was being written and
+  /// the errno; the file stays consistent and is removed as usual.
   void reserve(std::uint64_t bytes, const std::string& what) {
-    io_.check(H5Fflush(file_, H5F_SCOPE_LOCAL), "flushing the file before " + what);
+    hsize_t allocated = 0;
+    io_.check(H5Fget_filesize(file_, &allocated), "reading the file's size before " + what);
+    const std::uint64_t need = static_cast<std::uint64_t>(allocated) + bytes;
+    rlimit rl{};
+    std::uint64_t limit = UINT64_MAX;
+    if (::getrlimit(RLIMIT_FSIZE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
+      limit = static_cast<std::uint64_t>(rl.rlim_cur);
+    if (need > limit) no_space(EFBIG, bytes, what);
+    if (need <= reserved_end_) return;
     struct stat st {};
     if (::stat(part_.c_str(), &st) != 0) no_space(errno, bytes, what);
-    const auto size = static_cast<std::uint64_t>(st.st_size);
-    rlimit rl{};
-    if (::getrlimit(RLIMIT_FSIZE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
-        size + bytes > rl.rlim_cur)
-      no_space(EFBIG, bytes, what);
+    const auto on_disk = static_cast<std::uint64_t>(st.st_size);
     const int fd = ::open(part_.c_str(), O_WRONLY | O_CLOEXEC);
     if (fd < 0) no_space(errno, bytes, what);
-    const int rc =
-        ::fallocate(fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(size), static_cast<off_t>(bytes));
-    const int e = errno;
+    auto allocate = [&](std::uint64_t end) {
+      if (end <= on_disk) return 0;
+      return ::fallocate(fd, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(on_disk),
+                         static_cast<off_t>(end - on_disk)) == 0
+                 ? 0
+                 : errno;
+    };
+    // Ahead first; short of space for that, exactly what is needed (a disk that holds this
+    // run but not 16 MB more is not full yet).
+    const std::uint64_t ahead = std::min(limit, need + kReserveAhead);
+    int e = allocate(ahead);
+    std::uint64_t end = ahead;
+    if (e == ENOSPC || e == EDQUOT || e == EFBIG) {
+      e = allocate(need);
+      end = need;
+    }
     ::close(fd);
     // A file system without fallocate (EOPNOTSUPP) is left to HDF5; no space is not.
-    if (rc != 0 && (e == ENOSPC || e == EDQUOT || e == EFBIG)) no_space(e, bytes, what);
+    if (e == ENOSPC || e == EDQUOT || e == EFBIG) no_space(e, bytes, what);
+    if (e == 0) reserved_end_ = end;
   }
 
   /// Closes the file (every object in it must be closed by now), then renames it into place.
@@ -919,10 +954,20 @@ class PartFile {
     if (std::rename(part_.c_str(), path_.c_str()) != 0)
       throw std::runtime_error("results file '" + part_ + "': cannot rename it to '" + path_ +
                                "': " + std::strerror(errno));
-    const std::size_t slash = path_.find_last_of('/');
-    sync_path(slash == std::string::npos ? std::string(".") : path_.substr(0, slash),
-              O_RDONLY | O_DIRECTORY);
+    sync_path(directory_of(path_), O_RDONLY | O_DIRECTORY);
     committed_ = true;
+  }
+
+  /// Closes the file and keeps it as PATH.part, complete, for commit_run_files() to sync and
+  /// rename later.
+  void close_unrenamed() {
+    io_.check(file_.close(), "closing the file");
+    committed_ = true;
+  }
+
+  static std::string directory_of(const std::string& path) {
+    const std::size_t slash = path.find_last_of('/');
+    return slash == std::string::npos ? std::string(".") : path.substr(0, slash);
   }
 
   [[noreturn]] void no_space(int e, std::uint64_t bytes, const std::string& what) const {
@@ -944,6 +989,7 @@ class PartFile {
   Io io_;
   Handle file_;
   bool committed_ = false;
+  std::uint64_t reserved_end_ = 0;  ///< the file's blocks are reserved up to here
 };
 
 Handle open_file(const Io& io) {
@@ -1300,10 +1346,12 @@ Provenance make_provenance(const Study& study, const std::string& command_line) 
   return p;
 }
 
-void write_run_file(const std::string& path, const RunSpec& spec, const RunResult& result,
-                    const Provenance& provenance) {
-  std::lock_guard<std::mutex> lock(hdf5_mutex());
-  ErrorPrintingOff quiet;
+namespace {
+
+/// The run file's objects (provenance, /runs/<id> with its attributes, parameters, series and
+/// events) in an open PATH.part; returns the run's id.
+std::string write_run_objects(PartFile& part, const std::string& path, const RunSpec& spec,
+                              const RunResult& result, const Provenance& provenance) {
   RunSummary summary = result.summary;
   if (summary.id.empty()) summary.id = spec.id;
   if (!spec.id.empty() && summary.id != spec.id)
@@ -1312,25 +1360,58 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
   if (summary.id.empty() || summary.id.find('/') != std::string::npos || summary.id == "." ||
       summary.id == "..")
     throw std::runtime_error("results file '" + path + "': invalid run id '" + summary.id + "'");
-  PartFile part(path);
   const Io& io = part.io();
-  {
-    write_provenance(io, part.file(), provenance, kRunFormat, 1);
-    Handle runs = create_group(io, part.file(), "runs");
-    Handle run = create_group(io, runs, summary.id);
-    write_run_attributes(io, run, spec, summary);
-    write_parameters(io, run, spec);
-    Handle series = create_group(io, run, "series");
-    std::set<std::string> names;
-    for (const auto& channel : result.series) {
-      if (!names.insert(channel.name).second)
-        throw std::runtime_error("results file '" + io.file() + "': two channels named '" +
-                                 channel.name + "'");
-      write_channel(io, series, channel);
-    }
-    write_events(io, run, summary.events);
+  write_provenance(io, part.file(), provenance, kRunFormat, 1);
+  Handle runs = create_group(io, part.file(), "runs");
+  Handle run = create_group(io, runs, summary.id);
+  write_run_attributes(io, run, spec, summary);
+  write_parameters(io, run, spec);
+  Handle series = create_group(io, run, "series");
+  std::set<std::string> names;
+  for (const auto& channel : result.series) {
+    if (!names.insert(channel.name).second)
+      throw std::runtime_error("results file '" + io.file() + "': two channels named '" +
+                               channel.name + "'");
+    write_channel(io, series, channel);
   }
+  write_events(io, run, summary.events);
+  return summary.id;
+}
+
+}  // namespace
+
+void write_run_file(const std::string& path, const RunSpec& spec, const RunResult& result,
+                    const Provenance& provenance) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  PartFile part(path);
+  write_run_objects(part, path, spec, result, provenance);
   part.commit();
+}
+
+void commit_run_files(const std::vector<std::string>& paths) {
+  // Every file's writeback is started first, so that the journal commit of the first fdatasync
+  // carries the others' blocks too (ext4, data=ordered) and the later ones find little to do.
+  std::vector<int> fds(paths.size(), -1);
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    fds[i] = ::open((paths[i] + ".part").c_str(), O_RDONLY | O_CLOEXEC);
+    if (fds[i] >= 0) ::sync_file_range(fds[i], 0, 0, SYNC_FILE_RANGE_WRITE);
+  }
+  // Best effort, as PartFile::commit: the rename is what makes the file visible.
+  for (int fd : fds)
+    if (fd >= 0) {
+      ::fdatasync(fd);
+      ::close(fd);
+    }
+  std::set<std::string> dirs;
+  for (const auto& path : paths) {
+    const std::string part = path + ".part";
+    if (std::rename(part.c_str(), path.c_str()) != 0)
+      throw std::runtime_error("results file '" + part + "': cannot rename it to '" + path +
+                               "': " + std::strerror(errno));
+    dirs.insert(PartFile::directory_of(path));
+  }
+  for (const auto& dir : dirs) PartFile::sync_path(dir, O_RDONLY | O_DIRECTORY);
 }
 
 StudyFileContents read_study_file(const std::string& path) {
@@ -1395,29 +1476,63 @@ StudyFileAssembler::~StudyFileAssembler() {
   impl_.reset();  // not finished: the .part file is removed
 }
 
+namespace {
+
+/// Copies /runs/<id> of the open run file `src` (its record `rec`, read from it) into the study
+/// file; `src_bytes` is its size, for the reservation.
+void copy_run_group(StudyFileAssembler::Impl& m, const Io& src_io, hid_t src, RunRecord&& rec,
+                    std::uint64_t src_bytes) {
+  const Io& io = m.part.io();
+  if (!m.provenance.study_hash.empty() && !rec.study_hash.empty() &&
+      rec.study_hash != m.provenance.study_hash)
+    throw std::runtime_error("results file '" + src_io.file() +
+                             "': written for another study (hash " + rec.study_hash +
+                             ", this study's is " + m.provenance.study_hash + ")");
+  if (!m.ids.insert(rec.summary.id).second)
+    throw std::runtime_error("results file '" + src_io.file() + "': run '" + rec.summary.id +
+                             "' is already in the study file");
+  const std::string source = "/runs/" + rec.summary.id;
+  m.part.reserve(2 * src_bytes + (64u << 10), "run '" + rec.summary.id + "'");
+  io.check(H5Ocopy(src, source.c_str(), m.runs, rec.summary.id.c_str(), H5P_DEFAULT, H5P_DEFAULT),
+           "copying run '" + rec.summary.id + "' from '" + src_io.file() + "'");
+  m.records.push_back(std::move(rec));
+}
+
+}  // namespace
+
 void StudyFileAssembler::add_run(const std::string& path) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   ErrorPrintingOff quiet;
-  Impl& m = *impl_;
-  const Io& io = m.part.io();
   const Io src_io(path);
   Handle src = open_file(src_io);
   RunRecord rec = read_run_record(src_io, src, false);
-  if (!m.provenance.study_hash.empty() && !rec.study_hash.empty() &&
-      rec.study_hash != m.provenance.study_hash)
-    throw std::runtime_error("results file '" + path + "': written for another study (hash " +
-                             rec.study_hash + ", this study's is " + m.provenance.study_hash + ")");
-  if (!m.ids.insert(rec.summary.id).second)
-    throw std::runtime_error("results file '" + path + "': run '" + rec.summary.id +
-                             "' is already in the study file");
-  const std::string source = "/runs/" + rec.summary.id;
   struct stat st {};
   const std::uint64_t src_size =
       ::stat(path.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_size) : 0;
-  m.part.reserve(2 * src_size + (64u << 10), "run '" + rec.summary.id + "'");
-  io.check(H5Ocopy(src, source.c_str(), m.runs, rec.summary.id.c_str(), H5P_DEFAULT, H5P_DEFAULT),
-           "copying run '" + rec.summary.id + "' from '" + path + "'");
-  m.records.push_back(std::move(rec));
+  copy_run_group(*impl_, src_io, src, std::move(rec), src_size);
+}
+
+void StudyFileAssembler::write_run(const std::string& path, const RunSpec& spec,
+                                   const RunResult& result, bool& run_file_written) {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  ErrorPrintingOff quiet;
+  run_file_written = false;
+  PartFile part(path);
+  write_run_objects(part, path, spec, result, impl_->provenance);
+  // The record as a reader of the run file gets it (the same reader as add_run's), and the
+  // group copied from the file still open: no second open of the run file.
+  RunRecord rec = read_run_record(part.io(), part.file(), false);
+  hsize_t bytes = 0;
+  part.io().check(H5Fget_filesize(part.file(), &bytes), "reading the file's size");
+  std::string copy_error;
+  try {
+    copy_run_group(*impl_, part.io(), part.file(), std::move(rec), bytes);
+  } catch (const std::exception& e) {
+    copy_error = e.what();  // the run file is still closed and kept: nothing computed is lost
+  }
+  part.close_unrenamed();
+  run_file_written = true;
+  if (!copy_error.empty()) throw std::runtime_error(copy_error);
 }
 
 void StudyFileAssembler::finish(const Study& study) {

@@ -56,12 +56,15 @@ class StudyDir {
   }
   std::string file(const std::string& name) const { return (path_ / name).string(); }
 
-  /// Runs the two-run study with the CLI; returns the result file.
-  std::string run_study() const {
+  /// Runs the two-run study with the CLI; returns the result file. `long_series`: 1.5 s at a
+  /// 1 ms output interval (e: 1501 x 6 doubles, 72 kB, stored deflated) instead of 0.5 s at
+  /// the default 10 ms (51 rows, stored as one checksummed chunk: results-format.md).
+  std::string run_study(bool long_series = false) const {
     std::ofstream(file("two.toml"))
         << "[study]\nname = \"two\"\n[reference]\nstart = [0.5, 1, 1, 0, 0, 0]\n"
-           "goal = [0.7, 1.2, 1, 0, 0, 0.1]\nduration = 0.5\n[solver]\nhorizon = 0.5\n"
-           "[[sweep]]\nkey = \"controller.kind\"\nvalues = [\"adaptive\", \"robust\"]\n";
+           "goal = [0.7, 1.2, 1, 0, 0, 0.1]\nduration = 0.5\n[solver]\nhorizon = "
+        << (long_series ? "1.5\n[output]\ninterval = 0.001\n" : "0.5\n")
+        << "[[sweep]]\nkey = \"controller.kind\"\nvalues = [\"adaptive\", \"robust\"]\n";
     const std::string out = file("two.h5");
     const Output r = run_cli("run " + file("two.toml") + " -o " + out + " -q -j 1");
     EXPECT_EQ(r.status, 0) << r.out << r.err;
@@ -145,8 +148,8 @@ long count_datasets(const std::string& path) {
   return n;
 }
 
-/// Overwrites 16 bytes in the middle of the first (deflated) chunk of dataset `name`: the
-/// damage a concurrent writer did in issue 10, defect 1.
+/// Overwrites 16 bytes in the middle of the first chunk of dataset `name` (deflated, or
+/// checksummed for a small series): the damage a concurrent writer did in issue 10, defect 1.
 void corrupt_first_chunk(const std::string& path, const char* name) {
   haddr_t address = 0;
   hsize_t size = 0;
@@ -266,9 +269,9 @@ TEST(InspectVerify, ReadsEveryDatasetOfASoundFile) {
   EXPECT_NE(o.out.find("run-00001  robust/filippov"), std::string::npos) << o.out;
 }
 
-TEST(InspectVerify, FindsACorruptedChunkThatPlainInspectMisses) {
-  StudyDir dir;
-  const std::string h5 = dir.run_study();
+/// A corrupted chunk of `series` (e of run-00001) is found by --verify, named with HDF5's root
+/// cause (`cause`), and missed by plain inspect.
+void expect_corruption_found(const std::string& h5, const std::string& cause) {
   ASSERT_NO_FATAL_FAILURE(corrupt_first_chunk(h5, "/runs/run-00001/series/e"));
 
   // The defect: the summary and the run attributes still read fine.
@@ -285,12 +288,50 @@ TEST(InspectVerify, FindsACorruptedChunkThatPlainInspectMisses) {
   EXPECT_EQ(o.status, 2);
   EXPECT_NE(o.err.find("/runs/run-00001/series/e"), std::string::npos) << o.err;
   EXPECT_NE(o.err.find("is damaged: 1 problem(s)"), std::string::npos) << o.err;
-  EXPECT_NE(o.err.find("inflate() failed"), std::string::npos) << o.err;  // the root cause
+  EXPECT_NE(o.err.find(cause), std::string::npos) << o.err;  // the root cause
   EXPECT_EQ(o.out.find("run-00000"), std::string::npos) << "no table for a damaged file";
 
   const Output csv = run_cli("inspect " + h5 + " --verify --csv");
   EXPECT_EQ(csv.status, 2);
   EXPECT_TRUE(csv.out.empty()) << csv.out;
+}
+
+/// Which filters dataset `name` of `path` has, in order.
+std::vector<H5Z_filter_t> filters_of(const std::string& path, const char* name) {
+  std::vector<H5Z_filter_t> out;
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t set = H5Dopen2(file, name, H5P_DEFAULT);
+  const hid_t dcpl = H5Dget_create_plist(set);
+  for (int k = 0; k < H5Pget_nfilters(dcpl); ++k) {
+    unsigned flags = 0;
+    std::size_t n = 0;
+    unsigned config = 0;
+    out.push_back(
+        H5Pget_filter2(dcpl, static_cast<unsigned>(k), &flags, &n, nullptr, 0, nullptr, &config));
+  }
+  H5Pclose(dcpl);
+  H5Dclose(set);
+  H5Fclose(file);
+  return out;
+}
+
+// A small series (51 x 6 doubles) is one chunk with a Fletcher-32 checksum, not deflated: the
+// checksum finds the damage that inflate found before.
+TEST(InspectVerify, FindsACorruptedChunkThatPlainInspectMisses) {
+  StudyDir dir;
+  const std::string h5 = dir.run_study();
+  ASSERT_EQ(filters_of(h5, "/runs/run-00001/series/e"),
+            std::vector<H5Z_filter_t>{H5Z_FILTER_FLETCHER32});
+  expect_corruption_found(h5, "data error detected by Fletcher32 checksum");
+}
+
+// A series from 64 kB on (1501 x 6 doubles) is shuffled and deflated: inflate finds the damage.
+TEST(InspectVerify, FindsACorruptedDeflatedChunkOfALargeSeries) {
+  StudyDir dir;
+  const std::string h5 = dir.run_study(true);
+  ASSERT_EQ(filters_of(h5, "/runs/run-00001/series/e"),
+            (std::vector<H5Z_filter_t>{H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE}));
+  expect_corruption_found(h5, "inflate() failed");
 }
 
 }  // namespace

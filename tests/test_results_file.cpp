@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -427,6 +428,150 @@ TEST(ResultsFile, StudyFileHoldsEveryRunGroupWithExactSeries) {
   EXPECT_EQ(read_double_attribute(run1, "solver_steps"), 1002.0);
   H5Gclose(run1);
   H5Fclose(file);
+}
+
+/// The layout of a dataset: its chunk dimensions and its filters, in order.
+struct Layout {
+  H5D_layout_t layout = H5D_LAYOUT_ERROR;
+  std::vector<hsize_t> chunk;
+  std::vector<H5Z_filter_t> filters;
+};
+
+Layout layout_of(hid_t loc, const char* name) {
+  Layout out;
+  const hid_t set = H5Dopen2(loc, name, H5P_DEFAULT);
+  const hid_t dcpl = H5Dget_create_plist(set);
+  out.layout = H5Pget_layout(dcpl);
+  if (out.layout == H5D_CHUNKED) {
+    out.chunk.assign(2, 0);
+    out.chunk.resize(static_cast<std::size_t>(H5Pget_chunk(dcpl, 2, out.chunk.data())));
+  }
+  for (int k = 0; k < H5Pget_nfilters(dcpl); ++k) {
+    unsigned flags = 0, config = 0;
+    std::size_t n = 0;
+    out.filters.push_back(
+        H5Pget_filter2(dcpl, static_cast<unsigned>(k), &flags, &n, nullptr, 0, nullptr, &config));
+  }
+  H5Pclose(dcpl);
+  H5Dclose(set);
+  return out;
+}
+
+// docs/results-format.md, series: a series under 64 kB (rows x width x 8 bytes) is one chunk of
+// the whole series with a Fletcher-32 checksum; from 64 kB on, chunks of 1024 rows, shuffled and
+// deflated. q (6 columns) crosses the line between 1365 rows (65 520 bytes) and 1366 (65 568);
+// t (1 column) stays below it. Both layouts read back bit for bit, in the run file and in the
+// study file (H5Ocopy keeps them).
+TEST(ResultsFile, SmallSeriesAreOneChecksummedChunkLargeOnesDeflatedAndBothReadBackExactly) {
+  TempDir dir;
+  const Study study = make_study();
+  const Provenance prov = make_test_provenance(study);
+  const std::size_t samples[] = {101, 1365, 1366, 3001};
+  std::vector<std::string> files;
+  for (int i = 0; i < 4; ++i) {
+    const RunSpec spec = make_spec(i, 800.0 + 100 * i, "adaptive");
+    files.push_back(dir.file(spec.id + ".h5"));
+    write_run_file(files.back(), spec, make_result(spec, samples[i], 1.0 + i), prov);
+  }
+  const std::string out = dir.file("study.h5");
+  assemble_study_file(out, study, files, prov);
+  for (const std::string& path : {files[0], files[1], files[2], files[3], out}) {
+    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    ASSERT_GE(file, 0) << path;
+    for (int i = 0; i < 4; ++i) {
+      const std::string id = "run-0000" + std::to_string(i);
+      if (path != out && path != files[i]) continue;
+      const hid_t series = H5Gopen2(file, ("/runs/" + id + "/series").c_str(), H5P_DEFAULT);
+      ASSERT_GE(series, 0) << path << " " << id;
+      const hsize_t n = samples[i];
+      const bool small = n * 6 * 8 < 65536;
+      const Layout q = layout_of(series, "q");
+      EXPECT_EQ(q.layout, H5D_CHUNKED) << id;
+      if (small) {
+        EXPECT_EQ(q.chunk, (std::vector<hsize_t>{n, 6})) << id;
+        EXPECT_EQ(q.filters, std::vector<H5Z_filter_t>{H5Z_FILTER_FLETCHER32}) << id;
+      } else {
+        EXPECT_EQ(q.chunk, (std::vector<hsize_t>{std::min<hsize_t>(n, 1024), 6})) << id;
+        EXPECT_EQ(q.filters, (std::vector<H5Z_filter_t>{H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE}))
+            << id;
+      }
+      const Layout t = layout_of(series, "t");
+      EXPECT_EQ(t.chunk, std::vector<hsize_t>{n}) << id;
+      EXPECT_EQ(t.filters, std::vector<H5Z_filter_t>{H5Z_FILTER_FLETCHER32}) << id;
+      const std::vector<double> qv = read_doubles(series, "q");
+      const std::vector<double> ev = read_doubles(series, "e");
+      const std::vector<double> tv = read_doubles(series, "t");
+      ASSERT_EQ(qv.size(), n * 6);
+      ASSERT_EQ(ev.size(), n * 6);
+      ASSERT_EQ(tv.size(), n);
+      const double scale = 1.0 + i;
+      for (std::size_t k = 0; k < n; ++k) {
+        EXPECT_EQ(tv[k], k * kStep) << id << " " << k;
+        for (int j = 0; j < 6; ++j) {
+          ASSERT_EQ(qv[6 * k + j], q_value(k, j, scale)) << id << " " << k << "," << j;
+          ASSERT_EQ(ev[6 * k + j], e_value(k, j, scale)) << id << " " << k << "," << j;
+        }
+      }
+      H5Gclose(series);
+    }
+    H5Fclose(file);
+  }
+}
+
+// The batch runner's path: StudyFileAssembler::write_run leaves the run file complete as
+// NAME.part (not yet synced or renamed) and copies its group into the study file from the open
+// run file; commit_run_files renames it. The study file equals one assembled from run files
+// written by write_run_file, run by run and value by value.
+TEST(ResultsFile, WriteRunLeavesAPartThatCommitRenamesAndAssemblesTheSameStudyFile) {
+  TempDir dir;
+  const Study study = make_study();
+  const Provenance prov = make_test_provenance(study);
+  std::vector<std::string> files;
+  std::vector<std::string> ref_files;
+  const std::string out = dir.file("study.h5");
+  {
+    StudyFileAssembler assembler(out, prov);
+    for (int i = 0; i < 3; ++i) {
+      const RunSpec spec = make_spec(i, 800.0 + 200 * i, i == 1 ? "robust" : "adaptive");
+      const RunResult result = make_result(spec, i == 2 ? 3001 : 101, 1.0 + i);
+      files.push_back(dir.file(spec.id + ".h5"));
+      bool written = false;
+      assembler.write_run(files.back(), spec, result, written);
+      EXPECT_TRUE(written);
+      EXPECT_TRUE(fs::exists(files.back() + ".part"));
+      EXPECT_FALSE(fs::exists(files.back()));
+      ref_files.push_back(dir.file("ref-" + spec.id + ".h5"));
+      write_run_file(ref_files.back(), spec, result, prov);
+    }
+    commit_run_files(files);
+    assembler.finish(study);
+  }
+  for (const auto& f : files) {
+    EXPECT_TRUE(fs::exists(f)) << f;
+    EXPECT_FALSE(fs::exists(f + ".part")) << f;
+    EXPECT_EQ(read_run_summary(f).id, read_run_summary(ref_files[&f - files.data()]).id);
+  }
+  const std::string ref = dir.file("ref.h5");
+  assemble_study_file(ref, study, ref_files, prov);
+  const StudyFileContents a = read_study_file(out), b = read_study_file(ref);
+  ASSERT_EQ(a.runs.size(), 3u);
+  ASSERT_EQ(b.runs.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(a.runs[i].id, b.runs[i].id);
+    EXPECT_EQ(a.runs[i].status, b.runs[i].status);
+    EXPECT_EQ(a.runs[i].metrics.rms_position, b.runs[i].metrics.rms_position);
+    EXPECT_EQ(a.runs[i].stats.steps, b.runs[i].stats.steps);
+    EXPECT_EQ(a.swept[i], b.swept[i]);
+  }
+  const hid_t fa = H5Fopen(out.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t fb = H5Fopen(ref.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  for (int i = 0; i < 3; ++i)
+    for (const char* ch : {"t", "q", "e"}) {
+      const std::string name = "/runs/run-0000" + std::to_string(i) + "/series/" + ch;
+      EXPECT_EQ(read_doubles(fa, name.c_str()), read_doubles(fb, name.c_str())) << name;
+    }
+  H5Fclose(fa);
+  H5Fclose(fb);
 }
 
 TEST(ResultsFile, StudyRootAttributesHoldTheProvenance) {

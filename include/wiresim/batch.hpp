@@ -59,6 +59,15 @@ struct BatchReport {
   bool already_finished = false;  ///< --resume found the output complete: nothing was run
   bool sharded = false;  ///< a shard: its runs are in the work directory, nothing assembled
   double wall_time = 0.0;
+  /// Where the writing went (s), to tell whether the writer kept up with the executors.
+  struct WriterLoad {
+    double busy = 0.0;        ///< writer thread: wall time spent writing runs (HDF5)
+    double cpu = 0.0;         ///< writer thread: its CPU time over the whole study
+    double sync_busy = 0.0;   ///< syncer thread: wall time in fdatasync, rename, directory sync
+    int sync_batches = 0;     ///< commit_run_files calls (one per batch of run files)
+    double queue_wait = 0.0;  ///< executors' threads blocked on the full queue, summed
+    double assembly = 0.0;    ///< the study file's summary and commit after the last run
+  } writer;
   std::string output;  ///< the assembled study file ("" if interrupted)
   std::string work_dir;
   std::vector<RunSummary> summaries;  ///< in run order (those completed)

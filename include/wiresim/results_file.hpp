@@ -35,6 +35,13 @@ Provenance make_provenance(const Study& study, const std::string& command_line);
 void write_run_file(const std::string& path, const RunSpec& spec, const RunResult& result,
                     const Provenance& provenance);
 
+/// Syncs and renames run files left as `PATH.part` (closed and complete) by
+/// StudyFileAssembler::write_run: every file's data reach the disk (fdatasync) before any is
+/// renamed to PATH, and each directory is synced once after the renames. One call for many
+/// files costs about one journal commit, where write_run_file costs two per file. Throws
+/// std::runtime_error naming a file that cannot be renamed.
+void commit_run_files(const std::vector<std::string>& paths);
+
 /// Reads back the summary of a run file (for resume and for assembling the summary table).
 RunSummary read_run_summary(const std::string& path);
 
@@ -78,11 +85,19 @@ class StudyFileAssembler {
   StudyFileAssembler& operator=(const StudyFileAssembler&) = delete;
   /// Copies the run group of a (closed) run file into the study file.
   void add_run(const std::string& run_file);
+  /// Writes the run file `run_file` as write_run_file does, but leaves it closed as
+  /// `run_file + ".part"` for commit_run_files(), and copies its run group into the study file
+  /// from the still-open run file (one file opened per run instead of two). Sets
+  /// `run_file_written` once the .part is complete and closed: a copy that fails (no space for
+  /// the study file) throws after that, so the run file is not lost.
+  void write_run(const std::string& run_file, const RunSpec& spec, const RunResult& result,
+                 bool& run_file_written);
   /// Writes /summary (in the study's run order) and the root attributes; renames into place.
   void finish(const Study& study);
 
+  struct Impl;  ///< results_file.cpp
+
  private:
-  struct Impl;
   std::unique_ptr<Impl> impl_;
 };
 
