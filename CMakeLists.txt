@@ -75,6 +75,7 @@ add_library(wiresim_sim
   src/elastic_plant.cpp
   src/integrator_cvode.cpp
   src/integrator_arkode.cpp
+  src/sundials_kernels.cpp
   src/observers.cpp
   src/limits.cpp
   src/results.cpp

@@ -2,7 +2,7 @@
 // of a run is deterministic, unlike its time on a shared machine (docs/performance.md).
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
-//                       [--linear-solver auto|sundials|eigen]
+//                       [--linear-solver auto|sundials|eigen] [--library-kernels]
 //   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run
 //   rig_adaptive
 //
@@ -77,6 +77,8 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--series") {
       opt.record_series = true;
+    } else if (a == "--library-kernels") {
+      s.solver.library_kernels = true;
     } else if (a == "--linear-solver" && i + 1 < argc) {
       const std::string l = argv[++i];
       using wiresim::LinearSolverKind;

@@ -19,6 +19,7 @@
 #include <cmath>
 
 #include "sundials_callbacks.hpp"
+#include "sundials_kernels.hpp"
 #include "wiresim/integrator.hpp"
 
 namespace wiresim {
@@ -140,6 +141,8 @@ ArkodeIntegrator::ArkodeIntegrator(const OdeSystem& system, const IntegratorOpti
   if (SUNContext_Create(nullptr, &m.ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
   m.y = N_VNew_Serial(system.size, m.ctx);
   if (!m.y) throw std::runtime_error("N_VNew_Serial failed");
+  // The engine's builds of the serial vector kernels (the same bits; every clone inherits them).
+  if (!options.library_kernels) sundials_kernels::use_engine_vector_ops(m.y);
 }
 
 ArkodeIntegrator::~ArkodeIntegrator() = default;
@@ -185,7 +188,9 @@ void ArkodeIntegrator::initialise(double t0) {
       check(ARKStepSVtolerances(m.mem, m.opt.rtol, m.atol), "ARKStepSVtolerances");
     }
     m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
-    m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+    if (m.jac && !m.opt.library_kernels) sundials_kernels::use_engine_matrix_ops(m.jac);
+    m.ls = m.opt.library_kernels ? SUNLinSol_Dense(m.y, m.jac, m.ctx)
+                                 : sundials_kernels::engine_dense_lu(m.sys.size, m.ctx);
     if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(ARKStepSetLinearSolver(m.mem, m.ls, m.jac), "ARKStepSetLinearSolver");
     if (m.opt.jacobian == JacobianKind::exact)

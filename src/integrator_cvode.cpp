@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "sundials_callbacks.hpp"
+#include "sundials_kernels.hpp"
 #include "wiresim/integrator.hpp"
 
 namespace wiresim {
@@ -206,6 +207,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
   if (system.roots > 64) throw std::invalid_argument("more than 64 root functions");
   if (SUNContext_Create(nullptr, &m.ctx) != 0) throw std::runtime_error("SUNContext_Create failed");
   m.y = N_VNew_Serial(system.size, m.ctx);
+  // The engine's builds of the serial vector kernels (the same bits; every clone inherits them).
+  if (m.y && !options.library_kernels) sundials_kernels::use_engine_vector_ops(m.y);
   m.mem = CVodeCreate(options.method == IntegratorMethod::bdf ? CV_BDF : CV_ADAMS, m.ctx);
   if (!m.y || !m.mem) throw std::runtime_error("CVODE allocation failed");
   if (options.sensitivities) {
@@ -236,8 +239,13 @@ void CvodeIntegrator::initialise(double t0) {
     check(CVodeSVtolerances(m.mem, m.opt.rtol, m.atol), "CVodeSVtolerances");
   }
   m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
-  m.ls = m.opt.linear_solver == LinearSolverKind::eigen ? eigen_linear_solver(m.sys.size, m.ctx)
-                                                        : SUNLinSol_Dense(m.y, m.jac, m.ctx);
+  if (m.jac && !m.opt.library_kernels) sundials_kernels::use_engine_matrix_ops(m.jac);
+  if (m.opt.linear_solver == LinearSolverKind::eigen)
+    m.ls = eigen_linear_solver(m.sys.size, m.ctx);
+  else if (!m.opt.library_kernels)  // SUNLinSol_Dense's algorithm and bits, the engine's build
+    m.ls = sundials_kernels::engine_dense_lu(m.sys.size, m.ctx);
+  else
+    m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
   if (!m.jac || !m.ls) throw std::runtime_error("dense linear solver allocation failed");
   check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
   if (m.opt.jacobian == JacobianKind::exact)

@@ -64,6 +64,10 @@ struct IntegratorOptions {
   /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
   /// here: the scenario resolves it, effective_linear_solver).
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
+  /// SUNDIALS' own serial vector, dense matrix and dense LU kernels as the libraries ship them
+  /// (Debian 12: built without optimisation) instead of the engine's builds of the same
+  /// arithmetic (src/sundials_kernels.hpp: the same bits, several times fewer instructions).
+  bool library_kernels = false;
   /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;

@@ -104,6 +104,10 @@ enum class LinearSolverKind { automatic, sundials, eigen };
 struct SolverSpec {
   IntegratorMethod method = IntegratorMethod::automatic;
   LinearSolverKind linear_solver = LinearSolverKind::automatic;
+  /// SUNDIALS' library builds of its serial kernels instead of the engine's (the same bits;
+  /// IntegratorOptions::library_kernels, docs/performance.md). Not a study key: for tests and
+  /// benchmarks.
+  bool library_kernels = false;
   double rtol = 1e-6;
   double atol = 1e-9;
   double horizon = 10.0;    ///< s

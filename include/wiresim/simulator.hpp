@@ -263,6 +263,7 @@ class Simulator {
     o.max_step = s_.solver.max_step;
     o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
     o.linear_solver = effective_linear_solver(s_);
+    o.library_kernels = s_.solver.library_kernels;
     o.sensitivities = sens_ != nullptr;
     if (sens_) {
       o.sens_error_control = sens_->settings.error_control;
