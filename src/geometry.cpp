@@ -97,6 +97,15 @@ double condition_estimate(const Mat9& b) {
   const Eigen::PartialPivLU<Mat9> lu(b);
   return 1.0 / lu.rcond();
 }
+
+// The same factorisation serves both (issue 11: one 9 x 9 LU per output point instead of two).
+Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition) {
+  const Eigen::PartialPivLU<Mat9> lu(b);
+  Vec9 rhs;
+  rhs << wrench, Vec3::Zero();
+  condition = 1.0 / lu.rcond();
+  return lu.solve(rhs);
+}
 #pragma GCC diagnostic pop
 
 }  // namespace wiresim

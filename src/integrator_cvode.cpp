@@ -67,6 +67,23 @@ int head_linear_combination(int nvec, sunrealtype* c, N_Vector* x, N_Vector z) {
   return 0;
 }
 
+// The Nordsieck array of the last step, seen through CVodeGetDky: an empty vector whose
+// linear combination records the vectors CVodeGetDky sums (zn[q], ..., zn[0], in that order)
+// instead of summing them (interpolate_head).
+struct NordsieckView {
+  static constexpr int kMax = 13;  // BDF order <= 5, Adams <= 12: at most 13 vectors
+  int count = 0;
+  const double* zn[kMax] = {};
+};
+
+int capture_linear_combination(int nvec, sunrealtype*, N_Vector* x, N_Vector z) {
+  auto* v = static_cast<NordsieckView*>(z->content);
+  if (nvec < 1 || nvec > NordsieckView::kMax) return -1;
+  v->count = nvec;
+  for (int i = 0; i < nvec; ++i) v->zn[i] = N_VGetArrayPointer(x[i]);
+  return 0;
+}
+
 // Eigen's partial-pivoting LU as a SUNLinearSolver (LinearSolverKind::eigen): a direct solver
 // of CVODE's dense Newton matrices M = I - gamma J (SUNDIALS forms M in the SUNDenseMatrix and
 // scales the solution by 2/(1 + gamrat) itself, as for SUNLinSol_Dense). The same algorithm as
@@ -137,6 +154,12 @@ struct CvodeIntegrator::Impl {
   N_Vector y = nullptr;
   N_Vector dense = nullptr;
   N_Vector head = nullptr;  // the first entries only (interpolate_head)
+  // interpolate_head's view of the last step's Nordsieck array (valid until the next step or
+  // restart) and the step's end and size.
+  N_Vector capture = nullptr;
+  NordsieckView zn;
+  bool zn_valid = false;
+  double zn_tn = 0.0, zn_h = 0.0;
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
   SUNLinearSolver ls = nullptr;
@@ -157,6 +180,10 @@ struct CvodeIntegrator::Impl {
     if (jac) SUNMatDestroy(jac);
     if (atol) N_VDestroy(atol);
     if (head) N_VDestroy(head);
+    if (capture) {
+      capture->content = nullptr;
+      N_VFreeEmpty(capture);
+    }
     if (dense) N_VDestroy(dense);
     if (y) N_VDestroy(y);
     if (ctx) SUNContext_Free(&ctx);
@@ -300,6 +327,7 @@ void CvodeIntegrator::set_initial_step(double h) {
 StepResult CvodeIntegrator::step(double tout, double t_now) {
   StepResult r;
   double tret = t_now;
+  impl_->zn_valid = false;
   const int flag = CVode(impl_->mem, tout, impl_->y, &tret, CV_ONE_STEP);
   r.t = tret;
   if (flag < 0) {
@@ -336,11 +364,46 @@ const double* CvodeIntegrator::interpolate_head(double t, int n) {
     if (!m.head) throw std::runtime_error("N_VNew_Serial failed");
     m.head->ops->nvlinearcombination = head_linear_combination;  // this vector's own table
   }
-  check(CVodeGetDky(m.mem, t, 0, m.head), "CVodeGetDky");
-  return N_VGetArrayPointer(m.head);
+  // CVodeGetDky (k = 0) at t in the last step [t_n - h, t_n] sums c_j zn[j], j = q .. 0, with
+  // s = (t - t_n) / h and c_j = s^j by repeated multiplication, through the vector's linear
+  // combination (head_linear_combination). The same sum is formed here from the Nordsieck
+  // vectors CVodeGetDky passes (captured once per step), without CVodeGetDky's per-call
+  // overhead: the same bits (Integrator.HeadInterpolationIsTheFullOnesBits). Outside the last
+  // step CVodeGetDky itself is called (and reports CV_BAD_T).
+  if (!m.zn_valid) {
+    if (!m.capture) {
+      m.capture = N_VNewEmpty(m.ctx);
+      if (!m.capture) throw std::runtime_error("N_VNewEmpty failed");
+      m.capture->content = &m.zn;
+      m.capture->ops->nvlinearcombination = capture_linear_combination;
+    }
+    check(CVodeGetCurrentTime(m.mem, &m.zn_tn), "CVodeGetCurrentTime");
+    check(CVodeGetLastStep(m.mem, &m.zn_h), "CVodeGetLastStep");
+    check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
+    m.zn_valid = m.zn_h != 0.0;
+  }
+  const double tp = m.zn_tn - m.zn_h, tn = m.zn_tn;
+  if (!m.zn_valid || !((t >= std::min(tp, tn) && t <= std::max(tp, tn)))) {
+    check(CVodeGetDky(m.mem, t, 0, m.head), "CVodeGetDky");
+    return N_VGetArrayPointer(m.head);
+  }
+  const double s = (t - m.zn_tn) / m.zn_h;
+  double* zd = N_VGetArrayPointer(m.head);
+  const int q = m.zn.count - 1;
+  for (int v = 0; v <= q; ++v) {
+    double c = 1.0;
+    for (int i = 0; i < q - v; ++i) c *= s;
+    const double* x = m.zn.zn[v];
+    if (v == 0)
+      for (int i = 0; i < n; ++i) zd[i] = c * x[i];
+    else
+      for (int i = 0; i < n; ++i) zd[i] += c * x[i];
+  }
+  return zd;
 }
 
 void CvodeIntegrator::restart(double t) {
+  impl_->zn_valid = false;
   impl_->add_segment(impl_->done);
   check(CVodeReInit(impl_->mem, t, impl_->y), "CVodeReInit");
   if (impl_->ns > 0)

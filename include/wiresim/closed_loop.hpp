@@ -152,8 +152,10 @@ class ClosedLoop {
     return p;
   }
 
-  /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots).
-  Evaluation evaluate(const Context& c, double t, const double* y, bool with_tensions) const {
+  /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots);
+  /// `condition` (with tensions): also cond(B) (condition_estimate), from the same LU of B.
+  Evaluation evaluate(const Context& c, double t, const double* y, bool with_tensions,
+                      double* condition = nullptr) const {
     Evaluation ev;
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
     ev.load = load_.at(t);
@@ -162,6 +164,7 @@ class ClosedLoop {
       // Zero-order hold of the tension vectors commanded at the last sample.
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
       if (with_tensions) ev.b = distribution_matrix(ev.frame);
+      if (with_tensions && condition) *condition = condition_estimate(ev.b);
       ev.u = c.held_u;
       ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
       ev.command = ev.wrench;
@@ -178,7 +181,8 @@ class ClosedLoop {
     if (tensions) {
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
       ev.b = distribution_matrix(ev.frame);
-      ev.u = wire_tension_vectors(ev.b, ev.command);
+      ev.u = with_tensions && condition ? wire_tension_vectors(ev.b, ev.command, *condition)
+                                        : wire_tension_vectors(ev.b, ev.command);
     }
     ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, tensions));
     ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);

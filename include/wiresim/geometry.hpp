@@ -70,6 +70,9 @@ double condition_number(const Mat9& b);
 /// monitoring along a run.
 double condition_estimate(const Mat9& b);
 
+/// wire_tension_vectors and condition_estimate from one LU of B (the same bits as the two).
+Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition);
+
 /// Largest |lambda| a trolley may take before it is reported as "off any sensible rail".
 inline constexpr double kTrolleyFar = 1.0e6;
 

@@ -478,8 +478,8 @@ class Simulator {
     bounds_.on_grid(t);
     if (k % grid_.out_every != 0) return;
     if (sens_) observe_sensitivities(t, y, dense);
-    const Evaluation ev = sys_.evaluate(ctx_, t, y, true);
-    const double cond = condition_estimate(ev.b);
+    double cond = 0.0;
+    const Evaluation ev = sys_.evaluate(ctx_, t, y, true, &cond);
     const auto w = sys_.wires(ctx_, ev, t, y);
     check_finite(t, w, cond);
     wires_.on_sample(t, w, cond);
