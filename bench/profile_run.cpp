@@ -3,6 +3,7 @@
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
 //                       [--linear-solver auto|sundials|eigen] [--library-kernels]
+//                       [--hermite-degree D]
 //   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run
 //   rig_adaptive
 //
@@ -79,6 +80,8 @@ int main(int argc, char** argv) {
       opt.record_series = true;
     } else if (a == "--library-kernels") {
       s.solver.library_kernels = true;
+    } else if (a == "--hermite-degree" && i + 1 < argc) {
+      s.solver.hermite_degree = std::atoi(argv[++i]);
     } else if (a == "--linear-solver" && i + 1 < argc) {
       const std::string l = argv[++i];
       using wiresim::LinearSolverKind;

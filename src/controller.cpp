@@ -109,8 +109,9 @@ TrackingState tracking_state(const ReferenceSpec& reference, const Vec6& lambda,
   ts.e = q - ts.ref.q;
   const Vec3 theta = q.tail<3>();
   const Vec3 omega = nu.tail<3>();
-  const Vec3 theta_dot = euler_rates(theta, omega);
-  const Mat3 e_mat = euler_rate_matrix(theta);
+  ts.trig = EulerTrig(theta);
+  const Vec3 theta_dot = euler_rates(ts.trig, omega);
+  const Mat3 e_mat = euler_rate_matrix(ts.trig);
   const Vec3 lx = lambda.head<3>(), lt = lambda.tail<3>();
   const Vec3 th_r_dot = ts.ref.q_dot.tail<3>() - lt.cwiseProduct(ts.e.tail<3>());
   ts.nu_r.head<3>() = ts.ref.q_dot.head<3>() - lx.cwiseProduct(ts.e.head<3>());
@@ -118,10 +119,10 @@ TrackingState tracking_state(const ReferenceSpec& reference, const Vec6& lambda,
   ts.nu_r_dot.head<3>() =
       ts.ref.q_ddot.head<3>() - lx.cwiseProduct(nu.head<3>() - ts.ref.q_dot.head<3>());
   ts.nu_r_dot.tail<3>() =
-      euler_rate_matrix_derivative(theta, theta_dot) * th_r_dot +
+      euler_rate_matrix_derivative(ts.trig, theta_dot) * th_r_dot +
       e_mat * (ts.ref.q_ddot.tail<3>() - lt.cwiseProduct(theta_dot - ts.ref.q_dot.tail<3>()));
   ts.s = nu - ts.nu_r;
-  ts.rotation = rotation_matrix(theta);
+  ts.rotation = rotation_matrix(ts.trig);
   return ts;
 }
 

@@ -168,6 +168,9 @@ void ArkodeIntegrator::initialise(double t0) {
       check(ERKStepSVtolerances(m.mem, m.opt.rtol, m.atol), "ERKStepSVtolerances");
     }
     if (m.opt.max_step > 0) check(ERKStepSetMaxStep(m.mem, m.opt.max_step), "ERKStepSetMaxStep");
+    if (m.opt.hermite_degree >= 0)
+      check(ERKStepSetInterpolantDegree(m.mem, m.opt.hermite_degree),
+            "ERKStepSetInterpolantDegree");
     if (m.sys.roots > 0) {
       check(ERKStepRootInit(m.mem, m.sys.roots, sundials_callbacks::roots), "ERKStepRootInit");
       check(ERKStepSetNoInactiveRootWarn(m.mem), "ERKStepSetNoInactiveRootWarn");
@@ -196,6 +199,9 @@ void ArkodeIntegrator::initialise(double t0) {
     if (m.opt.jacobian == JacobianKind::exact)
       check(ARKStepSetJacFn(m.mem, sundials_callbacks::jacobian), "ARKStepSetJacFn");
     if (m.opt.max_step > 0) check(ARKStepSetMaxStep(m.mem, m.opt.max_step), "ARKStepSetMaxStep");
+    if (m.opt.hermite_degree >= 0)
+      check(ARKStepSetInterpolantDegree(m.mem, m.opt.hermite_degree),
+            "ARKStepSetInterpolantDegree");
     if (m.sys.roots > 0) {
       check(ARKStepRootInit(m.mem, m.sys.roots, sundials_callbacks::roots), "ARKStepRootInit");
       check(ARKStepSetNoInactiveRootWarn(m.mem), "ARKStepSetNoInactiveRootWarn");

@@ -12,6 +12,50 @@ Mat3 skew(const Vec3& a) {
   return s;
 }
 
+EulerTrig::EulerTrig(const Vec3& theta)
+    : cf(std::cos(theta.x())),
+      sf(std::sin(theta.x())),
+      ct(std::cos(theta.y())),
+      st(std::sin(theta.y())),
+      cp(std::cos(theta.z())),
+      sp(std::sin(theta.z())) {}
+
+Mat3 rotation_matrix(const EulerTrig& tr) {
+  const double cf = tr.cf, sf = tr.sf, ct = tr.ct, st = tr.st, cp = tr.cp, sp = tr.sp;
+  Mat3 r;
+  r << cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf,  //
+      sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf,   //
+      -st, ct * sf, ct * cf;
+  return r;
+}
+
+Mat3 euler_rate_matrix(const EulerTrig& tr) {
+  const double ct = tr.ct, st = tr.st, cp = tr.cp, sp = tr.sp;
+  Mat3 e;
+  e << cp * ct, -sp, 0.0,  //
+      sp * ct, cp, 0.0,    //
+      -st, 0.0, 1.0;
+  return e;
+}
+
+Mat3 euler_rate_matrix_derivative(const EulerTrig& tr, const Vec3& theta_dot) {
+  const double ct = tr.ct, st = tr.st, cp = tr.cp, sp = tr.sp;
+  const double dt = theta_dot.y(), dp = theta_dot.z();
+  Mat3 e;
+  e << -sp * dp * ct - cp * st * dt, -cp * dp, 0.0,  //
+      cp * dp * ct - sp * st * dt, -sp * dp, 0.0,    //
+      -ct * dt, 0.0, 0.0;
+  return e;
+}
+
+Vec3 euler_rates(const EulerTrig& tr, const Vec3& omega) {
+  const double ct = tr.ct, st = tr.st, cp = tr.cp, sp = tr.sp;
+  const double a = cp * omega.x() + sp * omega.y();
+  const double b = -sp * omega.x() + cp * omega.y();
+  const double phi_dot = a / ct;
+  return {phi_dot, b, omega.z() + st * phi_dot};
+}
+
 Mat3 rotation_matrix(const Vec3& theta) {
   const double cf = std::cos(theta.x()), sf = std::sin(theta.x());
   const double ct = std::cos(theta.y()), st = std::sin(theta.y());

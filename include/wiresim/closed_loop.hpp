@@ -154,8 +154,9 @@ class ClosedLoop {
 
   /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots);
   /// `condition` (with tensions): also cond(B) (condition_estimate), from the same LU of B.
+  /// `with_acceleration` false: nu_dot is not computed (zero; the witnesses do not read it).
   Evaluation evaluate(const Context& c, double t, const double* y, bool with_tensions,
-                      double* condition = nullptr) const {
+                      double* condition = nullptr, bool with_acceleration = true) const {
     Evaluation ev;
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
     ev.load = load_.at(t);
@@ -169,7 +170,9 @@ class ClosedLoop {
       ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
       ev.command = ev.wrench;
       ev.sigma = c.modes.sigma;
-      ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+      ev.nu_dot = with_acceleration
+                      ? body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench)
+                      : Vec6::Zero();
       ev.ctrl.k.setZero();
       return ev;
     }
@@ -185,7 +188,9 @@ class ClosedLoop {
                                         : wire_tension_vectors(ev.b, ev.command);
     }
     ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, tensions));
-    ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+    ev.nu_dot = with_acceleration
+                    ? body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench)
+                    : Vec6::Zero();
     return ev;
   }
 
@@ -195,7 +200,8 @@ class ClosedLoop {
   /// arithmetic as evaluate() for what it computes (bit for bit); ts carries only the rotation
   /// (its other members are zero) and b is not computed (issue 11: about 2x fewer operations
   /// per right-hand side).
-  Evaluation evaluate_held(const Context& c, double t, const double* y) const {
+  Evaluation evaluate_held(const Context& c, double t, const double* y,
+                           bool with_acceleration = true) const {
     Evaluation ev;
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
     ev.load = load_.at(t);
@@ -203,13 +209,16 @@ class ClosedLoop {
     ev.ts.nu_r.setZero();
     ev.ts.nu_r_dot.setZero();
     ev.ts.s.setZero();
-    ev.ts.rotation = rotation_matrix(Vec3(q.tail<3>()));
+    ev.ts.trig = EulerTrig(Vec3(q.tail<3>()));
+    ev.ts.rotation = rotation_matrix(ev.ts.trig);
     ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
     ev.u = c.held_u;
     ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
     ev.command = ev.wrench;
     ev.sigma = c.modes.sigma;
-    ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+    ev.nu_dot = with_acceleration
+                    ? body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench)
+                    : Vec6::Zero();
     ev.ctrl.k.setZero();
     return ev;
   }
@@ -264,7 +273,7 @@ class ClosedLoop {
   void rhs(const Context& c, double t, const double* y, double* ydot) const {
     const Evaluation ev = sampled_ ? evaluate_held(c, t, y) : evaluate(c, t, y, false);
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
-    const Vec3 theta_dot = euler_rates(q.tail<3>(), nu.tail<3>());  // E(theta)^{-1} omega
+    const Vec3 theta_dot = euler_rates(ev.ts.trig, nu.tail<3>());  // E(theta)^{-1} omega
     for (int i = 0; i < 3; ++i) {
       ydot[layout_.pose.offset + i] = nu(i);
       ydot[layout_.pose.offset + 3 + i] = theta_dot(i);
@@ -303,7 +312,9 @@ class ClosedLoop {
   }
 
   void roots(const Context& c, double t, const double* y, double* g) const {
-    const Evaluation ev = sampled_ ? evaluate_held(c, t, y) : evaluate(c, t, y, true);
+    // The witnesses read the tensions, the sliding values and the pose, never nu_dot.
+    const Evaluation ev =
+        sampled_ ? evaluate_held(c, t, y, false) : evaluate(c, t, y, true, nullptr, false);
     for (int i = 0; i < 6; ++i) g[i] = component_root(c, ev, i);
     plant_.witness_values(plant_args(c, ev, t, y, true), g + plant_witness_offset());
     g[pitch_witness()] = s_.pitch_guard - std::abs(y[layout_.pose.offset + 4]);

@@ -10,6 +10,7 @@
 
 #include "wiresim/loads.hpp"
 #include "wiresim/regressor.hpp"
+#include "wiresim/rotation.hpp"
 #include "wiresim/scenario.hpp"
 #include "wiresim/trajectory.hpp"
 #include "wiresim/types.hpp"
@@ -49,6 +50,7 @@ struct TrackingState {
   Vec6 nu_r_dot;  ///< (v_r', w_r'), no acceleration feedback
   Vec6 s;         ///< nu - nu_r
   Mat3 rotation;  ///< R(theta)
+  EulerTrig trig;  ///< cos, sin of theta (R, E and E^{-1} from it)
 };
 
 TrackingState tracking_state(const ReferenceSpec& reference, const Vec6& lambda, double t,

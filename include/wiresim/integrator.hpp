@@ -68,6 +68,10 @@ struct IntegratorOptions {
   /// (Debian 12: built without optimisation) instead of the engine's builds of the same
   /// arithmetic (src/sundials_kernels.hpp: the same bits, several times fewer instructions).
   bool library_kernels = false;
+  /// ARKODE's Hermite dense output (erk, dirk): its polynomial degree, 0 .. 5; -1: ARKODE's
+  /// default for the method (5 for Dormand-Prince, which costs an extra right-hand side per
+  /// step whenever the interpolant is evaluated).
+  int hermite_degree = -1;
   /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;

@@ -108,6 +108,11 @@ struct SolverSpec {
   /// IntegratorOptions::library_kernels, docs/performance.md). Not a study key: for tests and
   /// benchmarks.
   bool library_kernels = false;
+  /// ARKODE's dense-output degree (IntegratorOptions::hermite_degree): -1 (auto) is 3 for erk
+  /// (cubic Hermite from y and f at the step's ends: no extra right-hand side; issue 11,
+  /// docs/performance.md) and ARKODE's default for dirk; 5 is ARKODE's default for erk's
+  /// Dormand-Prince. Not a study key.
+  int hermite_degree = -1;
   double rtol = 1e-6;
   double atol = 1e-9;
   double horizon = 10.0;    ///< s

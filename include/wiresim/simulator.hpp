@@ -264,6 +264,9 @@ class Simulator {
     o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
     o.linear_solver = effective_linear_solver(s_);
     o.library_kernels = s_.solver.library_kernels;
+    o.hermite_degree = s_.solver.hermite_degree >= 0 ? s_.solver.hermite_degree
+                       : o.method == IntegratorMethod::erk ? 3
+                                                            : -1;
     o.sensitivities = sens_ != nullptr;
     if (sens_) {
       o.sens_error_control = sens_->settings.error_control;
@@ -504,7 +507,11 @@ class Simulator {
   // change across such a jump is not a root the integrator can see, so the wires and trolleys
   // are checked directly after every restart.
   void check_wires(double t) {
-    const Evaluation ev = sys_.evaluate(ctx_, t, y_, true);
+    // Sampled, on a plant without a report of its own: the held segment's evaluation has the
+    // wires' frame and u_k (the same bits), without the tracking state and nu_dot.
+    const Evaluation ev = sys_.sampled() && std::is_empty_v<typename Plant::Report>
+                              ? sys_.evaluate_held(ctx_, t, y_, false)
+                              : sys_.evaluate(ctx_, t, y_, true);
     wires_.on_restart(t, sys_.wires(ctx_, ev, t, y_));
     observe_plant(ev, t, y_, Observation::restart);
   }
