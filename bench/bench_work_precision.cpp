@@ -3,7 +3,7 @@
 // rtol = 1e-3 .. 1e-10 (atol = 1e-3 rtol). Writes CSV (stdout or the file given); drawn by
 // scripts/plot_work_precision.py into docs/img/work_precision_*.png.
 //
-//   build/bench/wiresim_work_precision [out.csv] [horizon_s]
+//   build/bench/wiresim_work_precision [out.csv] [horizon_s] [ideal|elastic|all]
 //
 // Error: max over the 10 ms output grid of |q - q_ref| (m and rad together, as the metrics).
 // Reference: BDF at rtol 1e-12 / atol 1e-15 (continuous realisations); the sampled one ERK at
@@ -12,6 +12,9 @@
 // Methods: bdf (CVODE, difference-quotient Jacobian: the ideal plant has no exact one), adams,
 // erk (ARKODE Dormand-Prince 5(4)), dirk (ARKODE, default 4th-order DIRK, difference-quotient
 // Jacobian). A run that fails (or takes more than 20 s) is written with its status.
+// The elastic plant (the MODEL.md section 11 rig, rig_scenario(): adaptive and boundary layer)
+// with BDF and its exact Jacobian ("bdf") against BDF with CVODE's difference quotients
+// ("bdf_dq"), reference BDF (exact Jacobian) at rtol 1e-12 / atol 1e-15 (issue 11).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -30,6 +33,12 @@ struct Realisation {
   const char* name;
   ControllerKind kind;
   SwitchRealisation r;
+};
+
+struct Method {
+  const char* name;
+  IntegratorMethod method;
+  bool difference_quotients;  // BDF with CVODE's quotients although the plant has a Jacobian
 };
 
 const char* method_name(IntegratorMethod m) {
@@ -54,26 +63,14 @@ std::vector<double> positions(const RunResult& r) {
 
 double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  FILE* out = argc > 1 ? std::fopen(argv[1], "w") : stdout;
-  if (!out) return 1;
-  const double horizon = argc > 2 ? std::atof(argv[2]) : 10.0;
-  const Realisation realisations[] = {
-      {"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov},
-      {"robust_filippov", ControllerKind::robust, SwitchRealisation::filippov},
-      {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
-      {"robust_sampled_1k", ControllerKind::robust, SwitchRealisation::sampled}};
-  const IntegratorMethod methods[] = {IntegratorMethod::bdf, IntegratorMethod::adams,
-                                      IntegratorMethod::erk, IntegratorMethod::dirk};
-  std::fprintf(out,
-               "plant,realisation,method,rtol,error,cpu_s,steps,rhs_evals,status,rms_position\n");
+// One plant's realisations and methods over rtol = 1e-3 .. 1e-10.
+void sweep(FILE* out, const char* plant, bool rig, const std::vector<Realisation>& realisations,
+           const std::vector<Method>& methods, double horizon) {
   for (const Realisation& re : realisations) {
-    Scenario s = paper_scenario();
+    Scenario s = rig ? rig_scenario(re.kind, re.r) : paper_scenario();
     s.controller.kind = re.kind;
     s.controller.realisation = re.r;
-    s.solver.horizon = horizon;
+    s.solver.horizon = std::min(horizon, s.solver.horizon);
     s.solver.max_steps = 20000000;
     s.output.interval = 0.01;
     Scenario ref = s;
@@ -82,17 +79,18 @@ int main(int argc, char** argv) {
     ref.solver.rtol = 1e-12;
     ref.solver.atol = 1e-15;
     const std::vector<double> qref = positions(simulate(ref));
-    for (IntegratorMethod m : methods) {
+    for (const Method& m : methods) {
       bool too_slow = false;
       for (int e = 3; e <= 10; ++e) {
         const double rtol = std::pow(10.0, -e);
         Scenario t = s;
-        t.solver.method = m;
+        t.solver.method = m.method;
+        t.solver.difference_quotient_jacobian = m.difference_quotients;
         t.solver.rtol = rtol;
         t.solver.atol = 1e-3 * rtol;
         if (too_slow) {
-          std::fprintf(out, "ideal,%s,%s,%.0e,,,,,skipped (slower than 20 s at a looser rtol),\n",
-                       re.name, method_name(m), rtol);
+          std::fprintf(out, "%s,%s,%s,%.0e,,,,,skipped (slower than 20 s at a looser rtol),\n",
+                       plant, re.name, m.name, rtol);
           continue;
         }
         RunResult r;
@@ -111,13 +109,41 @@ int main(int argc, char** argv) {
         for (std::size_t k = 0; k < std::min(q.size(), qref.size()); ++k)
           err = std::max(err, std::abs(q[k] - qref[k]));
         const bool ok = r.summary.status == RunStatus::ok && q.size() == qref.size();
-        std::fprintf(out, "ideal,%s,%s,%.0e,%.6e,%.6e,%ld,%ld,%s,%.12g\n", re.name, method_name(m),
+        std::fprintf(out, "%s,%s,%s,%.0e,%.6e,%.6e,%ld,%ld,%s,%.12g\n", plant, re.name, m.name,
                      rtol, err, best, r.summary.stats.steps, r.summary.stats.rhs_evals,
                      ok ? "ok" : "failed", r.summary.metrics.rms_position);
         std::fflush(out);
       }
     }
   }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  FILE* out = argc > 1 ? std::fopen(argv[1], "w") : stdout;
+  if (!out) return 1;
+  const double horizon = argc > 2 ? std::atof(argv[2]) : 10.0;
+  const std::string which = argc > 3 ? argv[3] : "all";
+  std::fprintf(out,
+               "plant,realisation,method,rtol,error,cpu_s,steps,rhs_evals,status,rms_position\n");
+  if (which == "all" || which == "ideal")
+    sweep(out, "ideal", false,
+          {{"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov},
+           {"robust_filippov", ControllerKind::robust, SwitchRealisation::filippov},
+           {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
+           {"robust_sampled_1k", ControllerKind::robust, SwitchRealisation::sampled}},
+          {{"bdf", IntegratorMethod::bdf, false},
+           {"adams", IntegratorMethod::adams, false},
+           {"erk", IntegratorMethod::erk, false},
+           {"dirk", IntegratorMethod::dirk, false}},
+          horizon);
+  if (which == "all" || which == "elastic")
+    sweep(out, "elastic", true,
+          {{"adaptive", ControllerKind::adaptive, SwitchRealisation::boundary_layer},
+           {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer}},
+          {{"bdf", IntegratorMethod::bdf, false}, {"bdf_dq", IntegratorMethod::bdf, true}},
+          horizon);
   if (out != stdout) std::fclose(out);
   return 0;
 }

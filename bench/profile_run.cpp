@@ -3,7 +3,8 @@
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
 //                       [--linear-solver auto|sundials|eigen] [--library-kernels]
-//                       [--hermite-degree D]
+//                       [--hermite-degree D] [--max-order Q] [--lsetup-frequency N]
+//                       [--jac-frequency N] [--nonlin-coef C] [--rtol R]
 //   valgrind --tool=callgrind --toggle-collect='wiresim::simulate*' wiresim_profile_run
 //   rig_adaptive
 //
@@ -82,6 +83,17 @@ int main(int argc, char** argv) {
       s.solver.library_kernels = true;
     } else if (a == "--hermite-degree" && i + 1 < argc) {
       s.solver.hermite_degree = std::atoi(argv[++i]);
+    } else if (a == "--max-order" && i + 1 < argc) {
+      s.solver.max_order = std::atoi(argv[++i]);
+    } else if (a == "--lsetup-frequency" && i + 1 < argc) {
+      s.solver.lsetup_frequency = std::atol(argv[++i]);
+    } else if (a == "--jac-frequency" && i + 1 < argc) {
+      s.solver.jac_eval_frequency = std::atol(argv[++i]);
+    } else if (a == "--nonlin-coef" && i + 1 < argc) {
+      s.solver.nonlin_conv_coef = std::atof(argv[++i]);
+    } else if (a == "--rtol" && i + 1 < argc) {
+      s.solver.rtol = std::atof(argv[++i]);
+      s.solver.atol = 1e-3 * s.solver.rtol;
     } else if (a == "--linear-solver" && i + 1 < argc) {
       const std::string l = argv[++i];
       using wiresim::LinearSolverKind;

@@ -15,8 +15,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-COLOURS = {"bdf": "#0072B2", "adams": "#009E73", "erk": "#D55E00", "dirk": "#CC79A7"}
-MARKERS = {"bdf": "o", "adams": "s", "erk": "^", "dirk": "D"}
+COLOURS = {"bdf": "#0072B2", "bdf_dq": "#56B4E9", "adams": "#009E73", "erk": "#D55E00",
+           "dirk": "#CC79A7"}
+MARKERS = {"bdf": "o", "bdf_dq": "v", "adams": "s", "erk": "^", "dirk": "D"}
+# bdf on the elastic plant uses its exact Jacobian; bdf_dq CVODE's difference quotients.
+LABELS = {"bdf_dq": "bdf, difference-quotient Jacobian"}
 TITLES = {
     "adaptive": "adaptive (paper run)",
     "robust_filippov": "robust, Filippov",
@@ -42,7 +45,8 @@ def main(csv, outdir):
                 rows = rows.sort_values("rtol", ascending=False)
                 ax.loglog(rows["error"].clip(lower=floor), rows["cpu_s"] * 1e3,
                           marker=MARKERS.get(method, "x"), color=COLOURS.get(method),
-                          label=method)
+                          label=LABELS.get(method, method if plant != "elastic" or
+                                           method != "bdf" else "bdf, exact Jacobian"))
                 first = rows.iloc[0]
                 ax.annotate(f"{first['rtol']:.0e}", (max(first["error"], floor),
                                                      first["cpu_s"] * 1e3),
@@ -55,7 +59,8 @@ def main(csv, outdir):
             ax.legend(fontsize=8)
         for ax in list(axes.flat)[len(names):]:
             ax.axis("off")
-        fig.suptitle(f"Work–precision, {plant} plant, 10 s paper run, rtol 1e-3 … 1e-10 "
+        run = "10 s paper run" if plant == "ideal" else "§11 rig run (rig_scenario)"
+        fig.suptitle(f"Work–precision, {plant} plant, {run}, rtol 1e-3 … 1e-10 "
                      "(label: loosest rtol)")
         fig.tight_layout()
         path = f"{outdir}/work_precision_{plant}.png"

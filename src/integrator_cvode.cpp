@@ -168,8 +168,8 @@ struct CvodeIntegrator::Impl {
   int ns = 0;
   void* mem = nullptr;
   std::string failure_flag_name;  // owns the name a failed step's StepResult points at
-  std::string message;    // CVODE's own words for its last error
-  SolverStatistics done;  // counters of the finished segments
+  std::string message;            // CVODE's own words for its last error
+  SolverStatistics done;          // counters of the finished segments
   int sens_method() const { return opt.sens_staggered ? CV_STAGGERED : CV_SIMULTANEOUS; }
 
   ~Impl() {
@@ -278,6 +278,13 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.jacobian == JacobianKind::exact)
     check(CVodeSetJacFn(m.mem, sundials_callbacks::jacobian), "CVodeSetJacFn");
   if (m.opt.max_step > 0) check(CVodeSetMaxStep(m.mem, m.opt.max_step), "CVodeSetMaxStep");
+  if (m.opt.max_order > 0) check(CVodeSetMaxOrd(m.mem, m.opt.max_order), "CVodeSetMaxOrd");
+  if (m.opt.lsetup_frequency > 0)
+    check(CVodeSetLSetupFrequency(m.mem, m.opt.lsetup_frequency), "CVodeSetLSetupFrequency");
+  if (m.opt.jac_eval_frequency > 0)
+    check(CVodeSetJacEvalFrequency(m.mem, m.opt.jac_eval_frequency), "CVodeSetJacEvalFrequency");
+  if (m.opt.nonlin_conv_coef > 0)
+    check(CVodeSetNonlinConvCoef(m.mem, m.opt.nonlin_conv_coef), "CVodeSetNonlinConvCoef");
   if (m.sys.roots > 0) {
     check(CVodeRootInit(m.mem, m.sys.roots, sundials_callbacks::roots), "CVodeRootInit");
     check(CVodeSetNoInactiveRootWarn(m.mem), "CVodeSetNoInactiveRootWarn");

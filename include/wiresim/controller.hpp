@@ -45,11 +45,11 @@ ControlLaw make_control_law(const Scenario& s, const Load& load);
 /// Reference velocities and tracking quantities at one instant.
 struct TrackingState {
   ReferencePoint ref;
-  Vec6 e;         ///< q - q_d
-  Vec6 nu_r;      ///< (v_r, w_r)
-  Vec6 nu_r_dot;  ///< (v_r', w_r'), no acceleration feedback
-  Vec6 s;         ///< nu - nu_r
-  Mat3 rotation;  ///< R(theta)
+  Vec6 e;          ///< q - q_d
+  Vec6 nu_r;       ///< (v_r, w_r)
+  Vec6 nu_r_dot;   ///< (v_r', w_r'), no acceleration feedback
+  Vec6 s;          ///< nu - nu_r
+  Mat3 rotation;   ///< R(theta)
   EulerTrig trig;  ///< cos, sin of theta (R, E and E^{-1} from it)
 };
 

@@ -72,6 +72,12 @@ struct IntegratorOptions {
   /// default for the method (5 for Dormand-Prince, which costs an extra right-hand side per
   /// step whenever the interpolant is evaluated).
   int hermite_degree = -1;
+  /// CVODE's tuning (0: CVODE's default): CVodeSetMaxOrd, CVodeSetLSetupFrequency,
+  /// CVodeSetJacEvalFrequency, CVodeSetNonlinConvCoef (measured in docs/performance.md).
+  int max_order = 0;
+  long lsetup_frequency = 0;
+  long jac_eval_frequency = 0;
+  double nonlin_conv_coef = 0.0;
   /// Forward sensitivities dy/dp_j for the OdeSystem's n_params parameters (CVODES,
   /// CV_SIMULTANEOUS corrector, error control on the sensitivities, centred DQ RHS).
   bool sensitivities = false;

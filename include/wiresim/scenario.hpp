@@ -113,6 +113,14 @@ struct SolverSpec {
   /// docs/performance.md) and ARKODE's default for dirk; 5 is ARKODE's default for erk's
   /// Dormand-Prince. Not a study key.
   int hermite_degree = -1;
+  /// CVODE's tuning (IntegratorOptions; 0: CVODE's default). Not study keys.
+  int max_order = 0;
+  long lsetup_frequency = 0;
+  long jac_eval_frequency = 0;
+  double nonlin_conv_coef = 0.0;
+  /// Difference-quotient Jacobians even where the plant has an exact one (the work-precision
+  /// diagrams' "BDF, difference quotients"). Not a study key.
+  bool difference_quotient_jacobian = false;
   double rtol = 1e-6;
   double atol = 1e-9;
   double horizon = 10.0;    ///< s

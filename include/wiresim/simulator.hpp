@@ -261,12 +261,18 @@ class Simulator {
     std::vector<double> atol(sys_.state_size());
     if (sys_.absolute_tolerances(s_.solver.atol, atol.data())) o.atol_vector = std::move(atol);
     o.max_step = s_.solver.max_step;
-    o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
+    o.jacobian = Loop::kExactJacobian && !s_.solver.difference_quotient_jacobian
+                     ? JacobianKind::exact
+                     : JacobianKind::difference_quotient;
     o.linear_solver = effective_linear_solver(s_);
     o.library_kernels = s_.solver.library_kernels;
-    o.hermite_degree = s_.solver.hermite_degree >= 0 ? s_.solver.hermite_degree
+    o.max_order = s_.solver.max_order;
+    o.lsetup_frequency = s_.solver.lsetup_frequency;
+    o.jac_eval_frequency = s_.solver.jac_eval_frequency;
+    o.nonlin_conv_coef = s_.solver.nonlin_conv_coef;
+    o.hermite_degree = s_.solver.hermite_degree >= 0       ? s_.solver.hermite_degree
                        : o.method == IntegratorMethod::erk ? 3
-                                                            : -1;
+                                                           : -1;
     o.sensitivities = sens_ != nullptr;
     if (sens_) {
       o.sens_error_control = sens_->settings.error_control;
