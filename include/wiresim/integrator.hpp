@@ -64,10 +64,9 @@ struct IntegratorOptions {
   /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
   /// here: the scenario resolves it, effective_linear_solver).
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
-  /// SUNDIALS' own serial vector, dense matrix and dense LU kernels as the libraries ship them
-  /// (Debian 12: built without optimisation) instead of the engine's builds of the same
-  /// arithmetic (src/sundials_kernels.hpp: the same bits, several times fewer instructions).
-  bool library_kernels = false;
+  /// CVODE: the engine's own serial-vector, dense-matrix and dense-LU kernels (sundials_fast.hpp,
+  /// the same bits as the library's) instead of the library's; false: SUNDIALS' own.
+  bool fast_kernels = true;
   /// ARKODE's Hermite dense output (erk, dirk): its polynomial degree, 0 .. 5; -1: ARKODE's
   /// default for the method (5 for Dormand-Prince, which costs an extra right-hand side per
   /// step whenever the interpolant is evaluated).

@@ -104,10 +104,6 @@ enum class LinearSolverKind { automatic, sundials, eigen };
 struct SolverSpec {
   IntegratorMethod method = IntegratorMethod::automatic;
   LinearSolverKind linear_solver = LinearSolverKind::automatic;
-  /// SUNDIALS' library builds of its serial kernels instead of the engine's (the same bits;
-  /// IntegratorOptions::library_kernels, docs/performance.md). Not a study key: for tests and
-  /// benchmarks.
-  bool library_kernels = false;
   /// ARKODE's dense-output degree (IntegratorOptions::hermite_degree): -1 (auto) is 3 for erk
   /// (cubic Hermite from y and f at the step's ends: no extra right-hand side; issue 11,
   /// docs/performance.md) and ARKODE's default for dirk; 5 is ARKODE's default for erk's
@@ -131,6 +127,10 @@ struct SolverSpec {
   bool sliding = true;              ///< Filippov sliding on (off: plain switching, chatters)
   double chattering_window = 0.05;  ///< s; more than chattering_events events in it is chattering
   int chattering_events = 200;
+  /// CVODE's vector, matrix and dense-LU operations compiled with the engine (sundials_fast.hpp:
+  /// the same arithmetic, the same bits) instead of Debian's unoptimised SUNDIALS library. Not a
+  /// study key: false only for the test that compares the two (docs/performance.md).
+  bool fast_kernels = true;
 };
 
 /// Names of the time-series channels a run can store (results.hpp describes each).

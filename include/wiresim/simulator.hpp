@@ -265,7 +265,7 @@ class Simulator {
                      ? JacobianKind::exact
                      : JacobianKind::difference_quotient;
     o.linear_solver = effective_linear_solver(s_);
-    o.library_kernels = s_.solver.library_kernels;
+    o.fast_kernels = s_.solver.fast_kernels;
     o.max_order = s_.solver.max_order;
     o.lsetup_frequency = s_.solver.lsetup_frequency;
     o.jac_eval_frequency = s_.solver.jac_eval_frequency;
