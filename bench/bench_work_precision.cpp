@@ -41,21 +41,6 @@ struct Method {
   bool difference_quotients;  // BDF with CVODE's quotients although the plant has a Jacobian
 };
 
-const char* method_name(IntegratorMethod m) {
-  switch (m) {
-    case IntegratorMethod::bdf:
-      return "bdf";
-    case IntegratorMethod::adams:
-      return "adams";
-    case IntegratorMethod::erk:
-      return "erk";
-    case IntegratorMethod::dirk:
-      return "dirk";
-    default:
-      return "auto";
-  }
-}
-
 std::vector<double> positions(const RunResult& r) {
   const Channel* q = r.find("q");
   return q ? q->data : std::vector<double>{};

@@ -21,7 +21,7 @@ MARKERS = {"bdf": "o", "bdf_dq": "v", "adams": "s", "erk": "^", "dirk": "D"}
 # bdf on the elastic plant uses its exact Jacobian; bdf_dq CVODE's difference quotients.
 LABELS = {"bdf_dq": "bdf, difference-quotient Jacobian"}
 TITLES = {
-    "adaptive": "adaptive (paper run)",
+    "adaptive": "adaptive",
     "robust_filippov": "robust, Filippov",
     "robust_boundary_layer": "robust, boundary layer φ = 0.01",
     "robust_sampled_1k": "robust, sampled 1 kHz",
