@@ -323,9 +323,18 @@ class Simulator {
     std::vector<double> atol(sys_.state_size());
     if (sys_.absolute_tolerances(s_.solver.atol, atol.data())) o.atol_vector = std::move(atol);
     o.max_step = s_.solver.max_step;
-    o.jacobian = Loop::kExactJacobian ? JacobianKind::exact : JacobianKind::difference_quotient;
+    o.jacobian = Loop::kExactJacobian && !s_.solver.difference_quotient_jacobian
+                     ? JacobianKind::exact
+                     : JacobianKind::difference_quotient;
     o.linear_solver = effective_linear_solver(s_);
     o.fast_kernels = s_.solver.fast_kernels;
+    o.max_order = s_.solver.max_order;
+    o.lsetup_frequency = s_.solver.lsetup_frequency;
+    o.jac_eval_frequency = s_.solver.jac_eval_frequency;
+    o.nonlin_conv_coef = s_.solver.nonlin_conv_coef;
+    o.hermite_degree = s_.solver.hermite_degree >= 0       ? s_.solver.hermite_degree
+                       : o.method == IntegratorMethod::erk ? 3
+                                                           : -1;
     o.sensitivities = sens_ != nullptr;
     if (sens_) {
       o.sens_error_control = sens_->settings.error_control;
@@ -602,8 +611,8 @@ class Simulator {
     bounds_.on_grid(t);
     if (k % grid_.out_every != 0) return;
     if (sens_) observe_sensitivities(t, y, dense);
-    const Evaluation ev = sys_.evaluate(ctx_, t, y, true);
-    const double cond = condition_estimate(ev.b);
+    double cond = 0.0;
+    const Evaluation ev = sys_.evaluate(ctx_, t, y, true, &cond);
     const auto w = sys_.wires(ctx_, ev, t, y);
     check_finite(t, w, cond);
     wires_.on_sample(t, w, cond);
@@ -628,7 +637,11 @@ class Simulator {
   // change across such a jump is not a root the integrator can see, so the wires and trolleys
   // are checked directly after every restart.
   void check_wires(double t) {
-    const Evaluation ev = sys_.evaluate(ctx_, t, y_, true);
+    // Sampled, on a plant without a report of its own: the held segment's evaluation has the
+    // wires' frame and u_k (the same bits), without the tracking state and nu_dot.
+    const Evaluation ev = sys_.sampled() && std::is_empty_v<typename Plant::Report>
+                              ? sys_.evaluate_held(ctx_, t, y_, false)
+                              : sys_.evaluate(ctx_, t, y_, true);
     wires_.on_restart(t, sys_.wires(ctx_, ev, t, y_));
     observe_plant(ev, t, y_, Observation::restart);
   }
