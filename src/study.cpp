@@ -1297,6 +1297,11 @@ const std::vector<Field>& schema() {
           .in("Hz")
           .records("controller/sample_rate")
           .says("f_c (sgn = sampled)"),
+      choice("controller.sample_switching", WIRESIM_MEMBER(controller.sample_switching))
+          .records("controller/sample_switching")
+          .says("switching function of the sampled robust law at each sample: sgn(s_k) or "
+                "sat(s_k / phi) (sgn = sampled; boundary_layer also admitted with sgn = "
+                "boundary_layer)"),
       choice("controller.computation_delay", WIRESIM_MEMBER(controller.computation_delay))
           .records("controller/computation_delay")
           .says("one_sample: u_k computed at t_k is applied from t_{k+1} (sgn = sampled only)"),
@@ -2041,6 +2046,17 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
     if (s.controller.noise_seed != 0)  // the defaults are accepted (`key = default` is no key)
       loc.fail("controller.noise_seed", "controller.noise_seed", "the noise seed" + why);
   }
+
+  // The sampled controller's switching function (issue 12): sat(s_k / phi) at the samples is
+  // the sampled boundary layer; with the exact sgn (filippov) it contradicts controller.sgn.
+  // With sgn = "boundary_layer" it says what that realisation does anyway (sat(s / phi)), so a
+  // study that sweeps controller.sgn over boundary_layer and sampled can set it once.
+  if (s.controller.sample_switching == SampleSwitching::boundary_layer &&
+      s.controller.realisation == SwitchRealisation::filippov)
+    loc.fail("controller.sample_switching", "controller.sample_switching",
+             "sample_switching = \"boundary_layer\" (sat(s_k / phi) at the controller samples) "
+             "contradicts controller.sgn = \"filippov\" (the exact sgn); use sgn = \"sampled\" "
+             "for a sampled boundary layer or sgn = \"boundary_layer\" for a continuous one");
 
   if (s.loads.model == LoadModel::table) {
     if (s.loads.table_file.empty())

@@ -43,15 +43,35 @@ bool key_affects(const std::string& key, const Scenario& s, std::string& why) {
   }
   if (is_key_or_under(key, "controller.boundary_layer")) {
     // phi enters only sat(s / phi) of the robust term (closed_loop.hpp, switching_values).
-    if (s.controller.kind == ControllerKind::robust &&
-        s.controller.realisation == SwitchRealisation::boundary_layer)
-      return true;
+    // and sat(s_k / phi) at the samples of a sampled one with sample_switching = boundary_layer.
+    const bool layer = s.controller.realisation == SwitchRealisation::boundary_layer ||
+                       (s.controller.realisation == SwitchRealisation::sampled &&
+                        s.controller.sample_switching == SampleSwitching::boundary_layer);
+    if (s.controller.kind == ControllerKind::robust && layer) return true;
     why = s.controller.kind != ControllerKind::robust
               ? "controller.kind = " + quoted(enum_name(s.controller.kind)) +
                     " has no switching term (phi is used only by robust with sgn = "
+                    "\"boundary_layer\", or sgn = \"sampled\" with sample_switching = "
                     "\"boundary_layer\")"
               : "controller.sgn = " + quoted(enum_name(s.controller.realisation)) +
-                    " does not use it (only sgn = \"boundary_layer\" does)";
+                    (s.controller.realisation == SwitchRealisation::sampled
+                         ? " with sample_switching = \"sgn\""
+                         : "") +
+                    " does not use it (only sgn = \"boundary_layer\" or sample_switching = "
+                    "\"boundary_layer\" does)";
+    return false;
+  }
+  if (is_key_or_under(key, "controller.sample_switching")) {
+    // Read only at the samples of the robust law (closed_loop.hpp, sample).
+    if (s.controller.kind == ControllerKind::robust &&
+        s.controller.realisation == SwitchRealisation::sampled)
+      return true;
+    why = s.controller.kind != ControllerKind::robust
+              ? "controller.kind = " + quoted(enum_name(s.controller.kind)) +
+                    " has no switching term (sample_switching is used only by robust with "
+                    "sgn = \"sampled\")"
+              : "controller.sgn = " + quoted(enum_name(s.controller.realisation)) +
+                    " does not use it (only sgn = \"sampled\" does)";
     return false;
   }
   if (is_key_or_under(key, "controller.sample_rate")) {

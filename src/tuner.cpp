@@ -28,6 +28,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "wiresim/elastic_plant.hpp"
 #include "wiresim/fields.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/simulation.hpp"
@@ -232,7 +233,8 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       *tune, "tune",
       {"name", "description", "study", "validation", "rtol", "relative_step", "check_step",
        "max_iterations", "function_tolerance", "gradient_tolerance", "parameter_tolerance",
-       "gradient", "sensitivity_error_control", "output", "results", "variable", "objective"});
+       "gradient", "sensitivity_error_control", "output", "results", "variable", "objective",
+       "sampled_validation", "initial_trust_region_radius"});
   const auto missing = [&](const char* key, const std::string& why) {
     throw StudyError(path, static_cast<int>(tune->source().begin.line), 0,
                      std::string("tune.") + key, "missing required key" + why);
@@ -266,6 +268,11 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       rd.real(*tune, "tune", "parameter_tolerance", spec.parameter_tolerance);
   if (!(spec.parameter_tolerance > 0))
     rd.fail(tune->get("parameter_tolerance"), "tune.parameter_tolerance", "must be > 0");
+  spec.initial_trust_region_radius =
+      rd.real(*tune, "tune", "initial_trust_region_radius", spec.initial_trust_region_radius);
+  if (!(spec.initial_trust_region_radius > 0))
+    rd.fail(tune->get("initial_trust_region_radius"), "tune.initial_trust_region_radius",
+            "must be > 0, found " + float_text(spec.initial_trust_region_radius));
   if (const toml::node* n = tune->get("sensitivity_error_control")) {
     const auto* b = n->as_boolean();
     if (!b) rd.fail(n, "tune.sensitivity_error_control", "expected true or false");
@@ -346,6 +353,16 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     rd.fail(tune->get("study"), "tune.study", "the training set is empty");
   if (spec.validation.runs.empty())
     rd.fail(tune->get("validation"), "tune.validation", "the validation set is empty");
+  if (const auto file = rd.text(*tune, "tune", "sampled_validation")) {
+    if (ob.kind == ObjectiveKind::trajectory)
+      rd.fail(tune->get("sampled_validation"), "tune.sampled_validation",
+              "a second validation set is for the tracking objective (a trajectory objective "
+              "has no stored reference for it)");
+    spec.sampled_validation = load_study(relative_to(path, *file).string());
+    if (spec.sampled_validation.runs.empty())
+      rd.fail(tune->get("sampled_validation"), "tune.sampled_validation",
+              "the sampled validation set is empty");
+  }
 
   // The decision variables.
   const toml::node* vnode = tune->get("variable");
@@ -416,13 +433,17 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
   }
 
   // Every run must resolve at the start values and store what the objective samples.
-  for (const Study* st : {&spec.training, &spec.validation}) {
-    const char* key = st == &spec.training ? "tune.study" : "tune.validation";
+  for (const Study* st : {&spec.training, &spec.validation, &spec.sampled_validation}) {
+    if (st->runs.empty()) continue;  // no sampled validation set
+    const char* name = st == &spec.training     ? "study"
+                       : st == &spec.validation ? "validation"
+                                                : "sampled_validation";
+    const std::string key = std::string("tune.") + name;
     std::vector<RunSpec> runs;
     try {
       runs = resolve_runs(*st, spec.variables, starts(spec), spec.rtol);
     } catch (const StudyError& e) {
-      rd.fail(tune->get(st == &spec.training ? "study" : "validation"), key,
+      rd.fail(tune->get(name), key,
               std::string("setting the decision variables in this study fails: ") + e.what());
     }
     for (const RunSpec& r : runs) {
@@ -880,6 +901,68 @@ GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<dou
   return g;
 }
 
+ObjectiveParts objective_parts(const std::vector<ScenarioScore>& scores) {
+  ObjectiveParts p;
+  for (const ScenarioScore& s : scores) {
+    p.tracking += s.cost - s.penalty_cost;
+    p.penalty += s.penalty_cost;
+    p.rms_position += s.rms_position;
+    p.rms_attitude += s.rms_attitude;
+  }
+  if (!scores.empty()) {
+    p.rms_position /= static_cast<double>(scores.size());
+    p.rms_attitude /= static_cast<double>(scores.size());
+  }
+  return p;
+}
+
+namespace {
+
+/// elastic_stability_at_start over every elastic-plant run of the studies at `gains`.
+StabilityAtStart stability_of(const TuneSpec& spec, const std::vector<const Study*>& studies,
+                              const std::vector<double>& gains) {
+  StabilityAtStart st;
+  st.max_real_servos = st.max_real_held = -std::numeric_limits<double>::infinity();
+  for (const Study* study : studies) {
+    if (study->runs.empty()) continue;
+    for (const RunSpec& r : resolve_runs(*study, spec.variables, gains, spec.rtol)) {
+      if (r.scenario.plant.kind != PlantKind::elastic) continue;
+      const ElasticStability e = elastic_stability_at_start(r.scenario);
+      ++st.runs;
+      st.max_real_servos = std::max(st.max_real_servos, e.max_real_servos);
+      st.max_real_held = std::max(st.max_real_held, e.max_real_held);
+      st.stable = st.stable && e.stable_servos() && e.stable_held();
+    }
+  }
+  if (st.runs == 0) st.max_real_servos = st.max_real_held = 0.0;
+  return st;
+}
+
+/// The gradient g at x (gains `values`) and its first-order optimality (KktCheck).
+KktCheck kkt_of(const TuneSpec& spec, const std::vector<double>& values,
+                std::vector<double> gradient) {
+  KktCheck k;
+  k.gradient = std::move(gradient);
+  const std::vector<double> x = encode(spec.variables, values);
+  double n2 = 0.0, p2 = 0.0;
+  for (std::size_t i = 0; i < spec.variables.size() && i < k.gradient.size(); ++i) {
+    const TuneVariable& v = spec.variables[i];
+    const double lo = v.log ? std::log(v.lower) : v.lower, hi = v.log ? std::log(v.upper) : v.upper;
+    const double g = k.gradient[i];
+    const double tol = 1e-6 * (hi - lo);
+    const int bound = x[i] <= lo + tol ? -1 : x[i] >= hi - tol ? 1 : 0;
+    k.sign_ok.push_back(bound < 0 ? g >= 0 : bound > 0 ? g <= 0 : 1);
+    n2 += g * g;
+    const double step = std::clamp(x[i] - g, lo, hi) - x[i];
+    p2 += step * step;
+  }
+  k.norm = std::sqrt(n2);
+  k.projected_norm = std::sqrt(p2);
+  return k;
+}
+
+}  // namespace
+
 TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   const auto t0 = Clock::now();
   TuneReport rep;
@@ -902,6 +985,15 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
       }
   rep.training_before_cost = total_cost(rep.training_before);
   rep.validation_before_cost = total_cost(rep.validation_before);
+  // The sampled validation set may fail at the start (the sampled robust law with sgn(s_k)
+  // loses the rig, docs/verdict.md): that is a result to report, not a load error.
+  if (!spec.sampled_validation.runs.empty()) {
+    rep.sampled_before = evaluate(spec, spec.sampled_validation, rep.start, threads);
+    rep.sampled_before_cost = total_cost(rep.sampled_before);
+  }
+  const std::vector<const Study*> stability_sets{&spec.training, &spec.validation,
+                                                 &spec.sampled_validation};
+  rep.stability_start = stability_of(spec, stability_sets, rep.start);
 
   // The gradient comparison at the start: central differences at two steps, or the exact
   // gradient against central differences at relative_step.
@@ -927,6 +1019,8 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   so.function_tolerance = spec.function_tolerance;
   so.gradient_tolerance = spec.gradient_tolerance;
   so.parameter_tolerance = spec.parameter_tolerance;
+  so.initial_trust_region_radius = spec.initial_trust_region_radius;
+  so.max_trust_region_radius = std::max(so.max_trust_region_radius, so.initial_trust_region_radius);
   so.num_threads = threads;
   so.minimizer_progress_to_stdout = options.progress;
   so.logging_type = options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
@@ -937,6 +1031,11 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.ceres_report = summary.FullReport();
   rep.converged = summary.termination_type == ceres::CONVERGENCE;
   rep.termination = summary.message;
+  rep.termination_type = ceres::TerminationTypeToString(summary.termination_type);
+  if (!summary.iterations.empty()) {
+    rep.ceres_gradient_start = summary.iterations.front().gradient_max_norm;
+    rep.ceres_gradient_end = summary.iterations.back().gradient_max_norm;
+  }
   for (const ceres::IterationSummary& it : summary.iterations)
     rep.iteration_costs.push_back(it.cost);
 
@@ -951,6 +1050,23 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.validation_after = evaluate(spec, spec.validation, rep.tuned, threads);
   rep.training_after_cost = total_cost(rep.training_after);
   rep.validation_after_cost = total_cost(rep.validation_after);
+  if (!spec.sampled_validation.runs.empty()) {
+    rep.sampled_after = evaluate(spec, spec.sampled_validation, rep.tuned, threads);
+    rep.sampled_after_cost = total_cost(rep.sampled_after);
+  }
+  rep.stability_tuned = stability_of(spec, stability_sets, rep.tuned);
+  // The KKT check: the gradient (the configured method, at relative_step) at the start and at
+  // the tuned point. The start's is the gradient comparison's first one when it was made.
+  if (options.kkt_check) {
+    const bool have_start = !rep.gradient.gradient_a.empty();
+    rep.kkt_start = kkt_of(spec, rep.start,
+                           have_start ? rep.gradient.gradient_a
+                                      : ceres_gradient(spec, rep.start, spec.relative_step,
+                                                       threads, nullptr, spec.gradient));
+    rep.kkt_end = kkt_of(
+        spec, rep.tuned,
+        ceres_gradient(spec, rep.tuned, spec.relative_step, threads, nullptr, spec.gradient));
+  }
 
   rep.evaluations = log.simulations.load();
   rep.seconds_per_evaluation = rep.evaluations ? log.simulation_time / rep.evaluations : 0.0;
@@ -1030,6 +1146,10 @@ std::string TuneReport::text(const TuneSpec& spec) const {
   };
   table("training", spec.training, training_before, training_after);
   table("validation", spec.validation, validation_before, validation_after);
+  const bool sampled = !spec.sampled_validation.runs.empty();
+  if (sampled)
+    table("sampled validation (tune.sampled_validation)", spec.sampled_validation, sampled_before,
+          sampled_after);
   std::snprintf(line, sizeof line,
                 "\nobjective (sum of 1/2 |r|^2):  training %.6e -> %.6e (%+.1f %%)   validation "
                 "%.6e -> %.6e (%+.1f %%)\n",
@@ -1038,6 +1158,53 @@ std::string TuneReport::text(const TuneSpec& spec) const {
                 validation_after_cost,
                 100.0 * (validation_after_cost / validation_before_cost - 1.0));
   o << line;
+  // The tracking part (errors) apart from the penalty part (tension hinges and effort).
+  const auto pct = [](double after, double before) {
+    return before != 0.0 ? 100.0 * (after / before - 1.0) : 0.0;
+  };
+  const auto parts = [&](const char* name, const std::vector<ScenarioScore>& a,
+                         const std::vector<ScenarioScore>& b) {
+    if (a.empty()) return;
+    const ObjectiveParts pa = objective_parts(a), pb = objective_parts(b);
+    std::snprintf(line, sizeof line,
+                  "  %-19s tracking %.6e -> %.6e (%+.1f %%), penalty %.6e -> %.6e; mean rms|e_x| "
+                  "%.4e -> %.4e m (%+.1f %%), mean rms|e_th| %.4e -> %.4e rad (%+.1f %%)\n",
+                  name, pa.tracking, pb.tracking, pct(pb.tracking, pa.tracking), pa.penalty,
+                  pb.penalty, pa.rms_position, pb.rms_position,
+                  pct(pb.rms_position, pa.rms_position), pa.rms_attitude, pb.rms_attitude,
+                  pct(pb.rms_attitude, pa.rms_attitude));
+    o << line;
+  };
+  o << "objective parts (tracking = w_x, w_th terms; penalty = tension hinges + effort):\n";
+  parts("training", training_before, training_after);
+  parts("validation", validation_before, validation_after);
+  if (sampled) {
+    parts("sampled validation", sampled_before, sampled_after);
+    int ok_before = 0, ok_after = 0;
+    for (const ScenarioScore& x : sampled_before) ok_before += x.status == RunStatus::ok;
+    for (const ScenarioScore& x : sampled_after) ok_after += x.status == RunStatus::ok;
+    std::snprintf(line, sizeof line,
+                  "sampled validation objective %.6e -> %.6e (%+.1f %%); runs ok %d -> %d of %zu\n",
+                  sampled_before_cost, sampled_after_cost,
+                  pct(sampled_after_cost, sampled_before_cost), ok_before, ok_after,
+                  sampled_before.size());
+    o << line;
+  }
+  // Closed-loop eigenvalues at t = 0 (`wiresim check`'s linearisation).
+  const auto stab = [&](const char* name, const StabilityAtStart& st) {
+    if (st.runs == 0) return;
+    std::snprintf(line, sizeof line,
+                  "  %-6s gains: max Re(eig) %+.4g /s with the servos, %+.4g /s with the servos "
+                  "held (over %d elastic-plant runs): %s\n",
+                  name, st.max_real_servos, st.max_real_held, st.runs,
+                  st.stable ? "stable at t = 0" : "UNSTABLE at t = 0");
+    o << line;
+  };
+  if (stability_start.runs > 0 || stability_tuned.runs > 0) {
+    o << "\nclosed loop at t = 0 (elastic_stability_at_start, as 'wiresim check'):\n";
+    stab("start", stability_start);
+    stab("tuned", stability_tuned);
+  }
   if (!gradient.gradient_a.empty()) {
     o << "\ngradient dF/dx at the start (Ceres, Problem::Evaluate = J^T r)"
       << (gradient.exact_a ? ", exact and by central differences:\n" : ", two relative steps:\n");
@@ -1071,14 +1238,56 @@ std::string TuneReport::text(const TuneSpec& spec) const {
       o << line;
     }
   }
+  if (!kkt_end.gradient.empty()) {
+    o << "\nfirst-order optimality (gradient dF/dx by "
+      << (spec.gradient == TuneGradient::sensitivities
+              ? std::string("sensitivities")
+              : "central differences, h=" + float_text(spec.relative_step))
+      << "; KKT: g >= 0 on a lower bound, g <= 0 on an upper one, g = 0 inside):\n";
+    std::snprintf(line, sizeof line, "%-40s %14s %14s  %s\n", "variable (x)", "g at start",
+                  "g tuned", "bound, KKT");
+    o << line;
+    for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+      const std::string name = (spec.variables[i].log ? "log " : "") + spec.variables[i].key;
+      const int b = i < on_bound.size() ? on_bound[i] : 0;
+      const bool ok = i < kkt_end.sign_ok.size() && kkt_end.sign_ok[i];
+      std::snprintf(line, sizeof line, "%-40s %14.6e %14.6e  %s\n", name.c_str(),
+                    i < kkt_start.gradient.size() ? kkt_start.gradient[i] : 0.0,
+                    kkt_end.gradient[i],
+                    b == 0  ? "interior"
+                    : b < 0 ? (ok ? "lower, g >= 0: KKT holds" : "lower, g < 0: KKT VIOLATED")
+                            : (ok ? "upper, g <= 0: KKT holds" : "upper, g > 0: KKT VIOLATED"));
+      o << line;
+    }
+    std::snprintf(line, sizeof line,
+                  "|g| %.4e -> %.4e (%.2e of the start); projected |P(x - g) - x| %.4e -> %.4e; "
+                  "Ceres' gradient max-norm %.4e -> %.4e\n",
+                  kkt_start.norm, kkt_end.norm,
+                  kkt_start.norm > 0 ? kkt_end.norm / kkt_start.norm : 0.0,
+                  kkt_start.projected_norm, kkt_end.projected_norm, ceres_gradient_start,
+                  ceres_gradient_end);
+    o << line;
+  }
+  if (spec.gradient == TuneGradient::central) {
+    std::string why;
+    for (const RunSpec& r : spec.training.runs)
+      if (why.empty()) why = sensitivity_refusal(r.scenario);
+    o << "sensitivities (one run with N sensitivities per scenario, target <= N + 1 = "
+      << spec.variables.size() + 1 << " runs): "
+      << (why.empty() ? std::string("available for these runs (tune.gradient = "
+                                    "\"sensitivities\"), not used")
+                      : "not available: the training runs " + why)
+      << "\n";
+  }
   std::snprintf(line, sizeof line,
                 "\ntime: %.1f s in all, Ceres solve %.1f s; %ld simulations in the search, %.3f s "
                 "each (mean); one objective evaluation (all %zu training runs) %.2f s\n",
                 wall_time, solve_time, evaluations, seconds_per_evaluation,
                 spec.training.runs.size(), objective_time);
   o << line;
-  o << "Ceres: " << (converged ? "converged" : "did not report convergence") << " (" << termination
-    << ")\n";
+  o << "Ceres: " << (converged ? "converged" : "did not report convergence") << ", "
+    << termination_type << " (" << termination << "), " << iteration_costs.size()
+    << " iterations recorded\n";
   if (!failures.empty()) {
     o << "\n" << failures.size() << " penalised run failures during the search:\n";
     for (std::size_t i = 0; i < failures.size() && i < 20; ++i) o << "  " << failures[i] << "\n";
@@ -1144,6 +1353,37 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
       root, "objective_kind",
       std::string(spec.objective.kind == ObjectiveKind::trajectory ? "trajectory" : "tracking"));
   h.attribute(root, "termination", rep.termination);
+  h.attribute(root, "termination_type", rep.termination_type);
+  h.attribute(root, "ceres_gradient_max_norm_start", rep.ceres_gradient_start);
+  h.attribute(root, "ceres_gradient_max_norm_end", rep.ceres_gradient_end);
+  for (const bool training : {true, false}) {
+    const ObjectiveParts b =
+        objective_parts(training ? rep.training_before : rep.validation_before);
+    const ObjectiveParts a = objective_parts(training ? rep.training_after : rep.validation_after);
+    const std::string p = training ? "training_" : "validation_";
+    h.attribute(root, p + "tracking_before", b.tracking);
+    h.attribute(root, p + "tracking_after", a.tracking);
+    h.attribute(root, p + "penalty_before", b.penalty);
+    h.attribute(root, p + "penalty_after", a.penalty);
+  }
+  for (const bool tuned : {false, true}) {
+    const StabilityAtStart& st = tuned ? rep.stability_tuned : rep.stability_start;
+    const std::string g = tuned ? "stability_tuned" : "stability_start";
+    h.attribute(g, "runs", static_cast<double>(st.runs));
+    h.attribute(g, "max_real_servos", st.max_real_servos);
+    h.attribute(g, "max_real_held", st.max_real_held);
+    h.attribute(g, "stable", st.stable ? 1.0 : 0.0);
+  }
+  if (!rep.kkt_end.gradient.empty()) {
+    std::vector<double> ok(rep.kkt_end.sign_ok.begin(), rep.kkt_end.sign_ok.end());
+    h.reals("kkt", "gradient_start", rep.kkt_start.gradient);
+    h.reals("kkt", "gradient_end", rep.kkt_end.gradient);
+    h.reals("kkt", "sign_ok", ok);
+    h.attribute("kkt", "norm_start", rep.kkt_start.norm);
+    h.attribute("kkt", "norm_end", rep.kkt_end.norm);
+    h.attribute("kkt", "projected_norm_start", rep.kkt_start.projected_norm);
+    h.attribute("kkt", "projected_norm_end", rep.kkt_end.projected_norm);
+  }
   h.attribute(root, "training_cost_before", rep.training_before_cost);
   h.attribute(root, "training_cost_after", rep.training_after_cost);
   h.attribute(root, "validation_cost_before", rep.validation_before_cost);
@@ -1179,6 +1419,23 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
     h.strings(g, "id", ids);
     write_scores(h, g, "before_", training ? rep.training_before : rep.validation_before);
     write_scores(h, g, "after_", training ? rep.training_after : rep.validation_after);
+  }
+  if (!spec.sampled_validation.runs.empty()) {
+    const std::string g = "sampled_validation";
+    h.attribute(g, "study", spec.sampled_validation.path);
+    std::vector<std::string> ids;
+    for (const RunSpec& r : spec.sampled_validation.runs) ids.push_back(r.id);
+    h.strings(g, "id", ids);
+    write_scores(h, g, "before_", rep.sampled_before);
+    write_scores(h, g, "after_", rep.sampled_after);
+    const ObjectiveParts b = objective_parts(rep.sampled_before);
+    const ObjectiveParts a = objective_parts(rep.sampled_after);
+    h.attribute(g, "cost_before", rep.sampled_before_cost);
+    h.attribute(g, "cost_after", rep.sampled_after_cost);
+    h.attribute(g, "tracking_before", b.tracking);
+    h.attribute(g, "tracking_after", a.tracking);
+    h.attribute(g, "penalty_before", b.penalty);
+    h.attribute(g, "penalty_after", a.penalty);
   }
   h.reals("iterations", "cost", rep.iteration_costs);
   h.attribute("gradient_check", "step_a", rep.gradient.step_a);

@@ -49,7 +49,12 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // limits verdict in /summary, /@limits_report) and the /@format change; the regeneration was
 // checked object by object to differ from the format-1 files in exactly format 2's and format
 // 3's items (the commit that regenerated them lists them). Add an entry only with its reason.
-const std::vector<std::string> kAllowedAdditions{};
+const std::vector<std::string> kAllowedAdditions{
+    // issue 12: the new key controller.sample_switching (default "sgn", what every shipped study
+    // already meant) is recorded in /parameters; nothing else changes. Remove this entry when the
+    // golden files are next regenerated.
+    "/runs/[^/]+/parameters/controller@sample_switching",
+};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {
   std::string key, golden, now;

@@ -582,9 +582,27 @@ TEST(SweepWarnings, BoundaryLayerAndSampleRateAndPartlyInertSweeps) {
       "values = [0.01, 0.02]\n");
   ASSERT_EQ(w.size(), 1u);
   EXPECT_NE(w[0].find("the sweep of 'controller.boundary_layer' changes nothing: controller.sgn "
-                      "= \"filippov\" does not use it (only sgn = \"boundary_layer\" does)"),
+                      "= \"filippov\" does not use it (only sgn = \"boundary_layer\" or "
+                      "sample_switching = \"boundary_layer\" does)"),
             std::string::npos)
       << w[0];
+  // The sampled controller reads phi only with sample_switching = "boundary_layer" (issue 12).
+  w = warnings(
+      "sgn = \"sampled\"\n[[sweep]]\nkey = \"controller.boundary_layer\"\n"
+      "values = [0.01, 0.02]\n");
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("controller.sgn = \"sampled\" with sample_switching = \"sgn\" does not "
+                      "use it"),
+            std::string::npos)
+      << w[0];
+  EXPECT_TRUE(warnings("sgn = \"sampled\"\nsample_switching = \"boundary_layer\"\n[[sweep]]\n"
+                       "key = \"controller.boundary_layer\"\nvalues = [0.01, 0.02]\n")
+                  .empty());
+  w = warnings(
+      "sgn = \"boundary_layer\"\n[[sweep]]\nkey = \"controller.sample_switching\"\n"
+      "values = [\"sgn\", \"boundary_layer\"]\n");
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("only sgn = \"sampled\" does"), std::string::npos) << w[0];
   EXPECT_TRUE(warnings("sgn = \"boundary_layer\"\n[[sweep]]\nkey = \"controller.boundary_layer\"\n"
                        "values = [0.01, 0.02]\n")
                   .empty());

@@ -559,6 +559,197 @@ TEST(Tuner, GoldenTwoIterationsReproducePerIterationCostsAndFinalGainsTo1e10) {
   EXPECT_NEAR(rep.validation_after_cost, valid_after, 1e-10 * valid_after);
 }
 
+
+// --- the rig example (issue 12; docs/tuning.md, "The rig example") ---------------------------
+
+// The rig of MODEL.md §11 on the elastic plant, robust law with the boundary layer, gait loads
+// of a body-weight-support rig, a short manoeuvre (1 s, 1.5 s horizon) so that the test takes
+// seconds: the shape of studies/tune_rig.toml, not its numbers.
+std::string rig_study(const std::string& name, const std::string& sgn,
+                      const std::string& sweep_values) {
+  return R"(
+[study]
+name = ")" + name + R"("
+[geometry]
+file = ")" WIRESIM_SOURCE_DIR R"(/data/rig_rails.toml"
+[body]
+mass = 10.0
+inertia = [0.225, 0.225, 0.45]
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [1.0, 1.5, 1.0, 0.01, 0.03, 0.07]
+duration = 1.0
+[loads]
+model = "gait"
+cadence = 1.0
+support_fraction = 0.45
+support_amplitude = 0.15
+foot_lever = [0.0, 0.02, 0.05]
+[plant]
+kind = "elastic"
+[controller]
+kind = "robust"
+sgn = ")" + sgn + R"("
+sample_switching = "boundary_layer"
+eta = { position = 5.0 }
+boundary_layer = { position = 0.2, attitude = 2.0 }
+[controller.adaptation_rate]
+mass = 10.0
+force = 1e3
+torque = 20.0
+inertia = 0.1
+[controller.initial_estimate]
+mass = 8.0
+force = [25.0, 0.0, 450.0]
+torque = [0.0, 0.0, 0.0]
+inertia_fraction = 0.5
+[controller.robust_bounds]
+source = "envelope"
+[solver]
+horizon = 1.5
+[output]
+interval = 0.02
+[[sweep]]
+keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
+values = )" + sweep_values + "\n";
+}
+
+const char* kRigTune = R"([tune]
+name = "rig"
+study = "train.toml"
+validation = "valid.toml"
+sampled_validation = "sampled.toml"
+rtol = 1e-8
+max_iterations = 2
+output = "tuned.toml"
+
+[[tune.variable]]
+key = "controller.lambda"
+lower = 1.0
+upper = 30.0
+log = true
+start = 5.0
+
+[[tune.variable]]
+key = "controller.kd.position"
+lower = 50.0
+upper = 3000.0
+log = true
+start = 300.0
+
+[[tune.variable]]
+key = "controller.kd.attitude"
+lower = 1.0
+upper = 8.0
+log = true
+start = 8.0
+
+[tune.objective]
+position_weight = 10.0
+attitude_weight = 1.0
+tension_min = 50.0
+tension_max = 400.0
+tension_weight = 1e-2
+)";
+
+// Two iterations on a two-run rig problem: the objective falls; the report's KKT check is
+// consistent with its own numbers (the variable started on its upper bound and tracking wants
+// more of it, so it stays there with g <= 0); the gradient at the start is the configured
+// one; the tension penalty reads the elastic plant's ACTUAL rope tension (never negative, the
+// stored `tension` series, not the command); stability at t = 0 is reported for every elastic
+// run at both gain sets; the sampled boundary-layer validation runs are scored.
+TEST(TunerRig, TwoIterationsLowerTheObjectiveAndTheKktReportIsConsistent) {
+  const fs::path dir = fs::temp_directory_path() / "wiresim_tuner_rig";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "train.toml")
+      << rig_study("rig_train", "boundary_layer", "[[600.0, 0.1, 270.0], [1100.0, 0.2, 495.0]]");
+  std::ofstream(dir / "valid.toml")
+      << rig_study("rig_valid", "boundary_layer", "[[900.0, 0.15, 405.0]]");
+  std::ofstream(dir / "sampled.toml")
+      << rig_study("rig_sampled", "sampled", "[[900.0, 0.15, 405.0]]");
+  std::ofstream(dir / "tune.toml") << kRigTune;
+  const TuneSpec spec = load_tune((dir / "tune.toml").string());
+  ASSERT_EQ(spec.training.runs.size(), 2u);
+  ASSERT_EQ(spec.sampled_validation.runs.size(), 1u);
+  EXPECT_EQ(spec.sampled_validation.runs[0].scenario.controller.sample_switching,
+            SampleSwitching::boundary_layer);
+  TuneOptions opt;
+  opt.threads = 2;
+  const TuneReport rep = tune(spec, opt);
+  const std::string text = rep.text(spec);
+  if (std::getenv("WIRESIM_TUNER_PRINT")) std::puts(text.c_str());
+  EXPECT_LT(rep.training_after_cost, rep.training_before_cost) << text;
+  // tracking + penalty = the objective, per set
+  for (const auto* set : {&rep.training_before, &rep.training_after, &rep.validation_after}) {
+    const ObjectiveParts p = objective_parts(*set);
+    EXPECT_NEAR(p.tracking + p.penalty, total_cost(*set), 1e-12 * total_cost(*set));
+    EXPECT_GT(p.tracking, 0.0);
+  }
+  // the KKT check
+  const std::size_t n = spec.variables.size();
+  ASSERT_EQ(rep.kkt_start.gradient.size(), n);
+  ASSERT_EQ(rep.kkt_end.gradient.size(), n);
+  ASSERT_EQ(rep.kkt_end.sign_ok.size(), n);
+  for (std::size_t i = 0; i < n; ++i) {
+    EXPECT_EQ(rep.kkt_start.gradient[i], rep.gradient.gradient_a[i]) << "the start's gradient";
+    const double g = rep.kkt_end.gradient[i];
+    const int b = rep.on_bound[i];
+    EXPECT_EQ(rep.kkt_end.sign_ok[i], b < 0 ? g >= 0 : b > 0 ? g <= 0 : 1) << i;
+  }
+  EXPECT_EQ(rep.on_bound[2], 1) << "K_D attitude starts on its upper bound";
+  EXPECT_LT(rep.kkt_start.gradient[2], 0.0) << "tracking wants more K_D attitude";
+  EXPECT_EQ(rep.kkt_end.sign_ok[2], 1);
+  EXPECT_LE(rep.kkt_end.projected_norm, rep.kkt_end.norm * (1 + 1e-12));
+  // |P(x - g) - x| drops the outward component at the active bound
+  EXPECT_LT(rep.kkt_start.projected_norm, rep.kkt_start.norm);
+  EXPECT_NE(text.find("upper, g <= 0: KKT holds"), std::string::npos) << text;
+  EXPECT_FALSE(rep.termination_type.empty());
+  EXPECT_GT(rep.ceres_gradient_start, 0.0);
+  // actual tensions: the elastic rope never pushes, and the score is the stored series'
+  for (const ScenarioScore& sc : rep.training_after) {
+    ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
+    EXPECT_GE(sc.min_tension, 0.0);
+  }
+  {
+    RunOptions ro;
+    ro.record_series = true;
+    const std::vector<RunSpec> runs =
+        resolve_runs(spec.training, spec.variables, rep.tuned, spec.rtol);
+    const RunResult res = simulate(runs[0].scenario, ro);
+    const Channel* ten = res.find("tension");
+    const Channel* cmd = res.find("tension_cmd");
+    ASSERT_TRUE(ten && cmd);
+    double lo = 1e300, diff = 0.0;
+    for (std::size_t k = 0; k < ten->samples(); ++k)
+      for (int i = 0; i < 3; ++i) {
+        lo = std::min(lo, ten->data[3 * k + i]);
+        diff = std::max(diff, std::abs(ten->data[3 * k + i] - cmd->data[3 * k + i]));
+      }
+    EXPECT_DOUBLE_EQ(score_run(runs[0].scenario, res, spec.objective, nullptr).min_tension, lo);
+    EXPECT_GT(diff, 1e-3) << "the actual tension is not the command on the elastic plant";
+  }
+  // stability at t = 0 of every elastic run (2 + 1 + 1), start and tuned
+  EXPECT_EQ(rep.stability_start.runs, 4);
+  EXPECT_EQ(rep.stability_tuned.runs, 4);
+  EXPECT_TRUE(rep.stability_start.stable) << "MODEL.md §11: stable at t = 0";
+  EXPECT_LT(rep.stability_start.max_real_servos, 0.0);
+  // the sampled boundary-layer validation run
+  ASSERT_EQ(rep.sampled_before.size(), 1u);
+  ASSERT_EQ(rep.sampled_after.size(), 1u);
+  EXPECT_EQ(rep.sampled_before[0].status, RunStatus::ok) << rep.sampled_before[0].message;
+  EXPECT_GT(rep.sampled_before_cost, 0.0);
+  // the HDF5 report holds the new items
+  write_tune_file((dir / "rig.h5").string(), spec, rep);
+  const hid_t f = H5Fopen((dir / "rig.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  for (const char* obj : {"kkt", "stability_start", "stability_tuned", "sampled_validation"})
+    EXPECT_GT(H5Lexists(f, obj, H5P_DEFAULT), 0) << obj;
+  for (const char* attr : {"termination_type", "training_tracking_before", "validation_penalty_after"})
+    EXPECT_GT(H5Aexists(f, attr), 0) << attr;
+  H5Fclose(f);
+}
+
 }  // namespace
 }  // namespace wiresim
 

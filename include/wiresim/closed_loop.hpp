@@ -65,6 +65,7 @@ class ClosedLoop {
     // concern the robust term.
     realisation_ = s.controller.realisation;
     sampled_ = realisation_ == SwitchRealisation::sampled;
+    sample_layer_ = sampled_ && s.controller.sample_switching == SampleSwitching::boundary_layer;
     rule_.realisation = realisation_;
     rule_.active = law_.kind == ControllerKind::robust && !sampled_;
     // Filippov sliding is the exact sgn's motion only on a plant of relative degree one.
@@ -82,6 +83,11 @@ class ClosedLoop {
       throw std::invalid_argument(
           "controller.computation_delay and controller.noise_* need sgn = \"sampled\" (a "
           "continuous controller has no samples to delay or to measure at)");
+    if (s.controller.sample_switching == SampleSwitching::boundary_layer &&
+        realisation_ == SwitchRealisation::filippov)
+      throw std::invalid_argument(
+          "controller.sample_switching = \"boundary_layer\" contradicts controller.sgn = "
+          "\"filippov\" (the exact sgn)");
     if ((noise_sd_.array() < 0.0).any() || !noise_sd_.allFinite())
       throw std::invalid_argument("controller.noise_*: standard deviations must be finite, >= 0");
     noise_ = sampling::noise_stream(static_cast<std::uint64_t>(s.controller.noise_seed),
@@ -360,12 +366,12 @@ class ClosedLoop {
   }
 
   /// Controller sample k at t_k (sampled realisation): from the measurement at t_k (measure),
-  /// u_k = B^{-1}[w_k; 0] with sgn(s_k) and the plant's held inputs from u_k, then
-  /// p_hat_{k+1} = proj(p_hat_k + dt * dp_hat/dt). Without a computation delay the plant holds
-  /// u_k from t_k; with one sample of delay it holds u_{k-1} during [t_k, t_{k+1}) (and u_0
-  /// during [t_0, t_1): the command before the start is the first one, so the plant still
-  /// starts at the controller's first commands, MODEL.md §10). The estimator is not delayed.
-  /// Returns the number of projection clips.
+  /// u_k = B^{-1}[w_k; 0] with sgn(s_k) (or sat(s_k / phi), controller.sample_switching) and the
+  /// plant's held inputs from u_k, then p_hat_{k+1} = proj(p_hat_k + dt * dp_hat/dt). Without a
+  /// computation delay the plant holds u_k from t_k; with one sample of delay it holds u_{k-1}
+  /// during [t_k, t_{k+1}) (and u_0 during [t_0, t_1): the command before the start is the first
+  /// one, so the plant still starts at the controller's first commands, MODEL.md §10). The
+  /// estimator is not delayed. Returns the number of projection clips.
   int sample(Context& c, double t, const double* y, double dt) const {
     const long k = c.next_sample++;
     Vec6 q, nu;
@@ -373,7 +379,10 @@ class ClosedLoop {
     const TrackingState ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
     const ControlOutput ctrl = control_output(law_, ts, nu.tail<3>(), c.p_hat);
     Vec6 sigma;
-    for (int i = 0; i < 6; ++i) sigma(i) = ts.s(i) > 0 ? 1.0 : (ts.s(i) < 0 ? -1.0 : 0.0);
+    if (sample_layer_)  // sat(s_k / phi): the sampled boundary layer (MODEL.md §7, issue 12)
+      for (int i = 0; i < 6; ++i) sigma(i) = std::clamp(ts.s(i) / law_.phi(i), -1.0, 1.0);
+    else
+      for (int i = 0; i < 6; ++i) sigma(i) = ts.s(i) > 0 ? 1.0 : (ts.s(i) < 0 ? -1.0 : 0.0);
     const Vec6 w = ctrl.w0 - ctrl.k.cwiseProduct(sigma);
     Evaluation ev;
     ev.ts = ts;
@@ -479,6 +488,7 @@ class ClosedLoop {
   SwitchingRule rule_;
   SwitchRealisation realisation_ = SwitchRealisation::filippov;
   bool sampled_ = false, adapt_in_state_ = true, projection_ = false;
+  bool sample_layer_ = false;  ///< sampled with sat(s_k / phi) instead of sgn(s_k)
   bool delay_ = false, noisy_ = false;
   Eigen::Matrix<double, 12, 1> noise_sd_ = Eigen::Matrix<double, 12, 1>::Zero();
   sampling::PhiloxKey noise_{};

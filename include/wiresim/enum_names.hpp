@@ -83,6 +83,14 @@ constexpr std::span<const EnumName<ComputationDelay>> enum_names(ComputationDela
   return kComputationDelayNames;
 }
 
+inline constexpr std::array<EnumName<SampleSwitching>, 2> kSampleSwitchingNames{{
+    {SampleSwitching::sgn, "sgn"},
+    {SampleSwitching::boundary_layer, "boundary_layer"},
+}};
+constexpr std::span<const EnumName<SampleSwitching>> enum_names(SampleSwitching) {
+  return kSampleSwitchingNames;
+}
+
 constexpr std::span<const EnumName<ControllerKind>> enum_names(ControllerKind) {
   return kControllerKindNames;
 }

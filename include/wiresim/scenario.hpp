@@ -30,6 +30,12 @@ enum class SwitchRealisation {
 /// (applied from t_{k+1}; during [t_k, t_{k+1}) the plant holds u_{k-1}, and u_{-1} = u_0).
 enum class ComputationDelay { none, one_sample };
 
+/// The switching function the sampled controller evaluates at each sample (issue 12,
+/// `controller.sample_switching`, docs/study-format.md): sgn(s_k) (the default, what
+/// sgn = "sampled" always meant) or the boundary layer sat(s_k / phi), so that a sampled robust
+/// controller can use phi. The sample rate is `controller.sample_rate` either way.
+enum class SampleSwitching { sgn, boundary_layer };
+
 /// A value per parameter group (mass, force, torque, inertia); force and torque are per axis.
 struct GroupValues {
   double mass = 0.0;
@@ -53,6 +59,8 @@ struct ControllerSpec {
   Vec6 eta = (Vec6() << 5, 5, 5, 1, 1, 1).finished();             ///< eta: N, N m
   Vec6 boundary_layer = Vec6::Constant(0.01);  ///< phi: m/s (position), rad/s (attitude)
   double sample_rate = 1000.0;                 ///< f_c, Hz (sampled realisation)
+  /// Sampled realisation: the switching function at the samples (sgn(s_k) or sat(s_k / phi)).
+  SampleSwitching sample_switching = SampleSwitching::sgn;
   /// Sampled realisation only (docs/model.md, "The sampled controller on the rig").
   ComputationDelay computation_delay = ComputationDelay::none;
   /// Standard deviations of the measurement noise the sampled controller reads: on the pose q

@@ -19,7 +19,9 @@ namespace wiresim {
 ///   material; loads.cadence, loads.level, loads.foot_lever      unless loads.model is gait or
 ///   passive; controller.boundary_layer[.position|.attitude]    unless controller.kind = robust and
 ///                                                     controller.sgn = boundary_layer;
-///   controller.sample_rate                            unless controller.sgn = sampled.
+///   controller.sample_rate                            unless controller.sgn = sampled;
+///   controller.sample_switching                       unless controller.kind = robust and
+///                                                     controller.sgn = sampled.
 /// Every other key is taken to have an effect.
 bool key_affects(const std::string& key, const Scenario& s, std::string& why);
 

@@ -82,6 +82,10 @@ struct TuneSpec {
   std::string name;
   Study training;    ///< its runs are the training scenarios (one residual block each)
   Study validation;  ///< held-out scenarios, evaluated before and after only
+  /// `tune.sampled_validation` (optional; empty path: none): a second held-out study,
+  /// evaluated before and after only and reported apart: meant for the sampled realisation of
+  /// the tuned controller (issue 12: do gains tuned on the smooth model carry over?).
+  Study sampled_validation;
   std::vector<TuneVariable> variables;
   TuneObjective objective;
   double rtol = 1e-10;          ///< integrator rtol while tuning (atol = rtol * 1e-3)
@@ -91,6 +95,10 @@ struct TuneSpec {
   double function_tolerance = 1e-4;   ///< Ceres: stop when |dF| / F < this
   double gradient_tolerance = 1e-10;  ///< Ceres: stop when max|projected gradient| < this
   double parameter_tolerance = 1e-8;  ///< Ceres: stop when |dx| < this (|x| + this)
+  /// Ceres' Solver::Options::initial_trust_region_radius (its default 1e4: Levenberg-Marquardt
+  /// starts almost as Gauss-Newton). A small value starts with short, gradient-like steps: on
+  /// the rig, where a Gauss-Newton step lands beyond the stable gains (docs/tuning.md).
+  double initial_trust_region_radius = 1e4;
   TuneGradient gradient = TuneGradient::central;
   /// `tune.sensitivity_error_control`: the sensitivities in CVODES' local error test. Default
   /// false (with the staggered corrector): 3-4 plain runs per gradient instead of 5-18, the
@@ -201,6 +209,36 @@ struct TuneOptions {
   int threads = 1;                ///< Solver::Options::num_threads and the before/after runs
   bool progress = false;          ///< Ceres' per-iteration log on stdout
   bool compare_gradients = true;  ///< at the start, relative_step vs check_step
+  /// The gradient at the tuned point (one more gradient: 2N + 1 objective evaluations with
+  /// central differences, one sensitivity run per scenario) for the KKT check.
+  bool kkt_check = true;
+};
+
+/// The closed loop's linearisation at t = 0 over a set of runs (elastic_stability_at_start,
+/// as `wiresim check` computes it): the largest real part over the runs, with the servos and
+/// with the servos held. `runs` = 0: no run of the set is on the elastic plant.
+struct StabilityAtStart {
+  int runs = 0;
+  double max_real_servos = 0.0, max_real_held = 0.0;
+  bool stable = true;  ///< every run stable_servos() and stable_held()
+};
+
+/// The tracking and penalty parts of a set's objective (ScenarioScore::cost - penalty_cost
+/// and penalty_cost, summed), and the mean over its runs of the sampled rms errors.
+struct ObjectiveParts {
+  double tracking = 0.0, penalty = 0.0;
+  double rms_position = 0.0, rms_attitude = 0.0;  ///< m, rad: mean over the runs
+};
+ObjectiveParts objective_parts(const std::vector<ScenarioScore>& scores);
+
+/// The first-order optimality check at the tuned point (issue 12, "KKT check"): per variable
+/// the gradient g_i = dF/dx_i there; at a lower bound KKT needs g_i >= 0, at an upper bound
+/// g_i <= 0, inside g_i = 0 (to the gradient's accuracy).
+struct KktCheck {
+  std::vector<double> gradient;  ///< dF/dx at the tuned point (x = log gain where `log`)
+  std::vector<int> sign_ok;      ///< per variable at a bound: 1 the sign KKT needs, 0 not
+  double norm = 0.0;             ///< |g|
+  double projected_norm = 0.0;   ///< |P(x - g) - x|, P the projection on the bounds
 };
 
 struct TuneReport {
@@ -208,8 +246,19 @@ struct TuneReport {
   std::vector<int> on_bound;         ///< per variable: -1 lower, +1 upper, 0 interior
   std::vector<ScenarioScore> training_before, training_after;
   std::vector<ScenarioScore> validation_before, validation_after;
+  std::vector<ScenarioScore> sampled_before, sampled_after;  ///< tune.sampled_validation
   double training_before_cost = 0.0, training_after_cost = 0.0;
   double validation_before_cost = 0.0, validation_after_cost = 0.0;
+  double sampled_before_cost = 0.0, sampled_after_cost = 0.0;
+  /// The gradient at the start (x coordinates; the configured method) and the KKT check at the
+  /// tuned point, with its norms; empty when TuneOptions::kkt_check is off.
+  KktCheck kkt_start, kkt_end;
+  /// Ceres' own gradient max-norm (IterationSummary::gradient_max_norm, what its
+  /// gradient_tolerance tests) at the first and the last iteration.
+  double ceres_gradient_start = 0.0, ceres_gradient_end = 0.0;
+  std::string termination_type;  ///< CONVERGENCE, NO_CONVERGENCE, ... (TerminationTypeToString)
+  /// Stability at t = 0 of the training and validation runs at the start and tuned gains.
+  StabilityAtStart stability_start, stability_tuned;
   GradientComparison gradient;  ///< empty steps if not compared
   std::string ceres_report;     ///< Solver::Summary::FullReport()
   /// Ceres' objective F(x) at each iteration (Solver::Summary::iterations; entry 0 is the start).
