@@ -308,7 +308,8 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     const std::string at = "tune.objective";
     rd.check_keys(*o, at,
                   {"kind", "position_weight", "attitude_weight", "sample_interval", "tension_max",
-                   "tension_min", "tension_weight", "effort_weight", "failure_penalty"});
+                   "tension_min", "tension_weight", "effort_weight", "failure_penalty",
+                   "stability_weight", "stability_margin"});
     if (const auto k = rd.text(*o, at, "kind")) {
       if (*k == "tracking")
         ob.kind = ObjectiveKind::tracking;
@@ -327,6 +328,13 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     ob.tension_weight = rd.real(*o, at, "tension_weight", ob.tension_weight);
     ob.effort_weight = rd.real(*o, at, "effort_weight", ob.effort_weight);
     ob.failure_penalty = rd.real(*o, at, "failure_penalty", ob.failure_penalty);
+    ob.stability_weight = rd.real(*o, at, "stability_weight", ob.stability_weight);
+    ob.stability_margin = rd.real(*o, at, "stability_margin", ob.stability_margin);
+    for (const char* k : {"stability_weight", "stability_margin"})
+      if (rd.real(*o, at, k, 0.0) < 0) rd.fail(o->get(k), at + "." + k, "must be >= 0");
+    if (ob.stability_weight > 0 && ob.kind == ObjectiveKind::trajectory)
+      rd.fail(o->get("stability_weight"), at + ".stability_weight",
+              "the stability penalty belongs to the tracking objective");
     for (const char* k : {"position_weight", "attitude_weight", "tension_weight", "effort_weight"})
       if (rd.real(*o, at, k, 0.0) < 0) rd.fail(o->get(k), at + "." + k, "must be >= 0");
     if (!(ob.sample_interval > 0))
@@ -455,6 +463,11 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
                     float_text(ob.sample_interval));
     }
   }
+  // The stability penalty has no sensitivity (its derivative is not a state sensitivity).
+  if (spec.gradient == TuneGradient::sensitivities && ob.stability_weight > 0)
+    rd.fail(tune->get("gradient"), "tune.gradient",
+            "\"sensitivities\" cannot differentiate tune.objective.stability_weight (the "
+            "eigenvalues at t = 0); use gradient = \"central\" or drop the stability penalty");
   // Exact gradients need a smooth realisation in every training run.
   if (spec.gradient == TuneGradient::sensitivities)
     for (const RunSpec& r : spec.training.runs) {
@@ -512,7 +525,7 @@ int sample_count(const Scenario& s, const TuneObjective& ob) {
 }  // namespace
 
 int residual_count(const Scenario& scenario, const TuneObjective& objective) {
-  return kPerSample * sample_count(scenario, objective);
+  return kPerSample * sample_count(scenario, objective) + (objective.stability_weight > 0 ? 1 : 0);
 }
 
 ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const TuneObjective& ob,
@@ -526,7 +539,7 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const
   sc.run_rms_position = result.summary.metrics.rms_position;
   sc.run_rms_attitude = result.summary.metrics.rms_attitude;
   const int n = sample_count(scenario, ob);
-  const int m = kPerSample * n;
+  const int m = residual_count(scenario, ob);
   const int np = sens ? sens->n() : 0;
   if (jacobian) std::fill(jacobian, jacobian + static_cast<std::size_t>(m) * np, 0.0);
   const bool trajectory = ob.kind == ObjectiveKind::trajectory;
@@ -615,6 +628,17 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const
           for (int i = 0; i < 3; ++i) d += b[row][i] * sens->tension(ks, j, i);
           jacobian[static_cast<std::size_t>(k * kPerSample + row) * np + j] = d;
         }
+  }
+  if (ob.stability_weight > 0) {
+    // The last residual: the closed loop at t = 0 (elastic plant; 0 on the ideal one).
+    double r = 0.0;
+    if (scenario.plant.kind == PlantKind::elastic) {
+      sc.max_real_at_start = elastic_stability_at_start(scenario).max_real_servos;
+      r = ob.stability_weight * std::max(0.0, sc.max_real_at_start + ob.stability_margin);
+    }
+    if (residuals) residuals[m - 1] = r;
+    cost += 0.5 * r * r;
+    pen += 0.5 * r * r;
   }
   sc.rms_position = std::sqrt(sp / n);
   sc.rms_attitude = std::sqrt(sa / n);
@@ -1061,8 +1085,8 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
     const bool have_start = !rep.gradient.gradient_a.empty();
     rep.kkt_start = kkt_of(spec, rep.start,
                            have_start ? rep.gradient.gradient_a
-                                      : ceres_gradient(spec, rep.start, spec.relative_step,
-                                                       threads, nullptr, spec.gradient));
+                                      : ceres_gradient(spec, rep.start, spec.relative_step, threads,
+                                                       nullptr, spec.gradient));
     rep.kkt_end = kkt_of(
         spec, rep.tuned,
         ceres_gradient(spec, rep.tuned, spec.relative_step, threads, nullptr, spec.gradient));
@@ -1259,13 +1283,12 @@ std::string TuneReport::text(const TuneSpec& spec) const {
                             : (ok ? "upper, g <= 0: KKT holds" : "upper, g > 0: KKT VIOLATED"));
       o << line;
     }
-    std::snprintf(line, sizeof line,
-                  "|g| %.4e -> %.4e (%.2e of the start); projected |P(x - g) - x| %.4e -> %.4e; "
-                  "Ceres' gradient max-norm %.4e -> %.4e\n",
-                  kkt_start.norm, kkt_end.norm,
-                  kkt_start.norm > 0 ? kkt_end.norm / kkt_start.norm : 0.0,
-                  kkt_start.projected_norm, kkt_end.projected_norm, ceres_gradient_start,
-                  ceres_gradient_end);
+    std::snprintf(
+        line, sizeof line,
+        "|g| %.4e -> %.4e (%.2e of the start); projected |P(x - g) - x| %.4e -> %.4e; "
+        "Ceres' gradient max-norm %.4e -> %.4e\n",
+        kkt_start.norm, kkt_end.norm, kkt_start.norm > 0 ? kkt_end.norm / kkt_start.norm : 0.0,
+        kkt_start.projected_norm, kkt_end.projected_norm, ceres_gradient_start, ceres_gradient_end);
     o << line;
   }
   if (spec.gradient == TuneGradient::central) {

@@ -15,6 +15,7 @@
 #include <fstream>
 #include <string>
 
+#include "wiresim/elastic_plant.hpp"
 #include "wiresim/simulation.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/tuner.hpp"
@@ -559,7 +560,6 @@ TEST(Tuner, GoldenTwoIterationsReproducePerIterationCostsAndFinalGainsTo1e10) {
   EXPECT_NEAR(rep.validation_after_cost, valid_after, 1e-10 * valid_after);
 }
 
-
 // --- the rig example (issue 12; docs/tuning.md, "The rig example") ---------------------------
 
 // The rig of MODEL.md §11 on the elastic plant, robust law with the boundary layer, gait loads
@@ -569,7 +569,8 @@ std::string rig_study(const std::string& name, const std::string& sgn,
                       const std::string& sweep_values) {
   return R"(
 [study]
-name = ")" + name + R"("
+name = ")" +
+         name + R"("
 [geometry]
 file = ")" WIRESIM_SOURCE_DIR R"(/data/rig_rails.toml"
 [body]
@@ -589,7 +590,8 @@ foot_lever = [0.0, 0.02, 0.05]
 kind = "elastic"
 [controller]
 kind = "robust"
-sgn = ")" + sgn + R"("
+sgn = ")" +
+         sgn + R"("
 sample_switching = "boundary_layer"
 eta = { position = 5.0 }
 boundary_layer = { position = 0.2, attitude = 2.0 }
@@ -611,7 +613,8 @@ horizon = 1.5
 interval = 0.02
 [[sweep]]
 keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
-values = )" + sweep_values + "\n";
+values = )" +
+         sweep_values + "\n";
 }
 
 const char* kRigTune = R"([tune]
@@ -739,15 +742,70 @@ TEST(TunerRig, TwoIterationsLowerTheObjectiveAndTheKktReportIsConsistent) {
   ASSERT_EQ(rep.sampled_after.size(), 1u);
   EXPECT_EQ(rep.sampled_before[0].status, RunStatus::ok) << rep.sampled_before[0].message;
   EXPECT_GT(rep.sampled_before_cost, 0.0);
+  // the tuned-gains fragment, included by the validation study, reproduces the reported
+  // validation objective (the fragment round-trips the doubles; same scenarios, same rtol)
+  std::ofstream(dir / "tuned.toml") << gains_fragment(spec, rep.tuned);
+  std::ofstream(dir / "check.toml")
+      << "include = [\"tuned.toml\"]\n"
+      << replace(rig_study("rig_valid", "boundary_layer", "[[900.0, 0.15, 405.0]]"), "[solver]\n",
+                 "[solver]\nrtol = 1e-8\natol = 1e-11\n");
+  {
+    const Study check = load_study((dir / "check.toml").string());
+    ASSERT_EQ(check.runs.size(), 1u);
+    RunOptions cro;
+    cro.record_series = true;
+    const RunResult cres = simulate(check.runs[0].scenario, cro);
+    const double c = score_run(check.runs[0].scenario, cres, spec.objective, nullptr).cost;
+    EXPECT_NEAR(c, rep.validation_after_cost, 1e-12 * c);
+  }
   // the HDF5 report holds the new items
   write_tune_file((dir / "rig.h5").string(), spec, rep);
   const hid_t f = H5Fopen((dir / "rig.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   ASSERT_GE(f, 0);
   for (const char* obj : {"kkt", "stability_start", "stability_tuned", "sampled_validation"})
     EXPECT_GT(H5Lexists(f, obj, H5P_DEFAULT), 0) << obj;
-  for (const char* attr : {"termination_type", "training_tracking_before", "validation_penalty_after"})
+  for (const char* attr :
+       {"termination_type", "training_tracking_before", "validation_penalty_after"})
     EXPECT_GT(H5Aexists(f, attr), 0) << attr;
   H5Fclose(f);
+}
+
+
+// The stability penalty (tune.objective.stability_weight): one more residual per run, equal to
+// w_s max(0, max Re(eig at t = 0) + margin) with the eigenvalues `wiresim check` computes; off
+// by default (no residual); refused with sensitivities.
+TEST(TunerRig, StabilityPenaltyIsTheEigenvalueHingeAtTheStart) {
+  Scenario s = rig_scenario(ControllerKind::robust, SwitchRealisation::boundary_layer);
+  s.solver.horizon = 0.2;
+  s.output.interval = 0.02;
+  RunOptions ro;
+  ro.record_series = true;
+  const RunResult res = simulate(s, ro);
+  ASSERT_EQ(res.summary.status, RunStatus::ok) << res.summary.message;
+  TuneObjective ob;
+  const int m0 = residual_count(s, ob);
+  ob.stability_weight = 0.5;
+  const double e = elastic_stability_at_start(s).max_real_servos;
+  ASSERT_LT(e, 0.0);  // MODEL.md §11: stable at t = 0
+  for (const double margin : {0.0, -e + 3.0}) {
+    ob.stability_margin = margin;
+    ASSERT_EQ(residual_count(s, ob), m0 + 1);
+    std::vector<double> r(static_cast<std::size_t>(m0 + 1));
+    const ScenarioScore sc = score_run(s, res, ob, r.data());
+    EXPECT_EQ(sc.max_real_at_start, e);
+    const double want = 0.5 * std::max(0.0, e + margin);
+    EXPECT_EQ(r.back(), want) << "margin " << margin;
+    EXPECT_NEAR(sc.penalty_cost, 0.5 * want * want, 1e-15);
+  }
+}
+
+TEST(TunerRig, StabilityPenaltyWithSensitivitiesIsAnErrorNamingBothKeys) {
+  const std::string e = load_error(
+      "stab_sens",
+      replace(replace(kTune, "rtol = 1e-10\n", "rtol = 1e-10\ngradient = \"sensitivities\"\n"),
+              "effort_weight = 1e-6\n", "effort_weight = 1e-6\nstability_weight = 0.1\n"));
+  EXPECT_NE(e.find("key 'tune.gradient'"), std::string::npos) << e;
+  EXPECT_NE(e.find("stability_weight"), std::string::npos) << e;
 }
 
 }  // namespace

@@ -71,6 +71,12 @@ struct TuneObjective {
   double tension_min = -std::numeric_limits<double>::infinity();  ///< N; -inf: no slack penalty
   double tension_weight = 0.0;                                    ///< 1/N
   double effort_weight = 0.0;  ///< 1/N, on the norm of the three wire tensions
+  /// Stability at t = 0 as a soft constraint (issue 12, the rig example; elastic plant only):
+  /// one more residual per run, stability_weight * max(0, max Re(eig) + stability_margin),
+  /// with max Re(eig) the largest real part of the closed loop's linearisation at t = 0 with
+  /// the servos (elastic_stability_at_start, as `wiresim check`). 0: off (no residual).
+  double stability_weight = 0.0;  ///< s
+  double stability_margin = 0.0;  ///< 1/s: penalised where max Re(eig) > -stability_margin
   /// A run that fails (status != ok) gets every residual = failure_penalty / sqrt(count): its
   /// cost is failure_penalty^2 / 2, large and finite, so Ceres rejects the step.
   double failure_penalty = 1e3;
@@ -142,13 +148,16 @@ struct ScenarioScore {
   double rms_attitude = 0.0;  ///< rad
   double max_tension = 0.0;   ///< N
   double min_tension = 0.0;   ///< N
-  double penalty_cost = 0.0;  ///< the tension and effort part of `cost`
-  double wall_time = 0.0;     ///< s, of the simulation
+  double penalty_cost = 0.0;  ///< the tension, effort and stability part of `cost`
+  /// max Re(eig) at t = 0 with the servos (1/s), when the stability penalty is on; else 0.
+  double max_real_at_start = 0.0;
+  double wall_time = 0.0;  ///< s, of the simulation
   /// The run summary's metrics on the 1 ms grid over [0, horizon], as `wiresim run` prints.
   double run_rms_position = 0.0, run_rms_attitude = 0.0;
 };
 
-/// The number of residuals of a scenario (6 per sample: |e_x|, |e_th|, 3 tension, effort).
+/// The number of residuals of a scenario (6 per sample: |e_x|, |e_th|, 3 tension, effort; plus
+/// one for the stability penalty when it is on).
 int residual_count(const Scenario& scenario, const TuneObjective& objective);
 
 /// Residuals of one run (`residuals` may be null) and its score. `reference`: the stored
