@@ -662,8 +662,12 @@ std::vector<double> sampled_pose(const Scenario& scenario, const RunResult& resu
 
 std::string sensitivity_refusal(const Scenario& s) {
   if (s.controller.realisation == SwitchRealisation::sampled)
-    return "uses the sampled-data controller (sgn(s_k) at each sample and held commands: the "
-           "run is a staircase in the gains, not differentiable)";
+    return s.controller.sample_switching == SampleSwitching::boundary_layer
+               ? "uses the sampled-data controller (held commands; with sat(s_k / phi) the run "
+                 "is differentiable, but sensitivities through the controller samples are not "
+                 "implemented)"
+               : "uses the sampled-data controller (sgn(s_k) at each sample and held commands: "
+                 "the run is a staircase in the gains, not differentiable)";
   if (s.controller.kind == ControllerKind::robust &&
       s.controller.realisation != SwitchRealisation::boundary_layer)
     return "uses the exact sgn (Filippov sliding: not differentiable in the gains); the "

@@ -748,7 +748,8 @@ TEST(TunerRig, TwoIterationsLowerTheObjectiveAndTheKktReportIsConsistent) {
   std::ofstream(dir / "check.toml")
       << "include = [\"tuned.toml\"]\n"
       << replace(rig_study("rig_valid", "boundary_layer", "[[900.0, 0.15, 405.0]]"), "[solver]\n",
-                 "[solver]\nrtol = 1e-8\natol = 1e-11\n");
+                 "[solver]\nrtol = 1e-8\natol = 1.0000000000000001e-11\n");  // = 1e-8 * 1e-3 as the
+                                                                             // tuner computes it
   {
     const Study check = load_study((dir / "check.toml").string());
     ASSERT_EQ(check.runs.size(), 1u);
@@ -769,7 +770,6 @@ TEST(TunerRig, TwoIterationsLowerTheObjectiveAndTheKktReportIsConsistent) {
     EXPECT_GT(H5Aexists(f, attr), 0) << attr;
   H5Fclose(f);
 }
-
 
 // The stability penalty (tune.objective.stability_weight): one more residual per run, equal to
 // w_s max(0, max Re(eig at t = 0) + margin) with the eigenvalues `wiresim check` computes; off
