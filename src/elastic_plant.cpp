@@ -39,7 +39,8 @@ constexpr double kStopTol = 1e-9;  // m, for the trolley decision at an event
 
 }  // namespace
 
-ElasticPlant::ElasticPlant(const Scenario& s) : s_(&s), p_(s.plant.elastic) {
+ElasticPlant::ElasticPlant(const Scenario& s)
+    : s_(&s), p_(s.plant.elastic), held_(s.plant.servos_held) {
   if (s.controller.kind == ControllerKind::robust &&
       s.controller.realisation == SwitchRealisation::filippov)
     throw std::invalid_argument(
@@ -68,13 +69,20 @@ void ElasticPlant::initial_state(const PlantArgs<ElasticPlant>& a, Modes& m, dou
     const double ell = (trolley - x - a.frame->lever[i]).norm();
     yp[i] = cmd[i].trolley;
     yp[3 + i] = 0.0;
-    yp[6 + i] = winch_length_command(ell, p_.ea(i), cmd[i].tension);
+    // plant.initial_slack: L_i(0) = l_i(0) + slack_i instead of the first command's L_i*(0)
+    yp[6 + i] = s_->plant.initial_slack_set ? ell + s_->plant.initial_slack(i)
+                                            : winch_length_command(ell, p_.ea(i), cmd[i].tension);
     yp[9 + i] = 0.0;
+    if (!(yp[6 + i] > kMinWireLength))
+      throw std::invalid_argument("plant.initial_slack: wire " + std::to_string(i + 1) +
+                                  " would start with L = " + std::to_string(yp[6 + i]) +
+                                  " m, at or below the shortest wire of " +
+                                  std::to_string(kMinWireLength) + " m");
   }
   ElasticState y0 = y;
   for (int k = 0; k < kStates; ++k) y0(ix::trolley + k) = yp[k];
   const auto w = wire_kinematics(s_->geometry, p_, y0);
-  const Vec3 ff = p_.trolley_feedforward ? ff_.rate(0.0) : Vec3::Zero();
+  const Vec3 ff = p_.trolley_feedforward && !held_ ? ff_.rate(0.0) : Vec3::Zero();
   for (int i = 0; i < 3; ++i) {
     // the rope carries exactly t* >= t_floor > 0 (e > 0, f > 0): taut unless t_floor = 0
     m.plant.wire[i] = physical_wire_mode(w[i]);
@@ -82,8 +90,11 @@ void ElasticPlant::initial_state(const PlantArgs<ElasticPlant>& a, Modes& m, dou
         decide_trolley_mode(s_->geometry.rails[i], p_, yp[i], 0.0, cmd[i].trolley, ff(i), kStopTol);
     m.plant.trolley[i] = d.mode;
     yp[i] = d.lambda;
-    m.unrealisable[i] = cmd[i].unrealisable();
-    m.clipped[i] = cmd[i].clipped;
+    // servos held: the commands reach no actuator, so none is unrealisable or clipped
+    m.unrealisable[i] = !held_ && cmd[i].unrealisable();
+    m.clipped[i] = !held_ && cmd[i].clipped;
+    m.held_trolley(i) = yp[i];
+    m.held_length(i) = yp[6 + i];
   }
 }
 
@@ -123,8 +134,10 @@ void ElasticPlant::witness_values(const PlantArgs<ElasticPlant>& a, double* g) c
   }
   const auto cmd = commands(a);
   for (int i = 0; i < 3; ++i) {
-    g[kUnrealisableSlots + i] = cmd[i].parallel ? -1.0 : unrealisable_witness(cmd[i]);
-    g[kClipSlots + i] = cmd[i].signed_tension - p_.t_floor;
+    // servos held: the commands reach no actuator (witnesses inactive, witness.hpp: +1)
+    g[kUnrealisableSlots + i] =
+        held_ ? 1.0 : (cmd[i].parallel ? -1.0 : unrealisable_witness(cmd[i]));
+    g[kClipSlots + i] = held_ ? 1.0 : cmd[i].signed_tension - p_.t_floor;
     g[kLengthSlots + i] = y(ix::length + i) - kMinWireLength;
   }
 }
@@ -231,6 +244,7 @@ bool ElasticPlant::on_restart(const PlantArgs<ElasticPlant>& a, Modes& m, double
         if (at_stop(before) && !at_stop(d.mode)) events.add(a.t, EventKind::stop_leave, i, yp[i]);
       }
     }
+    if (held_) continue;  // the commands reach no actuator
     const bool unreal = cmd[i].unrealisable();
     if (unreal && !m.unrealisable[i])
       events.add(
@@ -244,15 +258,19 @@ bool ElasticPlant::on_restart(const PlantArgs<ElasticPlant>& a, Modes& m, double
 }
 
 int ElasticPlant::channels(const ChannelSpec*& specs) const {
-  static constexpr ChannelSpec kChannels[6] = {
+  static constexpr ChannelSpec kChannels[7] = {
       {"tension_cmd", "N", "commanded wire tension t_i* (MODEL.md §10)", 3},
       {"trolley_cmd", "m", "trolley command lambda_i* (clamped to the travel)", 3},
       {"trolley_ff", "m", "trolley feedforward lambda_i^ff(t)", 3},
       {"winch_length", "m", "unstretched wire length L_i", 3},
       {"winch_length_cmd", "m", "winch length command L_i* = l_i EA_i / (EA_i + t_i*)", 3},
-      {"stretch", "m", "wire stretch e_i = l_i - L_i", 3}};
+      {"stretch", "m", "wire stretch e_i = l_i - L_i", 3},
+      // plant.servos_held only: with beta = 0 the model is then conservative (MODEL.md §10
+      // test 2)
+      {"energy", "J",
+       "total energy E: kinetic + gravity + the ropes' elastic energy (servos held only)", 1}};
   specs = kChannels;
-  return 6;
+  return held_ ? 7 : 6;
 }
 
 void ElasticPlant::record(const PlantArgs<ElasticPlant>& a, double* out) const {
@@ -267,7 +285,13 @@ void ElasticPlant::record(const PlantArgs<ElasticPlant>& a, double* out) const {
     out[9 + i] = y(ix::length + i);
     out[12 + i] = winch_length_command(w[i].length, p_.ea(i), cmd[i].tension);
     out[15 + i] = w[i].stretch;
+    if (held_) {  // what the servos are given: no tension command, the held targets
+      out[i] = std::numeric_limits<double>::quiet_NaN();
+      out[3 + i] = a.modes->held_trolley(i);
+      out[12 + i] = a.modes->held_length(i);
+    }
   }
+  if (held_) out[18] = elastic_energy(s_->geometry, s_->body, p_, y);
 }
 
 void ElasticPlant::absolute_tolerances(double atol, double* yp_atol) const {
@@ -300,7 +324,7 @@ void ElasticPlant::observe(const PlantArgs<ElasticPlant>& a, Observation, Report
     if (r.started && wm == WireMode::slack && r.last_modes.wire[i] == WireMode::taut)
       ++r.slack_events[i];
     if (r.started && at_stop(tm) && !at_stop(r.last_modes.trolley[i])) ++r.arrivals[i];
-    const bool clipped = commands(a)[i].clipped;
+    const bool clipped = !held_ && commands(a)[i].clipped;
     if (clipped && (!r.started || !r.last_clipped[i])) ++r.clipped_intervals[i];
     r.last_clipped[i] = clipped;
     const bool unrealisable = a.modes->unrealisable[i];

@@ -996,6 +996,12 @@ ParameterRecord output_channels_value(const Scenario& s) {
   return record_of(names);
 }
 
+/// plant.initial_slack: L_i(0) = l_i(0) + slack_i (scenario.hpp, PlantSpec).
+void apply_initial_slack(const toml::node& n, const Cursor& c, Scenario& s) {
+  s.plant.initial_slack = read_group(n, c, kAnyNumber);
+  s.plant.initial_slack_set = true;
+}
+
 void apply_projection(const toml::node& n, const Cursor& c, Scenario& s) {
   s.controller.projection = read_flag(n, c);
   s.controller.projection_set = true;
@@ -1238,6 +1244,13 @@ const std::vector<Field>& schema() {
            WIRESIM_MEMBER(plant.elastic.winch_peak_tension))
           .in("N")
           .says("winch peak tension, t_i* <= this (0: none)"),
+      flag("plant.servos_held", WIRESIM_MEMBER(plant.servos_held))
+          .says("no control: the servos hold lambda(0), L(0); the commands reach no actuator"),
+      custom("plant.initial_slack", Shape::group3, apply_initial_slack, nullptr, Need::optional,
+             false)
+          .in("m")
+          .admits("any number (negative: stretched); unset: L(0) from the first tension command")
+          .says("L_i(0) - l_i(0) at the start (elastic plant)"),
 
       table("controller"),
       choice("controller.kind", WIRESIM_MEMBER(controller.kind)).records("controller/kind"),
@@ -2001,11 +2014,11 @@ void finish(const toml::table& root, const Locator& loc, Context& ctx, Scenario&
   // The stored series must fit in memory (issue 10: horizon = 2147483647 ended in
   // std::bad_alloc). Samples on the output grid x values per sample x 8 bytes; the widths are
   // the channels' (results.hpp; p_hat at its largest layout, 18; the elastic plant adds 6
-  // channels of 3).
+  // channels of 3, and `energy` with plant.servos_held).
   {
     static constexpr std::array<int, 13> kWidth{1, 6, 6, 6, 6, 18, 9, 3, 3, 3, 6, 6, 1};
     static_assert(kWidth.size() == kChannelNames.size());
-    int width = s.plant.kind == PlantKind::elastic ? 18 : 0;
+    int width = s.plant.kind == PlantKind::elastic ? 18 + (s.plant.servos_held ? 1 : 0) : 0;
     for (std::size_t i = 0; i < kWidth.size(); ++i)
       if (i == 0 || (s.output.channels >> i) & 1u) width += kWidth[i];
     const double samples = std::floor(s.solver.horizon / s.output.interval + 1e-9) + 1.0;

@@ -171,6 +171,144 @@ TEST(ElasticRig, ConvergesToTheIdealPlantAtOrderOneAsTheRigStiffens) {
   }
 }
 
+// "No control" on the engine path (plant.servos_held, docs/model.md "Servos held"): the §11 rig
+// with the servos holding lambda(0), L(0), no load and the winches started at
+// L_i(0) = l_i(0) + slack_i (plant.initial_slack), at rtol 1e-10, on a 1 ms output grid.
+Scenario held_rig(const Vec3& slack, double horizon) {
+  Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer);
+  s.loads.force_mean.setZero();
+  s.loads.force_amplitude.setZero();
+  s.loads.torque_mean.setZero();
+  s.loads.torque_amplitude.setZero();
+  s.plant.servos_held = true;
+  s.plant.initial_slack_set = true;
+  s.plant.initial_slack = slack;
+  s.plant.elastic.trolley_feedforward = false;
+  s.plant.elastic.winch_feedforward = false;
+  s.reference.duration = horizon;
+  s.solver.horizon = horizon;
+  s.solver.rtol = 1e-10;
+  s.solver.atol = 1e-12;
+  s.output.interval = 1e-3;
+  return s;
+}
+
+// The plant's state at output sample k from the recorded channels (q, trolley, winch_length):
+// the body at rest is all the closed forms below need (velocities are not recorded).
+ElasticState recorded_state_at_rest(const RunResult& r, std::size_t k) {
+  ElasticState y = ElasticState::Zero();
+  for (int i = 0; i < 6; ++i) y(i) = r.find("q")->data[6 * k + i];
+  for (int i = 0; i < 3; ++i) {
+    y(elastic_index::trolley + i) = r.find("trolley")->data[3 * k + i];
+    y(elastic_index::length + i) = r.find("winch_length")->data[3 * k + i];
+  }
+  return y;
+}
+
+// §10 test 2 through simulate(): beta = 0, lambda* = lambda(0), L* = L(0), feedforwards off, no
+// control, no loads, L_i(0) = l_i(0) + 5 mm. The body falls, catches and bounces: at least two
+// slack and two taut events per wire in 1 s, and |E - E0| <= 1e-6 m g 5 mm on the whole grid.
+TEST(ElasticEnergy, IsConservedThroughSlackAndTautPhases) {
+  Scenario s = held_rig(Vec3::Constant(5e-3), 1.0);
+  s.plant.elastic.beta.setZero();
+  const RunResult r = simulate(s);
+  ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+  const Channel* energy = r.find("energy");
+  const Channel* len = r.find("length");
+  const Channel* winch = r.find("winch_length");
+  const Channel* cmd = r.find("winch_length_cmd");
+  ASSERT_TRUE(energy && len && winch && cmd);
+  ASSERT_EQ(energy->samples(), 1001u);
+  // the start: every wire 5 mm slack, and the winch's target is its initial length throughout
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(winch->data[i] - len->data[i], 5e-3, 1e-15) << "wire " << i + 1;
+    for (std::size_t k = 0; k < cmd->samples(); ++k)
+      ASSERT_EQ(cmd->data[3 * k + i], winch->data[i]) << k;
+  }
+  // E0 from the recorded start (at rest) equals the channel's first value
+  EXPECT_NEAR(energy->data[0],
+              elastic_energy(s.geometry, s.body, s.plant.elastic, recorded_state_at_rest(r, 0)),
+              1e-9);
+  const double e0 = energy->data[0];
+  const double bound = 1e-6 * s.body.mass * 9.81 * 5e-3;
+  double worst = 0.0, swing = 0.0;
+  for (std::size_t k = 0; k < energy->samples(); ++k) {
+    worst = std::max(worst, std::abs(energy->data[k] - e0));
+    // how far the body falls from its start
+    swing = std::max(swing, std::abs(r.find("q")->data[6 * k + 2] - r.find("q")->data[2]));
+  }
+  EXPECT_LE(worst, bound);
+  EXPECT_GT(swing, 5e-3);  // the body does fall through the slack (not resting on the wires)
+  std::array<int, 3> slack{}, taut{};
+  for (const Event& e : r.summary.events) {
+    if (e.kind == EventKind::slack) ++slack[e.index];
+    if (e.kind == EventKind::taut) ++taut[e.index];
+    EXPECT_NE(e.kind, EventKind::unrealisable);  // the commands reach no actuator
+  }
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GE(slack[i], 2) << "wire " << i + 1;
+    EXPECT_GE(taut[i], 2) << "wire " << i + 1;
+    EXPECT_EQ(r.summary.rig.slack_events[i], slack[i]) << "wire " << i + 1;
+    EXPECT_EQ(r.summary.rig.clipped_intervals[i], 0);
+  }
+  std::printf(
+      "energy drift %.3e J (bound %.3e J), slack events %d %d %d, taut %d %d %d, %ld steps\n",
+      worst, bound, slack[0], slack[1], slack[2], taut[0], taut[1], taut[2], r.summary.stats.steps);
+  // Negative control: the same bounce with the rope damping of §10 (beta = 2 ms) loses energy.
+  Scenario damped = s;
+  damped.plant.elastic.beta.setConstant(2e-3);
+  const RunResult rd = simulate(damped);
+  ASSERT_EQ(rd.summary.status, RunStatus::ok) << rd.summary.message;
+  const Channel* ed = rd.find("energy");
+  EXPECT_LT(ed->data.back(), ed->data.front() - 100.0 * bound);
+}
+
+// §10 test 3 through simulate(): a body released from rest with every wire slack (servos held)
+// falls on the exact parabola, and the first slack -> taut instant is the closed form's
+// (free_fall_taut_time).
+TEST(ElasticFreeFall, FollowsTheParabolaAndTurnsTautAtTheClosedFormInstant) {
+  const Vec3 slackness(0.05, 0.03, 0.08);
+  const Scenario s = held_rig(slackness, 0.2);
+  const RunResult r = simulate(s);
+  ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+  const ElasticState y0 = recorded_state_at_rest(r, 0);
+  const auto w0 = wire_kinematics(s.geometry, s.plant.elastic, y0);
+  for (int i = 0; i < 3; ++i)
+    EXPECT_NEAR(y0(elastic_index::length + i) - w0[i].length, slackness(i), 1e-15);
+  const Event* first = nullptr;
+  for (const Event& e : r.summary.events)
+    if (e.kind == EventKind::slack || e.kind == EventKind::taut) {
+      first = &e;
+      break;
+    }
+  ASSERT_NE(first, nullptr);
+  EXPECT_EQ(first->kind, EventKind::taut);
+  const Vec3 x0 = y0.segment<3>(elastic_index::position);
+  double t_closed = 1e300;
+  int wire = -1;
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 d0 = w0[i].trolley - x0 - w0[i].lever;
+    const double t = free_fall_taut_time(d0, y0(elastic_index::length + i));
+    if (t < t_closed) t_closed = t, wire = i;
+  }
+  EXPECT_EQ(first->index, wire);
+  EXPECT_NEAR(first->t, t_closed, 1e-8);
+  const Channel* q = r.find("q");
+  const Channel* t = r.find("t");
+  int checked = 0;
+  for (std::size_t k = 0; k < t->samples() && t->data[k] <= first->t; ++k, ++checked) {
+    const double tk = t->data[k];
+    const Vec3 parabola = x0 + 0.5 * tk * tk * kGravity;
+    const Vec3 x(q->data[6 * k], q->data[6 * k + 1], q->data[6 * k + 2]);
+    const Vec3 th(q->data[6 * k + 3], q->data[6 * k + 4], q->data[6 * k + 5]);
+    EXPECT_LT((x - parabola).norm(), 1e-9) << tk;
+    EXPECT_LT((th - y0.segment<3>(elastic_index::attitude)).norm(), 1e-12) << tk;
+  }
+  EXPECT_GT(checked, 50);  // the closed form's instant lies well inside the run
+  std::printf("first taut: wire %d at %.9f s (closed form %.9f s)\n", first->index + 1, first->t,
+              t_closed);
+}
+
 // §11: both controllers are stable at t = 0 on the rig, with the servos and with them held.
 // §10: the paper's scenario on the elastic plant is unstable at t = 0 both ways (with the servos
 // held, the passive tipping of attachments below the centre of mass, about +66 /s).
@@ -197,14 +335,16 @@ TEST(ElasticCheck, RigIsStableAtStartAndThePapersScenarioIsNot) {
 // Bad input names the file, the key and the line.
 TEST(ElasticStudy, BadPlantValuesNameFileKeyAndLine) {
   const std::string head = "[study]\nname = \"t\"\n[plant]\nkind = \"elastic\"\n";
-  for (const auto& [line, key] :
-       std::vector<std::pair<std::string, std::string>>{{"EA = 0.0", "plant.EA"},
-                                                        {"EA = -1.0", "plant.EA"},
-                                                        {"beta = -0.001", "plant.beta"},
-                                                        {"omega_t = 0.0", "plant.omega_t"},
-                                                        {"omega_w = -5.0", "plant.omega_w"},
-                                                        {"zeta = 0.0", "plant.zeta"},
-                                                        {"t_floor = -1.0", "plant.t_floor"}}) {
+  for (const auto& [line, key] : std::vector<std::pair<std::string, std::string>>{
+           {"EA = 0.0", "plant.EA"},
+           {"EA = -1.0", "plant.EA"},
+           {"beta = -0.001", "plant.beta"},
+           {"omega_t = 0.0", "plant.omega_t"},
+           {"omega_w = -5.0", "plant.omega_w"},
+           {"zeta = 0.0", "plant.zeta"},
+           {"t_floor = -1.0", "plant.t_floor"},
+           {"servos_held = 1", "plant.servos_held"},
+           {"initial_slack = \"5 mm\"", "plant.initial_slack"}}) {
     try {
       load_study_text(head + line + "\n", "rig.toml");
       ADD_FAILURE() << "accepted " << line;
@@ -218,7 +358,7 @@ TEST(ElasticStudy, BadPlantValuesNameFileKeyAndLine) {
   const Study st = load_study_text(
       head +
           "EA = [8000.0, 9000.0, 10000.0]\nbeta = 0.001\nomega_t = 40.0\nzeta = 0.7\n"
-          "trolley_feedforward = false\n",
+          "trolley_feedforward = false\nservos_held = true\ninitial_slack = [0.005, 0.0, -0.001]\n",
       "rig.toml");
   EXPECT_EQ(st.base.plant.kind, PlantKind::elastic);
   EXPECT_EQ(st.base.plant.elastic.ea, Vec3(8000.0, 9000.0, 10000.0));
@@ -226,6 +366,13 @@ TEST(ElasticStudy, BadPlantValuesNameFileKeyAndLine) {
   EXPECT_EQ(st.base.plant.elastic.omega_t, 40.0);
   EXPECT_EQ(st.base.plant.elastic.zeta, 0.7);
   EXPECT_FALSE(st.base.plant.elastic.trolley_feedforward);
+  EXPECT_TRUE(st.base.plant.servos_held);
+  EXPECT_TRUE(st.base.plant.initial_slack_set);
+  EXPECT_EQ(st.base.plant.initial_slack, Vec3(0.005, 0.0, -0.001));
+  // and by default: servos active, the start from the first tension command
+  const Study def = load_study_text(head, "rig.toml");
+  EXPECT_FALSE(def.base.plant.servos_held);
+  EXPECT_FALSE(def.base.plant.initial_slack_set);
 }
 
 }  // namespace

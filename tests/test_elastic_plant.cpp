@@ -1,5 +1,9 @@
 // The elastic plant integrated on its own (tests/elastic_driver.hpp: CVODE BDF, Newton, the
-// exact Jacobian, located mode events): MODEL.md §10 tests 2-4 and the slack/taut events.
+// exact Jacobian, located mode events), for what needs inputs as a function of time that the
+// engine's controller cannot be told to give: a winch step (slack with positive stretch), a
+// ramped trolley command past the rail end (MODEL.md §10 test 4), a step into the speed limit.
+// §10 tests 2 (energy) and 3 (free fall) run through the engine (test_elastic_engine.cpp, with
+// plant.servos_held).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -11,94 +15,6 @@ namespace wiresim {
 namespace {
 
 namespace ix = elastic_index;
-
-// §10 test 2: beta = 0, no control (lambda* = lambda(0), L* = L(0), feedforwards off), no loads,
-// L(0) = l(0) + 5 mm: the body falls, catches and bounces; total energy is constant over 1 s
-// through at least two slack and two taut phases per wire.
-TEST(ElasticEnergy, IsConservedThroughSlackAndTautPhases) {
-  ElasticParams p;
-  p.beta.setZero();
-  p.trolley_feedforward = false;
-  p.winch_feedforward = false;
-  test::RigStart rig = test::rig_start(p);
-  const auto w0 = wire_kinematics(rig.geometry, p, rig.y0);
-  ElasticState y0 = rig.y0;
-  for (int i = 0; i < 3; ++i) y0(ix::length + i) = w0[i].length + 5e-3;
-  ElasticInputs in;
-  in.command.head<3>() = y0.segment<3>(ix::trolley);
-  in.winch_held = true;
-  in.held_length = y0.segment<3>(ix::length);
-  test::PlantDriver d;
-  d.geometry = rig.geometry;
-  d.params = p;
-  d.inputs = [in](double) { return in; };
-  d.rtol = 1e-10;
-  d.atol.setConstant(1e-12);
-  const test::PlantRun run = d.run(y0, 1.0, 1e-3);
-  const double e0 = elastic_energy(d.geometry, d.body, p, y0);
-  const double bound = 1e-6 * d.body.mass * 9.81 * 5e-3;
-  double worst = 0.0;
-  for (const ElasticState& y : run.y)
-    worst = std::max(worst, std::abs(elastic_energy(d.geometry, d.body, p, y) - e0));
-  for (const auto& ev : run.events)
-    worst = std::max(worst, std::abs(elastic_energy(d.geometry, d.body, p, ev.y) - e0));
-  EXPECT_LE(worst, bound);
-  std::array<int, 3> slack{}, taut{};
-  for (const auto& ev : run.events) {
-    if (ev.kind == test::PlantEvent::slack) ++slack[ev.index];
-    if (ev.kind == test::PlantEvent::taut) ++taut[ev.index];
-  }
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_GE(slack[i], 2) << "wire " << i + 1;
-    EXPECT_GE(taut[i], 2) << "wire " << i + 1;
-  }
-  std::printf(
-      "energy drift %.3e J (bound %.3e J), slack events %d %d %d, taut %d %d %d, %ld steps\n",
-      worst, bound, slack[0], slack[1], slack[2], taut[0], taut[1], taut[2], run.steps);
-}
-
-// §10 test 3: a body released from rest with every wire slack falls on the exact parabola, and
-// the first slack -> taut instant is the closed form's (free_fall_taut_time).
-TEST(ElasticFreeFall, FollowsTheParabolaAndTurnsTautAtTheClosedFormInstant) {
-  ElasticParams p;
-  p.trolley_feedforward = false;
-  p.winch_feedforward = false;
-  test::RigStart rig = test::rig_start(p);
-  const auto w0 = wire_kinematics(rig.geometry, p, rig.y0);
-  ElasticState y0 = rig.y0;
-  const std::array<double, 3> slackness{0.05, 0.03, 0.08};
-  for (int i = 0; i < 3; ++i) y0(ix::length + i) = w0[i].length + slackness[i];
-  ElasticInputs in;
-  in.command.head<3>() = y0.segment<3>(ix::trolley);
-  in.winch_held = true;
-  in.held_length = y0.segment<3>(ix::length);
-  test::PlantDriver d;
-  d.geometry = rig.geometry;
-  d.params = p;
-  d.inputs = [in](double) { return in; };
-  d.atol.setConstant(1e-12);
-  const test::PlantRun run = d.run(y0, 0.2, 1e-3);
-  ASSERT_FALSE(run.events.empty());
-  const test::PlantEvent& first = run.events.front();
-  EXPECT_EQ(first.kind, test::PlantEvent::taut);
-  const Vec3 x0 = y0.segment<3>(ix::position);
-  double t_closed = 1e300;
-  int wire = -1;
-  for (int i = 0; i < 3; ++i) {
-    const Vec3 d0 = w0[i].trolley - x0 - w0[i].lever;
-    const double t = free_fall_taut_time(d0, y0(ix::length + i));
-    if (t < t_closed) t_closed = t, wire = i;
-  }
-  EXPECT_EQ(first.index, wire);
-  EXPECT_NEAR(first.t, t_closed, 1e-8);
-  for (std::size_t k = 0; k < run.t.size() && run.t[k] <= first.t; ++k) {
-    const double t = run.t[k];
-    const Vec3 parabola = x0 + 0.5 * t * t * kGravity;
-    EXPECT_LT((run.y[k].segment<3>(ix::position) - parabola).norm(), 1e-9) << t;
-    EXPECT_LT((run.y[k].segment<3>(ix::velocity) - t * kGravity).norm(), 1e-9) << t;
-    EXPECT_LT((run.y[k].segment<3>(ix::attitude) - y0.segment<3>(ix::attitude)).norm(), 1e-12);
-  }
-}
 
 // A wire that goes slack with e > 0 (the winch pays out faster than the rope can follow:
 // f = (EA/L)(e + beta (l_dot - L_dot)) falls through 0 with e > 0) and turns taut again through

@@ -64,6 +64,9 @@ class ElasticPlant {
     int wound_in = -1;              ///< the winch that reached kMinWireLength, -1 none
     double wound_in_tension = 0.0;  ///< its commanded tension t_i* then, N
     double wound_in_span = 0.0;     ///< its wire length l_i then (attachment to trolley), m
+    /// plant.servos_held: the servos' targets lambda_i(0), L_i(0), set at t = 0.
+    Vec3 held_trolley = Vec3::Zero();
+    Vec3 held_length = Vec3::Zero();
   };
   /// What a sampled controller holds: lambda*, t* (and the commands' flags).
   struct Input {
@@ -100,6 +103,13 @@ class ElasticPlant {
 
   ElasticInputs inputs(const PlantArgs<ElasticPlant>& a) const {
     ElasticInputs in;
+    if (held_) {  // plant.servos_held: lambda* = lambda(0), L* = L(0), no reference rates
+      in.command.head<3>() = a.modes->held_trolley;
+      in.winch_held = true;
+      in.held_length = a.modes->held_length;
+      in.load = *a.load;
+      return in;
+    }
     in.command = a.held ? a.input->command : command_vector(commands(a));
     in.trolley_rate_ff = p_.trolley_feedforward ? ff_.rate(a.t) : Vec3::Zero();
     in.load = *a.load;
@@ -206,6 +216,7 @@ class ElasticPlant {
  private:
   const Scenario* s_;
   ElasticParams p_;
+  bool held_ = false;  ///< plant.servos_held: the controller's commands reach no actuator
   TrolleyFeedforward ff_;
   mutable std::vector<double> scratch_, scratch_f0_, scratch_f1_;  // Jacobian only, not the RHS
 };

@@ -141,6 +141,15 @@ enum class PlantKind { ideal, elastic };
 struct PlantSpec {
   PlantKind kind = PlantKind::ideal;
   ElasticParams elastic;  ///< used by the elastic plant (defaults of §10)
+  /// Elastic plant, "no control" (MODEL.md §10 test 2; docs/model.md, "Servos held"): the
+  /// trolley and winch servos hold the plant's initial state, lambda_i* = lambda_i(0),
+  /// L_i* = L_i(0), with no reference rates (lambda_dot^ff = L_dot^ref = 0). The controller
+  /// still runs, but its commands reach no actuator.
+  bool servos_held = false;
+  /// Elastic plant: L_i(0) = l_i(0) + initial_slack_i (m; negative: a stretched wire) instead of
+  /// the length L_i*(0) of the controller's first tension command. Set by plant.initial_slack.
+  bool initial_slack_set = false;
+  Vec3 initial_slack = Vec3::Zero();
 };
 
 struct Scenario {
