@@ -159,9 +159,7 @@ void ArkodeIntegrator::initialise(double t0) {
     if (m.opt.atol_vector.empty()) {
       check(ERKStepSStolerances(m.mem, m.opt.rtol, m.opt.atol), "ERKStepSStolerances");
     } else {
-      m.atol = N_VNew_Serial(m.sys.size, m.ctx);
-      if (!m.atol) throw std::runtime_error("N_VNew_Serial failed");
-      for (int i = 0; i < m.sys.size; ++i) N_VGetArrayPointer(m.atol)[i] = m.opt.atol_vector[i];
+      m.atol = sundials_callbacks::absolute_tolerances(m.opt.atol_vector, m.ctx);
       check(ERKStepSVtolerances(m.mem, m.opt.rtol, m.atol), "ERKStepSVtolerances");
     }
     if (m.opt.max_step > 0) check(ERKStepSetMaxStep(m.mem, m.opt.max_step), "ERKStepSetMaxStep");
@@ -179,9 +177,7 @@ void ArkodeIntegrator::initialise(double t0) {
     if (m.opt.atol_vector.empty()) {
       check(ARKStepSStolerances(m.mem, m.opt.rtol, m.opt.atol), "ARKStepSStolerances");
     } else {
-      m.atol = N_VNew_Serial(m.sys.size, m.ctx);
-      if (!m.atol) throw std::runtime_error("N_VNew_Serial failed");
-      for (int i = 0; i < m.sys.size; ++i) N_VGetArrayPointer(m.atol)[i] = m.opt.atol_vector[i];
+      m.atol = sundials_callbacks::absolute_tolerances(m.opt.atol_vector, m.ctx);
       check(ARKStepSVtolerances(m.mem, m.opt.rtol, m.atol), "ARKStepSVtolerances");
     }
     m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);

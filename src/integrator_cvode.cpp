@@ -144,8 +144,8 @@ struct CvodeIntegrator::Impl {
   int ns = 0;
   void* mem = nullptr;
   std::string failure_flag_name;  // owns the name a failed step's StepResult points at
-  std::string message;    // CVODE's own words for its last error
-  SolverStatistics done;  // counters of the finished segments
+  std::string message;            // CVODE's own words for its last error
+  SolverStatistics done;          // counters of the finished segments
   int sens_method() const { return opt.sens_staggered ? CV_STAGGERED : CV_SIMULTANEOUS; }
 
   ~Impl() {
@@ -230,9 +230,7 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.atol_vector.empty()) {
     check(CVodeSStolerances(m.mem, m.opt.rtol, m.opt.atol), "CVodeSStolerances");
   } else {
-    m.atol = N_VNew_Serial(m.sys.size, m.ctx);
-    if (!m.atol) throw std::runtime_error("N_VNew_Serial failed");
-    for (int i = 0; i < m.sys.size; ++i) N_VGetArrayPointer(m.atol)[i] = m.opt.atol_vector[i];
+    m.atol = sundials_callbacks::absolute_tolerances(m.opt.atol_vector, m.ctx);
     check(CVodeSVtolerances(m.mem, m.opt.rtol, m.atol), "CVodeSVtolerances");
   }
   m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);

@@ -1,13 +1,17 @@
 // The SUNDIALS callbacks shared by the integrator layer's implementations (CVODES in
 // integrator_cvode.cpp, ARKODE in integrator_arkode.cpp): each forwards to the OdeSystem
-// (integrator.hpp) passed as user data. Internal to src/ (not a public header).
+// (integrator.hpp) passed as user data; and the setup they share (the per-state absolute
+// tolerances). Internal to src/ (not a public header).
 #pragma once
 
 #include <nvector/nvector_serial.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "wiresim/integrator.hpp"
 
@@ -45,6 +49,16 @@ inline int jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void*
   const auto* sys = static_cast<const OdeSystem*>(user);
   return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
                        sys->user);
+}
+
+/// The per-state absolute tolerances (IntegratorOptions::atol_vector, one entry per state) as
+/// a new serial N_Vector for CVodeSVtolerances / ERKStepSVtolerances / ARKStepSVtolerances; the
+/// caller owns it (N_VDestroy) and keeps it alive as long as the integrator.
+inline N_Vector absolute_tolerances(const std::vector<double>& atol, SUNContext ctx) {
+  N_Vector v = N_VNew_Serial(static_cast<sunindextype>(atol.size()), ctx);
+  if (!v) throw std::runtime_error("N_VNew_Serial failed");
+  std::copy(atol.begin(), atol.end(), N_VGetArrayPointer(v));
+  return v;
 }
 
 }  // namespace wiresim::sundials_callbacks
