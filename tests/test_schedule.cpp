@@ -1,6 +1,10 @@
 // The order a distributed executor hands out runs in: most expensive first, ties in run order.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <sstream>
+#include <string>
+
 #include "wiresim/schedule.hpp"
 #include "wiresim/study.hpp"
 
@@ -8,16 +12,14 @@ namespace wiresim {
 namespace {
 
 TEST(Schedule, SampledAndLongRunsComeFirstAndTiesKeepRunOrder) {
-  const Study study = load_study_text(R"(
-[study]
-name = "order"
-[reference]
-start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
-goal = [1.0, 1.5, 1.0, 0.02, 0.05, 0.1]
-duration = 1.0
-[solver]
-horizon = 1.0
-[[sweep]]
+  // The distributed-execution tests' study (tests/data/six_runs.toml) with its own sweep: two
+  // costs (sampled, horizons 1, 2, 4 s) and ties.
+  std::ifstream file(WIRESIM_SOURCE_DIR "/tests/data/six_runs.toml");
+  std::stringstream text;
+  text << file.rdbuf();
+  const std::string head = text.str().substr(0, text.str().find("[[sweep]]"));
+  ASSERT_NE(head.find("horizon = 1.0"), std::string::npos);
+  const Study study = load_study_text(head + R"([[sweep]]
 keys = ["controller.kind", "controller.sgn", "solver.horizon"]
 values = [["adaptive", "filippov", 1.0], ["robust", "sampled", 1.0], ["robust", "filippov", 4.0],
           ["adaptive", "filippov", 1.0], ["robust", "sampled", 2.0], ["robust", "boundary_layer", 4.0]]

@@ -13,23 +13,6 @@ namespace fs = std::filesystem;
 namespace wiresim {
 namespace {
 
-const char* kStudy = R"(
-[study]
-name = "shards"
-[reference]
-start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
-goal = [1.0, 1.5, 1.0, 0.02, 0.05, 0.1]
-duration = 1.0
-[solver]
-horizon = 1.0
-[[sweep]]
-key = "loads.body_weight"
-values = [600.0, 800.0, 1000.0]
-[[sweep]]
-key = "controller.kind"
-values = ["adaptive", "robust"]
-)";
-
 TEST(Shards, GatheredShardsAssembleTheSameRunsAsOneMachine) {
   const fs::path dir =
       fs::path(::testing::TempDir()) / ("wiresim_shards_" + std::to_string(getpid()));
@@ -37,7 +20,8 @@ TEST(Shards, GatheredShardsAssembleTheSameRunsAsOneMachine) {
   fs::create_directories(dir / "a");
   fs::create_directories(dir / "b");
   fs::create_directories(dir / "whole");
-  const Study study = load_study_text(kStudy, (dir / "shards.toml").string());
+  // the distributed-execution tests' one study (also scripts/slurm/test_local_slurm.sh's)
+  const Study study = load_study(WIRESIM_SOURCE_DIR "/tests/data/six_runs.toml");
   ASSERT_EQ(study.runs.size(), 6u);
 
   BatchOptions whole;

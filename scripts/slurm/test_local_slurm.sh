@@ -6,7 +6,7 @@
 #
 #   scripts/slurm/test_local_slurm.sh [WIRESIM_BINARY]
 #
-# 1. wiresim_array.sbatch: a 6-run study as a job array of 2 shards plus the assembling job;
+# 1. wiresim_array.sbatch: tests/data/six_runs.toml as a job array of 2 shards plus the assembling job;
 #    the assembled file must equal the single-process file (scripts/compare_results.py).
 # 2. wiresim_mpi.sbatch: the same study as one 2-task MPI job (srun --mpi=pmix, then mpirun
 #    inside the allocation), when the binary was built with -DWIRESIM_MPI=ON; same comparison.
@@ -109,22 +109,8 @@ done
 echo "one-node Slurm up: $(sinfo -h -o '%P %D %T %N') (ports $port, $((port + 1)))"
 
 # --- the study and its single-process reference -------------------------------------------------
-cat >"$tmp/work/study.toml" <<'EOF'
-[study]
-name = "slurm"
-[reference]
-start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
-goal = [1.0, 1.5, 1.0, 0.02, 0.05, 0.1]
-duration = 1.0
-[solver]
-horizon = 1.0
-[[sweep]]
-key = "loads.body_weight"
-values = [600.0, 800.0, 1000.0]
-[[sweep]]
-key = "controller.kind"
-values = ["adaptive", "robust"]
-EOF
+# the distributed-execution tests' one study (also tests/test_shard.cpp's)
+cp "$root/tests/data/six_runs.toml" "$tmp/work/study.toml" || fail "no tests/data/six_runs.toml"
 cd "$tmp/work" || exit 1
 "$wiresim" run study.toml -o ref.h5 -q -j 1 || fail "the single-process reference run failed"
 
