@@ -250,14 +250,11 @@ RunResult execute_run(const RunSpec& spec) {
     r = simulate(spec.scenario, ro);
   } catch (const std::exception& e) {
     r = RunResult{};
-    r.summary.id = spec.id;
-    r.summary.status = RunStatus::invalid;
-    r.summary.message = e.what();
+    // an invalid run: its figures are NaN, none was measured (docs/results-format.md)
+    r.summary = invalid_run_summary(spec.id, e.what());
   } catch (...) {  // nothing may leave an executor's thread
     r = RunResult{};
-    r.summary.id = spec.id;
-    r.summary.status = RunStatus::invalid;
-    r.summary.message = "unknown exception";
+    r.summary = invalid_run_summary(spec.id, "unknown exception");
   }
   return r;
 }

@@ -339,9 +339,11 @@ void ElasticPlant::observe(const PlantArgs<ElasticPlant>& a, Observation, Report
 void ElasticPlant::finish(const Report& r, RunSummary& sum) const {
   RigSummary& g = sum.rig;
   g.present = true;
+  // never observed (the run ended before its start was evaluated): NaN, not +-1e300
+  const double none = std::numeric_limits<double>::quiet_NaN();
   for (int i = 0; i < 3; ++i) {
-    g.min_tension[i] = r.min_tension(i);
-    g.max_tension[i] = r.max_tension(i);
+    g.min_tension[i] = r.started ? r.min_tension(i) : none;
+    g.max_tension[i] = r.started ? r.max_tension(i) : none;
     g.slack_time[i] = r.slack_time(i);
     g.slack_events[i] = r.slack_events[i];
     g.stop_time[i] = r.stop_time(i);

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string_view>
 
 #include "wiresim/regressor.hpp"
@@ -30,6 +31,11 @@ void MetricAccumulator::add(TrackingMetrics& m, double t, double tf, double pos,
 }
 
 void MetricAccumulator::finish(TrackingMetrics& m) const {
+  if (n_ == 0) {  // no grid point was evaluated: nothing was measured (NaN, not 0)
+    const double none = std::numeric_limits<double>::quiet_NaN();
+    m = TrackingMetrics{none, none, none, none, none, none, none, none, none, none};
+    return;
+  }
   if (n_ > 0) {
     m.rms_position = std::sqrt(sum_pos_ / n_);
     m.rms_attitude = std::sqrt(sum_att_ / n_);

@@ -2,6 +2,8 @@
 // (docs/results-format.md): the simulation layer's, beside results.hpp.
 #include "wiresim/results.hpp"
 
+#include <limits>
+
 namespace wiresim {
 
 const char* to_string(EventKind kind) {
@@ -54,6 +56,28 @@ const char* to_string(RunStatus status) {
       return "non_finite";
   }
   return "unknown";
+}
+
+RunSummary invalid_run_summary(const std::string& id, const std::string& message) {
+  constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
+  RunSummary r;
+  r.id = id;
+  r.status = RunStatus::invalid;
+  r.message = message;
+  TrackingMetrics& m = r.metrics;
+  for (double* v : {&m.rms_position_manoeuvre, &m.max_position_manoeuvre, &m.rms_position,
+                    &m.max_position, &m.final_position, &m.rms_attitude_manoeuvre,
+                    &m.max_attitude_manoeuvre, &m.rms_attitude, &m.max_attitude, &m.final_attitude})
+    *v = kNone;
+  Assumptions& a = r.assumptions;
+  a.worst_bound_ratio = kNone;
+  a.min_tension = kNone;
+  a.min_tension_time = kNone;
+  a.trolley_min.setConstant(kNone);
+  a.trolley_max.setConstant(kNone);
+  a.max_tension.setConstant(kNone);
+  a.worst_condition = kNone;
+  return r;
 }
 
 }  // namespace wiresim

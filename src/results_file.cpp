@@ -983,13 +983,11 @@ constexpr const char* kColumnsDoc =
     "sliding_time_total: s, sliding time summed over the six components.\n"
     "solver_*: solver counters summed over every restart; solver_last_step in s.\n"
     "wall_time: s.\n"
-    "trolley_min_1..3, trolley_max_1..3: m, least and greatest position of trolley 1-3 "
-    "(+-1e300: never recorded).\n"
+    "trolley_min_1..3, trolley_max_1..3: m, least and greatest position of trolley 1-3.\n"
     "limits_ok: uint8 0/1, the run broke no physical limit of its plant; limits: the verdict "
     "text.\n"
     "max_tension_1..3: N, greatest tension of wire 1-3 (the tension series: signed commanded "
-    "tension on the ideal plant, actual rope tension on the elastic plant; -1e300: never "
-    "recorded).\n"
+    "tension on the ideal plant, actual rope tension on the elastic plant).\n"
     "rig_* (elastic plant; NaN on the ideal plant, which has none of these): "
     "rig_min_tension_1..3, rig_max_tension_1..3: N, range of wire 1-3's actual tension; "
     "rig_slack_time_1..3: s slack; rig_slack_events_1..3: taut-to-slack transitions (count); "
@@ -997,7 +995,9 @@ constexpr const char* kColumnsDoc =
     "rig_clipped_time_1..3: s; rig_stop_time_1..3: s trolley 1-3 spent at a rail end; "
     "rig_stop_arrivals_1..3: its arrivals there (count); rig_unrealisable_intervals_1..3: "
     "intervals with wire 1-3's command unrealisable (T_i along its rail or lambda_i* beyond the "
-    "travel; count). Counts are float64.";
+    "travel; count). Counts are float64.\n"
+    "A figure never measured is NaN: every figure of an invalid run (it never started), and "
+    "those a failed run ended before measuring.";
 
 /// The elastic plant's per-wire and per-trolley figures (RigSummary) as /summary columns
 /// NAME_1..3, in the order of the run attributes.

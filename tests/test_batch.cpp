@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -605,6 +606,67 @@ TEST(Batch, AnotherExecutorGivesTheSameFileAndProgressCountsEveryRunOnce) {
     EXPECT_GE(reports[i].runs_per_second, 0.0);
   }
   EXPECT_DOUBLE_EQ(reports.back().seconds_left, 0.0);
+}
+
+// One float64 column of /summary (integers converted), by name.
+std::vector<double> summary_column(const fs::path& file, const char* name) {
+  std::vector<double> out;
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (f < 0) return out;
+  const hid_t d = H5Dopen2(f, "summary", H5P_DEFAULT);
+  const hid_t mem = H5Tcreate(H5T_COMPOUND, sizeof(double));
+  H5Tinsert(mem, name, 0, H5T_NATIVE_DOUBLE);
+  const hid_t sp = H5Dget_space(d);
+  out.resize(static_cast<std::size_t>(H5Sget_simple_extent_npoints(sp)));
+  if (H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0) out.clear();
+  H5Sclose(sp);
+  H5Tclose(mem);
+  H5Dclose(d);
+  H5Fclose(f);
+  return out;
+}
+
+// docs/results-format.md: an invalid run (here the engine refuses an exact sgn on the elastic
+// plant) has every figure NaN, in its summary, its run attributes and /summary, never the
+// accumulators' starting values (min_tension 1e300, trolleys +-1e300, max_tension -1e300,
+// metrics 0); the run beside it keeps its figures.
+TEST(Batch, InvalidRunsFiguresAreNaN) {
+  const fs::path dir = fresh_dir("invalid");
+  const fs::path study_path = write_study(
+      dir, "invalid", "[[sweep]]\nkey = \"plant.kind\"\nvalues = [\"ideal\", \"elastic\"]\n",
+      "\n[controller]\nkind = \"robust\"\nsgn = \"filippov\"\n");
+  const wiresim::Study study = wiresim::load_study(study_path.string());
+  wiresim::BatchOptions o;
+  o.output = (dir / "invalid.h5").string();
+  const wiresim::BatchReport rep = wiresim::run_study(study, o);
+  ASSERT_EQ(rep.summaries.size(), 2u);
+  ASSERT_EQ(rep.summaries[0].status, wiresim::RunStatus::ok) << rep.summaries[0].message;
+  ASSERT_EQ(rep.summaries[1].status, wiresim::RunStatus::invalid);
+  EXPECT_NE(rep.summaries[1].message.find("relative degree"), std::string::npos);
+  const wiresim::StudyFileContents back = wiresim::read_study_file(o.output);
+  ASSERT_EQ(back.runs.size(), 2u);
+  for (const wiresim::RunSummary* r : {&rep.summaries[1], &back.runs[1]}) {
+    const wiresim::Assumptions& a = r->assumptions;
+    EXPECT_TRUE(std::isnan(a.min_tension)) << a.min_tension;
+    EXPECT_TRUE(std::isnan(a.min_tension_time));
+    EXPECT_TRUE(std::isnan(a.worst_condition));
+    EXPECT_TRUE(std::isnan(a.worst_bound_ratio));
+    EXPECT_TRUE(std::isnan(r->metrics.max_position));
+    EXPECT_TRUE(std::isnan(r->metrics.rms_attitude_manoeuvre));
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_TRUE(std::isnan(a.trolley_min(i)));
+      EXPECT_TRUE(std::isnan(a.trolley_max(i)));
+      EXPECT_TRUE(std::isnan(a.max_tension(i)));
+    }
+  }
+  for (const char* column :
+       {"min_tension", "min_tension_time", "worst_condition", "worst_bound_ratio", "max_position",
+        "final_attitude", "trolley_min_1", "trolley_max_3", "max_tension_2"}) {
+    const std::vector<double> v = summary_column(o.output, column);
+    ASSERT_EQ(v.size(), 2u) << column;
+    EXPECT_TRUE(std::isfinite(v[0])) << column << " = " << v[0];
+    EXPECT_TRUE(std::isnan(v[1])) << column << " = " << v[1];
+  }
 }
 
 TEST(Batch, PlanningOnResumeListsOnlyTheRunsWithoutARunFile) {

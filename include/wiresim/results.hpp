@@ -90,7 +90,8 @@ struct Assumptions {
   Vec3 trolley_max = Vec3::Constant(-1e300);
   /// N, greatest tension of each wire over the run: the same quantity and instants as
   /// min_tension (output samples and restarts); the signed commanded tension on the ideal plant,
-  /// the actual rope tension on the elastic plant. -1e300 if never recorded.
+  /// the actual rope tension on the elastic plant. -1e300 while none was recorded (NaN in the
+  /// finished summary).
   Vec3 max_tension = Vec3::Constant(-1e300);
   bool pitch_ok = true;            ///< |pitch| below the guard throughout
   double worst_condition = 0.0;    ///< max 1-norm condition estimate of B (LU rcond)
@@ -143,6 +144,13 @@ struct RunSummary {
   std::vector<Event> events;  ///< at most RunOptions::max_recorded_events
   RigSummary rig;             ///< the elastic plant's figures (present only there)
 };
+
+/// The summary of a run that produced no figures: status `invalid` (the scenario could not
+/// start, a Monte Carlo draw the loader refused, an executor's exception) with its reason, and
+/// every figure NaN instead of the accumulators' starting values (min_tension 1e300, the
+/// trolley extents +-1e300, max_tension -1e300, metrics 0): none was measured
+/// (docs/results-format.md). Flags keep their defaults, counters are 0, t_end is 0.
+RunSummary invalid_run_summary(const std::string& id, const std::string& message);
 
 struct RunResult {
   RunSummary summary;

@@ -745,12 +745,18 @@ class Simulator {
     Assumptions& as = sum_.assumptions;
     as.projection_active = as.projection_clips > 0;
     // No tension sample (the run ended before its first grid point could be evaluated): say
-    // so with NaN rather than claim 0 N (issue 10, defect 5); likewise the trolley extents.
+    // so with NaN rather than claim 0 N (issue 10, defect 5); likewise the trolley extents, the
+    // greatest tensions and cond(B) (docs/results-format.md: a figure never measured is NaN).
     constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
-    if (as.min_tension > 1e299) as.min_tension = kNone;
+    if (as.min_tension > 1e299) {
+      as.min_tension = kNone;
+      as.min_tension_time = kNone;
+      as.worst_condition = kNone;
+    }
     for (int i = 0; i < 3; ++i) {
       if (as.trolley_min(i) > 1e299) as.trolley_min(i) = kNone;
       if (as.trolley_max(i) < -1e299) as.trolley_max(i) = kNone;
+      if (as.max_tension(i) < -1e299) as.max_tension(i) = kNone;
     }
     // A run that reached its end "ok" with a metric that is NaN or infinite has not shown
     // anything: it fails with the quantity named (the grid checks above catch the usual
