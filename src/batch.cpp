@@ -229,6 +229,14 @@ BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
         plan.summaries[i] = read_run_summary(f);
         plan.done[i] = 1;
         ++plan.reused;
+      } catch (const RunFormatError& e) {
+        // An older (or newer) build's work directory: its runs cannot join this build's in
+        // one study file, and re-running them all would silently discard them (docs/batch.md).
+        throw std::runtime_error(plan.work_dir + " was written in results format '" + e.found() +
+                                 "' (" + fs::path(f).filename().string() +
+                                 "); this build writes '" + run_file_format() +
+                                 "' and cannot resume it: finish it with the build that wrote "
+                                 "it, or remove it to start again");
       } catch (const std::exception&) {
         fs::remove(f);  // unreadable: run it again
       }

@@ -1363,11 +1363,17 @@ StudyFileContents read_study_file(const std::string& path) {
   return out;
 }
 
+const char* run_file_format() { return kRunFormat; }
+
 RunSummary read_run_summary(const std::string& path) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   ErrorPrintingOff quiet;
   const Io io(path);
   Handle file = open_file(io);
+  // A run file of another format (an older build's work directory) is not this build's run:
+  // resuming would mix formats in one study file.
+  const std::string format = read_string(io, file, "format");
+  if (format != kRunFormat) throw RunFormatError(path, format);
   return read_run_record(io, file, true).summary;
 }
 

@@ -26,6 +26,7 @@
 #include <thread>
 #include <vector>
 
+#include "cli_run.hpp"
 #include "wiresim/batch.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
@@ -667,6 +668,69 @@ TEST(Batch, InvalidRunsFiguresAreNaN) {
     EXPECT_TRUE(std::isfinite(v[0])) << column << " = " << v[0];
     EXPECT_TRUE(std::isnan(v[1])) << column << " = " << v[1];
   }
+}
+
+// Rewrites a file's root attribute `format` (a variable-length string, as the writer makes it).
+void set_format_attribute(const fs::path& file, const std::string& format) {
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0) << file;
+  ASSERT_GE(H5Adelete(f, "format"), 0);
+  const hid_t type = H5Tcopy(H5T_C_S1);
+  H5Tset_size(type, H5T_VARIABLE);
+  H5Tset_cset(type, H5T_CSET_UTF8);
+  const hid_t space = H5Screate(H5S_SCALAR);
+  const hid_t a = H5Acreate2(f, "format", type, space, H5P_DEFAULT, H5P_DEFAULT);
+  const char* text = format.c_str();
+  EXPECT_GE(H5Awrite(a, type, &text), 0);
+  H5Aclose(a);
+  H5Sclose(space);
+  H5Tclose(type);
+  H5Fclose(f);
+}
+
+// docs/batch.md: a work directory whose run files are of another results format (an older
+// build's) is refused on --resume with the directory, its format and this build's named; its
+// run files are kept (not silently re-run). The same directory with this build's format
+// resumes.
+TEST(Batch, ResumeRefusesAWorkDirectoryOfAnotherResultsFormat) {
+  const fs::path dir = fresh_dir("format");
+  const fs::path study_path = write_study(dir, "format", kControllers);
+  const wiresim::Study study = wiresim::load_study(study_path.string());
+  wiresim::BatchOptions o;
+  o.output = (dir / "format.h5").string();
+  struct FirstTwo final : wiresim::Executor {
+    void execute(const wiresim::Study& s, const std::vector<int>& runs,
+                 wiresim::RunSink& sink) override {
+      for (std::size_t k = 0; k < 2 && k < runs.size(); ++k)
+        sink.accept(runs[k], wiresim::execute_run(s.runs[runs[k]]));
+    }
+  } first_two;
+  ASSERT_TRUE(wiresim::run_study(study, o, first_two).interrupted);
+  const fs::path work = dir / "format.h5.d";
+  const fs::path run1 = work / "run-00001.h5";
+  ASSERT_TRUE(fs::exists(run1));
+  EXPECT_EQ(std::string(wiresim::run_file_format()), "wiresim-run-3");
+  set_format_attribute(run1, "wiresim-run-2");
+  o.resume = true;
+  try {
+    wiresim::plan_study(study, o);
+    ADD_FAILURE() << "a work directory of results format wiresim-run-2 must be refused";
+  } catch (const std::runtime_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(work.string()), std::string::npos) << m;
+    EXPECT_NE(m.find("'wiresim-run-2'"), std::string::npos) << m;
+    EXPECT_NE(m.find("'wiresim-run-3'"), std::string::npos) << m;
+    EXPECT_NE(m.find("run-00001.h5"), std::string::npos) << m;
+  }
+  EXPECT_TRUE(fs::exists(run1));  // kept, not removed as unreadable
+  // and through the CLI: exit 2 with the same message
+  const wiresim::testing::CliResult cli =
+      wiresim::testing::run_cli({"run", study_path.string(), "-o", o.output, "--resume", "-q"});
+  EXPECT_EQ(cli.code, 2) << cli.out << cli.err;
+  EXPECT_NE(cli.err.find("results format 'wiresim-run-2'"), std::string::npos) << cli.err;
+  // this build's format again: the resume reuses both runs
+  set_format_attribute(run1, "wiresim-run-3");
+  EXPECT_EQ(wiresim::plan_study(study, o).reused, 2);
 }
 
 TEST(Batch, PlanningOnResumeListsOnlyTheRunsWithoutARunFile) {

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -35,7 +36,26 @@ Provenance make_provenance(const Study& study, const std::string& command_line);
 void write_run_file(const std::string& path, const RunSpec& spec, const RunResult& result,
                     const Provenance& provenance);
 
+/// The results format of the run files this build writes (the root attribute `format`).
+const char* run_file_format();
+
+/// A run file written in another results format than run_file_format() (by another build):
+/// its runs cannot be mixed with this build's in one study file (docs/batch.md).
+class RunFormatError : public std::runtime_error {
+ public:
+  RunFormatError(const std::string& file, std::string found)
+      : std::runtime_error("run file '" + file + "' is in results format '" + found +
+                           "', this build writes '" + run_file_format() + "'"),
+        found_(std::move(found)) {}
+  const std::string& found() const { return found_; }
+
+ private:
+  std::string found_;
+};
+
 /// Reads back the summary of a run file (for resume and for assembling the summary table).
+/// Throws RunFormatError for a run file of another results format, std::runtime_error for one
+/// that cannot be read.
 RunSummary read_run_summary(const std::string& path);
 
 /// What `wiresim inspect` shows of a study file: its provenance and every run's summary (in
