@@ -36,6 +36,7 @@
 #include "wiresim/enum_names.hpp"
 #include "wiresim/fields.hpp"
 #include "wiresim/loads.hpp"
+#include "wiresim/tuner.hpp"
 
 namespace wiresim {
 
@@ -627,6 +628,7 @@ struct Field {
   std::string record_name;   ///< "" : not recorded
   bool gain = false;         ///< a controller gain the tuner may vary
   std::string_view type;     ///< type text for `wiresim keys` when the shape does not say it
+  std::string default_text;  ///< the default as `wiresim keys` shows it, for a key without value
 
   Field&& in(std::string_view u) && {
     unit = u;
@@ -653,6 +655,10 @@ struct Field {
   }
   Field&& admits(std::string r) && {
     range = std::move(r);
+    return std::move(*this);
+  }
+  Field&& defaults(std::string d) && {
+    default_text = std::move(d);
     return std::move(*this);
   }
 };
@@ -2741,6 +2747,7 @@ FieldInfo info_of(const Field& f, const Scenario& defaults) {
         std::all_of(r.reals.begin(), r.reals.end(), [&](double x) { return x == r.reals[0]; });
     i.default_value = scalar_form && uniform ? float_text(r.reals[0]) : toml_text(r);
   }
+  if (!f.value) i.default_value = f.default_text;
   i.sweepable = is_sweepable(f);
   i.required = f.need != Need::optional;
   i.gain = f.gain;
@@ -2754,7 +2761,157 @@ const Field& field_or_throw(std::string_view key) {
   return *f;
 }
 
+// The tuning file's keys (`wiresim tune`, docs/tuning.md), declared with the study keys' Field
+// builder: the tuner (src/tuner.cpp, load_tune_text) reads them and refuses any other key with
+// file, key and line (tune_table_keys); `wiresim keys tune` lists them. Defaults are TuneSpec's
+// and TuneObjective's (tuner.hpp). A tuning file is no study: none of them can be swept.
+const std::vector<Field>& tune_schema() {
+  static const std::vector<Field> fields = [] {
+    const TuneSpec d;
+    const TuneObjective o;
+    auto key = [](std::string_view k, Shape sh, Need n = Need::optional) {
+      return Field{k, sh, nullptr, n, false};
+    };
+    std::vector<Field> f;
+    f.push_back(key("tune", Shape::table, Need::always).says("the tuning file's one table"));
+    f.push_back(key("tune.name", Shape::text, Need::required)
+                    .admits("not empty")
+                    .says("the tuning's name (default outputs NAME_gains.toml, NAME_tune.h5)"));
+    f.push_back(key("tune.description", Shape::text).says("free text"));
+    f.push_back(key("tune.study", Shape::text, Need::required)
+                    .admits("a study file (relative to the tuning file)")
+                    .says("the training study: one residual block per run"));
+    f.push_back(key("tune.validation", Shape::text, Need::required)
+                    .admits("a study file (relative to the tuning file)")
+                    .says("held-out scenarios, evaluated before and after only"));
+    f.push_back(key("tune.rtol", Shape::real)
+                    .admits("in (0, 1e-2]")
+                    .defaults(float_text(d.rtol))
+                    .says("integrator rtol while tuning (atol = rtol * 1e-3)"));
+    f.push_back(key("tune.relative_step", Shape::real)
+                    .admits("in (0, 1)")
+                    .defaults(float_text(d.relative_step))
+                    .says("Ceres' central-difference relative step"));
+    f.push_back(key("tune.check_step", Shape::real)
+                    .admits("in (0, 1)")
+                    .defaults(float_text(d.check_step))
+                    .says("the second step of the gradient comparison"));
+    f.push_back(key("tune.max_iterations", Shape::integer)
+                    .admits("integer in [0, 10000]")
+                    .defaults(std::to_string(d.max_iterations))
+                    .says("Ceres iterations"));
+    f.push_back(key("tune.function_tolerance", Shape::real)
+                    .admits("> 0")
+                    .defaults(float_text(d.function_tolerance))
+                    .says("Ceres: stop when |dF| / F < this"));
+    f.push_back(key("tune.gradient_tolerance", Shape::real)
+                    .admits("> 0")
+                    .defaults(float_text(d.gradient_tolerance))
+                    .says("Ceres: stop when max |projected gradient| < this"));
+    f.push_back(key("tune.parameter_tolerance", Shape::real)
+                    .admits("> 0")
+                    .defaults(float_text(d.parameter_tolerance))
+                    .says("Ceres: stop when |dx| < this (|x| + this)"));
+    f.push_back(
+        key("tune.gradient", Shape::text)
+            .admits("one of: central, sensitivities")
+            .defaults(d.gradient == TuneGradient::central ? "\"central\"" : "\"sensitivities\"")
+            .says("central differences, or exact (CVODES forward sensitivities)"));
+    f.push_back(key("tune.sensitivity_error_control", Shape::flag)
+                    .admits("true or false")
+                    .defaults(d.sensitivity_error_control ? "true" : "false")
+                    .says("the sensitivities in CVODES' local error test"));
+    f.push_back(key("tune.output", Shape::text)
+                    .defaults("\"NAME_gains.toml\"")
+                    .says("TOML fragment with the tuned gains (relative to the tuning file)"));
+    f.push_back(key("tune.results", Shape::text)
+                    .defaults("\"results/NAME_tune.h5\"")
+                    .says("HDF5 report (relative to the tuning file)"));
+    f.push_back(key("tune.objective", Shape::table).says("what the residuals measure"));
+    f.push_back(key("tune.objective.kind", Shape::text)
+                    .admits("one of: tracking, trajectory")
+                    .defaults(o.kind == ObjectiveKind::tracking ? "\"tracking\"" : "\"trajectory\"")
+                    .says("errors against q_d, or against a stored reference trajectory"));
+    f.push_back(key("tune.objective.position_weight", Shape::real)
+                    .in("1/m")
+                    .admits(">= 0")
+                    .defaults(float_text(o.position_weight))
+                    .says("w_x"));
+    f.push_back(key("tune.objective.attitude_weight", Shape::real)
+                    .in("1/rad")
+                    .admits(">= 0")
+                    .defaults(float_text(o.attitude_weight))
+                    .says("w_theta"));
+    f.push_back(key("tune.objective.sample_interval", Shape::real)
+                    .in("s")
+                    .admits("> 0, a multiple of every run's output.interval")
+                    .defaults(float_text(o.sample_interval))
+                    .says("the residuals' time grid"));
+    f.push_back(key("tune.objective.tension_max", Shape::real)
+                    .in("N")
+                    .admits("> tension_min (inf: none)")
+                    .defaults(float_text(o.tension_max))
+                    .says("tension above this is penalised"));
+    f.push_back(key("tune.objective.tension_min", Shape::real)
+                    .in("N")
+                    .admits("< tension_max (-inf: none)")
+                    .defaults(float_text(o.tension_min))
+                    .says("tension below this is penalised"));
+    f.push_back(key("tune.objective.tension_weight", Shape::real)
+                    .in("1/N")
+                    .admits(">= 0")
+                    .defaults(float_text(o.tension_weight))
+                    .says("w_t, on the tension bounds' excess"));
+    f.push_back(key("tune.objective.effort_weight", Shape::real)
+                    .in("1/N")
+                    .admits(">= 0")
+                    .defaults(float_text(o.effort_weight))
+                    .says("w_u, on the norm of the three wire tensions"));
+    f.push_back(key("tune.objective.failure_penalty", Shape::real)
+                    .admits("> 0")
+                    .defaults(float_text(o.failure_penalty))
+                    .says("a failed run's residual norm"));
+    f.push_back(key("tune.variable", Shape::tables, Need::required)
+                    .says("the decision variables, one [[tune.variable]] each"));
+    f.push_back(key("tune.variable.key", Shape::text, Need::required)
+                    .admits("a tunable gain (wiresim keys: the controller's gains)")
+                    .says("the gain tuned"));
+    f.push_back(key("tune.variable.lower", Shape::real, Need::required)
+                    .admits("finite; > 0 with log")
+                    .says("lower bound of the gain"));
+    f.push_back(key("tune.variable.upper", Shape::real, Need::required)
+                    .admits("finite, > lower")
+                    .says("upper bound of the gain"));
+    f.push_back(key("tune.variable.log", Shape::flag)
+                    .admits("true or false")
+                    .defaults("false")
+                    .says("optimise log(gain)"));
+    f.push_back(key("tune.variable.start", Shape::real)
+                    .admits("in [lower, upper]")
+                    .says("the starting gain (default: the training study's value)"));
+    f.push_back(key("tune.variable.reference", Shape::real)
+                    .says("the gain of the reference trajectory (objective kind trajectory)"));
+    return f;
+  }();
+  return fields;
+}
+
 }  // namespace
+
+std::vector<FieldInfo> tune_fields(std::string_view prefix) {
+  const Scenario defaults = paper_scenario();
+  std::vector<FieldInfo> out;
+  for (const Field& f : tune_schema())
+    if (prefix.empty() || covers(prefix, f.key)) out.push_back(info_of(f, defaults));
+  return out;
+}
+
+std::vector<std::string> tune_table_keys(std::string_view table) {
+  std::vector<std::string> out;
+  for (const Field& f : tune_schema())
+    if (parent_of(f.key) == table) out.emplace_back(leaf_of(f.key));
+  return out;
+}
 
 std::vector<FieldInfo> study_fields(std::string_view prefix) {
   const Scenario defaults = paper_scenario();

@@ -222,17 +222,14 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     throw StudyError(path, static_cast<int>(e.source().begin.line),
                      static_cast<int>(e.source().begin.column), "", std::string(e.description()));
   }
-  rd.check_keys(root, "", {"tune"});
+  // The keys of each table are the field table's (fields.hpp, tune_table_keys).
+  rd.check_keys(root, "", tune_table_keys(""));
   const toml::table* tune = root["tune"].as_table();
   if (!tune) {
     if (const toml::node* n = root.get("tune")) rd.fail(n, "tune", "expected a table [tune]");
     throw StudyError(path, 1, 0, "tune", "missing table [tune]");
   }
-  rd.check_keys(
-      *tune, "tune",
-      {"name", "description", "study", "validation", "rtol", "relative_step", "check_step",
-       "max_iterations", "function_tolerance", "gradient_tolerance", "parameter_tolerance",
-       "gradient", "sensitivity_error_control", "output", "results", "variable", "objective"});
+  rd.check_keys(*tune, "tune", tune_table_keys("tune"));
   const auto missing = [&](const char* key, const std::string& why) {
     throw StudyError(path, static_cast<int>(tune->source().begin.line), 0,
                      std::string("tune.") + key, "missing required key" + why);
@@ -299,9 +296,7 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
     const toml::table* o = n->as_table();
     if (!o) rd.fail(n, "tune.objective", "expected a table [tune.objective]");
     const std::string at = "tune.objective";
-    rd.check_keys(*o, at,
-                  {"kind", "position_weight", "attitude_weight", "sample_interval", "tension_max",
-                   "tension_min", "tension_weight", "effort_weight", "failure_penalty"});
+    rd.check_keys(*o, at, tune_table_keys(at));
     if (const auto k = rd.text(*o, at, "kind")) {
       if (*k == "tracking")
         ob.kind = ObjectiveKind::tracking;
@@ -357,7 +352,7 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
   for (std::size_t i = 0; i < vars->size(); ++i) {
     const toml::table& v = *(*vars)[i].as_table();
     const std::string at = "tune.variable[" + std::to_string(i) + "]";
-    rd.check_keys(v, at, {"key", "lower", "upper", "log", "start", "reference"});
+    rd.check_keys(v, at, tune_table_keys("tune.variable"));
     TuneVariable var;
     var.line = static_cast<int>(v.source().begin.line);
     const auto key = rd.text(v, at, "key");

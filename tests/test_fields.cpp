@@ -4,9 +4,11 @@
 // defaults are the embedded scenario's, ranges are enforced, and every enum value has a name.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "cli_run.hpp"
 #include "wiresim/enum_names.hpp"
@@ -223,6 +225,42 @@ TEST(KeysCommand, ListsUnitRangeDefaultAndSweepabilityFromTheFieldTable) {
   out.clear();
   EXPECT_EQ(run(std::string("'") + WIRESIM_BINARY + "' keys contrller", out), 2);
   EXPECT_NE(out.find("did you mean 'controller'"), std::string::npos) << out;
+}
+
+// The tuning file's keys are declared with the study keys' builder (tune_fields): each once,
+// none a study key or sweepable, the tables' key lists the tuner checks against
+// (tune_table_keys), and `wiresim keys tune` lists them with unit and default.
+TEST(Fields, TuneKeysAreDeclaredOnceAndListedByKeysTune) {
+  std::set<std::string> study, tune;
+  for (const FieldInfo& f : study_fields()) study.insert(f.key);
+  for (const FieldInfo& f : tune_fields()) {
+    EXPECT_TRUE(tune.insert(f.key).second) << f.key;
+    EXPECT_FALSE(study.count(f.key)) << f.key;
+    EXPECT_FALSE(f.sweepable) << f.key;
+    EXPECT_TRUE(f.key == "tune" || f.key.rfind("tune.", 0) == 0) << f.key;
+  }
+  EXPECT_EQ(tune_table_keys(""), (std::vector<std::string>{"tune"}));
+  const std::vector<std::string> objective = tune_table_keys("tune.objective");
+  EXPECT_EQ(objective.size(), 9u);
+  for (const char* k : {"kind", "sample_interval", "tension_min", "failure_penalty"})
+    EXPECT_NE(std::find(objective.begin(), objective.end(), k), objective.end()) << k;
+  EXPECT_EQ(tune_table_keys("tune.variable"),
+            (std::vector<std::string>{"key", "lower", "upper", "log", "start", "reference"}));
+  const std::vector<std::string> top = tune_table_keys("tune");
+  for (const char* k : {"name", "study", "validation", "rtol", "gradient", "variable", "objective"})
+    EXPECT_NE(std::find(top.begin(), top.end(), k), top.end()) << k;
+  EXPECT_EQ(tune_fields("tune.rtol").at(0).default_value, "1e-10");
+  EXPECT_TRUE(tune_fields("tune.variable.key").at(0).required);
+
+  std::string out;
+  ASSERT_EQ(run(std::string("'") + WIRESIM_BINARY + "' keys tune", out), 0) << out;
+  for (const std::string& k : tune) EXPECT_NE(out.find(k), std::string::npos) << k;
+  EXPECT_NE(out.find("sample_interval"), std::string::npos) << out;
+  out.clear();
+  ASSERT_EQ(run(std::string("'") + WIRESIM_BINARY + "' keys tune.objective", out), 0) << out;
+  EXPECT_EQ(out.find("tune.rtol"), std::string::npos) << out;
+  EXPECT_NE(out.find("tune.objective.tension_weight"), std::string::npos) << out;
+  EXPECT_NE(out.find("1/N"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -222,6 +222,19 @@ TEST(Tuner, UnknownKeyInTheTuningFileIsAnErrorWithTheNearestKey) {
   EXPECT_NE(e.find("did you mean 'tune.rtol'"), std::string::npos) << e;
 }
 
+// Every table's keys are the declared ones (fields.hpp, tune_table_keys): a misspelt key in
+// [tune.objective] or [[tune.variable]] names file, key and line and the nearest declared key.
+TEST(Tuner, MisspeltObjectiveOrVariableKeyNamesTheNearestDeclaredKey) {
+  std::string e =
+      load_error("objkey", replace(kTune, "sample_interval = 0.02", "sample_intervall = 0.02"));
+  EXPECT_NE(e.find("tune.toml:28:1: key 'tune.objective.sample_intervall'"), std::string::npos)
+      << e;
+  EXPECT_NE(e.find("did you mean 'tune.objective.sample_interval'"), std::string::npos) << e;
+  e = load_error("varkey", replace(kTune, "start = 5.0", "strat = 5.0"));
+  EXPECT_NE(e.find("key 'tune.variable[1].strat'"), std::string::npos) << e;
+  EXPECT_NE(e.find("did you mean 'tune.variable[1].start'"), std::string::npos) << e;
+}
+
 TEST(Tuner, InvertedOrInfiniteBoundsAreErrors) {
   std::string e = load_error("inverted", replace(kTune, "upper = 20000.0", "upper = 10.0"));
   EXPECT_NE(e.find("key 'tune.variable[0].upper'"), std::string::npos) << e;

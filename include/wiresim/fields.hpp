@@ -38,6 +38,17 @@ std::vector<FieldInfo> study_fields(std::string_view prefix = "");
 /// The field table's entry for `key`; throws std::invalid_argument for an unknown key.
 FieldInfo study_field(std::string_view key);
 
+/// The tuning file's keys (`wiresim tune`, docs/tuning.md: tune.*), declared with the same
+/// Field builder as the study keys (src/study.cpp); with a prefix, the keys equal to it or under
+/// it. None is sweepable; array entries ([[tune.variable]]) are listed without index.
+std::vector<FieldInfo> tune_fields(std::string_view prefix = "");
+
+/// The keys a table of the tuning file may hold, as the tuner checks them (src/tuner.cpp: any
+/// other key is an error with file, key, line and the nearest valid key): the last segment of
+/// every declared key directly under `table` ("" for the root, "tune", "tune.objective",
+/// "tune.variable").
+std::vector<std::string> tune_table_keys(std::string_view table);
+
 /// The numeric values a key covers in a scenario (controller.kd.position: 3 values; body.mass:
 /// 1). Throws std::invalid_argument for a key that holds no numbers.
 std::vector<double> field_values(const Scenario& scenario, std::string_view key);

@@ -141,12 +141,14 @@ const char* kind_name(const Scenario& s) {
 }
 
 // wiresim keys [PREFIX]: every study key from the field table (fields.hpp) with its unit,
-// range, default and whether a sweep may set it.
+// range, default and whether a sweep may set it; `wiresim keys tune` the tuning file's keys.
 int cmd_keys(const std::string& prefix) {
-  const std::vector<FieldInfo> fields = study_fields(prefix);
+  const bool tune = prefix == "tune" || prefix.rfind("tune.", 0) == 0;
+  const std::vector<FieldInfo> fields = tune ? tune_fields(prefix) : study_fields(prefix);
   if (fields.empty()) {
     std::vector<std::string> all;
     for (const FieldInfo& f : study_fields()) all.push_back(f.key);
+    for (const FieldInfo& f : tune_fields()) all.push_back(f.key);
     std::fprintf(stderr, "wiresim: error: no study key is '%s' or under it; did you mean '%s'?\n",
                  prefix.c_str(), nearest_key(prefix, all).c_str());
     return 2;
@@ -720,7 +722,9 @@ int main(int argc, char** argv) {
   std::string keys_prefix;
   auto* keys = app.add_subcommand(
       "keys", "list every study key: type, unit, range, default, whether it can be swept");
-  keys->add_option("prefix", keys_prefix, "only keys equal to or under this one (\"controller\")");
+  keys->add_option("prefix", keys_prefix,
+                   "only keys equal to or under this one (\"controller\"; \"tune\": the tuning "
+                   "file's keys)");
 
   std::string inspect_path;
   bool show_study = false;
