@@ -134,7 +134,7 @@ void ElasticPlant::witness_values(const PlantArgs<ElasticPlant>& a, double* g) c
   }
   const auto cmd = commands(a);
   for (int i = 0; i < 3; ++i) {
-    // servos held: the commands reach no actuator (witnesses inactive, witness.hpp: +1)
+    // servos held: the commands reach no actuator (inactive witnesses return 1, plant.hpp)
     g[kUnrealisableSlots + i] =
         held_ ? 1.0 : (cmd[i].parallel ? -1.0 : unrealisable_witness(cmd[i]));
     g[kClipSlots + i] = held_ ? 1.0 : cmd[i].signed_tension - p_.t_floor;

@@ -537,9 +537,14 @@ TEST(MonteCarloRig, SmallVersionOfTheShippedStudyIsTheSameAtOneAndTwoThreads) {
   for (std::size_t i = 0; i < s.runs.size(); ++i) {
     SCOPED_TRACE(s.runs[i].id);
     EXPECT_EQ(a.runs[i].status, b.runs[i].status);
+    if (!s.runs[i].invalid.empty()) {
+      // an invalid run measured nothing: its figures are NaN in both files
+      EXPECT_TRUE(std::isnan(a.runs[i].metrics.rms_position));
+      EXPECT_TRUE(std::isnan(b.runs[i].metrics.max_attitude));
+      continue;
+    }
     EXPECT_EQ(a.runs[i].metrics.rms_position, b.runs[i].metrics.rms_position);
     EXPECT_EQ(a.runs[i].metrics.max_attitude, b.runs[i].metrics.max_attitude);
-    if (!s.runs[i].invalid.empty()) continue;
     // The elastic plant's figures are in the file and read back as they were computed.
     ASSERT_TRUE(a.runs[i].rig.present);
     EXPECT_EQ(a.runs[i].rig.min_tension, r1.summaries[i].rig.min_tension);
