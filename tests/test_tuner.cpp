@@ -227,7 +227,7 @@ TEST(Tuner, UnknownKeyInTheTuningFileIsAnErrorWithTheNearestKey) {
 TEST(Tuner, MisspeltObjectiveOrVariableKeyNamesTheNearestDeclaredKey) {
   std::string e =
       load_error("objkey", replace(kTune, "sample_interval = 0.02", "sample_intervall = 0.02"));
-  EXPECT_NE(e.find("tune.toml:28:1: key 'tune.objective.sample_intervall'"), std::string::npos)
+  EXPECT_NE(e.find("tune.toml:28:20: key 'tune.objective.sample_intervall'"), std::string::npos)
       << e;
   EXPECT_NE(e.find("did you mean 'tune.objective.sample_interval'"), std::string::npos) << e;
   e = load_error("varkey", replace(kTune, "start = 5.0", "strat = 5.0"));
