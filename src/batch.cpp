@@ -339,6 +339,14 @@ BatchPlan plan_study(const Study& study, const BatchOptions& opt) {
         plan.summaries[i] = read_run_summary(f);
         plan.done[i] = 1;
         ++plan.reused;
+      } catch (const RunFormatError& e) {
+        // An older (or newer) build's work directory: its runs cannot join this build's in
+        // one study file, and re-running them all would silently discard them (docs/batch.md).
+        throw std::runtime_error(plan.work_dir + " was written in results format '" + e.found() +
+                                 "' (" + fs::path(f).filename().string() +
+                                 "); this build writes '" + run_file_format() +
+                                 "' and cannot resume it: finish it with the build that wrote "
+                                 "it, or remove it to start again");
       } catch (const std::exception&) {
         fs::remove(f);  // unreadable: run it again
       }
@@ -360,14 +368,11 @@ RunResult execute_run(const RunSpec& spec) {
     r = simulate(spec.scenario, ro);
   } catch (const std::exception& e) {
     r = RunResult{};
-    r.summary.id = spec.id;
-    r.summary.status = RunStatus::invalid;
-    r.summary.message = e.what();
+    // an invalid run: its figures are NaN, none was measured (docs/results-format.md)
+    r.summary = invalid_run_summary(spec.id, e.what());
   } catch (...) {  // nothing may leave an executor's thread
     r = RunResult{};
-    r.summary.id = spec.id;
-    r.summary.status = RunStatus::invalid;
-    r.summary.message = "unknown exception";
+    r.summary = invalid_run_summary(spec.id, "unknown exception");
   }
   return r;
 }
