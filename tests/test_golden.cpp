@@ -49,12 +49,12 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // limits verdict in /summary, /@limits_report) and the /@format change; the regeneration was
 // checked object by object to differ from the format-1 files in exactly format 2's and format
 // 3's items (the commit that regenerated them lists them). Add an entry only with its reason.
-const std::vector<std::string> kAllowedAdditions{
-    // issue 12: the new key controller.sample_switching (default "sgn", what every shipped study
-    // already meant) is recorded in /parameters; nothing else changes. Remove this entry when the
-    // golden files are next regenerated.
-    "/runs/[^/]+/parameters/controller@sample_switching",
-};
+// Regenerated once more in the fourth session, after merging every branch, checked object by
+// object against the files before: only /runs/*/parameters/controller@sample_switching (issue
+// 12's new key, "sgn" everywhere) was added and /summary@columns_doc changed (a figure never
+// measured is NaN); perf-ideal's earlier regeneration (ERK dense output of degree 3) changed the
+// sampled runs' RHS counts and some event times by at most 1.6e-8 s, no trajectory.
+const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {
   std::string key, golden, now;
