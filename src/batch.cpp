@@ -167,26 +167,6 @@ std::string run_file(const std::string& dir, const RunSpec& spec) {
   return dir + "/" + spec.id + ".h5";
 }
 
-/// Removes a work directory (flat: run files and bookkeeping) as fs::remove_all does, but
-/// unlinks its files from 16 threads at once: on a file system that discards freed blocks
-/// online (ext4 -o discard, as here) an unlink of a synced run file waits about 3 ms, and the
-/// waits overlap (300 synced 88 kB files: 2.6 ms per unlink from one thread, 0.25 ms from 16;
-/// docs/performance.md). Whatever is left (or fails) goes through fs::remove_all, which throws.
-void remove_work_directory(const std::string& dir) {
-  std::vector<fs::path> files;
-  std::error_code ec;
-  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec))
-    if (it->is_regular_file(ec)) files.push_back(it->path());
-  const std::size_t n = std::min<std::size_t>(16, files.size() / 8);
-  std::vector<std::thread> pool;
-  for (std::size_t k = 0; k < n; ++k)
-    pool.emplace_back([&files, k, n] {
-      for (std::size_t i = k; i < files.size(); i += n) ::unlink(files[i].c_str());
-    });
-  for (auto& t : pool) t.join();
-  fs::remove_all(dir);
-}
-
 double thread_cpu_seconds() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);

@@ -12,6 +12,7 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/mpi.hpp"
 #include "wiresim/results_file.hpp"
+#include "wiresim/work_dir.hpp"
 #include "wiresim/schedule.hpp"
 
 namespace wiresim::mpi {
@@ -136,7 +137,7 @@ BatchReport run_study_mpi(const Study& study, const BatchOptions& opt, const Ses
         StudyFileAssembler assembler(opt.output, prov);
         for (const auto& spec : study.runs) assembler.add_run(run_file(rep.work_dir, spec));
         assembler.finish(study);
-        fs::remove_all(rep.work_dir);
+        remove_work_directory(rep.work_dir);
         totals[2] = 1;
       }
     } catch (const std::exception& e) {

@@ -2,12 +2,15 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
+#include <thread>
+#include <vector>
 
 namespace wiresim {
 
@@ -76,6 +79,25 @@ bool prepare_work_directory(const std::string& dir, const std::string& study_tex
     throw std::runtime_error(dir + " belongs to another study (hash " + old + ", this study " +
                              hash + "): remove it to start again");
   return false;
+}
+
+// Unlinks from up to 16 threads: on a file system that discards freed blocks online (ext4
+// -o discard, as here) an unlink of a synced run file waits about 3 ms, and the waits overlap
+// (300 synced 88 kB files: 2.6 ms per unlink from one thread, 0.25 ms from 16;
+// docs/performance.md).
+void remove_work_directory(const std::string& dir) {
+  std::vector<fs::path> files;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec))
+    if (it->is_regular_file(ec)) files.push_back(it->path());
+  const std::size_t n = std::min<std::size_t>(16, files.size() / 8);
+  std::vector<std::thread> pool;
+  for (std::size_t k = 0; k < n; ++k)
+    pool.emplace_back([&files, k, n] {
+      for (std::size_t i = k; i < files.size(); i += n) ::unlink(files[i].c_str());
+    });
+  for (auto& t : pool) t.join();
+  fs::remove_all(dir);
 }
 
 }  // namespace wiresim

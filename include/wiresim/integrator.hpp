@@ -64,8 +64,8 @@ struct IntegratorOptions {
   /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
   /// here: the scenario resolves it, effective_linear_solver).
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
-  /// CVODE: the engine's own serial-vector, dense-matrix and dense-LU kernels (sundials_fast.hpp,
-  /// the same bits as the library's) instead of the library's; false: SUNDIALS' own.
+  /// CVODE and ARKODE: the engine's optimised serial-vector and dense-matrix operations
+  /// (sundials_fast.hpp, the same bits as the library's); false: SUNDIALS' own (-O0) ones.
   bool fast_kernels = true;
   /// ARKODE's Hermite dense output (erk, dirk): its polynomial degree, 0 .. 5; -1: ARKODE's
   /// default for the method (5 for Dormand-Prince, which costs an extra right-hand side per

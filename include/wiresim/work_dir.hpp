@@ -25,4 +25,9 @@ bool prepare_work_directory(const std::string& dir, const std::string& study_tex
 /// A file name unique to this process and call: "PATH.part.HOST.PID.N".
 std::string private_part_name(const std::string& path);
 
+/// Removes a work directory (flat: run files and bookkeeping) as std::filesystem::remove_all
+/// does, its files unlinked from several threads at once (work_dir.cpp). Whatever is left goes
+/// through remove_all, which throws on failure.
+void remove_work_directory(const std::string& dir);
+
 }  // namespace wiresim
