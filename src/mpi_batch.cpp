@@ -12,8 +12,8 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/mpi.hpp"
 #include "wiresim/results_file.hpp"
-#include "wiresim/work_dir.hpp"
 #include "wiresim/schedule.hpp"
+#include "wiresim/work_dir.hpp"
 
 namespace wiresim::mpi {
 
