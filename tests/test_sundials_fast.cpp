@@ -178,15 +178,19 @@ TEST_P(FastKernelRuns, RunsAreBitForBitThoseOfSundialsOwnOperations) {
   EXPECT_EQ(a.summary.stats.err_test_fails, b.summary.stats.err_test_fails);
   EXPECT_EQ(a.summary.metrics.rms_position, b.summary.metrics.rms_position);
   EXPECT_EQ(a.summary.metrics.max_attitude, b.summary.metrics.max_attitude);
-  for (const char* name : {"q", "p_hat", "u", "tension"}) {
-    const Channel* ca = a.find(name);
-    const Channel* cb = b.find(name);
-    if (std::string(name) != "q" && !ca && !cb) continue;  // not every law has estimates
-    ASSERT_TRUE(ca && cb) << name;
-    ASSERT_EQ(ca->data.size(), cb->data.size()) << name;
-    ASSERT_FALSE(ca->data.empty()) << name;
-    EXPECT_TRUE(same_bits(ca->data.data(), cb->data.data(), ca->data.size())) << name;
+  EXPECT_TRUE(same_bits(&a.summary.assumptions.min_tension, &b.summary.assumptions.min_tension, 1));
+  // every stored channel, entry by entry
+  ASSERT_EQ(a.series.size(), b.series.size());
+  std::size_t compared = 0;
+  for (std::size_t k = 0; k < a.series.size(); ++k) {
+    ASSERT_EQ(a.series[k].name, b.series[k].name);
+    ASSERT_EQ(a.series[k].data.size(), b.series[k].data.size()) << a.series[k].name;
+    EXPECT_TRUE(
+        same_bits(a.series[k].data.data(), b.series[k].data.data(), a.series[k].data.size()))
+        << c.name << ": channel " << a.series[k].name;
+    compared += a.series[k].data.size();
   }
+  EXPECT_GT(compared, 1000u);
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -196,8 +200,15 @@ INSTANTIATE_TEST_SUITE_P(
         RunCase{"rig_layer", true, ControllerKind::robust, SwitchRealisation::boundary_layer},
         RunCase{"paper_adaptive", false, ControllerKind::adaptive, SwitchRealisation::filippov},
         RunCase{"paper_filippov", false, ControllerKind::robust, SwitchRealisation::filippov},
-        // ARKODE: the sampled run on ERK (the default), the boundary layer on DIRK (2 s)
+        RunCase{"paper_layer_bdf", false, ControllerKind::robust, SwitchRealisation::boundary_layer,
+                IntegratorMethod::bdf},
+        RunCase{"paper_adaptive_adams", false, ControllerKind::adaptive,
+                SwitchRealisation::filippov, IntegratorMethod::adams},
+        // ARKODE: the sampled run on ERK (the default) and on DIRK (2 s), the boundary layer on
+        // DIRK (2 s)
         RunCase{"paper_sampled_erk", false, ControllerKind::robust, SwitchRealisation::sampled},
+        RunCase{"paper_sampled_dirk", false, ControllerKind::robust, SwitchRealisation::sampled,
+                IntegratorMethod::dirk, 2.0},
         RunCase{"paper_layer_dirk", false, ControllerKind::robust,
                 SwitchRealisation::boundary_layer, IntegratorMethod::dirk, 2.0}),
     [](const auto& info) { return std::string(info.param.name); });
