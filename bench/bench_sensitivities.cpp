@@ -31,7 +31,10 @@ Scenario sens_scenario(int kind) {
     s.solver.atol = 1e-13;
     s.output.interval = 0.02;
     s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
-    if (kind == 3) s.plant.elastic.initial_slack << 0.07, 0.065, 0.075;
+    if (kind == 3) {
+      s.plant.initial_slack_set = true;
+      s.plant.initial_slack << 0.07, 0.065, 0.075;
+    }
     return s;
   }
   const bool adaptive = kind == 1;

@@ -69,12 +69,9 @@ void ElasticPlant::initial_state(const PlantArgs<ElasticPlant>& a, Modes& m, dou
     const double ell = (trolley - x - a.frame->lever[i]).norm();
     yp[i] = cmd[i].trolley;
     yp[3 + i] = 0.0;
-    // plant.initial_slack: L_i(0) = l_i(0) + slack_i instead of the first command's L_i*(0);
-    // otherwise the first command plus ElasticParams::initial_slack (0 unless a sensitivity test
-    // pays out rope beyond the command)
-    yp[6 + i] = s_->plant.initial_slack_set
-                    ? ell + s_->plant.initial_slack(i)
-                    : winch_length_command(ell, p_.ea(i), cmd[i].tension) + p_.initial_slack(i);
+    // plant.initial_slack: L_i(0) = l_i(0) + slack_i instead of the first command's L_i*(0)
+    yp[6 + i] = s_->plant.initial_slack_set ? ell + s_->plant.initial_slack(i)
+                                            : winch_length_command(ell, p_.ea(i), cmd[i].tension);
     yp[9 + i] = 0.0;
     if (!(yp[6 + i] > kMinWireLength))
       throw std::invalid_argument("plant.initial_slack: wire " + std::to_string(i + 1) +

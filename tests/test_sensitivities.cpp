@@ -40,7 +40,10 @@ Scenario base(ControllerKind kind, SwitchRealisation r, Rig rig = Rig::none) {
     s.solver.atol = 1e-13;
     s.output.interval = 0.02;
     s.initial.pose_offset << 0.02, -0.01, 0.015, 0.01, -0.02, 0.03;
-    if (rig == Rig::slack_taut) s.plant.elastic.initial_slack << 0.07, 0.065, 0.075;
+    if (rig == Rig::slack_taut) {
+      s.plant.initial_slack_set = true;
+      s.plant.initial_slack << 0.07, 0.065, 0.075;
+    }
     if (rig == Rig::rail_stop) s.geometry.rails[kStopRail].travel_max = kStopTravel;
     return s;
   }
@@ -101,7 +104,10 @@ Scenario with_gain(const Scenario& s, const std::string& key, double v, double p
       }
       break;
     case GainParameter::Kind::initial_length:
-      t.plant.elastic.initial_slack(g.wire) += v - p;
+      // L_i(0) = l_i(0) + initial_slack_i: a difference in L_i(0) is one in the slack
+      if (!t.plant.initial_slack_set)
+        ADD_FAILURE() << "initial.wire_length needs plant.initial_slack";
+      t.plant.initial_slack(g.wire) += v - p;
       break;
   }
   return t;
@@ -462,7 +468,8 @@ TEST(ElasticFreeFall, TautInstantAndItsDerivativeInTheWireLengthMatchTheClosedFo
   s.plant.elastic.omega_w = 0.0;
   s.plant.elastic.trolley_feedforward = false;
   s.plant.elastic.winch_feedforward = false;
-  s.plant.elastic.initial_slack << 0.11, 0.09, 0.13;
+  s.plant.initial_slack_set = true;
+  s.plant.initial_slack << 0.11, 0.09, 0.13;
   s.solver.horizon = 0.3;
   s.solver.rtol = 1e-11;
   s.solver.atol = 1e-13;

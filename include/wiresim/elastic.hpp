@@ -38,9 +38,6 @@ struct ElasticParams {
   double trolley_speed_limit = kNoLimit;  ///< m/s, |lambda_dot| <= this (0: none)
   double trolley_accel_limit = kNoLimit;  ///< m/s^2, |lambda_ddot| <= this (0: none)
   double winch_peak_tension = kNoLimit;   ///< N, t_i* <= this (0: none)
-  /// m, rope paid out beyond the first command at t = 0: L_i(0) = L_i*(0) + initial_slack_i
-  /// (0 by default: MODEL.md §10's start; > 0 starts the wire slack by that much less stretch)
-  Vec3 initial_slack = Vec3::Zero();
 };
 
 // ---------------------------------------------------------------------------------------------
