@@ -456,12 +456,8 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
                     float_text(ob.sample_interval));
     }
   }
-  // The stability penalty has no sensitivity (its derivative is not a state sensitivity).
-  if (spec.gradient == TuneGradient::sensitivities && ob.stability_weight > 0)
-    rd.fail(tune->get("gradient"), "tune.gradient",
-            "\"sensitivities\" cannot differentiate tune.objective.stability_weight (the "
-            "eigenvalues at t = 0); use gradient = \"central\" or drop the stability penalty");
-  // Exact gradients need a smooth realisation in every training run.
+  // Exact gradients need a smooth realisation in every training run. (The stability penalty
+  // is differenced by itself: stability_jacobian_row.)
   if (spec.gradient == TuneGradient::sensitivities)
     for (const RunSpec& r : spec.training.runs) {
       const std::string why = sensitivity_refusal(r.scenario);
@@ -665,13 +661,78 @@ std::string sensitivity_refusal(const Scenario& s) {
       s.controller.realisation != SwitchRealisation::boundary_layer)
     return "uses the exact sgn (Filippov sliding: not differentiable in the gains); the "
            "boundary-layer realisation is";
-  if (s.plant.kind == PlantKind::elastic)
-    return "runs on the elastic plant, whose forward sensitivities are validated only on runs "
-           "that pass no command pole (a tension vector turning parallel to its rail, as the "
-           "boundary-layer rig runs do: the trolley command then jumps across the rail for "
-           "~50 ns without an event) and no rail stop, which a training run cannot be checked "
-           "for in advance (docs/tuning.md, \"The elastic plant\")";
+  if (s.plant.kind == PlantKind::elastic && s.controller.kind == ControllerKind::robust)
+    return "runs the boundary-layer robust law on the elastic plant, whose forward "
+           "sensitivities are not validated there: its runs pass command poles (a tension "
+           "vector turning parallel to its rail: the trolley command then jumps across the rail "
+           "for ~50 ns without an event; test DISABLED_ElasticPlant/...elastic_boundary_layer, "
+           "docs/tuning.md, \"The elastic plant\"). The adaptive law is accepted there";
   return "";
+}
+
+namespace {
+
+/// Counts of named reasons, in the order first seen ("a, b x2, c").
+struct Reasons {
+  std::vector<std::pair<std::string, int>> seen;
+  void add(const std::string& what) {
+    for (auto& [w, n] : seen)
+      if (w == what) return void(++n);
+    seen.emplace_back(what, 1);
+  }
+  std::string text() const {
+    std::string why;
+    for (const auto& [w, n] : seen) {
+      if (!why.empty()) why += ", ";
+      why += w + (n > 1 ? " x" + std::to_string(n) : "");
+    }
+    return why;
+  }
+};
+
+// What the elastic sensitivities are validated through: slack <-> taut roots of the stretch
+// and force witnesses (tests/test_sensitivities.cpp, ElasticPlant/*elastic_slack_taut_adaptive)
+// and roots of a command's unrealisable witness where lambda_i* leaves or re-enters the travel
+// (the clamp: f continuous; test TunerSensitivities.ElasticAdaptiveJacobian...). Not: a command
+// along its rail (the same witness, the parallel band: a command pole; the run's event log says
+// so with a NaN value), a root of a command's clip witness (a crossing of the tension floor or
+// a pole passage: not told apart from here), any trolley witness (limits, exits, arrivals: a
+// state reset), a winch winding in.
+//
+// What a run's summary shows (a plain run's too): arrivals, commands along their rail.
+void summary_reasons(const RunSummary& sum, Reasons& r) {
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < sum.rig.arrivals[i]; ++k)
+      r.add("trolley " + std::to_string(i + 1) + " arrival at its rail end (a state reset)");
+  for (const Event& e : sum.events)
+    if (e.kind == EventKind::unrealisable && std::isnan(e.value))
+      r.add("command " + std::to_string(e.index + 1) + " along its rail (a command pole)");
+  if (sum.stats.recorded_events > static_cast<long>(sum.events.size()))
+    r.add("an event log cut at " + std::to_string(sum.events.size()) +
+          " events (RunOptions::max_recorded_events: a command pole could not be ruled out)");
+}
+
+std::string plain_run_unvalidated(const Scenario& s, const RunSummary& sum) {
+  if (s.plant.kind != PlantKind::elastic) return "";
+  Reasons r;
+  summary_reasons(sum, r);
+  return r.text();
+}
+
+}  // namespace
+
+std::string sensitivity_unvalidated(const Scenario& s, const SensitivityResult& sens) {
+  if (s.plant.kind != PlantKind::elastic) return "";
+  static const std::vector<std::string> validated = {
+      "wire 1 stretch",         "wire 1 force",           "wire 2 stretch",
+      "wire 2 force",           "wire 3 stretch",         "wire 3 force",
+      "command 1 unrealisable", "command 2 unrealisable", "command 3 unrealisable"};
+  Reasons r;
+  summary_reasons(sens.run.summary, r);
+  for (const SensitivityResult::Event& e : sens.events)
+    if (std::find(validated.begin(), validated.end(), e.witness) == validated.end())
+      r.add("root of '" + e.witness + "'");
+  return r.text();
 }
 
 double total_cost(const std::vector<ScenarioScore>& scores) {
@@ -714,9 +775,63 @@ std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
   return out;
 }
 
+double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains) {
+  const TuneObjective& ob = spec.objective;
+  if (!(ob.stability_weight > 0)) return 0.0;
+  const Scenario s = resolve_runs(spec.training, spec.variables, gains, spec.rtol)
+                         .at(static_cast<std::size_t>(run))
+                         .scenario;
+  if (s.plant.kind != PlantKind::elastic) return 0.0;
+  return ob.stability_weight *
+         std::max(0.0, elastic_stability_at_start(s).max_real_servos + ob.stability_margin);
+}
+
+std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
+                                           const std::vector<double>& gains, double step) {
+  const std::size_t nv = spec.variables.size();
+  std::vector<double> row(nv, 0.0);
+  if (!(spec.objective.stability_weight > 0) ||
+      spec.training.runs.at(static_cast<std::size_t>(run)).scenario.plant.kind !=
+          PlantKind::elastic)
+    return row;
+  const std::vector<double> x = encode(spec.variables, gains);
+  for (std::size_t j = 0; j < nv; ++j) {
+    // Ceres' CENTRAL step (numeric_diff.h): the numbers gradient = "central" gives this row
+    const double delta =
+        std::max(std::sqrt(std::numeric_limits<double>::epsilon()), step * std::abs(x[j]));
+    std::vector<double> xp = x, xm = x;
+    xp[j] += delta;
+    xm[j] -= delta;
+    row[j] = (stability_residual(spec, run, decode(spec.variables, xp.data())) -
+              stability_residual(spec, run, decode(spec.variables, xm.data()))) /
+             (2.0 * delta);
+  }
+  return row;
+}
+
+void JacobianFallbacks::add(const std::string& reason) {
+  ++evaluations;
+  if (reason.empty()) return;
+  ++fallbacks;
+  for (auto& [r, n] : reasons)
+    if (r == reason) return void(++n);
+  reasons.emplace_back(reason, 1);
+}
+
+void JacobianFallbacks::merge(const JacobianFallbacks& o) {
+  evaluations += o.evaluations;
+  fallbacks += o.fallbacks;
+  for (const auto& [reason, count] : o.reasons) {
+    bool found = false;
+    for (auto& [r, n] : reasons)
+      if (r == reason) n += count, found = true;
+    if (!found) reasons.emplace_back(reason, count);
+  }
+}
+
 ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
                                      const std::vector<double>& gains, double* residuals,
-                                     double* jacobian) {
+                                     double* jacobian, const std::string& known_unvalidated) {
   const std::vector<double>* ref = spec.objective.kind == ObjectiveKind::trajectory
                                        ? &spec.training_reference.at(static_cast<std::size_t>(run))
                                        : nullptr;
@@ -729,22 +844,81 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
     RunOptions opt;
     opt.id = id;
     opt.record_series = true;
-    if (!jacobian)
-      return score_run(scenario, simulate(scenario, opt), spec.objective, residuals, ref);
-    std::vector<std::string> keys;
-    for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
-    SensitivityResult::Settings settings;  // docs/tuning.md: cost of one gradient
-    settings.error_control = spec.sensitivity_error_control;
-    settings.staggered = true;
-    const SensitivityResult sens = simulate_sensitivities(scenario, keys, opt, settings);
-    const ScenarioScore sc =
-        score_run(scenario, sens.run, spec.objective, residuals, ref, &sens, jacobian);
-    // dr/dx = dr/dg * dg/dx; dg/dx = g for a log variable (x = log g).
+    const auto plain = [&] {
+      const RunResult res = simulate(scenario, opt);
+      ScenarioScore sc = score_run(scenario, res, spec.objective, residuals, ref);
+      sc.plain_unvalidated = plain_run_unvalidated(scenario, res.summary);
+      return sc;
+    };
+    if (!jacobian) return plain();
     const int m = residual_count(scenario, spec.objective);
+    ScenarioScore sc;
+    std::string why = known_unvalidated;
+    if (why.empty()) {
+      std::vector<std::string> keys;
+      for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
+      SensitivityResult::Settings settings;  // docs/tuning.md: cost of one gradient
+      settings.error_control = spec.sensitivity_error_control;
+      settings.staggered = true;
+      const SensitivityResult sens = simulate_sensitivities(scenario, keys, opt, settings);
+      sc = score_run(scenario, sens.run, spec.objective, residuals, ref, &sens, jacobian);
+      if (sc.status == RunStatus::ok) {
+        why = sensitivity_unvalidated(scenario, sens);
+      } else if (scenario.plant.kind == PlantKind::elastic) {
+        // A sensitivity run that fails where the plain run does not (on the elastic plant:
+        // after a rail-stop arrival, docs/tuning.md) is no failure of the gains.
+        const ScenarioScore p = plain();
+        ++sc.simulations;
+        if (p.status == RunStatus::ok) {
+          why = "the sensitivity run failed (" + std::string(to_string(sc.status)) + ": " +
+                sc.message + ")";
+          const int sims = sc.simulations;
+          sc = p;
+          sc.simulations = sims;
+        }
+      }
+    } else {
+      // known from this point's plain run (the trial step Ceres made before asking for the
+      // Jacobian here): no sensitivity run
+      sc = plain();
+      if (sc.status != RunStatus::ok) {
+        std::fill(jacobian, jacobian + static_cast<std::size_t>(m) * nv, 0.0);
+        return sc;
+      }
+    }
+    if (!why.empty()) {
+      // Not validated through what this run passed: Ceres' central difference of this run's
+      // residuals (its CENTRAL step; 2N plain runs); the residuals are the run's above.
+      sc.jacobian_fallback = why;
+      const std::vector<double> x = encode(spec.variables, gains);
+      std::vector<double> rp(static_cast<std::size_t>(m)), rm(static_cast<std::size_t>(m));
+      for (int j = 0; j < nv; ++j) {
+        const std::size_t jj = static_cast<std::size_t>(j);
+        const double delta = std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
+                                      spec.relative_step * std::abs(x[jj]));
+        std::vector<double> xp = x, xm = x;
+        xp[jj] += delta;
+        xm[jj] -= delta;
+        residuals_and_jacobian(spec, run, decode(spec.variables, xp.data()), rp.data(), nullptr);
+        residuals_and_jacobian(spec, run, decode(spec.variables, xm.data()), rm.data(), nullptr);
+        for (int i = 0; i < m; ++i)
+          jacobian[static_cast<std::size_t>(i) * nv + j] =
+              (rp[static_cast<std::size_t>(i)] - rm[static_cast<std::size_t>(i)]) / (2.0 * delta);
+      }
+      sc.simulations += 2 * nv;
+      return sc;
+    }
+    // dr/dx = dr/dg * dg/dx; dg/dx = g for a log variable (x = log g).
     for (int j = 0; j < nv; ++j)
       if (spec.variables[static_cast<std::size_t>(j)].log)
         for (int i = 0; i < m; ++i)
           jacobian[static_cast<std::size_t>(i) * nv + j] *= gains[static_cast<std::size_t>(j)];
+    // The stability residual (the last row) is no function of the state: its own central
+    // difference, in x (score_run left the row 0). A failed run's Jacobian stays 0.
+    if (spec.objective.stability_weight > 0 && sc.status == RunStatus::ok) {
+      const std::vector<double> row = stability_jacobian_row(spec, run, gains, spec.relative_step);
+      std::copy(row.begin(), row.end(), jacobian + static_cast<std::size_t>(m - 1) * nv);
+    }
     return sc;
   } catch (const std::exception& e) {
     RunResult failed;
@@ -771,17 +945,22 @@ struct SearchLog {
   std::mutex mutex;
   double simulation_time = 0.0;
   std::vector<std::string> failures;
-  void add(double seconds, const std::string* failure) {
-    simulations.fetch_add(1);
+  JacobianFallbacks fallbacks;  ///< the sensitivity cost functions' Jacobian blocks
+  void add(double seconds, const std::string* failure, long runs = 1) {
+    simulations.fetch_add(runs);
     const std::lock_guard<std::mutex> lock(mutex);
     simulation_time += seconds;
     if (failure && failures.size() < 1000) failures.push_back(*failure);
+  }
+  void jacobian(const std::string& fallback) {
+    const std::lock_guard<std::mutex> lock(mutex);
+    fallbacks.add(fallback);
   }
 };
 
 /// Counts a simulation of the search and, if it failed, records why.
 void log_failure(const TuneSpec& spec, const std::vector<double>& gains, const ScenarioScore& sc,
-                 double seconds, SearchLog& log) {
+                 double seconds, SearchLog& log, long runs = 1) {
   std::string failure;
   if (sc.status != RunStatus::ok) {
     failure = sc.id + " at";
@@ -790,7 +969,7 @@ void log_failure(const TuneSpec& spec, const std::vector<double>& gains, const S
     failure += ": " + std::string(to_string(sc.status)) + ": " + sc.message +
                " (penalised with cost " + fmt("%.3g", sc.cost) + ")";
   }
-  log.add(seconds, sc.status != RunStatus::ok ? &failure : nullptr);
+  log.add(seconds, sc.status != RunStatus::ok ? &failure : nullptr, runs);
 }
 
 /// r_j(x) of training run `run`: resolve the run at the gains x, simulate, sample (score_run).
@@ -841,11 +1020,26 @@ class SensitivityResidual final : public ceres::CostFunction {
   }
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
-    const std::vector<double> gains = decode(spec_->variables, parameters[0]);
+    const std::vector<double> x(parameters[0], parameters[0] + spec_->variables.size());
+    const std::vector<double> gains = decode(spec_->variables, x.data());
     const auto t0 = Clock::now();
     double* jac = jacobians ? jacobians[0] : nullptr;
-    const ScenarioScore sc = residuals_and_jacobian(*spec_, run_, gains, residuals, jac);
-    log_failure(*spec_, gains, sc, seconds_since(t0), *log_);
+    // Ceres asks for the Jacobian at a point where it has just run the residuals (the accepted
+    // trial step): what that plain run showed is known, and spares a sensitivity run that
+    // would only fall back (or stall after a rail-stop arrival).
+    std::string known;
+    if (jac) {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      if (x == last_x_) known = last_unvalidated_;
+    }
+    const ScenarioScore sc = residuals_and_jacobian(*spec_, run_, gains, residuals, jac, known);
+    if (!jac) {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      last_x_ = x;
+      last_unvalidated_ = sc.plain_unvalidated;
+    }
+    log_failure(*spec_, gains, sc, seconds_since(t0), *log_, sc.simulations);
+    if (jac) log_->jacobian(sc.jacobian_fallback);
     return true;  // a failed run is a penalty (zero Jacobian), not an evaluation error
   }
 
@@ -853,6 +1047,9 @@ class SensitivityResidual final : public ceres::CostFunction {
   const TuneSpec* spec_;
   int run_;
   SearchLog* log_;
+  mutable std::mutex mutex_;
+  mutable std::vector<double> last_x_;  ///< the last residuals-only evaluation's x
+  mutable std::string last_unvalidated_;
 };
 
 /// Adds one residual block per training run to `problem`, on the parameter block x.
@@ -885,7 +1082,7 @@ void build_problem(const TuneSpec& spec, double relative_step, SearchLog& log, d
 
 std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<double>& values,
                                    double relative_step, int threads, double* cost,
-                                   TuneGradient mode) {
+                                   TuneGradient mode, JacobianFallbacks* fallbacks) {
   std::vector<double> x = encode(spec.variables, values);
   SearchLog log;
   ceres::Problem problem;
@@ -897,6 +1094,7 @@ std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<doubl
   if (!problem.Evaluate(eo, &c, nullptr, &gradient, nullptr))
     throw std::runtime_error("ceres::Problem::Evaluate failed");
   if (cost) *cost = c;
+  if (fallbacks) fallbacks->merge(log.fallbacks);
   return gradient;
 }
 
@@ -908,7 +1106,7 @@ GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<dou
   g.exact_a = gradient_a == TuneGradient::sensitivities;
   g.step_a = g.exact_a ? 0.0 : step_a;
   g.step_b = step_b;
-  g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a);
+  g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a, &g.fallbacks_a);
   g.time_a = seconds_since(t0);
   const auto t1 = Clock::now();
   g.gradient_b = ceres_gradient(spec, values, step_b, threads);
@@ -1080,16 +1278,19 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.stability_tuned = stability_of(spec, stability_sets, rep.tuned);
   // The KKT check: the gradient (the configured method, at relative_step) at the start and at
   // the tuned point. The start's is the gradient comparison's first one when it was made.
+  rep.fallbacks_checks = rep.gradient.fallbacks_a;
   if (options.kkt_check) {
     const bool have_start = !rep.gradient.gradient_a.empty();
     rep.kkt_start = kkt_of(spec, rep.start,
                            have_start ? rep.gradient.gradient_a
                                       : ceres_gradient(spec, rep.start, spec.relative_step, threads,
-                                                       nullptr, spec.gradient));
-    rep.kkt_end = kkt_of(
-        spec, rep.tuned,
-        ceres_gradient(spec, rep.tuned, spec.relative_step, threads, nullptr, spec.gradient));
+                                                       nullptr, spec.gradient,
+                                                       &rep.fallbacks_checks));
+    rep.kkt_end = kkt_of(spec, rep.tuned,
+                         ceres_gradient(spec, rep.tuned, spec.relative_step, threads, nullptr,
+                                        spec.gradient, &rep.fallbacks_checks));
   }
+  rep.fallbacks_search = log.fallbacks;
 
   rep.evaluations = log.simulations.load();
   rep.seconds_per_evaluation = rep.evaluations ? log.simulation_time / rep.evaluations : 0.0;
@@ -1290,6 +1491,23 @@ std::string TuneReport::text(const TuneSpec& spec) const {
         kkt_start.projected_norm, kkt_end.projected_norm, ceres_gradient_start, ceres_gradient_end);
     o << line;
   }
+  if (spec.gradient == TuneGradient::sensitivities) {
+    // Every Jacobian block is one training run: by its sensitivity run, or, where that run
+    // passed something the sensitivities are not validated through, by central differences.
+    const auto fell_back = [&](const char* name, const JacobianFallbacks& f) {
+      std::snprintf(line, sizeof line,
+                    "  %-44s %ld of %ld Jacobian blocks fell back to central differences%s",
+                    name, f.fallbacks, f.evaluations, f.reasons.empty() ? "\n" : ", because:\n");
+      o << line;
+      for (const auto& [reason, n] : f.reasons)
+        o << "    " << n << " x " << reason << "\n";
+    };
+    o << "\nJacobian blocks (one per training run and gradient; sensitivities unless the run "
+         "passed what they are not validated through, then central differences, h="
+      << float_text(spec.relative_step) << "):\n";
+    fell_back("search (Ceres' iterations):", fallbacks_search);
+    fell_back("start comparison and KKT check:", fallbacks_checks);
+  }
   if (spec.gradient == TuneGradient::central) {
     std::string why;
     for (const RunSpec& r : spec.training.runs)
@@ -1297,7 +1515,11 @@ std::string TuneReport::text(const TuneSpec& spec) const {
     o << "sensitivities (one run with N sensitivities per scenario, target <= N + 1 = "
       << spec.variables.size() + 1 << " runs): "
       << (why.empty() ? std::string("available for these runs (tune.gradient = "
-                                    "\"sensitivities\"), not used")
+                                    "\"sensitivities\"), not used") +
+                            (spec.training.runs.front().scenario.plant.kind == PlantKind::elastic
+                                 ? " (elastic plant: a run passing what they are not validated "
+                                   "through falls back to central differences)"
+                                 : "")
                       : "not available: the training runs " + why)
       << "\n";
   }
@@ -1414,6 +1636,13 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
   h.attribute(root, "seconds_per_objective", rep.objective_time);
   h.attribute(root, "simulations", static_cast<double>(rep.evaluations));
   h.attribute(root, "wall_time", rep.wall_time);
+  // gradient = sensitivities: Jacobian blocks and those that fell back to central differences
+  h.attribute(root, "jacobian_blocks_search", static_cast<double>(rep.fallbacks_search.evaluations));
+  h.attribute(root, "jacobian_fallbacks_search",
+              static_cast<double>(rep.fallbacks_search.fallbacks));
+  h.attribute(root, "jacobian_blocks_checks", static_cast<double>(rep.fallbacks_checks.evaluations));
+  h.attribute(root, "jacobian_fallbacks_checks",
+              static_cast<double>(rep.fallbacks_checks.fallbacks));
 
   std::vector<std::string> keys;
   std::vector<double> lower, upper, log, bound;

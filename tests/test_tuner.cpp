@@ -13,10 +13,12 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 
 #include "wiresim/elastic_plant.hpp"
 #include "wiresim/simulation.hpp"
+#include "wiresim/simulator.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/tuner.hpp"
 
@@ -812,13 +814,379 @@ TEST(TunerRig, StabilityPenaltyIsTheEigenvalueHingeAtTheStart) {
   }
 }
 
-TEST(TunerRig, StabilityPenaltyWithSensitivitiesIsAnErrorNamingBothKeys) {
-  const std::string e = load_error(
-      "stab_sens",
-      replace(replace(kTune, "rtol = 1e-10\n", "rtol = 1e-10\ngradient = \"sensitivities\"\n"),
-              "effort_weight = 1e-6\n", "effort_weight = 1e-6\nstability_weight = 0.1\n"));
+// --- exact gradients on the elastic plant (the stability row, the fallback) ---------------------
+
+// A short adaptive rig problem with the stability penalty, by sensitivities: the rig example's
+// settings (studies/tune_rig_common.toml: §10's plant with the feedforwards, §11's gains and
+// layout), a small manoeuvre of `duration` over `horizon`, two training runs (W, level).
+std::string rig_adaptive_study(const std::string& name, const std::string& horizon,
+                               const std::string& duration, const std::string& sweep) {
+  return R"(
+[study]
+name = ")" +
+         name + R"("
+[geometry]
+file = ")" WIRESIM_SOURCE_DIR R"(/data/rig_rails.toml"
+[body]
+mass = 10.0
+inertia = [0.225, 0.225, 0.45]
+[reference]
+start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
+goal = [0.6, 1.1, 1.0, 0.005, 0.01, 0.02]
+duration = )" + duration +
+         R"(
+[loads]
+model = "gait"
+cadence = 1.0
+support_fraction = 0.45
+support_amplitude = 0.15
+foot_lever = [0.0, 0.02, 0.05]
+[plant]
+kind = "elastic"
+EA = 1.0e4
+beta = 2e-3
+t_floor = 20.0
+omega_t = 60.0
+omega_w = 150.0
+zeta = 0.9
+trolley_feedforward = true
+winch_feedforward = true
+[controller]
+kind = "adaptive"
+layout = "paper18"
+kd = { attitude = 8.0 }
+[controller.adaptation_rate]
+mass = 10.0
+torque = 20.0
+inertia = 0.1
+[controller.initial_estimate]
+mass = 8.0
+force = [25.0, 0.0, 450.0]
+torque = [0.0, 0.0, 0.0]
+inertia_fraction = 0.5
+[solver]
+horizon = )" + horizon +
+         R"(
+[output]
+interval = 0.02
+[[sweep]]
+keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
+values = )" + sweep +
+         "\n";
+}
+
+const char* kRigSensTune = R"([tune]
+name = "rig_sens"
+study = "train.toml"
+validation = "valid.toml"
+rtol = 1e-8
+gradient = "sensitivities"
+max_iterations = 1
+output = "tuned.toml"
+
+[[tune.variable]]
+key = "controller.lambda"
+lower = 1.0
+upper = 30.0
+log = true
+start = 5.0
+
+[[tune.variable]]
+key = "controller.kd.position"
+lower = 50.0
+upper = 3000.0
+log = true
+start = 300.0
+
+[[tune.variable]]
+key = "controller.adaptation_rate.force"
+lower = 10.0
+upper = 1e5
+log = true
+start = 1000.0
+
+[tune.objective]
+position_weight = 10.0
+attitude_weight = 1.0
+tension_min = 50.0
+tension_max = 400.0
+tension_weight = 1e-2
+stability_weight = 0.1
+stability_margin = 4.0
+)";
+
+TuneSpec rig_sens_spec(const std::string& name, const std::string& horizon = "0.3",
+                       const std::string& duration = "0.3") {
+  const fs::path dir = fs::temp_directory_path() / ("wiresim_tuner_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "train.toml") << rig_adaptive_study(
+      "rig_train", horizon, duration, "[[600.0, 0.1, 270.0], [1100.0, 0.2, 495.0]]");
+  std::ofstream(dir / "valid.toml")
+      << rig_adaptive_study("rig_valid", horizon, duration, "[[900.0, 0.15, 405.0]]");
+  std::ofstream(dir / "tune.toml") << kRigSensTune;
+  return load_tune((dir / "tune.toml").string());
+}
+
+// The stability residual's row of the Jacobian that the analytic cost function gives Ceres
+// (residuals_and_jacobian, the last row: stability_jacobian_row, central differences of the
+// eigenvalues at t = 0 with Ceres' CENTRAL step) against an independent central difference of
+// the residual at half that step (elastic_stability_at_start on the scenario with the gains
+// set through the field table), within the difference's own error |CD(d) - CD(d/2)| plus the
+// eigenvalues' noise over the step. The margin (4 /s) puts the hinge on (max Re(eig) ~ -2.4 /s).
+TEST(TunerRig, StabilityRowOfTheAnalyticJacobianMatchesACentralDifferenceAtHalfTheStep) {
+  const TuneSpec spec = rig_sens_spec("stab_row", "0.4", "0.4");
+  ASSERT_EQ(spec.gradient, TuneGradient::sensitivities);
+  const int nv = static_cast<int>(spec.variables.size());
+  const Scenario& s0 = spec.training.runs[0].scenario;
+  const int m = residual_count(s0, spec.objective);
+  std::vector<double> gains;
+  for (const TuneVariable& v : spec.variables) gains.push_back(v.start);
+  std::vector<double> r(static_cast<std::size_t>(m)), jac(static_cast<std::size_t>(m) * nv);
+  const ScenarioScore sc = residuals_and_jacobian(spec, 0, gains, r.data(), jac.data());
+  ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
+  ASSERT_TRUE(sc.jacobian_fallback.empty()) << sc.jacobian_fallback;
+  ASSERT_GT(r[static_cast<std::size_t>(m - 1)], 0.0) << "the stability hinge should be active";
+
+  // the residual, independently: the training scenario with the gains set, its eigenvalues
+  const auto residual = [&](const std::vector<double>& x) {
+    Scenario s = s0;
+    std::vector<double> g(x.size());
+    for (std::size_t j = 0; j < x.size(); ++j) g[j] = std::exp(x[j]);
+    spec.parameters().set(s, g);
+    return spec.objective.stability_weight *
+           std::max(0.0, elastic_stability_at_start(s).max_real_servos +
+                             spec.objective.stability_margin);
+  };
+  std::vector<double> x;
+  for (double g : gains) x.push_back(std::log(g));
+  EXPECT_NEAR(residual(x), r[static_cast<std::size_t>(m - 1)], 1e-14);
+  // the eigenvalues' noise (the linearisation's controller rows are forward differences): the
+  // second difference of the residual at steps far below d, where the smooth part is ~1e-18
+  double noise = 0.0;
+  const double r_x = residual(x);
+  for (int k = 1; k <= 4; ++k) {
+    std::vector<double> xp = x, xm = x;
+    for (std::size_t j = 0; j < x.size(); ++j) xp[j] += k * 1e-9, xm[j] -= k * 1e-9;
+    noise = std::max(noise, std::abs(residual(xp) + residual(xm) - 2 * r_x));
+  }
+  std::printf("stability residual %.9e, noise %.2e\n", r_x, noise);
+  double largest = 0.0;
+  for (int j = 0; j < nv; ++j) {
+    const double d = std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
+                              spec.relative_step * std::abs(x[j]));
+    const auto cd = [&](double h) {
+      std::vector<double> xp = x, xm = x;
+      xp[j] += h;
+      xm[j] -= h;
+      return (residual(xp) - residual(xm)) / (2 * h);
+    };
+    const double a = jac[static_cast<std::size_t>(m - 1) * nv + j];
+    const double c1 = cd(d), c2 = cd(d / 2);
+    const double err = std::abs(c1 - c2) + 2 * noise / d;
+    std::printf("%-34s stability row %.9e  CD(d/2) %.9e  CD(d) %.9e  error bound %.2e\n",
+                spec.variables[j].key.c_str(), a, c2, c1, err);
+    EXPECT_LE(std::abs(a - c2), err) << spec.variables[j].key;
+    largest = std::max(largest, std::abs(a));
+    // the row is the cost function's, not a copy of this difference: it is at step d, so it
+    // differs from CD(d/2) (by the truncation error) unless the residual is linear
+  }
+  // not trivially zero: the penalty depends on the gains
+  EXPECT_GT(largest, 1e3 * noise / spec.relative_step);
+}
+
+// The boundary-layer robust law on the elastic plant is refused up front (command poles; the
+// adaptive law is accepted: the tests above).
+TEST(TunerSensitivities, BoundaryLayerOnTheElasticPlantIsRefusedWithTheReason) {
+  const fs::path dir = fs::temp_directory_path() / "wiresim_tuner_bl_elastic";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "train.toml")
+      << rig_study("rig_train", "boundary_layer", "[[600.0, 0.1, 270.0]]");
+  std::ofstream(dir / "valid.toml")
+      << rig_study("rig_valid", "boundary_layer", "[[900.0, 0.15, 405.0]]");
+  std::ofstream(dir / "tune.toml")
+      << replace(replace(kRigTune, "rtol = 1e-8\n", "rtol = 1e-8\ngradient = \"sensitivities\"\n"),
+                 "sampled_validation = \"sampled.toml\"\n", "");
+  std::string e;
+  try {
+    load_tune((dir / "tune.toml").string());
+  } catch (const StudyError& x) {
+    e = x.what();
+  }
   EXPECT_NE(e.find("key 'tune.gradient'"), std::string::npos) << e;
-  EXPECT_NE(e.find("stability_weight"), std::string::npos) << e;
+  EXPECT_NE(e.find("command poles"), std::string::npos) << e;
+  EXPECT_NE(e.find("gradient = \"central\""), std::string::npos) << e;
+}
+
+// The elastic plant's sensitivities through the tuner (adaptive law, the tuner's settings: no
+// error control on the sensitivities, staggered corrector): every entry of the analytic Jacobian
+// of one rig run's residuals (but the stability row) against a central difference of the
+// same residuals at h/2, within |CD(h) - CD(h/2)| + the residuals' integration noise over the
+// step. The run passes the plant's stop time T_f (1.0 s of 1.2 s) and two roots of the travel
+// clamp of trolley 3's command, and nothing the sensitivities are not validated through (no
+// fallback).
+TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSameResiduals) {
+  TuneSpec spec = rig_sens_spec("elastic_jac", "1.2", "1.0");
+  spec.objective.tension_min = 100.0;  // the slack hinge active on part of the run (63 .. 267 N)
+  // started off the reference, so that the errors are well above the integration noise
+  for (RunSpec& run : spec.training.runs)
+    run.scenario.initial.pose_offset << 0.005, -0.0025, 0.004, 0.0025, -0.005, 0.0075;
+  const int nv = static_cast<int>(spec.variables.size());
+  const int m = residual_count(spec.training.runs[0].scenario, spec.objective);
+  std::vector<double> gains;
+  for (const TuneVariable& v : spec.variables) gains.push_back(std::exp(std::log(v.start)));
+  std::vector<double> r(static_cast<std::size_t>(m)), r0(static_cast<std::size_t>(m)),
+      jac(static_cast<std::size_t>(m) * nv);
+  const ScenarioScore sc = residuals_and_jacobian(spec, 0, gains, r.data(), jac.data());
+  ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
+  ASSERT_TRUE(sc.jacobian_fallback.empty()) << sc.jacobian_fallback;
+  {
+    // what the run passes: the unrealisable witness's roots (lambda_3* leaving and re-entering
+    // its travel: the clamp, which sensitivity_unvalidated accepts on this test's evidence)
+    const Scenario s =
+        resolve_runs(spec.training, spec.variables, gains, spec.rtol)[0].scenario;
+    std::vector<std::string> keys;
+    for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
+    SensitivityResult::Settings set;
+    set.error_control = false;
+    set.staggered = true;
+    const SensitivityResult sr = simulate_sensitivities(s, keys, {}, set);
+    int clamp_roots = 0;
+    for (const auto& e : sr.events) {
+      std::printf("root t %.6f %s\n", e.t, e.witness.c_str());
+      clamp_roots += e.witness.find("unrealisable") != std::string::npos;
+    }
+    EXPECT_GE(clamp_roots, 1) << "the run should pass the travel clamp of a trolley command";
+  }
+  residuals_and_jacobian(spec, 0, gains, r0.data(), nullptr);
+  double rmax = 0.0;
+  for (int i = 0; i < m; ++i) rmax = std::max(rmax, std::abs(r0[i]));
+  for (int i = 0; i < m; ++i) ASSERT_NEAR(r[i], r0[i], 1e-6 * rmax) << "residual " << i;
+  int hinges = 0;
+  for (int i = 0; i + 1 < m; ++i)
+    if (i % 6 >= 2 && i % 6 <= 4 && r[i] > 0) ++hinges;
+  std::printf("tension %.1f .. %.1f N, %d active tension hinges\n", sc.min_tension,
+              sc.max_tension, hinges);
+  EXPECT_GT(hinges, 0);
+  // noise floor per residual kind: the run's rtol (1e-8) times the residual's scale
+  const double scale = 1.0 / std::sqrt((m - 1) / 6.0);
+  // (a rope's tension is EA/L times a difference of lengths: its noise is ~rtol EA,
+  // docs/tuning.md, "The elastic plant")
+  const double ea = spec.training.runs[0].scenario.plant.elastic.ea.maxCoeff();
+  const double rtol = spec.rtol;
+  const double noise[6] = {rtol * spec.objective.position_weight * scale * 3.0,
+                           rtol * spec.objective.attitude_weight * scale * 1.0,
+                           rtol * spec.objective.tension_weight * scale * ea,
+                           rtol * spec.objective.tension_weight * scale * ea,
+                           rtol * spec.objective.tension_weight * scale * ea,
+                           0.0};
+  const auto cd = [&](int j, double h) {
+    std::vector<double> up = gains, down = gains, ru(m), rd(m), d(m);
+    up[j] = gains[j] * std::exp(h);
+    down[j] = gains[j] * std::exp(-h);
+    residuals_and_jacobian(spec, 0, up, ru.data(), nullptr);
+    residuals_and_jacobian(spec, 0, down, rd.data(), nullptr);
+    for (int i = 0; i < m; ++i) d[i] = (ru[i] - rd[i]) / (2 * h);
+    return d;
+  };
+  for (int j = 0; j < nv; ++j) {
+    const double h = 2e-3;
+    const std::vector<double> d1 = cd(j, h), d2 = cd(j, h / 2);
+    double worst = 0.0, signal = 0.0;
+    int at = 0;
+    // the last row, the stability residual, is itself a central difference (at Ceres' step):
+    // TunerRig.StabilityRowOfTheAnalyticJacobian... tests it
+    for (int i = 0; i + 1 < m; ++i) {
+      const double a = jac[static_cast<std::size_t>(i) * nv + j];
+      const double floor = noise[i % 6] / (h / 2);
+      const double est = std::abs(d1[i] - d2[i]) + floor + 1e-300;
+      if (std::abs(a - d2[i]) / est > worst) at = i;
+      worst = std::max(worst, std::abs(a - d2[i]) / est);
+      if (floor > 0) signal = std::max(signal, std::abs(a) / floor);
+    }
+    std::printf("%-34s worst |J - CD| / (CD error) %.3f at residual %d (J %.6e, CD %.6e, %.6e); "
+                "max |J| %.0f x the noise floor\n",
+                spec.variables[j].key.c_str(), worst, at,
+                jac[static_cast<std::size_t>(at) * nv + j], d1[at], d2[at], signal);
+    EXPECT_GT(signal, 100.0) << spec.variables[j].key;
+    EXPECT_LE(worst, 1.0) << spec.variables[j].key;
+  }
+}
+
+// A run that passes what the elastic sensitivities are not validated through (a trolley
+// arriving at its rail end: run 0, W = 600 N, trolley 1 at its lower end -1 m at t = 0.193 s,
+// measured; run 1 arrives nowhere) gets its Jacobian block by central differences of
+// its own residuals (exactly Ceres' CENTRAL numbers), the score says why, and the tune report
+// counts it ("N of M Jacobian blocks fell back", the reason). The sensitivity run of such a run
+// stalls after the arrival (docs/tuning.md): with solver.max_steps lowered it fails, and the
+// plain run, which does not, makes it a fallback too.
+TEST(TunerSensitivities, RunPassingARailStopFallsBackToCentralDifferencesAndIsCounted) {
+  TuneSpec spec = rig_sens_spec("fallback");
+  Scenario& s0 = spec.training.runs[0].scenario;
+  s0.solver.max_steps = 20000;
+  const int nv = static_cast<int>(spec.variables.size());
+  const int m = residual_count(s0, spec.objective);
+  std::vector<double> gains;
+  for (const TuneVariable& v : spec.variables) gains.push_back(v.start);
+  std::vector<double> r(static_cast<std::size_t>(m)), jac(static_cast<std::size_t>(m) * nv);
+  // the plain run shows the arrival
+  const ScenarioScore plain = residuals_and_jacobian(spec, 0, gains, r.data(), nullptr);
+  ASSERT_EQ(plain.status, RunStatus::ok) << plain.message;
+  EXPECT_NE(plain.plain_unvalidated.find("trolley 1 arrival at its rail end"), std::string::npos)
+      << plain.plain_unvalidated;
+  // the Jacobian with that reason known: central differences at Ceres' step, no sensitivity run
+  const ScenarioScore sc =
+      residuals_and_jacobian(spec, 0, gains, r.data(), jac.data(), plain.plain_unvalidated);
+  ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
+  EXPECT_EQ(sc.jacobian_fallback, plain.plain_unvalidated);
+  EXPECT_EQ(sc.simulations, 1 + 2 * nv);
+  std::vector<double> x;
+  for (double g : gains) x.push_back(std::log(g));
+  double largest = 0.0;
+  for (int j = 0; j < nv; ++j) {
+    const double d = std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
+                              spec.relative_step * std::abs(x[j]));
+    std::vector<double> xp = x, xm = x, ru(m), rd(m);
+    xp[j] += d;
+    xm[j] -= d;
+    std::vector<double> up, down;
+    for (int k = 0; k < nv; ++k) up.push_back(std::exp(xp[k])), down.push_back(std::exp(xm[k]));
+    residuals_and_jacobian(spec, 0, up, ru.data(), nullptr);
+    residuals_and_jacobian(spec, 0, down, rd.data(), nullptr);
+    for (int i = 0; i < m; ++i) {
+      const double want = (ru[i] - rd[i]) / (2 * d);
+      EXPECT_EQ(jac[static_cast<std::size_t>(i) * nv + j], want) << "residual " << i << " x" << j;
+      largest = std::max(largest, std::abs(want));
+    }
+  }
+  EXPECT_GT(largest, 0.0);
+  // without it: the sensitivity run says it (or fails), and the block falls back all the same
+  const ScenarioScore sc2 = residuals_and_jacobian(spec, 0, gains, r.data(), jac.data());
+  std::printf("without the plain run's reason: %s\n", sc2.jacobian_fallback.c_str());
+  EXPECT_EQ(sc2.status, RunStatus::ok) << sc2.message;
+  EXPECT_FALSE(sc2.jacobian_fallback.empty());
+  // the second run passes no such event: its block is the sensitivities'
+  const ScenarioScore sc1 = residuals_and_jacobian(spec, 1, gains, r.data(), jac.data());
+  EXPECT_TRUE(sc1.jacobian_fallback.empty()) << sc1.jacobian_fallback;
+
+  // the tune report counts the fallbacks and names the reason
+  TuneOptions opt;
+  opt.threads = 2;
+  const TuneReport rep = tune(spec, opt);
+  const std::string text = rep.text(spec);
+  if (std::getenv("WIRESIM_TUNER_PRINT")) std::puts(text.c_str());
+  EXPECT_GT(rep.fallbacks_search.evaluations, 0);
+  EXPECT_GT(rep.fallbacks_search.fallbacks, 0);
+  EXPECT_LT(rep.fallbacks_search.fallbacks, rep.fallbacks_search.evaluations)
+      << "only the shortened-rail run falls back";
+  // the start comparison and the KKT check at the end: one block per run each
+  EXPECT_EQ(rep.fallbacks_checks.evaluations, 4);
+  EXPECT_GE(rep.fallbacks_checks.fallbacks, 1);
+  EXPECT_LE(rep.fallbacks_checks.fallbacks, 2);
+  EXPECT_NE(text.find("Jacobian blocks fell back to central differences, because:"),
+            std::string::npos)
+      << text;
 }
 
 }  // namespace

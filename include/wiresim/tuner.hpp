@@ -16,6 +16,7 @@
 
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "wiresim/fields.hpp"
@@ -154,6 +155,16 @@ struct ScenarioScore {
   double wall_time = 0.0;  ///< s, of the simulation
   /// The run summary's metrics on the 1 ms grid over [0, horizon], as `wiresim run` prints.
   double run_rms_position = 0.0, run_rms_attitude = 0.0;
+  /// residuals_and_jacobian with a Jacobian: why this run's Jacobian came from central
+  /// differences instead of its sensitivity run (sensitivity_unvalidated's reason, a failed
+  /// sensitivity run, or the caller's known reason; empty: the sensitivities were used).
+  std::string jacobian_fallback;
+  /// residuals_and_jacobian without a Jacobian, on the elastic plant: what this plain run
+  /// showed that the sensitivities are not validated through (trolley arrivals, a command
+  /// along its rail; empty: nothing seen, which does not rule out a clip root).
+  std::string plain_unvalidated;
+  /// simulations residuals_and_jacobian ran for this score (1; 2N more for a fallback)
+  int simulations = 1;
 };
 
 /// The number of residuals of a scenario (6 per sample: |e_x|, |e_th|, 3 tension, effort; plus
@@ -174,16 +185,52 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result,
 std::vector<double> sampled_pose(const Scenario& scenario, const RunResult& result,
                                  const TuneObjective& objective);
 
-/// Why `scenario` has no exact gradient ("" if it has): the sampled controller and the exact
-/// sgn are not differentiable functions of the gains.
+/// Why `scenario` has no exact gradient ("" if it has), known before it runs: the sampled
+/// controller and the exact sgn are not differentiable functions of the gains; the
+/// boundary-layer law on the elastic plant passes command poles, through which the engine's
+/// sensitivities are not validated (docs/tuning.md).
 std::string sensitivity_refusal(const Scenario& scenario);
 
-/// The residuals r_j(x) of training run `run` and, if `jacobian` is not null, their exact
-/// Jacobian dr_j/dx (row-major, residual_count x variables; x = log gain where `log`) from
-/// forward sensitivities. Returns the score.
+/// Why the sensitivities of one completed sensitivity run of `scenario` are not to be trusted
+/// ("" if they are), known only after it ran: on the elastic plant the engine's sensitivities
+/// are validated through slack <-> taut events only (tests/test_sensitivities.cpp,
+/// ElasticPlant/*), so a trolley arrival at its rail end (a state reset) or a located root of
+/// any other plant witness (a command clip or pole, an unrealisable command, a trolley limit, a
+/// winch winding in) is named here with its count. On the ideal plant: always "".
+std::string sensitivity_unvalidated(const Scenario& scenario, const SensitivityResult& sens);
+
+/// The residuals r_j(x) of training run `run` and, if `jacobian` is not null, their Jacobian
+/// dr_j/dx (row-major, residual_count x variables; x = log gain where `log`): from forward
+/// sensitivities, except the stability residual's row (stability_jacobian_row), and except
+/// where the sensitivities do not hold: sensitivity_unvalidated names a reason, the sensitivity
+/// run fails where the plain run does not (elastic plant), or the caller already knows a
+/// reason (`known_unvalidated`, e.g. from this point's plain run: then no sensitivity run).
+/// Then the whole block is Ceres' central difference of this run's residuals (2N plain runs,
+/// relative_step) and the score's `jacobian_fallback` says why. Returns the score.
 ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
                                      const std::vector<double>& gains, double* residuals,
-                                     double* jacobian);
+                                     double* jacobian, const std::string& known_unvalidated = "");
+
+/// The stability residual of training run `run` at `gains` (w_s max(0, max Re(eig) + margin);
+/// 0 when the penalty is off or the run is not on the elastic plant): an algebraic function
+/// of the gains, no simulation.
+double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains);
+
+/// Its derivatives d/dx_j (x = log gain where `log`), by central differences of
+/// stability_residual with Ceres' CENTRAL step, delta_j = max(sqrt(eps), step |x_j|): the row
+/// the analytic cost function gives Ceres for that residual (2N eigenvalue computations).
+std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
+                                           const std::vector<double>& gains, double step);
+
+/// Jacobian blocks asked of the sensitivity cost functions (one training run each) and those
+/// that fell back to central differences, with the reasons (sensitivity_unvalidated) counted.
+struct JacobianFallbacks {
+  long evaluations = 0;
+  long fallbacks = 0;
+  std::vector<std::pair<std::string, long>> reasons;  ///< reason, count (first seen first)
+  void add(const std::string& reason);                ///< one evaluation; fell back if non-empty
+  void merge(const JacobianFallbacks& other);
+};
 
 /// Simulates and scores every run of `study` at `values` on `threads` threads (OpenMP).
 std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
@@ -195,9 +242,11 @@ double total_cost(const std::vector<ScenarioScore>& scores);
 /// The gradient dF/dx that Ceres computes (Problem::Evaluate, J^T r), at `values` (gains),
 /// in x coordinates (log gain where `log`): by central differences with the given relative
 /// step, or exact (`gradient` = sensitivities; the step is then unused).
+/// `fallbacks` (sensitivities only; may be null): the Jacobian blocks that fell back.
 std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<double>& values,
                                    double relative_step, int threads, double* cost = nullptr,
-                                   TuneGradient gradient = TuneGradient::central);
+                                   TuneGradient gradient = TuneGradient::central,
+                                   JacobianFallbacks* fallbacks = nullptr);
 
 /// Two gradients at the start: with central differences, at relative steps step_a and step_b;
 /// with sensitivities, the exact gradient (step_a = 0) against central differences at step_b.
@@ -206,6 +255,7 @@ struct GradientComparison {
   bool exact_a = false;                        ///< gradient_a is by sensitivities
   double time_a = 0.0, time_b = 0.0;           ///< s, wall time of each gradient
   std::vector<double> gradient_a, gradient_b;  ///< dF/dx at the two relative steps
+  JacobianFallbacks fallbacks_a;               ///< exact_a: blocks of gradient_a that fell back
   double relative_difference = 0.0;            ///< |g_a - g_b| / max(|g_a|, |g_b|)
   double wall_time = 0.0;
 };
@@ -284,6 +334,10 @@ struct TuneReport {
   double solve_time = 0.0;            ///< s, Ceres' solve
   double wall_time = 0.0;             ///< s, everything
   std::vector<std::string> failures;  ///< runs that failed during the search (penalised)
+  /// gradient = sensitivities: the Jacobian blocks of the search (Ceres' iterations) and of the
+  /// KKT check's two gradients (with the start's comparison) that fell back to central
+  /// differences (residuals_and_jacobian), with why.
+  JacobianFallbacks fallbacks_search, fallbacks_checks;
   /// The whole report as text.
   std::string text(const TuneSpec& spec) const;
 };
