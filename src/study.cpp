@@ -2844,6 +2844,10 @@ const std::vector<Field>& tune_schema() {
                     .admits("> 0")
                     .defaults(float_text(d.initial_trust_region_radius))
                     .says("Ceres' initial Levenberg-Marquardt radius"));
+    f.push_back(key("tune.bounds_line_search", Shape::flag)
+                    .admits("true or false")
+                    .defaults(d.bounds_line_search ? "true" : "false")
+                    .says("Ceres' projected line search on every step of a bounded problem"));
     f.push_back(key("tune.output", Shape::text)
                     .defaults("\"NAME_gains.toml\"")
                     .says("TOML fragment with the tuned gains (relative to the tuning file)"));

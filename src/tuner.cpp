@@ -269,6 +269,11 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
   if (!(spec.initial_trust_region_radius > 0))
     rd.fail(tune->get("initial_trust_region_radius"), "tune.initial_trust_region_radius",
             "must be > 0, found " + float_text(spec.initial_trust_region_radius));
+  if (const toml::node* n = tune->get("bounds_line_search")) {
+    const auto* b = n->as_boolean();
+    if (!b) rd.fail(n, "tune.bounds_line_search", "expected true or false");
+    spec.bounds_line_search = b->get();
+  }
   if (const toml::node* n = tune->get("sensitivity_error_control")) {
     const auto* b = n->as_boolean();
     if (!b) rd.fail(n, "tune.sensitivity_error_control", "expected true or false");
@@ -1242,6 +1247,7 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   so.parameter_tolerance = spec.parameter_tolerance;
   so.initial_trust_region_radius = spec.initial_trust_region_radius;
   so.max_trust_region_radius = std::max(so.max_trust_region_radius, so.initial_trust_region_radius);
+  if (!spec.bounds_line_search) so.max_num_line_search_step_size_iterations = 0;
   so.num_threads = threads;
   so.minimizer_progress_to_stdout = options.progress;
   so.logging_type = options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
@@ -1253,6 +1259,10 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.converged = summary.termination_type == ceres::CONVERGENCE;
   rep.termination = summary.message;
   rep.termination_type = ceres::TerminationTypeToString(summary.termination_type);
+  rep.line_search_steps = summary.num_line_search_steps;
+  rep.line_search_gradient_time = summary.line_search_gradient_evaluation_time_in_seconds;
+  rep.jacobian_evaluations = summary.num_jacobian_evaluations;
+  rep.successful_steps = summary.num_successful_steps;
   if (!summary.iterations.empty()) {
     rep.ceres_gradient_start = summary.iterations.front().gradient_max_norm;
     rep.ceres_gradient_end = summary.iterations.back().gradient_max_norm;
@@ -1531,7 +1541,11 @@ std::string TuneReport::text(const TuneSpec& spec) const {
   o << line;
   o << "Ceres: " << (converged ? "converged" : "did not report convergence") << ", "
     << termination_type << " (" << termination << "), " << iteration_costs.size()
-    << " iterations recorded\n";
+    << " iterations recorded; " << jacobian_evaluations << " Jacobian evaluations for "
+    << successful_steps << " successful steps (tune.bounds_line_search = "
+    << (spec.bounds_line_search ? "true" : "false") << ": " << line_search_steps
+    << " projected line-search steps, their gradients " << fmt("%.1f", line_search_gradient_time)
+    << " s)\n";
   if (!failures.empty()) {
     o << "\n" << failures.size() << " penalised run failures during the search:\n";
     for (std::size_t i = 0; i < failures.size() && i < 20; ++i) o << "  " << failures[i] << "\n";

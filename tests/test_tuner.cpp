@@ -212,6 +212,34 @@ TEST(Tuner, TunedGainsIncludedByAStudyReproduceTheReportedObjective) {
   EXPECT_NEAR(cost, t.one.training_after_cost, 1e-12 * cost);
 }
 
+// tune.bounds_line_search = false reaches Ceres: no projected line search along the steps
+// (Ceres' default, true, makes one on every step of this bounded problem).
+TEST(Tuner, BoundsLineSearchOffMakesNoLineSearchSteps) {
+  const TuneSpec spec = load_tune(
+      (scratch("nolinesearch",
+               replace(kTune, "max_iterations = 6", "max_iterations = 3\nbounds_line_search = false")) /
+       "tune.toml")
+          .string());
+  ASSERT_FALSE(spec.bounds_line_search);
+  TuneOptions opt;
+  opt.compare_gradients = false;
+  opt.kkt_check = false;
+  const TuneReport off = tune(spec, opt);
+  EXPECT_EQ(off.line_search_steps, 0);
+  EXPECT_EQ(off.line_search_gradient_time, 0.0);
+  EXPECT_EQ(off.jacobian_evaluations, off.successful_steps) << "one Jacobian per accepted point";
+  EXPECT_LT(off.training_after_cost, off.training_before_cost);
+  // Ceres' default evaluates the Jacobian at every step's trial point as well
+  EXPECT_GT(tuned().one.jacobian_evaluations, tuned().one.successful_steps);
+  EXPECT_GT(tuned().one.line_search_gradient_time, 0.0);
+  EXPECT_NE(off.text(spec).find("(tune.bounds_line_search = false: 0 projected line-search steps"),
+            std::string::npos);
+  EXPECT_NE(load_error("badlinesearch", replace(kTune, "max_iterations = 6",
+                                                "max_iterations = 6\nbounds_line_search = 1"))
+                .find("key 'tune.bounds_line_search': expected true or false"),
+            std::string::npos);
+}
+
 TEST(Tuner, VariableNamingNoGainIsAnErrorWithTheNearestGain) {
   const std::string e = load_error(
       "badkey", replace(kTune, "\"controller.kd.position\"", "\"controller.kd.postion\""));

@@ -106,6 +106,14 @@ struct TuneSpec {
   /// starts almost as Gauss-Newton). A small value starts with short, gradient-like steps: on
   /// the rig, where a Gauss-Newton step lands beyond the stable gains (docs/tuning.md).
   double initial_trust_region_radius = 1e4;
+  /// `tune.bounds_line_search`: Ceres' projected Armijo line search along every trust-region
+  /// step of a problem with bounds (Solver::Options::max_num_line_search_step_size_iterations,
+  /// default 20 = true, Ceres' own; false sets it to 0). Each trial point of that search costs
+  /// a full Jacobian (a sensitivity run or 2N + 1 runs per scenario), and backtracking towards a
+  /// penalised failure gives tiny steps whose trust-region ratio is taken against the model of
+  /// the whole step; without it the bounds are still kept by the projection of each step
+  /// (docs/tuning.md, the rig example).
+  bool bounds_line_search = true;
   TuneGradient gradient = TuneGradient::central;
   /// `tune.sensitivity_error_control`: the sensitivities in CVODES' local error test. Default
   /// false (with the staggered corrector): 3-4 plain runs per gradient instead of 5-18, the
@@ -323,6 +331,13 @@ struct TuneReport {
   /// Ceres' objective F(x) at each iteration (Solver::Summary::iterations; entry 0 is the start).
   std::vector<double> iteration_costs;
   bool converged = false;               ///< Ceres' termination type is CONVERGENCE
+  /// Ceres' projected line-search steps (Solver::Summary::num_line_search_steps; 0 with
+  /// tune.bounds_line_search = false) and the time its gradient evaluations took (s).
+  int line_search_steps = 0;
+  double line_search_gradient_time = 0.0;
+  /// Ceres' Jacobian evaluations (Summary::num_jacobian_evaluations) and successful steps
+  /// (iteration 0 included): equal without the line search, which adds one per trial point.
+  int jacobian_evaluations = 0, successful_steps = 0;
   long evaluations = 0;                 ///< simulations run by the cost functions
   double seconds_per_evaluation = 0.0;  ///< wall time of one simulation, mean
   double objective_time = 0.0;          ///< s, one objective evaluation (all training runs)
