@@ -294,6 +294,9 @@ const std::vector<std::string> kRobustKeys = {"controller.lambda.position",
 const std::vector<std::string> kAdaptiveKeys = {
     "controller.lambda.attitude", "controller.kd.position", "controller.adaptation_rate.mass",
     "controller.adaptation_rate.force"};
+// The robust keys but eta (the disabled case elastic_boundary_layer_eta below).
+const std::vector<std::string> kRobustPoleKeys = {
+    "controller.lambda.position", "controller.kd.attitude", "controller.boundary_layer.attitude"};
 std::vector<std::string> plus(std::vector<std::string> v, const std::string& k) {
   v.push_back(k);
   return v;
@@ -310,20 +313,37 @@ INSTANTIATE_TEST_SUITE_P(ElasticPlant, Sensitivities,
                                                 SwitchRealisation::boundary_layer,
                                                 plus(kAdaptiveKeys, "initial.wire_length.3"),
                                                 {},
-                                                Rig::slack_taut}),
+                                                Rig::slack_taut},
+                                           Case{"elastic_slack_taut_adaptive_staggered_no_errcon",
+                                                ControllerKind::adaptive,
+                                                SwitchRealisation::boundary_layer,
+                                                plus(kAdaptiveKeys, "initial.wire_length.3"),
+                                                {false, true},
+                                                Rig::slack_taut},
+                                           // Passes command poles (T_3 parallel to rail 3:
+                                           // eight located jumps of t_3* and lambda_3*).
+                                           Case{"elastic_boundary_layer",
+                                                ControllerKind::robust,
+                                                SwitchRealisation::boundary_layer,
+                                                kRobustPoleKeys,
+                                                {},
+                                                Rig::plain}),
                          [](const ::testing::TestParamInfo<Case>& i) {
                            return std::string(i.param.name);
                          });
-// Not yet passing (docs/tuning.md, "The elastic plant"): the boundary-layer rig runs pass
-// command poles (T_3 parallel to rail 3), where the "parallel" band of actuator_commands makes
-// the trolley command jump across the rail for ~50 ns without an event; the rail-stop run with
-// sensitivities exceeds solver.max_steps after the arrival (t = 0.19 s, not yet diagnosed).
-// Run with --gtest_also_run_disabled_tests.
+// Not yet passing (docs/tuning.md, "The elastic plant"). The boundary-layer rig run's
+// d/d eta: worst tension ratio 1.49 at h = 1e-3 (the other three kinds pass, above); the error
+// is ~4e-6 of the sensitivity, does not shrink with the sensitivity run's rtol (1e-10 to
+// 1e-11) and moves erratically with the difference step (h = 5e-4: 1.91, 2e-3: 0.61, 4e-3:
+// 0.91) and with the references' rtol (1e-13: 3.66), not yet explained. Released slack with
+// the boundary layer: wrong after the first slack -> taut events (ratios ~1e5, not diagnosed).
+// The rail-stop runs with sensitivities exceed solver.max_steps after the arrival (t = 0.19 s,
+// not yet diagnosed). Run with --gtest_also_run_disabled_tests.
 INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
-                         ::testing::Values(Case{"elastic_boundary_layer",
+                         ::testing::Values(Case{"elastic_boundary_layer_eta",
                                                 ControllerKind::robust,
                                                 SwitchRealisation::boundary_layer,
-                                                kRobustKeys,
+                                                {"controller.eta.position"},
                                                 {},
                                                 Rig::plain},
                                            Case{"elastic_slack_taut_boundary_layer",
@@ -343,16 +363,64 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
                                                 SwitchRealisation::boundary_layer,
                                                 kAdaptiveKeys,
                                                 {},
-                                                Rig::rail_stop},
-                                           Case{"elastic_slack_taut_adaptive_staggered_no_errcon",
-                                                ControllerKind::adaptive,
-                                                SwitchRealisation::boundary_layer,
-                                                plus(kAdaptiveKeys, "initial.wire_length.3"),
-                                                {false, true},
-                                                Rig::slack_taut}),
+                                                Rig::rail_stop}),
                          [](const ::testing::TestParamInfo<Case>& i) {
                            return std::string(i.param.name);
                          });
+
+// The event times of the command poles and their derivatives (issue 12's jump condition,
+// docs/tuning.md): on the boundary-layer rig run T_3 turns parallel to rail 3 and back four
+// times, and at each band edge t_3* jumps between |T_3| and t_floor and lambda_3* from one rail
+// end to the other. The sensitivity run's dtau/dp (recorded per located root) against central
+// differences of the same roots' times in runs at p (1 +- h), all at rtol 1e-12, within the
+// difference's own error |CD(h) - CD(h/2)| plus 1e-5 relative. The 1e-5 is not the
+// difference's error: at the first passage the K_D derivatives differ by 6e-7 relative where
+// |CD(h) - CD(h/2)| is 2e-7 relative, the same at rtol 1e-10 and 1e-12 (not explained; the
+// size of the "parallel" band, sin 1e-6, is one candidate). The witness of dtau/dp was
+// sin^2 - 1e-12 (zero at the band edge, 1e-6 of its curvature from a double root): its
+// differences at the simulator's step came out 4e-4 to 1.5e-3 wrong, 40 times this bound.
+TEST(ElasticCommandPoles, EventTimeDerivativesMatchCentralDifferencesOfTheEventTimes) {
+  Scenario s0 = base(ControllerKind::robust, SwitchRealisation::boundary_layer, Rig::plain);
+  s0.solver.rtol = 1e-12, s0.solver.atol = 1e-15;  // the sensitivity run as the references
+  auto pole_times = [](const SensitivityResult& r, std::vector<double>* dtau) {
+    std::vector<double> t;
+    for (const auto& e : r.events)
+      if (e.witness.find("clipped") != std::string::npos) {
+        t.push_back(e.t);
+        if (dtau) dtau->push_back(e.dtau[0]);
+      }
+    return t;
+  };
+  for (const std::string key : {"controller.kd.attitude", "controller.eta.position"}) {
+    const SensitivityResult r = simulate_sensitivities(s0, {key}, {}, {});
+    ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
+    const double p = r.p[0];
+    std::vector<double> dtau;
+    const std::vector<double> t0 = pole_times(r, &dtau);
+    ASSERT_EQ(t0.size(), 8u) << key << ": the run should pass the pole four times";
+    const Scenario& s = s0;
+    std::vector<double> cd[2];
+    const double h = 1e-4;
+    for (int halving = 0; halving < 2; ++halving) {
+      const double hh = halving == 0 ? h : h / 2;
+      const auto ta =
+          pole_times(simulate_sensitivities(with_gain(s, key, p * (1 + hh), p), {key}), nullptr);
+      const auto tb =
+          pole_times(simulate_sensitivities(with_gain(s, key, p * (1 - hh), p), {key}), nullptr);
+      ASSERT_EQ(ta.size(), t0.size()) << key;
+      ASSERT_EQ(tb.size(), t0.size()) << key;
+      for (std::size_t k = 0; k < t0.size(); ++k) cd[halving].push_back((ta[k] - tb[k]) / (2 * hh));
+    }
+    for (std::size_t k = 0; k < t0.size(); ++k) {
+      const double sens = p * dtau[k], est = std::abs(cd[0][k] - cd[1][k]);
+      std::printf("%s pole event %zu t %.9f  p dtau/dp %.7e  CD %.7e  est %.1e\n", key.c_str(), k,
+                  t0[k], sens, cd[1][k], est);
+      EXPECT_GT(std::abs(sens), 1e-4) << key << " event " << k << ": not trivially zero";
+      EXPECT_LE(std::abs(sens - cd[1][k]), est + 1e-5 * std::abs(cd[1][k]))
+          << key << " event " << k;
+    }
+  }
+}
 
 // The elastic plant's sensitivity right-hand side (simulator.hpp's SensBound, exact body and
 // plant rows f_y s + f_u du) against a Richardson-extrapolated directional difference of the

@@ -114,6 +114,13 @@ class ElasticPlant {
         w.clipped = w.signed_tension < p_.t_floor;
         w.peak_limited = has_limit(p_.winch_peak_tension) && w.tension > p_.winch_peak_tension;
         if (w.peak_limited) w.tension = p_.winch_peak_tension;
+        // lambda_i* = N_lambda / |T x s|^2 changes sign through the pole with mu_i (both
+        // numerators are linear in the angle to the rail, the denominator quadratic): its
+        // clamp moves to the other rail end.
+        if (w.unrealisable()) {
+          const Rail& rail = s_->geometry.rails[i];
+          w.trolley = w.trolley == rail.travel_max ? rail.travel_min : rail.travel_max;
+        }
       }
     return c;
   }
@@ -121,8 +128,9 @@ class ElasticPlant {
   /// Forward sensitivities at a located root of witness `w` (simulator.hpp): whether the
   /// right-hand side jumps there without a mode of its own. That happens near a command's pole,
   /// where T_i turns parallel to rail i: mu_i passes through infinity and the signed tension
-  /// flips sign, so t_i* jumps between |T_i| and t_floor (lambda_i* stays clamped at the same
-  /// rail end: its numerator keeps its sign). actuator_commands reports a tension vector
+  /// flips sign, so t_i* jumps between |T_i| and t_floor, and lambda_i* = N_lambda / |T x s|^2
+  /// jumps from one rail end to the other (its numerator, like mu_i's, is linear in the angle
+  /// to the rail and changes sign with it). actuator_commands reports a tension vector
   /// within |T x s|^2 <= 1e-12 |T|^2 |s|^2 of the rail as "parallel" with a positive signed
   /// tension, so the jump is where T_i leaves (or enters) that band on its pushing side
   /// (mu_i < 0), not at the pole itself. The clip witness (signed tension - t_floor) jumps
@@ -138,14 +146,21 @@ class ElasticPlant {
     left.other_side[i] = true;
     return true;
   }
-  /// The jump's witness: |T_i x s_i|^2 / (|T_i|^2 |s_i|^2) - 1e-12 (sin^2 of the angle
-  /// between T_i and the rail, less the "parallel" band of actuator_commands), continuous,
-  /// from the cross product (no cancellation).
+  /// The jump's witness: the signed sine of the angle between T_i and rail i,
+  /// sigma_i = T_i . d_perp / (|T_i| |d_perp|) (d_perp: b_i - c_i without its part along s_i;
+  /// sigma_i^2 = |T_i x s_i|^2 / (|T_i|^2 |s_i|^2) for T_i in its plane), continuous and
+  /// linear in the angle. The band edge lies at |sigma_i| = 1e-6, but only the witness's
+  /// derivatives at the located root enter dtau/dp (simulator.hpp), so its level there does
+  /// not matter; sin^2 - 1e-12, zero at the edge itself, is 1e-6 of its curvature away from
+  /// a double root there, and its central differences at the simulator's step (which turns
+  /// T_i by ~3e-5 rad, across the pole) came out 0.1 % wrong.
   double pole_witness(const PlantArgs<ElasticPlant>& a, const Witness& w) const {
     const int i = w.index - kClipSlots;
     const Vec3 t = a.u->segment<3>(3 * i);
-    const Vec3& s = s_->geometry.rails[i].direction;
-    return t.cross(s).squaredNorm() / (t.squaredNorm() * s.squaredNorm()) - 1e-12;
+    const Rail& rail = s_->geometry.rails[i];
+    const Vec3 d = rail.origin - a.frame->attachment[i];
+    const Vec3 d_perp = d - (rail.direction.dot(d) / rail.direction.squaredNorm()) * rail.direction;
+    return t.dot(d_perp) / (t.norm() * d_perp.norm());
   }
 
   ElasticInputs inputs(const PlantArgs<ElasticPlant>& a) const {
