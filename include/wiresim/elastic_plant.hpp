@@ -134,15 +134,17 @@ class ElasticPlant {
   /// within |T x s|^2 <= 1e-12 |T|^2 |s|^2 of the rail as "parallel" with a positive signed
   /// tension, so the jump is where T_i leaves (or enters) that band on its pushing side
   /// (mu_i < 0), not at the pole itself. The clip witness (signed tension - t_floor) jumps
-  /// through 0 there instead of crossing it, which tells the two apart: at a crossing of the
-  /// floor it is ~0, at a jump more than |T_i| / 2 away from 0. Then `left` (a copy of the
-  /// modes before) evaluates the left limit at y, and pole_witness is the continuous witness
-  /// of the jump.
+  /// through 0 there instead of crossing it. What tells the two apart is the angle: at a located
+  /// jump T_i lies at the band's edge, |sigma_i| = 1e-6 (pole_witness), while a crossing of the
+  /// floor happens wherever |T_i| = t_floor, T_i in general far from the rail. (The test was
+  /// |signed tension - t_floor| > |T_i| / 2, which takes a jump onto the pulling side with
+  /// 13 N < |T_i| < 40 N for a crossing: it did on the slack release of the boundary-layer rig
+  /// run, |T_3| = 27 N.) Then `left` (a copy of the modes before) evaluates the left limit at y,
+  /// and pole_witness is the continuous witness of the jump.
   bool pole_crossing(const PlantArgs<ElasticPlant>& a, const Witness& w, Modes& left) const {
     if (w.index < kClipSlots || w.index >= kLengthSlots || a.held) return false;
     const int i = w.index - kClipSlots;
-    const WireCommand c = actuator_commands(s_->geometry, *a.frame, *a.u, p_)[i];
-    if (!(std::abs(c.signed_tension - p_.t_floor) > 0.5 * std::abs(c.signed_tension))) return false;
+    if (!(std::abs(pole_witness(a, w)) < 1e-5)) return false;
     left.other_side[i] = true;
     return true;
   }
