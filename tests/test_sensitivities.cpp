@@ -159,6 +159,10 @@ struct Case {
   std::vector<std::string> keys;
   SensitivityResult::Settings settings = {};
   Rig rig = Rig::none;
+  /// The central differences' relative step (and h/2 for their error). Smaller where an event
+  /// time moves fast with the gains: a difference is only a reference where both runs lie on
+  /// the same side of every jump of the right-hand side.
+  double h = 1e-3;
 };
 
 class Sensitivities : public ::testing::TestWithParam<Case> {};
@@ -216,7 +220,7 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
   }
   const std::size_t n_out = r.t.size();
   ASSERT_EQ(n_out, channel(r.run, "q").samples());
-  const double h = 1e-3;
+  const double h = c.h;
   for (int j = 0; j < r.n(); ++j) {
     const double p = r.p[j];
     const Difference d1 = central(s, c.keys[j], p, h);
@@ -310,28 +314,51 @@ INSTANTIATE_TEST_SUITE_P(ElasticPlant, Sensitivities,
                                                 SwitchRealisation::boundary_layer,
                                                 plus(kAdaptiveKeys, "initial.wire_length.3"),
                                                 {},
-                                                Rig::slack_taut}),
-                         [](const ::testing::TestParamInfo<Case>& i) {
-                           return std::string(i.param.name);
-                         });
-// Not yet passing (docs/tuning.md, "The elastic plant"): the boundary-layer rig runs pass
-// command poles (T_3 parallel to rail 3), where the "parallel" band of actuator_commands makes
-// the trolley command jump across the rail for ~50 ns without an event; the rail-stop run with
-// sensitivities exceeds solver.max_steps after the arrival (t = 0.19 s, not yet diagnosed).
-// Run with --gtest_also_run_disabled_tests.
-INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
-                         ::testing::Values(Case{"elastic_boundary_layer",
+                                                Rig::slack_taut},
+
+                                           // Passes command poles (T_3 parallel to rail 3:
+                                           // eight located jumps of t_3* and lambda_3*).
+                                           Case{"elastic_boundary_layer",
                                                 ControllerKind::robust,
                                                 SwitchRealisation::boundary_layer,
                                                 kRobustKeys,
                                                 {},
                                                 Rig::plain},
+                                           // Slack -> taut events and command poles. The
+                                           // differences at h = 1e-4: at 1e-3 the pole event
+                                           // near 0.125 s moves by |p dtau/dp| h = 2.4e-4 s
+                                           // under initial.wire_length.1 (measured) and 1e-5 s
+                                           // to 5e-5 s under the gains, and the differences
+                                           // straddle the jumps (ratios 1.04 for Lambda at
+                                           // 1e-3, 0.58 at 1e-4).
                                            Case{"elastic_slack_taut_boundary_layer",
                                                 ControllerKind::robust,
                                                 SwitchRealisation::boundary_layer,
-                                                plus(kRobustKeys, "initial.wire_length.1"),
+                                                kRobustKeys,
                                                 {},
-                                                Rig::slack_taut},
+                                                Rig::slack_taut,
+                                                1e-4}),
+                         [](const ::testing::TestParamInfo<Case>& i) {
+                           return std::string(i.param.name);
+                         });
+// Not yet passing (docs/tuning.md, "The elastic plant"). The slack release of the
+// boundary-layer rig run, d/dL_1(0): worst ratios 22.9 (pose) at h = 1e-3 and 1.09 at 1e-4, the
+// differences straddling the pole event that the length moves by 2.4e-4 s per 1e-3 (not
+// shown to be the reference's fault: a smaller step raises the differences' noise floor
+// rtol/h). The rail-stop runs with sensitivities exceed solver.max_steps after the arrival
+// (t = 0.19 s, not yet diagnosed). The staggered corrector without the sensitivities in the
+// error test (the tuner's cheap settings): their error is then not controlled, and on the slack
+// release it depends on the step sequence: d/dK_D worst tension ratio 0.42 before, 3.57 after
+// a change of the band edge's last bits (docs/tuning.md). Run with
+// --gtest_also_run_disabled_tests.
+INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
+                         ::testing::Values(Case{"elastic_slack_taut_boundary_layer_length",
+                                                ControllerKind::robust,
+                                                SwitchRealisation::boundary_layer,
+                                                {"initial.wire_length.1"},
+                                                {},
+                                                Rig::slack_taut,
+                                                1e-4},
                                            Case{"elastic_rail_stop_boundary_layer",
                                                 ControllerKind::robust,
                                                 SwitchRealisation::boundary_layer,
@@ -353,6 +380,59 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
                          [](const ::testing::TestParamInfo<Case>& i) {
                            return std::string(i.param.name);
                          });
+
+// The event times of the command poles and their derivatives (issue 12's jump condition,
+// docs/tuning.md): on the boundary-layer rig run T_3 turns parallel to rail 3 and back four
+// times, and at each band edge t_3* jumps between |T_3| and t_floor and lambda_3* from one rail
+// end to the other. The sensitivity run's dtau/dp (recorded per located root) against central
+// differences of the same roots' times in runs at p (1 +- h), all at rtol 1e-12, within the
+// difference's own error |CD(h) - CD(h/2)| plus 1e-5 relative for the references' event-time
+// noise (measured: K_D within 2e-6 relative, under |CD(h) - CD(h/2)| at every event; eta
+// within 2.4e-5 at the last four, 1.2-1.3 times |CD(h) - CD(h/2)| there). The witness of
+// dtau/dp was sin^2 - 1e-12 (zero at the band edge, 1e-6 of its curvature from a double root):
+// its differences at the simulator's step came out 4e-4 to 1.5e-3 wrong, 40 times this bound.
+TEST(ElasticCommandPoles, EventTimeDerivativesMatchCentralDifferencesOfTheEventTimes) {
+  Scenario s0 = base(ControllerKind::robust, SwitchRealisation::boundary_layer, Rig::plain);
+  s0.solver.rtol = 1e-12, s0.solver.atol = 1e-15;  // the sensitivity run as the references
+  auto pole_times = [](const SensitivityResult& r, std::vector<double>* dtau) {
+    std::vector<double> t;
+    for (const auto& e : r.events)
+      if (e.witness.find("clipped") != std::string::npos) {
+        t.push_back(e.t);
+        if (dtau) dtau->push_back(e.dtau[0]);
+      }
+    return t;
+  };
+  for (const std::string key : {"controller.kd.attitude", "controller.eta.position"}) {
+    const SensitivityResult r = simulate_sensitivities(s0, {key}, {}, {});
+    ASSERT_EQ(r.run.summary.status, RunStatus::ok) << r.run.summary.message;
+    const double p = r.p[0];
+    std::vector<double> dtau;
+    const std::vector<double> t0 = pole_times(r, &dtau);
+    ASSERT_EQ(t0.size(), 8u) << key << ": the run should pass the pole four times";
+    const Scenario& s = s0;
+    std::vector<double> cd[2];
+    const double h = 1e-4;
+    for (int halving = 0; halving < 2; ++halving) {
+      const double hh = halving == 0 ? h : h / 2;
+      const auto ta =
+          pole_times(simulate_sensitivities(with_gain(s, key, p * (1 + hh), p), {key}), nullptr);
+      const auto tb =
+          pole_times(simulate_sensitivities(with_gain(s, key, p * (1 - hh), p), {key}), nullptr);
+      ASSERT_EQ(ta.size(), t0.size()) << key;
+      ASSERT_EQ(tb.size(), t0.size()) << key;
+      for (std::size_t k = 0; k < t0.size(); ++k) cd[halving].push_back((ta[k] - tb[k]) / (2 * hh));
+    }
+    for (std::size_t k = 0; k < t0.size(); ++k) {
+      const double sens = p * dtau[k], est = std::abs(cd[0][k] - cd[1][k]);
+      std::printf("%s pole event %zu t %.9f  p dtau/dp %.7e  CD %.7e  est %.1e\n", key.c_str(), k,
+                  t0[k], sens, cd[1][k], est);
+      EXPECT_GT(std::abs(sens), 1e-4) << key << " event " << k << ": not trivially zero";
+      EXPECT_LE(std::abs(sens - cd[1][k]), est + 1e-5 * std::abs(cd[1][k]))
+          << key << " event " << k;
+    }
+  }
+}
 
 // The elastic plant's sensitivity right-hand side (simulator.hpp's SensBound, exact body and
 // plant rows f_y s + f_u du) against a Richardson-extrapolated directional difference of the
