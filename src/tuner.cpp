@@ -666,12 +666,6 @@ std::string sensitivity_refusal(const Scenario& s) {
       s.controller.realisation != SwitchRealisation::boundary_layer)
     return "uses the exact sgn (Filippov sliding: not differentiable in the gains); the "
            "boundary-layer realisation is";
-  if (s.plant.kind == PlantKind::elastic && s.controller.kind == ControllerKind::robust)
-    return "runs the boundary-layer robust law on the elastic plant, whose forward "
-           "sensitivities are not validated there: its runs pass command poles (a tension "
-           "vector turning parallel to its rail: the trolley command then jumps across the rail "
-           "for ~50 ns without an event; test DISABLED_ElasticPlant/...elastic_boundary_layer, "
-           "docs/tuning.md, \"The elastic plant\"). The adaptive law is accepted there";
   return "";
 }
 
@@ -695,20 +689,26 @@ struct Reasons {
   }
 };
 
-// What the elastic sensitivities are validated through: slack <-> taut roots of the stretch
-// and force witnesses (tests/test_sensitivities.cpp, ElasticPlant/*elastic_slack_taut_adaptive)
-// and roots of a command's unrealisable witness where lambda_i* leaves or re-enters the travel
-// (the clamp: f continuous; test TunerSensitivities.ElasticAdaptiveJacobian...). Not: a command
-// along its rail (the same witness, the parallel band: a command pole; the run's event log says
-// so with a NaN value), a root of a command's clip witness (a crossing of the tension floor or
-// a pole passage: not told apart from here), any trolley witness (limits, exits, arrivals: a
-// state reset), a winch winding in.
-//
+// What the elastic sensitivities are validated through (tests/test_sensitivities.cpp,
+// ElasticPlant/* and ElasticCommandPoles; tests/test_tuner.cpp), by settings:
+//  - always: roots of a command's unrealisable witness where lambda_i* leaves or re-enters the
+//    travel (the clamp, f continuous: TunerSensitivities.ElasticAdaptiveJacobian..., with the
+//    tuner's settings);
+//  - with the sensitivities in CVODES' error test (tune.sensitivity_error_control = true, the
+//    engine's default): slack <-> taut roots (elastic_slack_taut_adaptive,
+//    elastic_slack_taut_boundary_layer) and command poles, i.e. roots of a command's clip
+//    witness and a command along its rail (elastic_boundary_layer, ElasticCommandPoles). Without
+//    error control (the tuner's default) the slack release is not validated (its test,
+//    ..._staggered_no_errcon, is DISABLED: the uncontrolled error depends on the step sequence)
+//    and no pole passage was tested.
+//  - never: any trolley witness (limits, exits, arrivals: a state reset; the rail-stop tests
+//    are DISABLED), a winch winding in.
 // What a run's summary shows (a plain run's too): arrivals, commands along their rail.
-void summary_reasons(const RunSummary& sum, Reasons& r) {
+void summary_reasons(const RunSummary& sum, bool error_control, Reasons& r) {
   for (int i = 0; i < 3; ++i)
     for (int k = 0; k < sum.rig.arrivals[i]; ++k)
       r.add("trolley " + std::to_string(i + 1) + " arrival at its rail end (a state reset)");
+  if (error_control) return;
   for (const Event& e : sum.events)
     if (e.kind == EventKind::unrealisable && std::isnan(e.value))
       r.add("command " + std::to_string(e.index + 1) + " along its rail (a command pole)");
@@ -717,10 +717,17 @@ void summary_reasons(const RunSummary& sum, Reasons& r) {
           " events (RunOptions::max_recorded_events: a command pole could not be ruled out)");
 }
 
-std::string plain_run_unvalidated(const Scenario& s, const RunSummary& sum) {
+std::string plain_run_unvalidated(const Scenario& s, const RunSummary& sum, bool error_control) {
   if (s.plant.kind != PlantKind::elastic) return "";
   Reasons r;
-  summary_reasons(sum, r);
+  summary_reasons(sum, error_control, r);
+  // a plain run has no witness roots to show, but its event log has the slack <-> taut changes
+  if (!error_control)
+    for (const Event& e : sum.events)
+      if (e.kind == EventKind::slack || e.kind == EventKind::taut)
+        r.add("wire " + std::to_string(e.index + 1) + " " +
+              (e.kind == EventKind::slack ? "taut -> slack" : "slack -> taut") +
+              " (in the plain run before)");
   return r.text();
 }
 
@@ -728,15 +735,21 @@ std::string plain_run_unvalidated(const Scenario& s, const RunSummary& sum) {
 
 std::string sensitivity_unvalidated(const Scenario& s, const SensitivityResult& sens) {
   if (s.plant.kind != PlantKind::elastic) return "";
-  static const std::vector<std::string> validated = {
-      "wire 1 stretch",         "wire 1 force",           "wire 2 stretch",
-      "wire 2 force",           "wire 3 stretch",         "wire 3 force",
-      "command 1 unrealisable", "command 2 unrealisable", "command 3 unrealisable"};
+  const bool errcon = sens.settings.error_control;
+  const auto validated = [&](const std::string& w) {
+    const auto ends = [&](const char* tail) {
+      const std::string t(tail);
+      return w.size() > t.size() && w.compare(w.size() - t.size(), t.size(), t) == 0;
+    };
+    if (w.rfind("command ", 0) == 0 && ends(" unrealisable")) return true;
+    if (!errcon) return false;
+    return (w.rfind("wire ", 0) == 0 && (ends(" stretch") || ends(" force"))) ||
+           (w.rfind("command ", 0) == 0 && ends(" clipped"));
+  };
   Reasons r;
-  summary_reasons(sens.run.summary, r);
+  summary_reasons(sens.run.summary, errcon, r);
   for (const SensitivityResult::Event& e : sens.events)
-    if (std::find(validated.begin(), validated.end(), e.witness) == validated.end())
-      r.add("root of '" + e.witness + "'");
+    if (!validated(e.witness)) r.add("root of '" + e.witness + "'");
   return r.text();
 }
 
@@ -780,6 +793,66 @@ std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
   return out;
 }
 
+double difference_step(const TuneVariable& v, double x, double step) {
+  return v.log ? step : std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
+                                 step * std::abs(x));
+}
+
+void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains,
+                      double step, double* jacobian) {
+  const int nv = static_cast<int>(spec.variables.size());
+  const int m = residual_count(spec.training.runs.at(static_cast<std::size_t>(run)).scenario,
+                               spec.objective);
+  const std::vector<double> x = encode(spec.variables, gains);
+  std::vector<double> rp(static_cast<std::size_t>(m)), rm(static_cast<std::size_t>(m));
+  for (int j = 0; j < nv; ++j) {
+    const std::size_t jj = static_cast<std::size_t>(j);
+    const double delta = difference_step(spec.variables[jj], x[jj], step);
+    std::vector<double> xp = x, xm = x;
+    xp[jj] += delta;
+    xm[jj] -= delta;
+    residuals_and_jacobian(spec, run, decode(spec.variables, xp.data()), rp.data(), nullptr);
+    residuals_and_jacobian(spec, run, decode(spec.variables, xm.data()), rm.data(), nullptr);
+    for (int i = 0; i < m; ++i)
+      jacobian[static_cast<std::size_t>(i) * nv + j] =
+          (rp[static_cast<std::size_t>(i)] - rm[static_cast<std::size_t>(i)]) / (2.0 * delta);
+  }
+}
+
+std::vector<double> central_difference_gradient(const TuneSpec& spec,
+                                                const std::vector<double>& values, double step,
+                                                int threads, double* cost) {
+  const int nv = static_cast<int>(spec.variables.size());
+  const int runs = static_cast<int>(spec.training.runs.size());
+  std::vector<std::vector<double>> g(static_cast<std::size_t>(runs), std::vector<double>(nv));
+  std::vector<double> c(static_cast<std::size_t>(runs), 0.0);
+#pragma omp parallel for schedule(dynamic) num_threads(std::max(1, threads))
+  for (int r = 0; r < runs; ++r) {
+    const int m =
+        residual_count(spec.training.runs[static_cast<std::size_t>(r)].scenario, spec.objective);
+    std::vector<double> res(static_cast<std::size_t>(m)),
+        jac(static_cast<std::size_t>(m) * static_cast<std::size_t>(nv));
+    residuals_and_jacobian(spec, r, values, res.data(), nullptr);
+    central_jacobian(spec, r, values, step, jac.data());
+    for (int i = 0; i < m; ++i) {
+      c[static_cast<std::size_t>(r)] += 0.5 * res[static_cast<std::size_t>(i)] *
+                                        res[static_cast<std::size_t>(i)];
+      for (int j = 0; j < nv; ++j)
+        g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)] +=
+            jac[static_cast<std::size_t>(i) * nv + j] * res[static_cast<std::size_t>(i)];
+    }
+  }
+  std::vector<double> out(static_cast<std::size_t>(nv), 0.0);
+  double total = 0.0;
+  for (int r = 0; r < runs; ++r) {
+    total += c[static_cast<std::size_t>(r)];
+    for (int j = 0; j < nv; ++j)
+      out[static_cast<std::size_t>(j)] += g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)];
+  }
+  if (cost) *cost = total;
+  return out;
+}
+
 double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains) {
   const TuneObjective& ob = spec.objective;
   if (!(ob.stability_weight > 0)) return 0.0;
@@ -801,9 +874,7 @@ std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
     return row;
   const std::vector<double> x = encode(spec.variables, gains);
   for (std::size_t j = 0; j < nv; ++j) {
-    // Ceres' CENTRAL step (numeric_diff.h): the numbers gradient = "central" gives this row
-    const double delta =
-        std::max(std::sqrt(std::numeric_limits<double>::epsilon()), step * std::abs(x[j]));
+    const double delta = difference_step(spec.variables[j], x[j], step);
     std::vector<double> xp = x, xm = x;
     xp[j] += delta;
     xm[j] -= delta;
@@ -852,7 +923,8 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
     const auto plain = [&] {
       const RunResult res = simulate(scenario, opt);
       ScenarioScore sc = score_run(scenario, res, spec.objective, residuals, ref);
-      sc.plain_unvalidated = plain_run_unvalidated(scenario, res.summary);
+      sc.plain_unvalidated =
+          plain_run_unvalidated(scenario, res.summary, spec.sensitivity_error_control);
       return sc;
     };
     if (!jacobian) return plain();
@@ -895,21 +967,7 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
       // Not validated through what this run passed: Ceres' central difference of this run's
       // residuals (its CENTRAL step; 2N plain runs); the residuals are the run's above.
       sc.jacobian_fallback = why;
-      const std::vector<double> x = encode(spec.variables, gains);
-      std::vector<double> rp(static_cast<std::size_t>(m)), rm(static_cast<std::size_t>(m));
-      for (int j = 0; j < nv; ++j) {
-        const std::size_t jj = static_cast<std::size_t>(j);
-        const double delta = std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
-                                      spec.relative_step * std::abs(x[jj]));
-        std::vector<double> xp = x, xm = x;
-        xp[jj] += delta;
-        xm[jj] -= delta;
-        residuals_and_jacobian(spec, run, decode(spec.variables, xp.data()), rp.data(), nullptr);
-        residuals_and_jacobian(spec, run, decode(spec.variables, xm.data()), rm.data(), nullptr);
-        for (int i = 0; i < m; ++i)
-          jacobian[static_cast<std::size_t>(i) * nv + j] =
-              (rp[static_cast<std::size_t>(i)] - rm[static_cast<std::size_t>(i)]) / (2.0 * delta);
-      }
+      central_jacobian(spec, run, gains, spec.relative_step, jacobian);
       sc.simulations += 2 * nv;
       return sc;
     }
@@ -1114,7 +1172,10 @@ GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<dou
   g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a, &g.fallbacks_a);
   g.time_a = seconds_since(t0);
   const auto t1 = Clock::now();
-  g.gradient_b = ceres_gradient(spec, values, step_b, threads);
+  // against the exact gradient: the tuner's own central differences (difference_step: a log
+  // variable's step is relative_step in x, which Ceres' h |x| is not at a gain of 1, x = 0)
+  g.gradient_b = g.exact_a ? central_difference_gradient(spec, values, step_b, threads)
+                           : ceres_gradient(spec, values, step_b, threads);
   g.time_b = seconds_since(t1);
   double diff = 0.0, na = 0.0, nb = 0.0;
   for (std::size_t i = 0; i < g.gradient_a.size(); ++i) {

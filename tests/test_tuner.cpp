@@ -958,7 +958,7 @@ TuneSpec rig_sens_spec(const std::string& name, const std::string& horizon = "0.
 
 // The stability residual's row of the Jacobian that the analytic cost function gives Ceres
 // (residuals_and_jacobian, the last row: stability_jacobian_row, central differences of the
-// eigenvalues at t = 0 with Ceres' CENTRAL step) against an independent central difference of
+// eigenvalues at t = 0 at difference_step d) against an independent central difference of
 // the residual at half that step (elastic_stability_at_start on the scenario with the gains
 // set through the field table), within the difference's own error |CD(d) - CD(d/2)| plus the
 // eigenvalues' noise over the step. The margin (4 /s) puts the hinge on (max Re(eig) ~ -2.4 /s).
@@ -1001,8 +1001,8 @@ TEST(TunerRig, StabilityRowOfTheAnalyticJacobianMatchesACentralDifferenceAtHalfT
   std::printf("stability residual %.9e, noise %.2e\n", r_x, noise);
   double largest = 0.0;
   for (int j = 0; j < nv; ++j) {
-    const double d = std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
-                              spec.relative_step * std::abs(x[j]));
+    const double d = difference_step(spec.variables[j], x[j], spec.relative_step);
+    ASSERT_EQ(d, spec.relative_step) << "a log variable's step";
     const auto cd = [&](double h) {
       std::vector<double> xp = x, xm = x;
       xp[j] += h;
@@ -1021,30 +1021,6 @@ TEST(TunerRig, StabilityRowOfTheAnalyticJacobianMatchesACentralDifferenceAtHalfT
   }
   // not trivially zero: the penalty depends on the gains
   EXPECT_GT(largest, 1e3 * noise / spec.relative_step);
-}
-
-// The boundary-layer robust law on the elastic plant is refused up front (command poles; the
-// adaptive law is accepted: the tests above).
-TEST(TunerSensitivities, BoundaryLayerOnTheElasticPlantIsRefusedWithTheReason) {
-  const fs::path dir = fs::temp_directory_path() / "wiresim_tuner_bl_elastic";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  std::ofstream(dir / "train.toml")
-      << rig_study("rig_train", "boundary_layer", "[[600.0, 0.1, 270.0]]");
-  std::ofstream(dir / "valid.toml")
-      << rig_study("rig_valid", "boundary_layer", "[[900.0, 0.15, 405.0]]");
-  std::ofstream(dir / "tune.toml")
-      << replace(replace(kRigTune, "rtol = 1e-8\n", "rtol = 1e-8\ngradient = \"sensitivities\"\n"),
-                 "sampled_validation = \"sampled.toml\"\n", "");
-  std::string e;
-  try {
-    load_tune((dir / "tune.toml").string());
-  } catch (const StudyError& x) {
-    e = x.what();
-  }
-  EXPECT_NE(e.find("key 'tune.gradient'"), std::string::npos) << e;
-  EXPECT_NE(e.find("command poles"), std::string::npos) << e;
-  EXPECT_NE(e.find("gradient = \"central\""), std::string::npos) << e;
 }
 
 // The elastic plant's sensitivities through the tuner (adaptive law, the tuner's settings: no
@@ -1123,7 +1099,7 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
     const std::vector<double> d1 = cd(j, h), d2 = cd(j, h / 2);
     double worst = 0.0, signal = 0.0;
     int at = 0;
-    // the last row, the stability residual, is itself a central difference (at Ceres' step):
+    // the last row, the stability residual, is itself a central difference (difference_step):
     // TunerRig.StabilityRowOfTheAnalyticJacobian... tests it
     for (int i = 0; i + 1 < m; ++i) {
       const double a = jac[static_cast<std::size_t>(i) * nv + j];
@@ -1145,7 +1121,7 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
 // A run that passes what the elastic sensitivities are not validated through (a trolley
 // arriving at its rail end: run 0, W = 600 N, trolley 1 at its lower end -1 m at t = 0.193 s,
 // measured; run 1 arrives nowhere) gets its Jacobian block by central differences of
-// its own residuals (exactly Ceres' CENTRAL numbers), the score says why, and the tune report
+// its own residuals (central_jacobian at difference_step), the score says why, and the tune report
 // counts it ("N of M Jacobian blocks fell back", the reason). The sensitivity run of such a run
 // stalls after the arrival (docs/tuning.md): with solver.max_steps lowered it fails, and the
 // plain run, which does not, makes it a fallback too.
@@ -1163,7 +1139,7 @@ TEST(TunerSensitivities, RunPassingARailStopFallsBackToCentralDifferencesAndIsCo
   ASSERT_EQ(plain.status, RunStatus::ok) << plain.message;
   EXPECT_NE(plain.plain_unvalidated.find("trolley 1 arrival at its rail end"), std::string::npos)
       << plain.plain_unvalidated;
-  // the Jacobian with that reason known: central differences at Ceres' step, no sensitivity run
+  // the Jacobian with that reason known: central differences, no sensitivity run
   const ScenarioScore sc =
       residuals_and_jacobian(spec, 0, gains, r.data(), jac.data(), plain.plain_unvalidated);
   ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
@@ -1173,8 +1149,7 @@ TEST(TunerSensitivities, RunPassingARailStopFallsBackToCentralDifferencesAndIsCo
   for (double g : gains) x.push_back(std::log(g));
   double largest = 0.0;
   for (int j = 0; j < nv; ++j) {
-    const double d = std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
-                              spec.relative_step * std::abs(x[j]));
+    const double d = difference_step(spec.variables[j], x[j], spec.relative_step);
     std::vector<double> xp = x, xm = x, ru(m), rd(m);
     xp[j] += d;
     xm[j] -= d;

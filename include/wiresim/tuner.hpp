@@ -213,11 +213,28 @@ std::string sensitivity_unvalidated(const Scenario& scenario, const SensitivityR
 /// where the sensitivities do not hold: sensitivity_unvalidated names a reason, the sensitivity
 /// run fails where the plain run does not (elastic plant), or the caller already knows a
 /// reason (`known_unvalidated`, e.g. from this point's plain run: then no sensitivity run).
-/// Then the whole block is Ceres' central difference of this run's residuals (2N plain runs,
-/// relative_step) and the score's `jacobian_fallback` says why. Returns the score.
+/// Then the whole block is central_jacobian (2N plain runs, relative_step) and the score's
+/// `jacobian_fallback` says why. Returns the score.
 ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
                                      const std::vector<double>& gains, double* residuals,
                                      double* jacobian, const std::string& known_unvalidated = "");
+
+/// The step of the tuner's own central differences in x (the stability row, a fallback block,
+/// the comparison with the exact gradient): `step` for a log variable (a relative change of the
+/// gain by `step`), max(sqrt(eps), step |x|) otherwise. Ceres' CENTRAL (gradient = "central")
+/// takes max(sqrt(eps), step |x|) for every x: for a log variable at a gain of 1 (x = 0) that is
+/// sqrt(eps), and the difference is integration noise (docs/tuning.md).
+double difference_step(const TuneVariable& variable, double x, double step);
+
+/// dr/dx of training run `run` at `gains` by central differences of its residuals at
+/// difference_step (2N plain runs), row-major residual_count x variables.
+void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains,
+                      double step, double* jacobian);
+
+/// dF/dx = sum over the training runs of J^T r with central_jacobian (`cost`: F).
+std::vector<double> central_difference_gradient(const TuneSpec& spec,
+                                                const std::vector<double>& values, double step,
+                                                int threads, double* cost = nullptr);
 
 /// The stability residual of training run `run` at `gains` (w_s max(0, max Re(eig) + margin);
 /// 0 when the penalty is off or the run is not on the elastic plant): an algebraic function
@@ -225,8 +242,8 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
 double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains);
 
 /// Its derivatives d/dx_j (x = log gain where `log`), by central differences of
-/// stability_residual with Ceres' CENTRAL step, delta_j = max(sqrt(eps), step |x_j|): the row
-/// the analytic cost function gives Ceres for that residual (2N eigenvalue computations).
+/// stability_residual at difference_step: the row the analytic cost function gives Ceres for
+/// that residual (2N eigenvalue computations).
 std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
                                            const std::vector<double>& gains, double step);
 
@@ -257,7 +274,8 @@ std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<doubl
                                    JacobianFallbacks* fallbacks = nullptr);
 
 /// Two gradients at the start: with central differences, at relative steps step_a and step_b;
-/// with sensitivities, the exact gradient (step_a = 0) against central differences at step_b.
+/// with sensitivities, the exact gradient (step_a = 0) against central_difference_gradient at
+/// step_b.
 struct GradientComparison {
   double step_a = 0.0, step_b = 0.0;
   bool exact_a = false;                        ///< gradient_a is by sensitivities
