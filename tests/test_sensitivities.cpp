@@ -356,28 +356,28 @@ INSTANTIATE_TEST_SUITE_P(ElasticPlant, Sensitivities,
                                                 SwitchRealisation::boundary_layer,
                                                 kAdaptiveKeys,
                                                 {},
-                                                Rig::rail_stop}),
-                         [](const ::testing::TestParamInfo<Case>& i) {
-                           return std::string(i.param.name);
-                         });
-// Not yet passing (docs/tuning.md, "The elastic plant"). The slack release of the
-// boundary-layer rig run, d/dL_1(0): worst ratios 22.9 (pose) at h = 1e-3 and 1.09 at 1e-4, the
-// differences straddling the pole event that the length moves by 2.4e-4 s per 1e-3 (not
-// shown to be the reference's fault: a smaller step raises the differences' noise floor
-// rtol/h). The staggered corrector without the sensitivities in the
-// error test (the tuner's cheap settings): their error is then not controlled, and on the slack
-// release it depends on the step sequence: d/dK_D worst tension ratio 0.42 before, 3.57 after
-// a change of the band edge's last bits (docs/tuning.md). Run with
-// --gtest_also_run_disabled_tests.
-INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
-                         ::testing::Values(Case{"elastic_slack_taut_boundary_layer_length",
+                                                Rig::rail_stop},
+                                           // The initial length moves the pole event near
+                                           // 0.125 s by 2.4e-4 s per 1e-3 of L_1(0):
+                                           // differences at 1e-3 straddle it (worst 22.9),
+                                           // at 1e-4 partly (1.09), at 5e-5 not (0.72).
+                                           Case{"elastic_slack_taut_boundary_layer_length",
                                                 ControllerKind::robust,
                                                 SwitchRealisation::boundary_layer,
                                                 {"initial.wire_length.1"},
                                                 {},
                                                 Rig::slack_taut,
-                                                1e-4},
-                                           Case{"elastic_slack_taut_adaptive_staggered_no_errcon",
+                                                5e-5}),
+                         [](const ::testing::TestParamInfo<Case>& i) {
+                           return std::string(i.param.name);
+                         });
+// Not yet passing (docs/tuning.md, "The elastic plant"): the staggered corrector without the
+// sensitivities in the error test (the tuner's cheap settings). Their error is then not
+// controlled, and on the slack release it depends on the step sequence: d/dK_D worst tension
+// ratio 0.42 before, 3.57 after a change of the band edge's last bits (about 1e-5 of the
+// sensitivity). Run with --gtest_also_run_disabled_tests.
+INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
+                         ::testing::Values(Case{"elastic_slack_taut_adaptive_staggered_no_errcon",
                                                 ControllerKind::adaptive,
                                                 SwitchRealisation::boundary_layer,
                                                 plus(kAdaptiveKeys, "initial.wire_length.3"),
