@@ -701,14 +701,16 @@ struct Reasons {
 //    error control (the tuner's default) the slack release is not validated (its test,
 //    ..._staggered_no_errcon, is DISABLED: the uncontrolled error depends on the step sequence)
 //    and no pole passage was tested.
-//  - never: any trolley witness (limits, exits, arrivals: a state reset; the rail-stop tests
-//    are DISABLED), a winch winding in.
+//    With error control also a trolley's arrival at its rail end (a state reset: roots of
+//    `trolley i min|max`, elastic_rail_stop_*); without it that is untested.
+//  - never: the other trolley witnesses (speed and acceleration limits, leaving a stop), a
+//    winch winding in.
 // What a run's summary shows (a plain run's too): arrivals, commands along their rail.
 void summary_reasons(const RunSummary& sum, bool error_control, Reasons& r) {
+  if (error_control) return;
   for (int i = 0; i < 3; ++i)
     for (int k = 0; k < sum.rig.arrivals[i]; ++k)
       r.add("trolley " + std::to_string(i + 1) + " arrival at its rail end (a state reset)");
-  if (error_control) return;
   for (const Event& e : sum.events)
     if (e.kind == EventKind::unrealisable && std::isnan(e.value))
       r.add("command " + std::to_string(e.index + 1) + " along its rail (a command pole)");
@@ -744,7 +746,8 @@ std::string sensitivity_unvalidated(const Scenario& s, const SensitivityResult& 
     if (w.rfind("command ", 0) == 0 && ends(" unrealisable")) return true;
     if (!errcon) return false;
     return (w.rfind("wire ", 0) == 0 && (ends(" stretch") || ends(" force"))) ||
-           (w.rfind("command ", 0) == 0 && ends(" clipped"));
+           (w.rfind("command ", 0) == 0 && ends(" clipped")) ||
+           (w.rfind("trolley ", 0) == 0 && (ends(" min") || ends(" max")));
   };
   Reasons r;
   summary_reasons(sens.run.summary, errcon, r);

@@ -200,11 +200,10 @@ std::vector<double> sampled_pose(const Scenario& scenario, const RunResult& resu
 std::string sensitivity_refusal(const Scenario& scenario);
 
 /// Why the sensitivities of one completed sensitivity run of `scenario` are not to be trusted
-/// ("" if they are), known only after it ran: on the elastic plant the engine's sensitivities
-/// are validated through slack <-> taut events only (tests/test_sensitivities.cpp,
-/// ElasticPlant/*), so a trolley arrival at its rail end (a state reset) or a located root of
-/// any other plant witness (a command clip or pole, an unrealisable command, a trolley limit, a
-/// winch winding in) is named here with its count. On the ideal plant: always "".
+/// ("" if they are), known only after it ran: on the elastic plant, what the engine's and the
+/// tuner's tests validate depends on the settings (sens.settings.error_control; tuner.cpp,
+/// docs/tuning.md's table): a located root or event outside that is named with its count. On
+/// the ideal plant: always "".
 std::string sensitivity_unvalidated(const Scenario& scenario, const SensitivityResult& sens);
 
 /// The residuals r_j(x) of training run `run` and, if `jacobian` is not null, their Jacobian
