@@ -797,15 +797,15 @@ std::vector<ScenarioScore> evaluate(const TuneSpec& spec, const Study& study,
 }
 
 double difference_step(const TuneVariable& v, double x, double step) {
-  return v.log ? step : std::max(std::sqrt(std::numeric_limits<double>::epsilon()),
-                                 step * std::abs(x));
+  return v.log ? step
+               : std::max(std::sqrt(std::numeric_limits<double>::epsilon()), step * std::abs(x));
 }
 
-void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains,
-                      double step, double* jacobian) {
+void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains, double step,
+                      double* jacobian) {
   const int nv = static_cast<int>(spec.variables.size());
-  const int m = residual_count(spec.training.runs.at(static_cast<std::size_t>(run)).scenario,
-                               spec.objective);
+  const int m =
+      residual_count(spec.training.runs.at(static_cast<std::size_t>(run)).scenario, spec.objective);
   const std::vector<double> x = encode(spec.variables, gains);
   std::vector<double> rp(static_cast<std::size_t>(m)), rm(static_cast<std::size_t>(m));
   for (int j = 0; j < nv; ++j) {
@@ -838,8 +838,8 @@ std::vector<double> central_difference_gradient(const TuneSpec& spec,
     residuals_and_jacobian(spec, r, values, res.data(), nullptr);
     central_jacobian(spec, r, values, step, jac.data());
     for (int i = 0; i < m; ++i) {
-      c[static_cast<std::size_t>(r)] += 0.5 * res[static_cast<std::size_t>(i)] *
-                                        res[static_cast<std::size_t>(i)];
+      c[static_cast<std::size_t>(r)] +=
+          0.5 * res[static_cast<std::size_t>(i)] * res[static_cast<std::size_t>(i)];
       for (int j = 0; j < nv; ++j)
         g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)] +=
             jac[static_cast<std::size_t>(i) * nv + j] * res[static_cast<std::size_t>(i)];
@@ -850,7 +850,8 @@ std::vector<double> central_difference_gradient(const TuneSpec& spec,
   for (int r = 0; r < runs; ++r) {
     total += c[static_cast<std::size_t>(r)];
     for (int j = 0; j < nv; ++j)
-      out[static_cast<std::size_t>(j)] += g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)];
+      out[static_cast<std::size_t>(j)] +=
+          g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)];
   }
   if (cost) *cost = total;
   return out;
@@ -1355,11 +1356,11 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.fallbacks_checks = rep.gradient.fallbacks_a;
   if (options.kkt_check) {
     const bool have_start = !rep.gradient.gradient_a.empty();
-    rep.kkt_start = kkt_of(spec, rep.start,
-                           have_start ? rep.gradient.gradient_a
-                                      : ceres_gradient(spec, rep.start, spec.relative_step, threads,
-                                                       nullptr, spec.gradient,
-                                                       &rep.fallbacks_checks));
+    rep.kkt_start =
+        kkt_of(spec, rep.start,
+               have_start ? rep.gradient.gradient_a
+                          : ceres_gradient(spec, rep.start, spec.relative_step, threads, nullptr,
+                                           spec.gradient, &rep.fallbacks_checks));
     rep.kkt_end = kkt_of(spec, rep.tuned,
                          ceres_gradient(spec, rep.tuned, spec.relative_step, threads, nullptr,
                                         spec.gradient, &rep.fallbacks_checks));
@@ -1570,11 +1571,10 @@ std::string TuneReport::text(const TuneSpec& spec) const {
     // passed something the sensitivities are not validated through, by central differences.
     const auto fell_back = [&](const char* name, const JacobianFallbacks& f) {
       std::snprintf(line, sizeof line,
-                    "  %-44s %ld of %ld Jacobian blocks fell back to central differences%s",
-                    name, f.fallbacks, f.evaluations, f.reasons.empty() ? "\n" : ", because:\n");
+                    "  %-44s %ld of %ld Jacobian blocks fell back to central differences%s", name,
+                    f.fallbacks, f.evaluations, f.reasons.empty() ? "\n" : ", because:\n");
       o << line;
-      for (const auto& [reason, n] : f.reasons)
-        o << "    " << n << " x " << reason << "\n";
+      for (const auto& [reason, n] : f.reasons) o << "    " << n << " x " << reason << "\n";
     };
     o << "\nJacobian blocks (one per training run and gradient; sensitivities unless the run "
          "passed what they are not validated through, then central differences, h="
@@ -1715,10 +1715,12 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
   h.attribute(root, "simulations", static_cast<double>(rep.evaluations));
   h.attribute(root, "wall_time", rep.wall_time);
   // gradient = sensitivities: Jacobian blocks and those that fell back to central differences
-  h.attribute(root, "jacobian_blocks_search", static_cast<double>(rep.fallbacks_search.evaluations));
+  h.attribute(root, "jacobian_blocks_search",
+              static_cast<double>(rep.fallbacks_search.evaluations));
   h.attribute(root, "jacobian_fallbacks_search",
               static_cast<double>(rep.fallbacks_search.fallbacks));
-  h.attribute(root, "jacobian_blocks_checks", static_cast<double>(rep.fallbacks_checks.evaluations));
+  h.attribute(root, "jacobian_blocks_checks",
+              static_cast<double>(rep.fallbacks_checks.evaluations));
   h.attribute(root, "jacobian_fallbacks_checks",
               static_cast<double>(rep.fallbacks_checks.fallbacks));
 

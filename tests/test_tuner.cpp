@@ -216,8 +216,8 @@ TEST(Tuner, TunedGainsIncludedByAStudyReproduceTheReportedObjective) {
 // (Ceres' default, true, makes one on every step of this bounded problem).
 TEST(Tuner, BoundsLineSearchOffMakesNoLineSearchSteps) {
   const TuneSpec spec = load_tune(
-      (scratch("nolinesearch",
-               replace(kTune, "max_iterations = 6", "max_iterations = 3\nbounds_line_search = false")) /
+      (scratch("nolinesearch", replace(kTune, "max_iterations = 6",
+                                       "max_iterations = 3\nbounds_line_search = false")) /
        "tune.toml")
           .string());
   ASSERT_FALSE(spec.bounds_line_search);
@@ -861,7 +861,8 @@ inertia = [0.225, 0.225, 0.45]
 [reference]
 start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
 goal = [0.6, 1.1, 1.0, 0.005, 0.01, 0.02]
-duration = )" + duration +
+duration = )" +
+         duration +
          R"(
 [loads]
 model = "gait"
@@ -893,14 +894,15 @@ force = [25.0, 0.0, 450.0]
 torque = [0.0, 0.0, 0.0]
 inertia_fraction = 0.5
 [solver]
-horizon = )" + horizon +
+horizon = )" +
+         horizon +
          R"(
 [output]
 interval = 0.02
 [[sweep]]
 keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
-values = )" + sweep +
-         "\n";
+values = )" +
+         sweep + "\n";
 }
 
 const char* kRigSensTune = R"([tune]
@@ -1048,8 +1050,7 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
   {
     // what the run passes: the unrealisable witness's roots (lambda_3* leaving and re-entering
     // its travel: the clamp, which sensitivity_unvalidated accepts on this test's evidence)
-    const Scenario s =
-        resolve_runs(spec.training, spec.variables, gains, spec.rtol)[0].scenario;
+    const Scenario s = resolve_runs(spec.training, spec.variables, gains, spec.rtol)[0].scenario;
     std::vector<std::string> keys;
     for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
     SensitivityResult::Settings set;
@@ -1070,8 +1071,8 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
   int hinges = 0;
   for (int i = 0; i + 1 < m; ++i)
     if (i % 6 >= 2 && i % 6 <= 4 && r[i] > 0) ++hinges;
-  std::printf("tension %.1f .. %.1f N, %d active tension hinges\n", sc.min_tension,
-              sc.max_tension, hinges);
+  std::printf("tension %.1f .. %.1f N, %d active tension hinges\n", sc.min_tension, sc.max_tension,
+              hinges);
   EXPECT_GT(hinges, 0);
   // noise floor per residual kind: the run's rtol (1e-8) times the residual's scale
   const double scale = 1.0 / std::sqrt((m - 1) / 6.0);
@@ -1109,10 +1110,11 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
       worst = std::max(worst, std::abs(a - d2[i]) / est);
       if (floor > 0) signal = std::max(signal, std::abs(a) / floor);
     }
-    std::printf("%-34s worst |J - CD| / (CD error) %.3f at residual %d (J %.6e, CD %.6e, %.6e); "
-                "max |J| %.0f x the noise floor\n",
-                spec.variables[j].key.c_str(), worst, at,
-                jac[static_cast<std::size_t>(at) * nv + j], d1[at], d2[at], signal);
+    std::printf(
+        "%-34s worst |J - CD| / (CD error) %.3f at residual %d (J %.6e, CD %.6e, %.6e); "
+        "max |J| %.0f x the noise floor\n",
+        spec.variables[j].key.c_str(), worst, at, jac[static_cast<std::size_t>(at) * nv + j],
+        d1[at], d2[at], signal);
     EXPECT_GT(signal, 100.0) << spec.variables[j].key;
     EXPECT_LE(worst, 1.0) << spec.variables[j].key;
   }

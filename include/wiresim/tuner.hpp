@@ -227,8 +227,8 @@ double difference_step(const TuneVariable& variable, double x, double step);
 
 /// dr/dx of training run `run` at `gains` by central differences of its residuals at
 /// difference_step (2N plain runs), row-major residual_count x variables.
-void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains,
-                      double step, double* jacobian);
+void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains, double step,
+                      double* jacobian);
 
 /// dF/dx = sum over the training runs of J^T r with central_jacobian (`cost`: F).
 std::vector<double> central_difference_gradient(const TuneSpec& spec,
@@ -347,7 +347,7 @@ struct TuneReport {
   std::string ceres_report;     ///< Solver::Summary::FullReport()
   /// Ceres' objective F(x) at each iteration (Solver::Summary::iterations; entry 0 is the start).
   std::vector<double> iteration_costs;
-  bool converged = false;               ///< Ceres' termination type is CONVERGENCE
+  bool converged = false;  ///< Ceres' termination type is CONVERGENCE
   /// Ceres' projected line-search steps (Solver::Summary::num_line_search_steps; 0 with
   /// tune.bounds_line_search = false) and the time its gradient evaluations took (s).
   int line_search_steps = 0;
