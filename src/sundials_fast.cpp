@@ -189,6 +189,135 @@ void compare(real c, N_Vector x, N_Vector z) {
   for (sunindextype i = 0; i < n; ++i) zd[i] = std::fabs(xd[i]) >= c ? 1.0 : 0.0;
 }
 
+// The fused and vector-array operations, as SUNDIALS' generic layer (sundials_nvector.c of
+// 6.4.1) performs them when a vector has none of its own (the serial vector's default: its
+// fused operations are disabled): N_VLinearCombination = N_VScale(c_0, X_0, z), then
+// N_VLinearSum(c_i, X_i, 1, z, z) for i = 1 .. nvec-1; N_VScaleAddMulti = N_VLinearSum(a_i, x,
+// 1, Y_i, Z_i) for each i; the vector arrays = the single operation per vector. These are NOT
+// the serial vector's own fused kernels (N_VLinearCombination_Serial computes nvec = 2 as one
+// N_VLinearSum, whose c_0 == c_1 case rounds c (x + y) instead of c x + c y): they give the bits
+// of the generic fallback the default runs take, vector after vector in the same order (an X_i
+// or Y_i that is also an output reads what the previous vector wrote, as in the library). Every
+// special case of scale and linear sum used by the fallback (c = +-1 copies, negations, y += x,
+// y -= x) is the plain product and sum here: 1 x = x, -1 x = -x and y + (-x) = y - x exactly, and
+// a sum's operands commute exactly.
+
+// y_j += a x_j (the axpy branch of N_VLinearSum(a, x, 1, y, y)); x may be y.
+inline void axpy(real a, const real* x, real* y, sunindextype n) {
+  for (sunindextype j = 0; j < n; ++j) y[j] += a * x[j];
+}
+
+// z_j = (((z_j + c_a a_j) + c_b b_j) + c_c c_j) + c_d d_j: four axpy passes in one, the same
+// four roundings in the same order; z is none of a, b, c, d (which may be one another).
+void axpy4(real* __restrict z, real ca, const real* __restrict a, real cb, const real* __restrict b,
+           real cc, const real* __restrict c, real cd, const real* __restrict d, sunindextype n) {
+  for (sunindextype j = 0; j < n; ++j)
+    z[j] = (((z[j] + ca * a[j]) + cb * b[j]) + cc * c[j]) + cd * d[j];
+}
+
+void axpy2(real* __restrict z, real ca, const real* __restrict a, real cb, const real* __restrict b,
+           sunindextype n) {
+  for (sunindextype j = 0; j < n; ++j) z[j] = (z[j] + ca * a[j]) + cb * b[j];
+}
+
+int linear_combination(int nvec, real* c, N_Vector* x, N_Vector z) {
+  const sunindextype n = len(z);
+  real* zd = dat(z);
+  const real* x0 = dat(x[0]);
+  const real c0 = c[0];
+  for (sunindextype j = 0; j < n; ++j) zd[j] = c0 * x0[j];  // x0 may be z (N_VScale in place)
+  // Passes of two vectors where neither is z (an X_i that is z is read as the earlier passes
+  // left it: one vector per pass there, as the library).
+  int i = 1;
+  for (; i + 3 < nvec; i += 4) {
+    const real* a = dat(x[i]);
+    const real* b = dat(x[i + 1]);
+    const real* e = dat(x[i + 2]);
+    const real* f = dat(x[i + 3]);
+    if (a == zd || b == zd || e == zd || f == zd) break;
+    axpy4(zd, c[i], a, c[i + 1], b, c[i + 2], e, c[i + 3], f, n);
+  }
+  for (; i + 1 < nvec; i += 2) {
+    const real* a = dat(x[i]);
+    const real* b = dat(x[i + 1]);
+    if (a == zd || b == zd) {
+      axpy(c[i], a, zd, n);
+      axpy(c[i + 1], b, zd, n);
+    } else {
+      axpy2(zd, c[i], a, c[i + 1], b, n);
+    }
+  }
+  for (; i < nvec; ++i) axpy(c[i], dat(x[i]), zd, n);
+  return 0;
+}
+
+// Z_i = a_i x + Y_i, i in order (N_VLinearSum(a_i, x, 1, Y_i, Z_i)); a Z_i may be x or Y_i.
+int scale_add_multi(int nvec, real* a, N_Vector x, N_Vector* y, N_Vector* z) {
+  const sunindextype n = len(x);
+  const real* xd = dat(x);
+  for (int i = 0; i < nvec; ++i) {
+    const real* yd = dat(y[i]);
+    real* zd = dat(z[i]);
+    const real ai = a[i];
+    for (sunindextype j = 0; j < n; ++j) zd[j] = (ai * xd[j]) + yd[j];
+  }
+  return 0;
+}
+
+int dot_prod_multi(int nvec, N_Vector x, N_Vector* y, real* dots) {
+  for (int i = 0; i < nvec; ++i) dots[i] = dot(x, y[i]);
+  return 0;
+}
+
+int linear_sum_vector_array(int nvec, real a, N_Vector* x, real b, N_Vector* y, N_Vector* z) {
+  for (int i = 0; i < nvec; ++i) linear_sum(a, x[i], b, y[i], z[i]);
+  return 0;
+}
+
+int scale_vector_array(int nvec, real* c, N_Vector* x, N_Vector* z) {
+  for (int i = 0; i < nvec; ++i) scale(c[i], x[i], z[i]);
+  return 0;
+}
+
+int const_vector_array(int nvec, real c, N_Vector* z) {
+  for (int i = 0; i < nvec; ++i) constant(c, z[i]);
+  return 0;
+}
+
+int wrms_norm_vector_array(int nvec, N_Vector* x, N_Vector* w, real* norms) {
+  for (int i = 0; i < nvec; ++i) norms[i] = wrms_norm(x[i], w[i]);
+  return 0;
+}
+
+// Z[j][i] = a_j X_i + Y[j][i], i outer, j inner (the generic layer's order, with or without a
+// scale-add-multi operation).
+int scale_add_multi_vector_array(int nvec, int nsum, real* a, N_Vector* x, N_Vector** y,
+                                 N_Vector** z) {
+  for (int i = 0; i < nvec; ++i) {
+    const sunindextype n = len(x[i]);
+    const real* xd = dat(x[i]);
+    for (int j = 0; j < nsum; ++j) {
+      const real* yd = dat(y[j][i]);
+      real* zd = dat(z[j][i]);
+      const real aj = a[j];
+      for (sunindextype k = 0; k < n; ++k) zd[k] = (aj * xd[k]) + yd[k];
+    }
+  }
+  return 0;
+}
+
+// Z_i = sum_j c_j X[j][i]: per i the linear combination above, vector after vector.
+int linear_combination_vector_array(int nvec, int nsum, real* c, N_Vector** x, N_Vector* z) {
+  for (int i = 0; i < nvec; ++i) {
+    const sunindextype n = len(z[i]);
+    real* zd = dat(z[i]);
+    const real* x0 = dat(x[0][i]);
+    for (sunindextype k = 0; k < n; ++k) zd[k] = c[0] * x0[k];
+    for (int j = 1; j < nsum; ++j) axpy(c[j], dat(x[j][i]), zd, n);
+  }
+  return 0;
+}
+
 // sunmatrix_dense.c: SUNMatCopy_Dense (B = A), SUNMatZero_Dense, SUNMatScaleAddI_Dense
 // (a_ij *= c, then + 1 on the diagonal: per entry the same two roundings).
 int mat_copy(SUNMatrix a, SUNMatrix b) {
@@ -239,6 +368,16 @@ void use_fast_vector_ops(N_Vector v) {
   o->nvwrmsnorm = wrms_norm;
   o->nvwsqrsumlocal = wsqr_sum;
   o->nvcompare = compare;
+  // the generic layer's fallbacks, optimised (see linear_combination)
+  o->nvlinearcombination = linear_combination;
+  o->nvscaleaddmulti = scale_add_multi;
+  o->nvdotprodmulti = dot_prod_multi;
+  o->nvlinearsumvectorarray = linear_sum_vector_array;
+  o->nvscalevectorarray = scale_vector_array;
+  o->nvconstvectorarray = const_vector_array;
+  o->nvwrmsnormvectorarray = wrms_norm_vector_array;
+  o->nvscaleaddmultivectorarray = scale_add_multi_vector_array;
+  o->nvlinearcombinationvectorarray = linear_combination_vector_array;
 }
 
 void use_fast_matrix_ops(SUNMatrix a) {

@@ -5,7 +5,9 @@
 // reloads its operands from the stack), so CVODE's vector operations cost about 20
 // instructions per entry and SUNMatCopy / SUNMatScaleAddI about 25 per matrix entry. SUNDIALS'
 // own extension point for this is a vector's or a matrix's operation table: the entries below
-// replace the elementwise operations and reductions of the serial vector and the copy, zero and
+// replace the elementwise operations and reductions of the serial vector (and supply its fused
+// and vector-array operations, which the library would otherwise perform in its -O0 generic
+// layer as a sequence of scales and linear sums) and the copy, zero and
 // scale-add-identity of the dense matrix (SUNDIALS copies the table into every clone, so CVODE's
 // internal vectors and its saved Jacobian inherit them). Each one performs exactly the
 // arithmetic the serial N_Vector's and the dense SUNMatrix's documentation define, in the
@@ -22,7 +24,9 @@
 namespace wiresim::sundials_fast {
 
 /// Replaces the serial vector's arithmetic operations by the optimised ones (in its own table;
-/// clones made afterwards inherit them). The fused operations stay disabled, as in the default.
+/// clones made afterwards inherit them), and adds the fused and vector-array operations with the
+/// bits of SUNDIALS' generic fallback, the path a serial vector without them takes (not the
+/// serial vector's own fused kernels, which round some cases differently; sundials_fast.cpp).
 void use_fast_vector_ops(N_Vector v);
 
 /// Replaces the dense matrix's copy, zero and scale-add-identity (and its clone, so that the

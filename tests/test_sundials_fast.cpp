@@ -114,6 +114,142 @@ TEST(FastKernels, OtherVectorOperationsHaveTheLibrarysBits) {
   N_VDestroy(cl);
 }
 
+// The fused and vector-array operations against SUNDIALS' generic fallback (the library's
+// vectors have none: sundials_nvector.c's scale + linear sums), for every count of vectors
+// CVODE and ARKODE pass (1 .. 13), coefficients with the fallback's special cases (+-1, equal
+// pairs, 0), and every output that aliases an input.
+TEST(FastKernels, FusedOperationsHaveTheGenericFallbacksBits) {
+  Ctx c;
+  std::mt19937 rng(14);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  const double special[] = {1.0, -1.0, 0.0, 0.5};
+  int cases = 0;
+  for (int nvec = 1; nvec <= 13; ++nvec) {
+    for (int pattern = 0; pattern < 4; ++pattern) {  // coefficients: random, +-1 mixed, equal, 0s
+      std::vector<double> coef(static_cast<std::size_t>(nvec));
+      for (int i = 0; i < nvec; ++i)
+        coef[i] = pattern == 0   ? u(rng)
+                  : pattern == 1 ? special[i % 2]
+                  : pattern == 2 ? 0.3125
+                                 : special[(i + 2) % 4];
+      // alias: -1 none; k: z is X_k
+      for (int alias = -1; alias < nvec; ++alias) {
+        std::vector<VectorPair*> xs;
+        for (int i = 0; i < nvec; ++i) xs.push_back(new VectorPair(c.ctx, rng));
+        VectorPair z(c.ctx, rng);
+        std::vector<N_Vector> xl, xf;
+        for (auto* p : xs) xl.push_back(p->lib), xf.push_back(p->fast);
+        N_Vector zl = alias < 0 ? z.lib : xs[alias]->lib;
+        N_Vector zf = alias < 0 ? z.fast : xs[alias]->fast;
+        ASSERT_EQ(N_VLinearCombination(nvec, coef.data(), xl.data(), zl), 0);
+        ASSERT_EQ(N_VLinearCombination(nvec, coef.data(), xf.data(), zf), 0);
+        bool same = z.same();
+        for (auto* p : xs) same = same && p->same();
+        EXPECT_TRUE(same) << "linear combination, nvec " << nvec << ", pattern " << pattern
+                          << ", alias " << alias;
+        for (auto* p : xs) delete p;
+        ++cases;
+      }
+      // N_VScaleAddMulti: Z_i = a_i x + Y_i with Z_i separate, Z_i == Y_i, Z_0 == x
+      for (int alias = 0; alias < 3; ++alias) {
+        VectorPair x(c.ctx, rng);
+        std::vector<VectorPair*> ys, zs;
+        for (int i = 0; i < nvec; ++i)
+          ys.push_back(new VectorPair(c.ctx, rng)), zs.push_back(new VectorPair(c.ctx, rng));
+        std::vector<N_Vector> yl, yf, zl, zf;
+        for (int i = 0; i < nvec; ++i) {
+          yl.push_back(ys[i]->lib), yf.push_back(ys[i]->fast);
+          const bool on_y = alias == 1, on_x = alias == 2 && i == 0;
+          zl.push_back(on_x ? x.lib : on_y ? ys[i]->lib : zs[i]->lib);
+          zf.push_back(on_x ? x.fast : on_y ? ys[i]->fast : zs[i]->fast);
+        }
+        ASSERT_EQ(N_VScaleAddMulti(nvec, coef.data(), x.lib, yl.data(), zl.data()), 0);
+        ASSERT_EQ(N_VScaleAddMulti(nvec, coef.data(), x.fast, yf.data(), zf.data()), 0);
+        bool same = x.same();
+        for (int i = 0; i < nvec; ++i) same = same && ys[i]->same() && zs[i]->same();
+        EXPECT_TRUE(same) << "scale-add-multi, nvec " << nvec << ", pattern " << pattern
+                          << ", alias " << alias;
+        std::vector<double> dl(static_cast<std::size_t>(nvec)), df(dl.size());
+        ASSERT_EQ(N_VDotProdMulti(nvec, x.lib, yl.data(), dl.data()), 0);
+        ASSERT_EQ(N_VDotProdMulti(nvec, x.fast, yf.data(), df.data()), 0);
+        EXPECT_TRUE(same_bits(dl.data(), df.data(), dl.size())) << "dot-prod-multi " << nvec;
+        for (auto* p : ys) delete p;
+        for (auto* p : zs) delete p;
+        ++cases;
+      }
+    }
+  }
+  EXPECT_EQ(cases, 4 * (13 * 14 / 2 + 13) + 4 * 13 * 3);
+}
+
+TEST(FastKernels, VectorArrayOperationsHaveTheGenericFallbacksBits) {
+  Ctx c;
+  std::mt19937 rng(15);
+  constexpr int kVec = 4, kSum = 3;
+  const double a = 0.625, b = -1.0;
+  double coef[kSum] = {1.0, -0.375, 0.375};
+  double scales[kVec] = {1.0, -1.0, 0.7, -3.25};
+  std::vector<VectorPair*> owned;
+  auto make = [&](std::vector<N_Vector>& l, std::vector<N_Vector>& f, int n) {
+    for (int i = 0; i < n; ++i) {
+      owned.push_back(new VectorPair(c.ctx, rng));
+      l.push_back(owned.back()->lib), f.push_back(owned.back()->fast);
+    }
+  };
+  auto all_same = [&] {
+    bool same = true;
+    for (auto* p : owned) same = same && p->same();
+    return same;
+  };
+  std::vector<N_Vector> xl, xf, yl, yf, zl, zf;
+  make(xl, xf, kVec), make(yl, yf, kVec), make(zl, zf, kVec);
+  N_VLinearSumVectorArray(kVec, a, xl.data(), b, yl.data(), zl.data());
+  N_VLinearSumVectorArray(kVec, a, xf.data(), b, yf.data(), zf.data());
+  EXPECT_TRUE(all_same()) << "linear sum vector array";
+  N_VLinearSumVectorArray(kVec, a, xl.data(), 1.0, yl.data(), yl.data());  // Z = Y
+  N_VLinearSumVectorArray(kVec, a, xf.data(), 1.0, yf.data(), yf.data());
+  EXPECT_TRUE(all_same()) << "linear sum vector array, in place";
+  N_VScaleVectorArray(kVec, scales, xl.data(), zl.data());
+  N_VScaleVectorArray(kVec, scales, xf.data(), zf.data());
+  N_VScaleVectorArray(kVec, scales, yl.data(), yl.data());
+  N_VScaleVectorArray(kVec, scales, yf.data(), yf.data());
+  EXPECT_TRUE(all_same()) << "scale vector array";
+  double nl[kVec], nf[kVec];
+  N_VWrmsNormVectorArray(kVec, xl.data(), yl.data(), nl);
+  N_VWrmsNormVectorArray(kVec, xf.data(), yf.data(), nf);
+  EXPECT_TRUE(same_bits(nl, nf, kVec)) << "wrms norm vector array";
+  // sums over kSum arrays of kVec vectors (CVODES' sensitivity arrays): Y[j], Z[j] arrays
+  std::vector<N_Vector> ysl[kSum], ysf[kSum], zsl[kSum], zsf[kSum];
+  for (int j = 0; j < kSum; ++j) make(ysl[j], ysf[j], kVec), make(zsl[j], zsf[j], kVec);
+  for (const bool in_place : {false, true}) {
+    N_Vector* yl2[kSum];
+    N_Vector* yf2[kSum];
+    N_Vector* zl2[kSum];
+    N_Vector* zf2[kSum];
+    for (int j = 0; j < kSum; ++j) {
+      yl2[j] = ysl[j].data(), yf2[j] = ysf[j].data();
+      zl2[j] = in_place ? ysl[j].data() : zsl[j].data();
+      zf2[j] = in_place ? ysf[j].data() : zsf[j].data();
+    }
+    N_VScaleAddMultiVectorArray(kVec, kSum, coef, xl.data(), yl2, zl2);
+    N_VScaleAddMultiVectorArray(kVec, kSum, coef, xf.data(), yf2, zf2);
+    EXPECT_TRUE(all_same()) << "scale-add-multi vector array, in place " << in_place;
+    // Z_i = sum_j c_j X[j][i], Z aliasing X[0] or separate
+    N_Vector* out_l = in_place ? ysl[0].data() : zl.data();
+    N_Vector* out_f = in_place ? ysf[0].data() : zf.data();
+    N_VLinearCombinationVectorArray(kVec, kSum, coef, yl2, out_l);
+    N_VLinearCombinationVectorArray(kVec, kSum, coef, yf2, out_f);
+    EXPECT_TRUE(all_same()) << "linear combination vector array, in place " << in_place;
+  }
+  N_VConstVectorArray(kVec, -0.5, zl.data());
+  N_VConstVectorArray(kVec, -0.5, zf.data());
+  EXPECT_TRUE(all_same()) << "const vector array";
+  // the fast table has every one of them, the library's (the fallback) none
+  EXPECT_NE(xf[0]->ops->nvlinearcombination, nullptr);
+  EXPECT_EQ(xl[0]->ops->nvlinearcombination, nullptr);
+  for (auto* p : owned) delete p;
+}
+
 void random_matrix(SUNMatrix a, std::mt19937& rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   double* d = SUNDenseMatrix_Data(a);
