@@ -38,10 +38,10 @@ void check(int flag, const char* call) {
 int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
                   void* user, N_Vector, N_Vector) {
   const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->sens_rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), j,
-                              N_VGetArrayPointer(s), N_VGetArrayPointer(sdot), sys->user);
+  using sundials_callbacks::data;
+  const int r = sys->sens_rhs(t, data(y), data(ydot), j, data(s), data(sdot), sys->user);
   if (r != 0) return r;
-  const double* d = N_VGetArrayPointer(sdot);
+  const double* d = data(sdot);
   for (int i = 0; i < sys->size; ++i)
     if (!std::isfinite(d[i])) return 1;
   return 0;

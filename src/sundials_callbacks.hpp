@@ -22,12 +22,18 @@ inline void error(int, const char* module, const char* function, char* msg, void
   *static_cast<std::string*>(data) = std::string(module) + "/" + function + ": " + msg;
 }
 
+/// The entries of a serial vector: NV_DATA_S, not N_VGetArrayPointer (the library's generic
+/// call and the serial vector's, both compiled at -O0: about 20 instructions per call, 211 000
+/// calls in a sampled paper run). Every vector the integrators pass to these callbacks is a
+/// serial vector (a clone of the state).
+inline double* data(N_Vector v) { return NV_DATA_S(v); }
+
 /// y' = f(t, y). A non-finite derivative is recoverable (the solver retries a smaller step).
 inline int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
   const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), sys->user);
+  const int r = sys->rhs(t, data(y), data(ydot), sys->user);
   if (r != 0) return r;
-  const double* d = N_VGetArrayPointer(ydot);
+  const double* d = data(ydot);
   for (int i = 0; i < sys->size; ++i)
     if (!std::isfinite(d[i])) return 1;
   return 0;
@@ -36,7 +42,7 @@ inline int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void* user) {
 /// g(t, y). A non-finite root function is an error.
 inline int roots(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
   const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->root_values(t, N_VGetArrayPointer(y), g, sys->user);
+  const int r = sys->root_values(t, data(y), g, sys->user);
   if (r != 0) return r < 0 ? r : -1;
   for (int i = 0; i < sys->roots; ++i)
     if (!std::isfinite(g[i])) return -1;
@@ -47,8 +53,7 @@ inline int roots(sunrealtype t, N_Vector y, sunrealtype* g, void* user) {
 inline int jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix jac, void* user, N_Vector,
                     N_Vector, N_Vector) {
   const auto* sys = static_cast<const OdeSystem*>(user);
-  return sys->jacobian(t, N_VGetArrayPointer(y), N_VGetArrayPointer(fy), SUNDenseMatrix_Data(jac),
-                       sys->user);
+  return sys->jacobian(t, data(y), data(fy), SUNDenseMatrix_Data(jac), sys->user);
 }
 
 /// The per-state absolute tolerances (IntegratorOptions::atol_vector, one entry per state) as
