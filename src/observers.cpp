@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <string_view>
 
@@ -116,12 +117,36 @@ void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
 
 // --- BoundsMonitor -----------------------------------------------------------------------------
 
+BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load,
+                             Assumptions& as)
+    : law_(law), load_(load), as_(as) {
+  // Which entries parameter_vector fills from the load: those that change when one load
+  // component does (each is a copy of that component).
+  const ParamVec p0 = parameter_vector(law.layout, s.body, Wrench{});
+  std::array<ParamVec, 6> pk;
+  for (int k = 0; k < 6; ++k) {
+    Wrench w;
+    (k < 3 ? w.force : w.torque)(k % 3) = 1.0;
+    pk[k] = parameter_vector(law.layout, s.body, w);
+  }
+  for (int r = 0; r < law.n_robust; ++r) {
+    const int j = law.robust[r];
+    source_[r] = -1;
+    body_value_[r] = p0(j);
+    for (int k = 0; k < 6; ++k)  // bits, not values: a NaN body entry is not a load entry
+      if (std::memcmp(&pk[k](j), &p0(j), sizeof(double)) != 0) source_[r] = k;
+    needs_load_ = needs_load_ || source_[r] >= 0;
+  }
+}
+
 void BoundsMonitor::on_grid(double t) {
   if (law_.n_robust == 0) return;
-  const ParamVec p_true = parameter_vector(law_.layout, s_.body, load_.at(t));
+  const Wrench w = needs_load_ ? load_.at(t) : Wrench{};
   for (int r = 0; r < law_.n_robust; ++r) {
     const int j = law_.robust[r];
-    const double dev = std::abs(p_true(j) - law_.nominal(j));
+    const int k = source_[r];
+    const double p_true = k < 0 ? body_value_[r] : k < 3 ? w.force(k) : w.torque(k - 3);
+    const double dev = std::abs(p_true - law_.nominal(j));
     const double ratio = law_.bound(j) > 0 ? dev / law_.bound(j) : (dev > 0 ? 1e300 : 0.0);
     as_.worst_bound_ratio = std::max(as_.worst_bound_ratio, ratio);
     if (dev > law_.bound(j) * (1.0 + 1e-9) + 1e-9) as_.loads_within_bounds = false;

@@ -3,7 +3,9 @@
 // touching the engine; the closed loop's witnesses and state layout; the wire monitor.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "wiresim/closed_loop.hpp"
@@ -256,6 +258,65 @@ TEST(WireMonitor, SignChangesAcrossRestartsAreEventsGridSamplesAreNot) {
   m.on_restart(0.4, wires_with(100, 50, 300, 20.0));  // already known to pull: no new event
   EXPECT_EQ(sum.events.size(), 5u);
   EXPECT_EQ(sum.stats.recorded_events, 5);
+}
+
+// The bounds check as it was written before it skipped the parameter vector: p_true from
+// parameter_vector(layout, body, load.at(t)) at every grid point.
+void reference_bounds(const ControlLaw& law, const Body& body, const Load& load, double t,
+                      Assumptions& as) {
+  if (law.n_robust == 0) return;
+  const ParamVec p_true = parameter_vector(law.layout, body, load.at(t));
+  for (int r = 0; r < law.n_robust; ++r) {
+    const int j = law.robust[r];
+    const double dev = std::abs(p_true(j) - law.nominal(j));
+    const double ratio = law.bound(j) > 0 ? dev / law.bound(j) : (dev > 0 ? 1e300 : 0.0);
+    as.worst_bound_ratio = std::max(as.worst_bound_ratio, ratio);
+    if (dev > law.bound(j) * (1.0 + 1e-9) + 1e-9) as.loads_within_bounds = false;
+  }
+}
+
+// BoundsMonitor reads each robust entry from the body or from one load component: the same
+// worst ratio (bit for bit) and the same flag as the full parameter vector, at every point, for
+// both layouts, every combination of robust groups, the gait and the paper loads, bounds that
+// hold and bounds that fail.
+TEST(BoundsMonitor, SameRatioAndFlagAsTheFullParameterVector) {
+  int checked = 0, failing = 0;
+  for (const ParameterLayout layout : {ParameterLayout::paper18, ParameterLayout::minimal13}) {
+    for (int groups = 0; groups < 16; ++groups) {
+      for (const LoadModel model : {LoadModel::gait, LoadModel::paper}) {
+        for (const double scale : {1.0, 0.6}) {  // envelope bounds, then bounds too small
+          Scenario s = paper_scenario();
+          s.controller.kind = ControllerKind::robust;
+          s.controller.layout = layout;
+          for (int g = 0; g < 4; ++g) s.controller.robust_groups[g] = ((groups >> g) & 1) != 0;
+          s.controller.bounds_source = RobustBoundsSource::envelope;
+          s.controller.bound.mass = 0.5;
+          s.controller.nominal.inertia = 0.3;
+          s.controller.bound.inertia = 0.02;
+          s.loads.model = model;
+          s.loads.cadence = 1.7;
+          const Load load(s.loads, walking_frame(s.reference.start, s.reference.goal));
+          ControlLaw law = make_control_law(s, load);
+          law.bound *= scale;
+          Assumptions a, b;
+          BoundsMonitor monitor(s, law, load, a);
+          for (int k = 0; k <= 3000; ++k) {
+            const double t = 1e-3 * k;
+            monitor.on_grid(t);
+            reference_bounds(law, s.body, load, t, b);
+            ASSERT_EQ(std::memcmp(&a.worst_bound_ratio, &b.worst_bound_ratio, sizeof(double)), 0)
+                << "layout " << static_cast<int>(layout) << ", groups " << groups << ", t " << t;
+            ASSERT_EQ(a.loads_within_bounds, b.loads_within_bounds) << "t " << t;
+          }
+          ++checked;
+          failing += a.loads_within_bounds ? 0 : 1;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(checked, 2 * 16 * 2 * 2);
+  EXPECT_GT(failing, 0);        // some cases break their bounds
+  EXPECT_LT(failing, checked);  // and some hold them
 }
 
 }  // namespace

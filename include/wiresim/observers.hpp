@@ -62,17 +62,24 @@ class WireMonitor {
 };
 
 /// The true load parameters within p_bar_R +- P at every grid point (the proof rests on it).
+/// Each robust entry of p is either the body's (mass, inertia: constant, taken once) or one
+/// component of the load (parameter_vector copies it): a grid point evaluates the load only if
+/// some robust entry is one, and forms no parameter vector (the same values, hence the same
+/// ratios and flags in the same order as parameter_vector(layout, body, load.at(t))).
 class BoundsMonitor {
  public:
-  BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load, Assumptions& as)
-      : s_(s), law_(law), load_(load), as_(as) {}
+  BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load, Assumptions& as);
   void on_grid(double t);
 
  private:
-  const Scenario& s_;
   const ControlLaw& law_;
   const Load& load_;
   Assumptions& as_;
+  /// Per robust entry r: where p_j comes from: -1 the body (body_value_[r]), 0..2 the load's
+  /// force component, 3..5 its torque component.
+  std::array<int, kMaxParameters> source_{};
+  std::array<double, kMaxParameters> body_value_{};
+  bool needs_load_ = false;
 };
 
 /// "N, N, N" for ("N", 3): a channel's `unit` attribute, one unit per column (format 3).
