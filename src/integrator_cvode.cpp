@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -362,7 +363,7 @@ const double* CvodeIntegrator::interpolate(double t) {
 const double* CvodeIntegrator::interpolate_head(double t, int n) {
   Impl& m = *impl_;
   if (n <= 0 || n >= m.sys.size) return interpolate(t);
-  if (!m.head || N_VGetLength_Serial(m.head) != n) {
+  if (!m.head || NV_LENGTH_S(m.head) != n) {
     if (m.head) N_VDestroy(m.head);
     m.head = N_VNew_Serial(n, m.ctx);
     if (!m.head) throw std::runtime_error("N_VNew_Serial failed");
@@ -389,19 +390,35 @@ const double* CvodeIntegrator::interpolate_head(double t, int n) {
   const double tp = m.zn_tn - m.zn_h, tn = m.zn_tn;
   if (!m.zn_valid || !((t >= std::min(tp, tn) && t <= std::max(tp, tn)))) {
     check(CVodeGetDky(m.mem, t, 0, m.head), "CVodeGetDky");
-    return N_VGetArrayPointer(m.head);
+    return NV_DATA_S(m.head);
   }
+  // c_j = s^j as CVodeGetDky forms it (c = 1, then j multiplications by s: each power is the
+  // previous one times s, the same roundings), and per entry the sum c_q zn[q] + ... + c_0 zn[0]
+  // in head_linear_combination's order (the head vector is none of the zn).
   const double s = (t - m.zn_tn) / m.zn_h;
-  double* zd = N_VGetArrayPointer(m.head);
+  double* zd = NV_DATA_S(m.head);
   const int q = m.zn.count - 1;
-  for (int v = 0; v <= q; ++v) {
-    double c = 1.0;
-    for (int i = 0; i < q - v; ++i) c *= s;
-    const double* x = m.zn.zn[v];
-    if (v == 0)
-      for (int i = 0; i < n; ++i) zd[i] = c * x[i];
-    else
-      for (int i = 0; i < n; ++i) zd[i] += c * x[i];
+  double c[NordsieckView::kMax];
+  c[0] = 1.0;
+  for (int j = 1; j <= q; ++j) c[j] = c[j - 1] * s;
+  const double* const* x = m.zn.zn;
+  // Two entries at a time in SSE2 lanes (each lane the same product and sum as a scalar).
+  using Pair = double __attribute__((vector_size(16)));
+  auto load = [](const double* p) {
+    Pair r;
+    std::memcpy(&r, p, sizeof r);
+    return r;
+  };
+  int i = 0;
+  for (; i + 1 < n; i += 2) {
+    Pair z = c[q] * load(x[0] + i);
+    for (int v = 1; v <= q; ++v) z += c[q - v] * load(x[v] + i);
+    std::memcpy(zd + i, &z, sizeof z);
+  }
+  for (; i < n; ++i) {
+    double z = c[q] * x[0][i];
+    for (int v = 1; v <= q; ++v) z += c[q - v] * x[v][i];
+    zd[i] = z;
   }
   return zd;
 }
