@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <stdexcept>
 #include <string_view>
 
 #include "wiresim/regressor.hpp"
@@ -117,9 +118,15 @@ void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
 
 // --- BoundsMonitor -----------------------------------------------------------------------------
 
+namespace {
+double bound_ratio(double dev, double bound) {
+  return bound > 0 ? dev / bound : (dev > 0 ? 1e300 : 0.0);
+}
+}  // namespace
+
 BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load,
                              Assumptions& as)
-    : law_(law), load_(load), as_(as) {
+    : load_(load), as_(as), robust_(law.n_robust > 0) {
   // Which entries parameter_vector fills from the load: those that change when one load
   // component does (each is a copy of that component).
   const ParamVec p0 = parameter_vector(law.layout, s.body, Wrench{});
@@ -131,26 +138,45 @@ BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Loa
   }
   for (int r = 0; r < law.n_robust; ++r) {
     const int j = law.robust[r];
-    source_[r] = -1;
-    body_value_[r] = p0(j);
+    int component = -1;
     for (int k = 0; k < 6; ++k)  // bits, not values: a NaN body entry is not a load entry
-      if (std::memcmp(&pk[k](j), &p0(j), sizeof(double)) != 0) source_[r] = k;
-    needs_load_ = needs_load_ || source_[r] >= 0;
+      if (std::memcmp(&pk[k](j), &p0(j), sizeof(double)) != 0) component = k;
+    const double limit = law.bound(j) * (1.0 + 1e-9) + 1e-9;
+    if (component < 0) {
+      const double dev = std::abs(p0(j) - law.nominal(j));
+      body_ratio_ = std::max(body_ratio_, bound_ratio(dev, law.bound(j)));
+      body_breaks_ = body_breaks_ || dev > limit;
+      body_entries_ = true;
+    } else {
+      if (n_load_ == 6)  // parameter_vector has one entry per load component
+        throw std::logic_error("BoundsMonitor: more than six load entries");
+      component_[n_load_] = component;
+      nominal_[n_load_] = law.nominal(j);
+      bound_[n_load_] = law.bound(j);
+      limit_[n_load_++] = limit;
+    }
   }
 }
 
 void BoundsMonitor::on_grid(double t) {
-  if (law_.n_robust == 0) return;
-  const Wrench w = needs_load_ ? load_.at(t) : Wrench{};
-  for (int r = 0; r < law_.n_robust; ++r) {
-    const int j = law_.robust[r];
-    const int k = source_[r];
-    const double p_true = k < 0 ? body_value_[r] : k < 3 ? w.force(k) : w.torque(k - 3);
-    const double dev = std::abs(p_true - law_.nominal(j));
-    const double ratio = law_.bound(j) > 0 ? dev / law_.bound(j) : (dev > 0 ? 1e300 : 0.0);
-    as_.worst_bound_ratio = std::max(as_.worst_bound_ratio, ratio);
-    if (dev > law_.bound(j) * (1.0 + 1e-9) + 1e-9) as_.loads_within_bounds = false;
+  if (!robust_) return;
+  double worst = as_.worst_bound_ratio;
+  bool within = as_.loads_within_bounds;
+  if (body_entries_) {
+    worst = std::max(worst, body_ratio_);
+    within = within && !body_breaks_;
   }
+  if (n_load_ > 0) {
+    const Wrench w = load_.at(t);
+    for (int r = 0; r < n_load_; ++r) {
+      const int k = component_[r];
+      const double dev = std::abs((k < 3 ? w.force(k) : w.torque(k - 3)) - nominal_[r]);
+      worst = std::max(worst, bound_ratio(dev, bound_[r]));
+      if (dev > limit_[r]) within = false;
+    }
+  }
+  as_.worst_bound_ratio = worst;
+  as_.loads_within_bounds = within;
 }
 
 // --- Recorder ----------------------------------------------------------------------------------

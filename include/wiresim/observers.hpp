@@ -62,24 +62,31 @@ class WireMonitor {
 };
 
 /// The true load parameters within p_bar_R +- P at every grid point (the proof rests on it).
-/// Each robust entry of p is either the body's (mass, inertia: constant, taken once) or one
-/// component of the load (parameter_vector copies it): a grid point evaluates the load only if
-/// some robust entry is one, and forms no parameter vector (the same values, hence the same
-/// ratios and flags in the same order as parameter_vector(layout, body, load.at(t))).
+/// Each robust entry of p is either the body's (mass, inertia: constant, so the largest of
+/// their ratios and whether one breaks its bound are formed once) or one component of the load
+/// (parameter_vector copies it): a grid point evaluates the load only if some robust entry is
+/// one, forms no parameter vector, and reads each load entry's component, nominal, bound and
+/// flag limit from the monitor's own arrays (the law's p_bar_R and P are fixed for a run;
+/// set_gain changes neither). The same ratios and flags as parameter_vector(layout, body,
+/// load.at(t)) entry by entry: the worst ratio is a maximum of non-negative numbers (a NaN ratio
+/// is skipped by std::max wherever it comes), so the order of the entries does not change it.
 class BoundsMonitor {
  public:
   BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load, Assumptions& as);
   void on_grid(double t);
 
  private:
-  const ControlLaw& law_;
   const Load& load_;
   Assumptions& as_;
-  /// Per robust entry r: where p_j comes from: -1 the body (body_value_[r]), 0..2 the load's
-  /// force component, 3..5 its torque component.
-  std::array<int, kMaxParameters> source_{};
-  std::array<double, kMaxParameters> body_value_{};
-  bool needs_load_ = false;
+  bool robust_ = false;
+  bool body_entries_ = false;  ///< some robust entry is the body's
+  double body_ratio_ = 0.0;    ///< the largest ratio of the body's robust entries
+  bool body_breaks_ = false;   ///< one of them breaks its bound
+  int n_load_ = 0;             ///< robust entries that are load components
+  /// Per load entry: the component (0..2 force, 3..5 torque), p_bar_j, P_j and the flag's
+  /// limit P_j (1 + 1e-9) + 1e-9.
+  std::array<int, 6> component_{};
+  std::array<double, 6> nominal_{}, bound_{}, limit_{};
 };
 
 /// "N, N, N" for ("N", 3): a channel's `unit` attribute, one unit per column (format 3).
