@@ -139,14 +139,21 @@ ControlOutput control_output(const ControlLaw& law, const TrackingState& ts, con
   out.w0 = y * used_parameters(law, p_hat_e) - law.kd.cwiseProduct(ts.s);
   out.k.setZero();
   if (law.kind == ControllerKind::robust) {
-    for (int i = 0; i < 6; ++i) {
-      double k = law.eta(i);
-      for (int r = 0; r < law.n_robust; ++r) {
-        const int j = law.robust[r];
-        k += smooth_abs(y(i, j), law.smoothing) * law.bound(j);
-      }
-      out.k(i) = k;
+    // k_i = eta_i + sum_r |Y_i,j_r| P_j_r, each k_i summed in the order of r; column by column,
+    // so that the six rows go through the same operations together (vectorised lanes, the same
+    // roundings per row).
+    Vec6 k = law.eta;
+    const double eps = law.smoothing;
+    for (int r = 0; r < law.n_robust; ++r) {
+      const int j = law.robust[r];
+      const double b = law.bound(j);
+      const Vec6 yj = y.col(j);
+      if (eps > 0.0)
+        for (int i = 0; i < 6; ++i) k(i) += std::sqrt(yj(i) * yj(i) + eps * eps) * b;
+      else
+        for (int i = 0; i < 6; ++i) k(i) += std::abs(yj(i)) * b;
     }
+    out.k = k;
   }
   out.p_hat_dot.resize(law.n_adapted);
   for (int a = 0; a < law.n_adapted; ++a) {
