@@ -120,9 +120,11 @@ Load::Load(const LoadSpec& spec, const WalkingFrame& frame) : spec_(spec), frame
   // the models that read them (each costs about 10^7 instructions, once per process: the rig's
   // harmonic load and the paper's need none).
   if (spec.model == LoadModel::gait || spec.model == LoadModel::passive) {
-    (void)vertical_norm();
-    (void)anterior_norm();
-    (void)lateral_norm();
+    const WalkingBox box = walking_box(spec);
+    box_centre_ = box.centre;
+    box_half_ = box.half;
+    norm_ = {vertical_norm().centre, vertical_norm().half,  anterior_norm().centre,
+             anterior_norm().half,   lateral_norm().centre, lateral_norm().half};
   }
 }
 
@@ -137,12 +139,15 @@ Wrench Load::at(double t) const {
       return w;
     case LoadModel::gait:
     case LoadModel::passive: {
-      const WalkingBox box = walking_box(spec_);
+      // gait_*_profile with the normalisers and the walking box taken at construction
+      const Normaliser nv{norm_[0], norm_[1]}, na{norm_[2], norm_[3]}, nl{norm_[4], norm_[5]};
       const double ph = spec_.cadence * t;
-      const double ap = box.centre.x() + box.half.x() * gait_anterior_profile(ph - std::floor(ph));
+      const double ap =
+          box_centre_.x() + box_half_.x() * apply(na, raw_anterior(ph - std::floor(ph)));
       const double ph2 = ph - 2.0 * std::floor(0.5 * ph);
-      const double ml = box.centre.y() + box.half.y() * gait_lateral_profile(ph2);
-      const double v = box.centre.z() + box.half.z() * gait_vertical_profile(ph - std::floor(ph));
+      const double ml = box_centre_.y() + box_half_.y() * apply(nl, raw_lateral(ph2));
+      const double v =
+          box_centre_.z() + box_half_.z() * apply(nv, raw_vertical(ph - std::floor(ph)));
       w.force = frame_.anterior * ap + frame_.lateral * ml + Vec3::UnitZ() * v;
       w.torque = lever_world_.cross(w.force);
       return w;

@@ -2,6 +2,7 @@
 // harmonic load of MODEL.md §11.
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <string>
 #include <vector>
@@ -76,6 +77,11 @@ class Load {
   LoadSpec spec_;
   WalkingFrame frame_;
   Vec3 lever_world_ = Vec3::Zero();
+  // gait and passive: the walking box (centre, half-width per walking axis) and the three
+  // profiles' normalisers (centre, half) of vertical, anterior, lateral, taken once at
+  // construction: at() forms the same numbers from them as from the spec each call.
+  Vec3 box_centre_ = Vec3::Zero(), box_half_ = Vec3::Zero();
+  std::array<double, 6> norm_{0.0, 1.0, 0.0, 1.0, 0.0, 1.0};
 };
 
 /// Normalised gait profiles, periodic with one step period, each with range exactly [-1, 1].
