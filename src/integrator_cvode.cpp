@@ -160,6 +160,11 @@ struct CvodeIntegrator::Impl {
   N_Vector capture = nullptr;
   NordsieckView zn;
   bool zn_valid = false;
+  // zn[j]'s data, j < zn_known: CVODE allocates the Nordsieck vectors once (CVodeInit) and
+  // never exchanges them, so a capture stays valid until the order exceeds what it saw.
+  const double* zn_data[NordsieckView::kMax] = {};
+  int zn_known = 0;
+  bool zn_reuse = true;  // false for good if a capture ever disagrees with CVodeGetLastOrder
   double zn_tn = 0.0, zn_h = 0.0;
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
@@ -384,7 +389,21 @@ const double* CvodeIntegrator::interpolate_head(double t, int n) {
     }
     check(CVodeGetCurrentTime(m.mem, &m.zn_tn), "CVodeGetCurrentTime");
     check(CVodeGetLastStep(m.mem, &m.zn_h), "CVodeGetLastStep");
-    check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
+    // CVodeGetDky sums zn[q], ..., zn[0] with q the order of the step just taken (CVODE changes
+    // the order only when the next step begins): from the vectors captured before, when they
+    // reach that order; otherwise captured through CVodeGetDky once more.
+    int q = 0;
+    check(CVodeGetLastOrder(m.mem, &q), "CVodeGetLastOrder");
+    if (!m.zn_reuse || q + 1 > m.zn_known) {
+      check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
+      const int count = m.zn.count;
+      for (int v = 0; v < count; ++v) m.zn_data[count - 1 - v] = m.zn.zn[v];
+      m.zn_known = std::max(m.zn_known, count);
+      if (count != q + 1) m.zn_reuse = false;
+    } else {
+      m.zn.count = q + 1;
+      for (int v = 0; v <= q; ++v) m.zn.zn[v] = m.zn_data[q - v];
+    }
     m.zn_valid = m.zn_h != 0.0;
   }
   const double tp = m.zn_tn - m.zn_h, tn = m.zn_tn;

@@ -151,37 +151,44 @@ TEST(Integrator, HeadInterpolationIsTheFullOnesBits) {
   OdeSystem o;
   o.size = 2 * Chain::kN;
   o.rhs = &Chain::rhs;
-  IntegratorOptions opt;
-  opt.rtol = 1e-8;
-  opt.atol = 1e-12;
-  CvodeIntegrator integ(o, opt);
-  for (int i = 0; i < o.size; ++i) integ.state()[i] = i < Chain::kN ? std::cos(0.4 * i) : 0.1 * i;
-  integ.initialise(0.0);
-  double t = 0.0;
-  long compared = 0;
-  while (t < 3.0) {
-    const StepResult r = integ.step(10.0, t);
-    ASSERT_EQ(r.outcome, StepOutcome::step);
-    const double h = integ.last_step();
-    for (double f : {0.0, 0.1, 0.37, 0.5, 0.93, 1.0}) {
-      const double tm = r.t - f * h;
-      std::vector<double> full(integ.interpolate(tm), integ.interpolate(tm) + o.size);
-      for (int n : {1, 6, 11, o.size - 1}) {
-        const double* head = integ.interpolate_head(tm, n);
-        for (int i = 0; i < n; ++i) {
-          ASSERT_EQ(std::memcmp(&head[i], &full[i], sizeof(double)), 0)
-              << "t = " << tm << ", n = " << n << ", entry " << i << ": " << head[i]
-              << " != " << full[i];
-          ++compared;
+  // BDF and Adams (orders up to 12), with restarts (CVodeReInit: order 1 again, the same
+  // Nordsieck vectors) along the way.
+  for (const IntegratorMethod method : {IntegratorMethod::bdf, IntegratorMethod::adams}) {
+    IntegratorOptions opt;
+    opt.rtol = 1e-8;
+    opt.atol = 1e-12;
+    opt.method = method;
+    CvodeIntegrator integ(o, opt);
+    for (int i = 0; i < o.size; ++i) integ.state()[i] = i < Chain::kN ? std::cos(0.4 * i) : 0.1 * i;
+    integ.initialise(0.0);
+    double t = 0.0;
+    long compared = 0;
+    int steps = 0;
+    while (t < 3.0) {
+      if (++steps % 150 == 0) integ.restart(t);
+      const StepResult r = integ.step(10.0, t);
+      ASSERT_EQ(r.outcome, StepOutcome::step);
+      const double h = integ.last_step();
+      for (double f : {0.0, 0.1, 0.37, 0.5, 0.93, 1.0}) {
+        const double tm = r.t - f * h;
+        std::vector<double> full(integ.interpolate(tm), integ.interpolate(tm) + o.size);
+        for (int n : {1, 6, 11, o.size - 1}) {
+          const double* head = integ.interpolate_head(tm, n);
+          for (int i = 0; i < n; ++i) {
+            ASSERT_EQ(std::memcmp(&head[i], &full[i], sizeof(double)), 0)
+                << "t = " << tm << ", n = " << n << ", entry " << i << ": " << head[i]
+                << " != " << full[i];
+            ++compared;
+          }
         }
+        EXPECT_NEAR(full[0], integ.interpolate_head(tm, 1)[0], 0.0);
       }
-      EXPECT_NEAR(full[0], integ.interpolate_head(tm, 1)[0], 0.0);
+      t = r.t;
     }
-    t = r.t;
+    EXPECT_GT(compared, 1000);
+    // The whole state asked for: the full interpolation itself.
+    EXPECT_EQ(integ.interpolate_head(t, o.size), integ.interpolate(t));
   }
-  EXPECT_GT(compared, 1000);
-  // The whole state asked for: the full interpolation itself.
-  EXPECT_EQ(integ.interpolate_head(t, o.size), integ.interpolate(t));
 }
 
 TEST(Integrator, ExactJacobianReplacesDifferenceQuotients) {
