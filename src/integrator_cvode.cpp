@@ -392,19 +392,22 @@ const double* CvodeIntegrator::interpolate_head(double t, int n) {
     // CVodeGetDky sums zn[q], ..., zn[0] with q the order of the step just taken (CVODE changes
     // the order only when the next step begins): from the vectors captured before, when they
     // reach that order; otherwise captured through CVodeGetDky once more.
-    int q = 0;
-    check(CVodeGetLastOrder(m.mem, &q), "CVodeGetLastOrder");
-    if (!m.zn_reuse || q + 1 > m.zn_known) {
-      check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
-      const int count = m.zn.count;
-      for (int v = 0; v < count; ++v) m.zn_data[count - 1 - v] = m.zn.zn[v];
-      m.zn_known = std::max(m.zn_known, count);
-      if (count != q + 1) m.zn_reuse = false;
-    } else {
-      m.zn.count = q + 1;
-      for (int v = 0; v <= q; ++v) m.zn.zn[v] = m.zn_data[q - v];
-    }
+    // (No step since CVodeInit / CVodeReInit, h = 0: nothing to interpolate from.)
     m.zn_valid = m.zn_h != 0.0;
+    if (m.zn_valid) {
+      int q = 0;
+      check(CVodeGetLastOrder(m.mem, &q), "CVodeGetLastOrder");
+      if (!m.zn_reuse || q + 1 > m.zn_known) {
+        check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
+        const int count = m.zn.count;
+        for (int v = 0; v < count; ++v) m.zn_data[count - 1 - v] = m.zn.zn[v];
+        m.zn_known = std::max(m.zn_known, count);
+        if (count != q + 1) m.zn_reuse = false;
+      } else {
+        m.zn.count = q + 1;
+        for (int v = 0; v <= q; ++v) m.zn.zn[v] = m.zn_data[q - v];
+      }
+    }
   }
   const double tp = m.zn_tn - m.zn_h, tn = m.zn_tn;
   if (!m.zn_valid || !((t >= std::min(tp, tn) && t <= std::max(tp, tn)))) {
