@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -38,10 +39,10 @@ void check(int flag, const char* call) {
 int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector s, N_Vector sdot,
                   void* user, N_Vector, N_Vector) {
   const auto* sys = static_cast<const OdeSystem*>(user);
-  const int r = sys->sens_rhs(t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), j,
-                              N_VGetArrayPointer(s), N_VGetArrayPointer(sdot), sys->user);
+  using sundials_callbacks::data;
+  const int r = sys->sens_rhs(t, data(y), data(ydot), j, data(s), data(sdot), sys->user);
   if (r != 0) return r;
-  const double* d = N_VGetArrayPointer(sdot);
+  const double* d = data(sdot);
   for (int i = 0; i < sys->size; ++i)
     if (!std::isfinite(d[i])) return 1;
   return 0;
@@ -159,6 +160,11 @@ struct CvodeIntegrator::Impl {
   N_Vector capture = nullptr;
   NordsieckView zn;
   bool zn_valid = false;
+  // zn[j]'s data, j < zn_known: CVODE allocates the Nordsieck vectors once (CVodeInit) and
+  // never exchanges them, so a capture stays valid until the order exceeds what it saw.
+  const double* zn_data[NordsieckView::kMax] = {};
+  int zn_known = 0;
+  bool zn_reuse = true;  // false for good if a capture ever disagrees with CVodeGetLastOrder
   double zn_tn = 0.0, zn_h = 0.0;
   N_Vector atol = nullptr;
   SUNMatrix jac = nullptr;
@@ -362,7 +368,7 @@ const double* CvodeIntegrator::interpolate(double t) {
 const double* CvodeIntegrator::interpolate_head(double t, int n) {
   Impl& m = *impl_;
   if (n <= 0 || n >= m.sys.size) return interpolate(t);
-  if (!m.head || N_VGetLength_Serial(m.head) != n) {
+  if (!m.head || NV_LENGTH_S(m.head) != n) {
     if (m.head) N_VDestroy(m.head);
     m.head = N_VNew_Serial(n, m.ctx);
     if (!m.head) throw std::runtime_error("N_VNew_Serial failed");
@@ -383,25 +389,58 @@ const double* CvodeIntegrator::interpolate_head(double t, int n) {
     }
     check(CVodeGetCurrentTime(m.mem, &m.zn_tn), "CVodeGetCurrentTime");
     check(CVodeGetLastStep(m.mem, &m.zn_h), "CVodeGetLastStep");
-    check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
+    // CVodeGetDky sums zn[q], ..., zn[0] with q the order of the step just taken (CVODE changes
+    // the order only when the next step begins): from the vectors captured before, when they
+    // reach that order; otherwise captured through CVodeGetDky once more.
+    // (No step since CVodeInit / CVodeReInit, h = 0: nothing to interpolate from.)
     m.zn_valid = m.zn_h != 0.0;
+    if (m.zn_valid) {
+      int q = 0;
+      check(CVodeGetLastOrder(m.mem, &q), "CVodeGetLastOrder");
+      if (!m.zn_reuse || q + 1 > m.zn_known) {
+        check(CVodeGetDky(m.mem, m.zn_tn, 0, m.capture), "CVodeGetDky");
+        const int count = m.zn.count;
+        for (int v = 0; v < count; ++v) m.zn_data[count - 1 - v] = m.zn.zn[v];
+        m.zn_known = std::max(m.zn_known, count);
+        if (count != q + 1) m.zn_reuse = false;
+      } else {
+        m.zn.count = q + 1;
+        for (int v = 0; v <= q; ++v) m.zn.zn[v] = m.zn_data[q - v];
+      }
+    }
   }
   const double tp = m.zn_tn - m.zn_h, tn = m.zn_tn;
   if (!m.zn_valid || !((t >= std::min(tp, tn) && t <= std::max(tp, tn)))) {
     check(CVodeGetDky(m.mem, t, 0, m.head), "CVodeGetDky");
-    return N_VGetArrayPointer(m.head);
+    return NV_DATA_S(m.head);
   }
+  // c_j = s^j as CVodeGetDky forms it (c = 1, then j multiplications by s: each power is the
+  // previous one times s, the same roundings), and per entry the sum c_q zn[q] + ... + c_0 zn[0]
+  // in head_linear_combination's order (the head vector is none of the zn).
   const double s = (t - m.zn_tn) / m.zn_h;
-  double* zd = N_VGetArrayPointer(m.head);
+  double* zd = NV_DATA_S(m.head);
   const int q = m.zn.count - 1;
-  for (int v = 0; v <= q; ++v) {
-    double c = 1.0;
-    for (int i = 0; i < q - v; ++i) c *= s;
-    const double* x = m.zn.zn[v];
-    if (v == 0)
-      for (int i = 0; i < n; ++i) zd[i] = c * x[i];
-    else
-      for (int i = 0; i < n; ++i) zd[i] += c * x[i];
+  double c[NordsieckView::kMax];
+  c[0] = 1.0;
+  for (int j = 1; j <= q; ++j) c[j] = c[j - 1] * s;
+  const double* const* x = m.zn.zn;
+  // Two entries at a time in SSE2 lanes (each lane the same product and sum as a scalar).
+  using Pair = double __attribute__((vector_size(16)));
+  auto load = [](const double* p) {
+    Pair r;
+    std::memcpy(&r, p, sizeof r);
+    return r;
+  };
+  int i = 0;
+  for (; i + 1 < n; i += 2) {
+    Pair z = c[q] * load(x[0] + i);
+    for (int v = 1; v <= q; ++v) z += c[q - v] * load(x[v] + i);
+    std::memcpy(zd + i, &z, sizeof z);
+  }
+  for (; i < n; ++i) {
+    double z = c[q] * x[0][i];
+    for (int v = 1; v <= q; ++v) z += c[q - v] * x[v][i];
+    zd[i] = z;
   }
   return zd;
 }

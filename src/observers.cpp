@@ -4,7 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
+#include <stdexcept>
 #include <string_view>
 
 #include "wiresim/regressor.hpp"
@@ -116,16 +118,65 @@ void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
 
 // --- BoundsMonitor -----------------------------------------------------------------------------
 
-void BoundsMonitor::on_grid(double t) {
-  if (law_.n_robust == 0) return;
-  const ParamVec p_true = parameter_vector(law_.layout, s_.body, load_.at(t));
-  for (int r = 0; r < law_.n_robust; ++r) {
-    const int j = law_.robust[r];
-    const double dev = std::abs(p_true(j) - law_.nominal(j));
-    const double ratio = law_.bound(j) > 0 ? dev / law_.bound(j) : (dev > 0 ? 1e300 : 0.0);
-    as_.worst_bound_ratio = std::max(as_.worst_bound_ratio, ratio);
-    if (dev > law_.bound(j) * (1.0 + 1e-9) + 1e-9) as_.loads_within_bounds = false;
+namespace {
+double bound_ratio(double dev, double bound) {
+  return bound > 0 ? dev / bound : (dev > 0 ? 1e300 : 0.0);
+}
+}  // namespace
+
+BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load,
+                             Assumptions& as)
+    : load_(load), as_(as), robust_(law.n_robust > 0) {
+  // Which entries parameter_vector fills from the load: those that change when one load
+  // component does (each is a copy of that component).
+  const ParamVec p0 = parameter_vector(law.layout, s.body, Wrench{});
+  std::array<ParamVec, 6> pk;
+  for (int k = 0; k < 6; ++k) {
+    Wrench w;
+    (k < 3 ? w.force : w.torque)(k % 3) = 1.0;
+    pk[k] = parameter_vector(law.layout, s.body, w);
   }
+  for (int r = 0; r < law.n_robust; ++r) {
+    const int j = law.robust[r];
+    int component = -1;
+    for (int k = 0; k < 6; ++k)  // bits, not values: a NaN body entry is not a load entry
+      if (std::memcmp(&pk[k](j), &p0(j), sizeof(double)) != 0) component = k;
+    const double limit = law.bound(j) * (1.0 + 1e-9) + 1e-9;
+    if (component < 0) {
+      const double dev = std::abs(p0(j) - law.nominal(j));
+      body_ratio_ = std::max(body_ratio_, bound_ratio(dev, law.bound(j)));
+      body_breaks_ = body_breaks_ || dev > limit;
+      body_entries_ = true;
+    } else {
+      if (n_load_ == 6)  // parameter_vector has one entry per load component
+        throw std::logic_error("BoundsMonitor: more than six load entries");
+      component_[n_load_] = component;
+      nominal_[n_load_] = law.nominal(j);
+      bound_[n_load_] = law.bound(j);
+      limit_[n_load_++] = limit;
+    }
+  }
+}
+
+void BoundsMonitor::on_grid(double t) {
+  if (!robust_) return;
+  double worst = as_.worst_bound_ratio;
+  bool within = as_.loads_within_bounds;
+  if (body_entries_) {
+    worst = std::max(worst, body_ratio_);
+    within = within && !body_breaks_;
+  }
+  if (n_load_ > 0) {
+    const Wrench w = load_.at(t);
+    for (int r = 0; r < n_load_; ++r) {
+      const int k = component_[r];
+      const double dev = std::abs((k < 3 ? w.force(k) : w.torque(k - 3)) - nominal_[r]);
+      worst = std::max(worst, bound_ratio(dev, bound_[r]));
+      if (dev > limit_[r]) within = false;
+    }
+  }
+  as_.worst_bound_ratio = worst;
+  as_.loads_within_bounds = within;
 }
 
 // --- Recorder ----------------------------------------------------------------------------------
