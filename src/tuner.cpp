@@ -20,9 +20,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -45,6 +47,17 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+/// How often the start's objective and gradients are timed for the report's cost of one
+/// gradient (the least time of each is kept: one timing on a shared machine is off by 10 %).
+constexpr int kTimingRepeats = 3;
+
+/// The process's CPU time, every thread (s).
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 std::string float_text(double v) { return toml_float_text(v); }
@@ -1173,14 +1186,27 @@ GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<dou
   g.exact_a = gradient_a == TuneGradient::sensitivities;
   g.step_a = g.exact_a ? 0.0 : step_a;
   g.step_b = step_b;
-  g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a, &g.fallbacks_a);
-  g.time_a = seconds_since(t0);
-  const auto t1 = Clock::now();
-  // against the exact gradient: the tuner's own central differences (difference_step: a log
-  // variable's step is relative_step in x, which Ceres' h |x| is not at a gain of 1, x = 0)
-  g.gradient_b = g.exact_a ? central_difference_gradient(spec, values, step_b, threads)
-                           : ceres_gradient(spec, values, step_b, threads);
-  g.time_b = seconds_since(t1);
+  // Each gradient kTimingRepeats times, its least CPU and wall time kept (the same numbers
+  // each time; the fallbacks counted once).
+  g.time_a = g.time_b = g.cpu_a = g.cpu_b = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < kTimingRepeats; ++k) {
+    const auto t1 = Clock::now();
+    const double c1 = cpu_seconds();
+    g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a,
+                                  k == 0 ? &g.fallbacks_a : nullptr);
+    g.time_a = std::min(g.time_a, seconds_since(t1));
+    g.cpu_a = std::min(g.cpu_a, cpu_seconds() - c1);
+  }
+  for (int k = 0; k < kTimingRepeats; ++k) {
+    const auto t1 = Clock::now();
+    const double c1 = cpu_seconds();
+    // against the exact gradient: the tuner's own central differences (difference_step: a log
+    // variable's step is relative_step in x, which Ceres' h |x| is not at a gain of 1, x = 0)
+    g.gradient_b = g.exact_a ? central_difference_gradient(spec, values, step_b, threads)
+                             : ceres_gradient(spec, values, step_b, threads);
+    g.time_b = std::min(g.time_b, seconds_since(t1));
+    g.cpu_b = std::min(g.cpu_b, cpu_seconds() - c1);
+  }
   double diff = 0.0, na = 0.0, nb = 0.0;
   for (std::size_t i = 0; i < g.gradient_a.size(); ++i) {
     diff += std::pow(g.gradient_a[i] - g.gradient_b[i], 2);
@@ -1260,9 +1286,16 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   rep.start = starts(spec);
   const int threads = std::max(1, options.threads);
 
-  const auto t_eval = Clock::now();
-  rep.training_before = evaluate(spec, spec.training, rep.start, threads);
-  const double objective_time = seconds_since(t_eval);
+  // One objective evaluation (the unit of the gradient's cost), timed kTimingRepeats times.
+  double objective_time = std::numeric_limits<double>::infinity();
+  rep.objective_cpu = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < (options.compare_gradients ? kTimingRepeats : 1); ++k) {
+    const auto t_eval = Clock::now();
+    const double c_eval = cpu_seconds();
+    rep.training_before = evaluate(spec, spec.training, rep.start, threads);
+    objective_time = std::min(objective_time, seconds_since(t_eval));
+    rep.objective_cpu = std::min(rep.objective_cpu, cpu_seconds() - c_eval);
+  }
   rep.validation_before = evaluate(spec, spec.validation, rep.start, threads);
   for (const auto* set : {&rep.training_before, &rep.validation_before})
     for (const ScenarioScore& s : *set)
@@ -1523,17 +1556,24 @@ std::string TuneReport::text(const TuneSpec& spec) const {
     o << line;
     // The cost of one gradient in units of one objective evaluation (plain runs of every
     // training scenario): against N + 1 (forward differences) and 2N (central differences).
-    if (objective_time > 0) {
+    // In process CPU time, which other processes' load disturbs far less than wall time (one
+    // timed objective evaluation is the unit); the wall-time ratios follow.
+    if (objective_time > 0 && objective_cpu > 0) {
       const std::size_t nv = spec.variables.size();
+      const std::string a =
+          gradient.exact_a ? "sensitivities" : "central (h=" + float_text(gradient.step_a) + ")";
       std::snprintf(line, sizeof line,
-                    "cost of one gradient: %s %.2f s = %.2f objective evaluations; central "
-                    "differences (h=%s) %.2f s = %.2f (N + 1 = %zu, 2N = %zu, Ceres' CENTRAL "
-                    "evaluates 2N + 1)\n",
-                    gradient.exact_a ? "sensitivities"
-                                     : ("central (h=" + float_text(gradient.step_a) + ")").c_str(),
-                    gradient.time_a, gradient.time_a / objective_time,
-                    float_text(gradient.step_b).c_str(), gradient.time_b,
-                    gradient.time_b / objective_time, nv + 1, 2 * nv);
+                    "cost of one gradient (CPU time): %s %.2f s = %.2f objective evaluations; "
+                    "central differences (h=%s) %.2f s = %.2f (N + 1 = %zu, 2N = %zu, Ceres' "
+                    "CENTRAL evaluates 2N + 1)\n",
+                    a.c_str(), gradient.cpu_a, gradient.cpu_a / objective_cpu,
+                    float_text(gradient.step_b).c_str(), gradient.cpu_b,
+                    gradient.cpu_b / objective_cpu, nv + 1, 2 * nv);
+      o << line;
+      std::snprintf(line, sizeof line,
+                    "  (wall time: %.2f s = %.2f and %.2f s = %.2f objective evaluations)\n",
+                    gradient.time_a, gradient.time_a / objective_time, gradient.time_b,
+                    gradient.time_b / objective_time);
       o << line;
     }
   }
@@ -1712,6 +1752,7 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
   h.attribute(root, "validation_cost_after", rep.validation_after_cost);
   h.attribute(root, "seconds_per_simulation", rep.seconds_per_evaluation);
   h.attribute(root, "seconds_per_objective", rep.objective_time);
+  h.attribute(root, "cpu_seconds_per_objective", rep.objective_cpu);
   h.attribute(root, "simulations", static_cast<double>(rep.evaluations));
   h.attribute(root, "wall_time", rep.wall_time);
   // gradient = sensitivities: Jacobian blocks and those that fell back to central differences
@@ -1775,6 +1816,8 @@ void write_tune_file(const std::string& path, const TuneSpec& spec, const TuneRe
   h.attribute("gradient_check", "exact_a", rep.gradient.exact_a ? 1.0 : 0.0);
   h.attribute("gradient_check", "time_a", rep.gradient.time_a);
   h.attribute("gradient_check", "time_b", rep.gradient.time_b);
+  h.attribute("gradient_check", "cpu_a", rep.gradient.cpu_a);
+  h.attribute("gradient_check", "cpu_b", rep.gradient.cpu_b);
   h.reals("gradient_check", "gradient_a", rep.gradient.gradient_a);
   h.reals("gradient_check", "gradient_b", rep.gradient.gradient_b);
   h.commit();

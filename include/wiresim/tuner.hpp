@@ -277,8 +277,11 @@ std::vector<double> ceres_gradient(const TuneSpec& spec, const std::vector<doubl
 /// step_b.
 struct GradientComparison {
   double step_a = 0.0, step_b = 0.0;
-  bool exact_a = false;                        ///< gradient_a is by sensitivities
-  double time_a = 0.0, time_b = 0.0;           ///< s, wall time of each gradient
+  bool exact_a = false;               ///< gradient_a is by sensitivities
+  double time_a = 0.0, time_b = 0.0;  ///< s, wall time of each gradient
+  /// s, the process's CPU time of each gradient (every thread): the cost figure, since other
+  /// processes' load changes it far less than the wall time
+  double cpu_a = 0.0, cpu_b = 0.0;
   std::vector<double> gradient_a, gradient_b;  ///< dF/dx at the two relative steps
   JacobianFallbacks fallbacks_a;               ///< exact_a: blocks of gradient_a that fell back
   double relative_difference = 0.0;            ///< |g_a - g_b| / max(|g_a|, |g_b|)
@@ -358,6 +361,7 @@ struct TuneReport {
   long evaluations = 0;                 ///< simulations run by the cost functions
   double seconds_per_evaluation = 0.0;  ///< wall time of one simulation, mean
   double objective_time = 0.0;          ///< s, one objective evaluation (all training runs)
+  double objective_cpu = 0.0;           ///< s, its process CPU time (every thread)
   /// s, one residual-and-Jacobian evaluation of all training runs by the configured gradient
   /// (sensitivities: one run each with N sensitivities; central: 2N runs each), measured at the
   /// start on `threads` threads; 0 if not measured.
