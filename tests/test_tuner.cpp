@@ -330,6 +330,18 @@ TEST(Tuner, StudyThatSweepsATunedGainIsAnErrorNamingTheSweptKey) {
 
 // --- Exact gradients (issue 12): tune.gradient = "sensitivities" ----------------------------
 
+// The central difference of training run 0's m residuals in log x_j = log gains_j, step h.
+std::vector<double> residual_difference(const TuneSpec& spec, const std::vector<double>& gains,
+                                        int j, double h, int m) {
+  std::vector<double> up = gains, down = gains, ru(m), rd(m), d(m);
+  up[j] = gains[j] * std::exp(h);
+  down[j] = gains[j] * std::exp(-h);
+  residuals_and_jacobian(spec, 0, up, ru.data(), nullptr);
+  residuals_and_jacobian(spec, 0, down, rd.data(), nullptr);
+  for (int i = 0; i < m; ++i) d[i] = (ru[i] - rd[i]) / (2 * h);
+  return d;
+}
+
 // The analytic Jacobian of one training run's residuals (CVODES forward sensitivities through
 // score_run's chain rule) against central differences of the same residuals in x = log gain,
 // within the central difference's own error (|CD(h) - CD(h/2)|, step halving) plus the
@@ -380,15 +392,7 @@ TEST(TunerSensitivities, AnalyticJacobianMatchesCentralDifferencesOfTheSameResid
                            1e-10 * spec.objective.tension_weight * scale * tmax,
                            1e-10 * spec.objective.tension_weight * scale * tmax,
                            1e-10 * spec.objective.effort_weight * scale * tmax * 2.0};
-  const auto cd = [&](int j, double h) {
-    std::vector<double> up = gains, down = gains, ru(m), rd(m), d(m);
-    up[j] = gains[j] * std::exp(h);
-    down[j] = gains[j] * std::exp(-h);
-    residuals_and_jacobian(spec, 0, up, ru.data(), nullptr);
-    residuals_and_jacobian(spec, 0, down, rd.data(), nullptr);
-    for (int i = 0; i < m; ++i) d[i] = (ru[i] - rd[i]) / (2 * h);
-    return d;
-  };
+  const auto cd = [&](int j, double h) { return residual_difference(spec, gains, j, h, m); };
   for (int j = 0; j < nv; ++j) {
     const double h = 2e-3;
     const std::vector<double> d1 = cd(j, h), d2 = cd(j, h / 2);
@@ -605,11 +609,9 @@ TEST(Tuner, GoldenTwoIterationsReproducePerIterationCostsAndFinalGainsTo1e10) {
 
 // --- the rig example (issue 12; docs/tuning.md, "The rig example") ---------------------------
 
-// The rig of MODEL.md §11 on the elastic plant, robust law with the boundary layer, gait loads
-// of a body-weight-support rig, a short manoeuvre (1 s, 1.5 s horizon) so that the test takes
-// seconds: the shape of studies/tune_rig.toml, not its numbers.
-std::string rig_study(const std::string& name, const std::string& sgn,
-                      const std::string& sweep_values) {
+// The rig studies' common opening (name, §11's rails and body, the reference's start) and their
+// gait loads of a body-weight-support rig.
+std::string rig_study_head(const std::string& name) {
   return R"(
 [study]
 name = ")" +
@@ -621,15 +623,31 @@ mass = 10.0
 inertia = [0.225, 0.225, 0.45]
 [reference]
 start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
-goal = [1.0, 1.5, 1.0, 0.01, 0.03, 0.07]
-duration = 1.0
-[loads]
+)";
+}
+const char* kRigInitialEstimate = R"([controller.initial_estimate]
+mass = 8.0
+force = [25.0, 0.0, 450.0]
+torque = [0.0, 0.0, 0.0]
+inertia_fraction = 0.5
+)";
+const char* kRigGaitLoads = R"([loads]
 model = "gait"
 cadence = 1.0
 support_fraction = 0.45
 support_amplitude = 0.15
 foot_lever = [0.0, 0.02, 0.05]
-[plant]
+)";
+
+// The rig of MODEL.md §11 on the elastic plant, robust law with the boundary layer, gait loads
+// of a body-weight-support rig, a short manoeuvre (1 s, 1.5 s horizon) so that the test takes
+// seconds: the shape of studies/tune_rig.toml, not its numbers.
+std::string rig_study(const std::string& name, const std::string& sgn,
+                      const std::string& sweep_values) {
+  return rig_study_head(name) + R"(goal = [1.0, 1.5, 1.0, 0.01, 0.03, 0.07]
+duration = 1.0
+)" + kRigGaitLoads +
+         R"([plant]
 kind = "elastic"
 [controller]
 kind = "robust"
@@ -643,12 +661,8 @@ mass = 10.0
 force = 1e3
 torque = 20.0
 inertia = 0.1
-[controller.initial_estimate]
-mass = 8.0
-force = [25.0, 0.0, 450.0]
-torque = [0.0, 0.0, 0.0]
-inertia_fraction = 0.5
-[controller.robust_bounds]
+)" + kRigInitialEstimate +
+         R"([controller.robust_bounds]
 source = "envelope"
 [solver]
 horizon = 1.5
@@ -660,16 +674,8 @@ values = )" +
          sweep_values + "\n";
 }
 
-const char* kRigTune = R"([tune]
-name = "rig"
-study = "train.toml"
-validation = "valid.toml"
-sampled_validation = "sampled.toml"
-rtol = 1e-8
-max_iterations = 2
-output = "tuned.toml"
-
-[[tune.variable]]
+// The rig tuning problems' shared parts: Lambda and K_D position, and the objective's weights.
+const std::string kRigLambdaKd = R"([[tune.variable]]
 key = "controller.lambda"
 lower = 1.0
 upper = 30.0
@@ -682,7 +688,25 @@ lower = 50.0
 upper = 3000.0
 log = true
 start = 300.0
+)";
+const std::string kRigObjective = R"([tune.objective]
+position_weight = 10.0
+attitude_weight = 1.0
+tension_min = 50.0
+tension_max = 400.0
+tension_weight = 1e-2
+)";
 
+const std::string kRigTune = R"([tune]
+name = "rig"
+study = "train.toml"
+validation = "valid.toml"
+sampled_validation = "sampled.toml"
+rtol = 1e-8
+max_iterations = 2
+output = "tuned.toml"
+
+)" + kRigLambdaKd + R"(
 [[tune.variable]]
 key = "controller.kd.attitude"
 lower = 1.0
@@ -690,13 +714,7 @@ upper = 8.0
 log = true
 start = 8.0
 
-[tune.objective]
-position_weight = 10.0
-attitude_weight = 1.0
-tension_min = 50.0
-tension_max = 400.0
-tension_weight = 1e-2
-)";
+)" + kRigObjective;
 
 // Two iterations on a two-run rig problem: the objective falls; the report's KKT check is
 // consistent with its own numbers (the variable started on its upper bound and tracking wants
@@ -849,28 +867,9 @@ TEST(TunerRig, StabilityPenaltyIsTheEigenvalueHingeAtTheStart) {
 // layout), a small manoeuvre of `duration` over `horizon`, two training runs (W, level).
 std::string rig_adaptive_study(const std::string& name, const std::string& horizon,
                                const std::string& duration, const std::string& sweep) {
-  return R"(
-[study]
-name = ")" +
-         name + R"("
-[geometry]
-file = ")" WIRESIM_SOURCE_DIR R"(/data/rig_rails.toml"
-[body]
-mass = 10.0
-inertia = [0.225, 0.225, 0.45]
-[reference]
-start = [0.5, 1.0, 1.0, 0.0, 0.0, 0.0]
-goal = [0.6, 1.1, 1.0, 0.005, 0.01, 0.02]
+  return rig_study_head(name) + R"(goal = [0.6, 1.1, 1.0, 0.005, 0.01, 0.02]
 duration = )" +
-         duration +
-         R"(
-[loads]
-model = "gait"
-cadence = 1.0
-support_fraction = 0.45
-support_amplitude = 0.15
-foot_lever = [0.0, 0.02, 0.05]
-[plant]
+         duration + "\n" + kRigGaitLoads + R"([plant]
 kind = "elastic"
 EA = 1.0e4
 beta = 2e-3
@@ -888,12 +887,8 @@ kd = { attitude = 8.0 }
 mass = 10.0
 torque = 20.0
 inertia = 0.1
-[controller.initial_estimate]
-mass = 8.0
-force = [25.0, 0.0, 450.0]
-torque = [0.0, 0.0, 0.0]
-inertia_fraction = 0.5
-[solver]
+)" + kRigInitialEstimate +
+         R"([solver]
 horizon = )" +
          horizon +
          R"(
@@ -905,7 +900,7 @@ values = )" +
          sweep + "\n";
 }
 
-const char* kRigSensTune = R"([tune]
+const std::string kRigSensTune = R"([tune]
 name = "rig_sens"
 study = "train.toml"
 validation = "valid.toml"
@@ -914,20 +909,7 @@ gradient = "sensitivities"
 max_iterations = 1
 output = "tuned.toml"
 
-[[tune.variable]]
-key = "controller.lambda"
-lower = 1.0
-upper = 30.0
-log = true
-start = 5.0
-
-[[tune.variable]]
-key = "controller.kd.position"
-lower = 50.0
-upper = 3000.0
-log = true
-start = 300.0
-
+)" + kRigLambdaKd + R"(
 [[tune.variable]]
 key = "controller.adaptation_rate.force"
 lower = 10.0
@@ -935,13 +917,7 @@ upper = 1e5
 log = true
 start = 1000.0
 
-[tune.objective]
-position_weight = 10.0
-attitude_weight = 1.0
-tension_min = 50.0
-tension_max = 400.0
-tension_weight = 1e-2
-stability_weight = 0.1
+)" + kRigObjective + R"(stability_weight = 0.1
 stability_margin = 4.0
 )";
 
@@ -1086,15 +1062,7 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
                            rtol * spec.objective.tension_weight * scale * ea,
                            rtol * spec.objective.tension_weight * scale * ea,
                            0.0};
-  const auto cd = [&](int j, double h) {
-    std::vector<double> up = gains, down = gains, ru(m), rd(m), d(m);
-    up[j] = gains[j] * std::exp(h);
-    down[j] = gains[j] * std::exp(-h);
-    residuals_and_jacobian(spec, 0, up, ru.data(), nullptr);
-    residuals_and_jacobian(spec, 0, down, rd.data(), nullptr);
-    for (int i = 0; i < m; ++i) d[i] = (ru[i] - rd[i]) / (2 * h);
-    return d;
-  };
+  const auto cd = [&](int j, double h) { return residual_difference(spec, gains, j, h, m); };
   for (int j = 0; j < nv; ++j) {
     const double h = 2e-3;
     const std::vector<double> d1 = cd(j, h), d2 = cd(j, h / 2);
