@@ -1088,6 +1088,45 @@ TEST(TunerSensitivities, ElasticAdaptiveJacobianMatchesCentralDifferencesOfTheSa
   }
 }
 
+// A sensitivity run that fails where the plain run does not is no failure of the gains: the block
+// falls back to central differences of the plain run's residuals, with the reason. Here the
+// sensitivities are in the error test (tune.sensitivity_error_control = true), so run 0 takes
+// more steps with them (2179 against 1706 in all at the tuning rtol 1e-8, measured), and
+// solver.max_steps = 2000 stops the sensitivity run but not the plain one (both asserted).
+TEST(TunerSensitivities, SensitivityRunFailingWhereThePlainRunDoesNotFallsBack) {
+  TuneSpec spec = rig_sens_spec("sens_fails");
+  spec.sensitivity_error_control = true;
+  spec.training.runs[0].scenario.solver.max_steps = 2000;
+  const int nv = static_cast<int>(spec.variables.size());
+  std::vector<double> gains;
+  std::vector<std::string> keys;
+  for (const TuneVariable& v : spec.variables) gains.push_back(v.start), keys.push_back(v.key);
+  {
+    const Scenario s = resolve_runs(spec.training, spec.variables, gains, spec.rtol)[0].scenario;
+    ASSERT_EQ(simulate(s).summary.status, RunStatus::ok) << "the premise: the plain run passes";
+    ASSERT_EQ(simulate_sensitivities(s, keys, {}, {true, true}).run.summary.status,
+              RunStatus::solver_failure)
+        << "the premise: the sensitivity run fails";
+  }
+  const int m = residual_count(spec.training.runs[0].scenario, spec.objective);
+  std::vector<double> r(static_cast<std::size_t>(m)), jac(static_cast<std::size_t>(m) * nv);
+  const ScenarioScore sc = residuals_and_jacobian(spec, 0, gains, r.data(), jac.data());
+  ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
+  EXPECT_EQ(sc.jacobian_fallback.rfind("the sensitivity run failed (", 0), 0u)
+      << sc.jacobian_fallback;
+  EXPECT_NE(sc.jacobian_fallback.find("max_steps"), std::string::npos) << sc.jacobian_fallback;
+  // exactly a block known to fall back: central differences of the plain run's residuals
+  std::vector<double> r_ref(r.size()), jac_ref(jac.size());
+  const ScenarioScore ref =
+      residuals_and_jacobian(spec, 0, gains, r_ref.data(), jac_ref.data(), "known");
+  ASSERT_EQ(ref.status, RunStatus::ok) << ref.message;
+  EXPECT_EQ(r, r_ref);
+  EXPECT_EQ(jac, jac_ref);
+  double largest = 0.0;
+  for (double d : jac) largest = std::max(largest, std::abs(d));
+  EXPECT_GT(largest, 0.0);
+}
+
 // A run that passes what the elastic sensitivities are not validated through (a trolley
 // arriving at its rail end: run 0, W = 600 N, trolley 1 at its lower end -1 m at t = 0.193 s,
 // measured; run 1 arrives nowhere) gets its Jacobian block by central differences of
