@@ -5,9 +5,9 @@
 //   wiresim_sens_bench && build/bench/wiresim_sens_bench
 // The scenario is tests/test_sensitivities.cpp's: the paper scenario off its reference, 0.44 s,
 // rtol 1e-10, atol 1e-13, N = 4 gains. Arguments: realisation (0 boundary layer, 1 adaptive;
-// on the elastic plant, the rig of MODEL.md §11 with the adaptive law as in the sensitivity
-// test: 2 as given, 3 released with its wires slack, slack -> taut events), error control on
-// the sensitivities (0/1), staggered corrector (0/1).
+// on the elastic plant, the rig of MODEL.md §11 as in the sensitivity test: 2 adaptive as given,
+// 3 adaptive released with its wires slack, slack -> taut events, 4 boundary layer as given,
+// passing command poles), error control on the sensitivities (0/1), staggered corrector (0/1).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -25,7 +25,8 @@ using namespace wiresim;
 
 Scenario sens_scenario(int kind) {
   if (kind >= 2) {
-    Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer);
+    Scenario s = rig_scenario(kind == 4 ? ControllerKind::robust : ControllerKind::adaptive,
+                              SwitchRealisation::boundary_layer);
     s.solver.horizon = 0.44;
     s.solver.rtol = 1e-10;
     s.solver.atol = 1e-13;
@@ -52,7 +53,7 @@ Scenario sens_scenario(int kind) {
 }
 
 std::vector<std::string> sens_keys(int kind) {
-  if (kind >= 1)
+  if (kind >= 1 && kind <= 3)
     return {"controller.lambda.attitude", "controller.kd.position",
             "controller.adaptation_rate.mass", "controller.adaptation_rate.force"};
   return {"controller.lambda.position", "controller.kd.attitude", "controller.eta.position",
@@ -80,7 +81,7 @@ void BM_PlainRun(benchmark::State& state) {
   state.counters["rhs_evals"] = static_cast<double>(rhs);
   state.counters["steps"] = static_cast<double>(steps);
 }
-BENCHMARK(BM_PlainRun)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PlainRun)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Arg(4)->Unit(benchmark::kMillisecond);
 
 void BM_Sensitivities(benchmark::State& state) {
   const int kind = static_cast<int>(state.range(0));
@@ -121,6 +122,8 @@ BENCHMARK(BM_Sensitivities)
     ->Args({2, 0, 1})
     ->Args({3, 1, 0})
     ->Args({3, 0, 1})
+    ->Args({4, 1, 0})
+    ->Args({4, 0, 1})
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

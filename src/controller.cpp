@@ -148,10 +148,7 @@ ControlOutput control_output(const ControlLaw& law, const TrackingState& ts, con
       const int j = law.robust[r];
       const double b = law.bound(j);
       const Vec6 yj = y.col(j);
-      if (eps > 0.0)
-        for (int i = 0; i < 6; ++i) k(i) += std::sqrt(yj(i) * yj(i) + eps * eps) * b;
-      else
-        for (int i = 0; i < 6; ++i) k(i) += std::abs(yj(i)) * b;
+      for (int i = 0; i < 6; ++i) k(i) += smooth_abs(yj(i), eps) * b;
     }
     out.k = k;
   }
