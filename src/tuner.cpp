@@ -981,8 +981,9 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
       }
     }
     if (!why.empty()) {
-      // Not validated through what this run passed: Ceres' central difference of this run's
-      // residuals (its CENTRAL step; 2N plain runs); the residuals are the run's above.
+      // Not validated through what this run passed: central differences of this run's
+      // residuals at the tuner's difference_step (2N plain runs); the residuals are the run's
+      // above.
       sc.jacobian_fallback = why;
       central_jacobian(spec, run, gains, spec.relative_step, jacobian);
       sc.simulations += 2 * nv;

@@ -940,7 +940,7 @@ TuneSpec rig_sens_spec(const std::string& name, const std::string& horizon = "0.
 // the residual at half that step (elastic_stability_at_start on the scenario with the gains
 // set through the field table), within the difference's own error |CD(d) - CD(d/2)| plus the
 // eigenvalues' noise over the step. The margin (4 /s) puts the hinge on (max Re(eig) ~ -2.4 /s).
-TEST(TunerRig, StabilityRowOfTheAnalyticJacobianMatchesACentralDifferenceAtHalfTheStep) {
+TEST(TunerRig, StabilityRowOfTheAnalyticJacobianIsTheCentralDifferenceAtTheTunersStep) {
   const TuneSpec spec = rig_sens_spec("stab_row", "0.4", "0.4");
   ASSERT_EQ(spec.gradient, TuneGradient::sensitivities);
   const int nv = static_cast<int>(spec.variables.size());
@@ -989,13 +989,16 @@ TEST(TunerRig, StabilityRowOfTheAnalyticJacobianMatchesACentralDifferenceAtHalfT
     };
     const double a = jac[static_cast<std::size_t>(m - 1) * nv + j];
     const double c1 = cd(d), c2 = cd(d / 2);
-    const double err = std::abs(c1 - c2) + 2 * noise / d;
-    std::printf("%-34s stability row %.9e  CD(d/2) %.9e  CD(d) %.9e  error bound %.2e\n",
-                spec.variables[j].key.c_str(), a, c2, c1, err);
-    EXPECT_LE(std::abs(a - c2), err) << spec.variables[j].key;
+    std::printf("%-34s stability row %.9e  CD(d) %.9e  CD(d/2) %.9e  noise/d %.2e\n",
+                spec.variables[j].key.c_str(), a, c1, c2, noise / d);
+    // The row is the central difference at the tuner's step of the right variable, in x = log g
+    // (a row at another step, of another variable or without the log scaling differs by far
+    // more than the eigenvalues' noise)...
+    EXPECT_LE(std::abs(a - c1), 2 * noise / d) << spec.variables[j].key;
+    // ...and at that step the difference is the derivative within its own truncation error,
+    // estimated by halving (CD(d) - CD(d/2) is 3/4 of CD(d)'s error for a smooth residual).
+    EXPECT_LE(std::abs(c1 - c2), 0.01 * std::abs(c2) + 2 * noise / d) << spec.variables[j].key;
     largest = std::max(largest, std::abs(a));
-    // the row is the cost function's, not a copy of this difference: it is at step d, so it
-    // differs from CD(d/2) (by the truncation error) unless the residual is linear
   }
   // not trivially zero: the penalty depends on the gains
   EXPECT_GT(largest, 1e3 * noise / spec.relative_step);

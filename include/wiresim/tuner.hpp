@@ -171,7 +171,8 @@ struct ScenarioScore {
   /// showed that the sensitivities are not validated through (trolley arrivals, a command
   /// along its rail; empty: nothing seen, which does not rule out a clip root).
   std::string plain_unvalidated;
-  /// simulations residuals_and_jacobian ran for this score (1; 2N more for a fallback)
+  /// simulations residuals_and_jacobian ran for this score (1; 2N more for a fallback, and one
+  /// more plain run when a failed sensitivity run falls back)
   int simulations = 1;
 };
 
@@ -194,9 +195,9 @@ std::vector<double> sampled_pose(const Scenario& scenario, const RunResult& resu
                                  const TuneObjective& objective);
 
 /// Why `scenario` has no exact gradient ("" if it has), known before it runs: the sampled
-/// controller and the exact sgn are not differentiable functions of the gains; the
-/// boundary-layer law on the elastic plant passes command poles, through which the engine's
-/// sensitivities are not validated (docs/tuning.md).
+/// controller and the exact sgn are not differentiable functions of the gains. What an elastic
+/// run passes that its sensitivities are not validated through is found after it runs
+/// (sensitivity_unvalidated; docs/tuning.md).
 std::string sensitivity_refusal(const Scenario& scenario);
 
 /// Why the sensitivities of one completed sensitivity run of `scenario` are not to be trusted
@@ -247,7 +248,8 @@ std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
                                            const std::vector<double>& gains, double step);
 
 /// Jacobian blocks asked of the sensitivity cost functions (one training run each) and those
-/// that fell back to central differences, with the reasons (sensitivity_unvalidated) counted.
+/// that fell back to central differences, with the reasons counted (sensitivity_unvalidated,
+/// the plain run's, or "the sensitivity run failed (...)").
 struct JacobianFallbacks {
   long evaluations = 0;
   long fallbacks = 0;
