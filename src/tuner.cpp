@@ -119,6 +119,14 @@ struct Reader {
     return v;
   }
 
+  bool flag(const toml::table& t, const std::string& at, const char* key, bool fallback) const {
+    const toml::node* n = t.get(key);
+    if (!n) return fallback;
+    const auto* b = n->as_boolean();
+    if (!b) fail(n, at + "." + key, "expected true or false");
+    return b->get();
+  }
+
   std::optional<std::string> text(const toml::table& t, const std::string& at,
                                   const char* key) const {
     const toml::node* n = t.get(key);
@@ -282,16 +290,9 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
   if (!(spec.initial_trust_region_radius > 0))
     rd.fail(tune->get("initial_trust_region_radius"), "tune.initial_trust_region_radius",
             "must be > 0, found " + float_text(spec.initial_trust_region_radius));
-  if (const toml::node* n = tune->get("bounds_line_search")) {
-    const auto* b = n->as_boolean();
-    if (!b) rd.fail(n, "tune.bounds_line_search", "expected true or false");
-    spec.bounds_line_search = b->get();
-  }
-  if (const toml::node* n = tune->get("sensitivity_error_control")) {
-    const auto* b = n->as_boolean();
-    if (!b) rd.fail(n, "tune.sensitivity_error_control", "expected true or false");
-    spec.sensitivity_error_control = b->get();
-  }
+  spec.bounds_line_search = rd.flag(*tune, "tune", "bounds_line_search", spec.bounds_line_search);
+  spec.sensitivity_error_control =
+      rd.flag(*tune, "tune", "sensitivity_error_control", spec.sensitivity_error_control);
   if (const auto g = rd.text(*tune, "tune", "gradient")) {
     if (*g == "central")
       spec.gradient = TuneGradient::central;
@@ -416,11 +417,7 @@ TuneSpec load_tune_text(const std::string& text, const std::string& path) {
       rd.fail(v.get("upper"), at + ".upper",
               "the bounds are inverted or empty: lower " + float_text(var.lower) +
                   " must be < upper " + float_text(var.upper));
-    if (const toml::node* n = v.get("log")) {
-      const auto* b = n->as_boolean();
-      if (!b) rd.fail(n, at + ".log", "expected true or false");
-      var.log = b->get();
-    }
+    var.log = rd.flag(v, at, "log", var.log);
     if (var.log && !(var.lower > 0))
       rd.fail(v.get("lower"), at + ".lower",
               "a log variable needs lower > 0, found " + float_text(var.lower));
@@ -685,13 +682,18 @@ std::string sensitivity_refusal(const Scenario& s) {
 namespace {
 
 /// Counts of named reasons, in the order first seen ("a, b x2, c").
+// Counts `n` more of `what` in a list of (reason, count), first seen first.
+template <class Count>
+void count_reason(std::vector<std::pair<std::string, Count>>& seen, const std::string& what,
+                  Count n) {
+  for (auto& [w, c] : seen)
+    if (w == what) return void(c += n);
+  seen.emplace_back(what, n);
+}
+
 struct Reasons {
   std::vector<std::pair<std::string, int>> seen;
-  void add(const std::string& what) {
-    for (auto& [w, n] : seen)
-      if (w == what) return void(++n);
-    seen.emplace_back(what, 1);
-  }
+  void add(const std::string& what) { count_reason(seen, what, 1); }
   std::string text() const {
     std::string why;
     for (const auto& [w, n] : seen) {
@@ -906,20 +908,13 @@ void JacobianFallbacks::add(const std::string& reason) {
   ++evaluations;
   if (reason.empty()) return;
   ++fallbacks;
-  for (auto& [r, n] : reasons)
-    if (r == reason) return void(++n);
-  reasons.emplace_back(reason, 1);
+  count_reason(reasons, reason, 1L);
 }
 
 void JacobianFallbacks::merge(const JacobianFallbacks& o) {
   evaluations += o.evaluations;
   fallbacks += o.fallbacks;
-  for (const auto& [reason, count] : o.reasons) {
-    bool found = false;
-    for (auto& [r, n] : reasons)
-      if (r == reason) n += count, found = true;
-    if (!found) reasons.emplace_back(reason, count);
-  }
+  for (const auto& [reason, count] : o.reasons) count_reason(reasons, reason, count);
 }
 
 ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
