@@ -532,6 +532,17 @@ int residual_count(const Scenario& scenario, const TuneObjective& objective) {
   return kPerSample * sample_count(scenario, objective) + (objective.stability_weight > 0 ? 1 : 0);
 }
 
+namespace {
+// The stability residual of a scenario with its gains set: w max(0, max Re(eig) + margin) of
+// the closed loop at t = 0 on the elastic plant (its max Re(eig) in *max_real), 0 elsewhere.
+double stability_hinge(const TuneObjective& ob, const Scenario& s, double* max_real = nullptr) {
+  if (s.plant.kind != PlantKind::elastic) return 0.0;
+  const double e = elastic_stability_at_start(s).max_real_servos;
+  if (max_real) *max_real = e;
+  return ob.stability_weight * std::max(0.0, e + ob.stability_margin);
+}
+}  // namespace
+
 ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const TuneObjective& ob,
                         double* residuals, const std::vector<double>* reference,
                         const SensitivityResult* sens, double* jacobian) {
@@ -636,10 +647,8 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const
   if (ob.stability_weight > 0) {
     // The last residual: the closed loop at t = 0 (elastic plant; 0 on the ideal one).
     double r = 0.0;
-    if (scenario.plant.kind == PlantKind::elastic) {
-      sc.max_real_at_start = elastic_stability_at_start(scenario).max_real_servos;
-      r = ob.stability_weight * std::max(0.0, sc.max_real_at_start + ob.stability_margin);
-    }
+    if (scenario.plant.kind == PlantKind::elastic)
+      r = stability_hinge(ob, scenario, &sc.max_real_at_start);
     if (residuals) residuals[m - 1] = r;
     cost += 0.5 * r * r;
     pen += 0.5 * r * r;
@@ -873,14 +882,11 @@ std::vector<double> central_difference_gradient(const TuneSpec& spec,
 }
 
 double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains) {
-  const TuneObjective& ob = spec.objective;
-  if (!(ob.stability_weight > 0)) return 0.0;
-  const Scenario s = resolve_runs(spec.training, spec.variables, gains, spec.rtol)
-                         .at(static_cast<std::size_t>(run))
-                         .scenario;
-  if (s.plant.kind != PlantKind::elastic) return 0.0;
-  return ob.stability_weight *
-         std::max(0.0, elastic_stability_at_start(s).max_real_servos + ob.stability_margin);
+  if (!(spec.objective.stability_weight > 0)) return 0.0;
+  return stability_hinge(spec.objective,
+                         resolve_runs(spec.training, spec.variables, gains, spec.rtol)
+                             .at(static_cast<std::size_t>(run))
+                             .scenario);
 }
 
 std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
@@ -891,15 +897,23 @@ std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
       spec.training.runs.at(static_cast<std::size_t>(run)).scenario.plant.kind !=
           PlantKind::elastic)
     return row;
+  // The run resolved once; each perturbation sets the gains in a copy (as resolve_runs does).
+  const Scenario base = resolve_runs(spec.training, spec.variables, gains, spec.rtol)
+                            .at(static_cast<std::size_t>(run))
+                            .scenario;
+  const ParameterVector parameters = spec.parameters();
+  const auto residual = [&](const std::vector<double>& x) {
+    Scenario s = base;
+    parameters.set(s, decode(spec.variables, x.data()));
+    return stability_hinge(spec.objective, s);
+  };
   const std::vector<double> x = encode(spec.variables, gains);
   for (std::size_t j = 0; j < nv; ++j) {
     const double delta = difference_step(spec.variables[j], x[j], step);
     std::vector<double> xp = x, xm = x;
     xp[j] += delta;
     xm[j] -= delta;
-    row[j] = (stability_residual(spec, run, decode(spec.variables, xp.data())) -
-              stability_residual(spec, run, decode(spec.variables, xm.data()))) /
-             (2.0 * delta);
+    row[j] = (residual(xp) - residual(xm)) / (2.0 * delta);
   }
   return row;
 }
