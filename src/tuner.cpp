@@ -848,11 +848,10 @@ void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& 
 
 std::vector<double> central_difference_gradient(const TuneSpec& spec,
                                                 const std::vector<double>& values, double step,
-                                                int threads, double* cost) {
+                                                int threads) {
   const int nv = static_cast<int>(spec.variables.size());
   const int runs = static_cast<int>(spec.training.runs.size());
   std::vector<std::vector<double>> g(static_cast<std::size_t>(runs), std::vector<double>(nv));
-  std::vector<double> c(static_cast<std::size_t>(runs), 0.0);
 #pragma omp parallel for schedule(dynamic) num_threads(std::max(1, threads))
   for (int r = 0; r < runs; ++r) {
     const int m =
@@ -861,23 +860,16 @@ std::vector<double> central_difference_gradient(const TuneSpec& spec,
         jac(static_cast<std::size_t>(m) * static_cast<std::size_t>(nv));
     residuals_and_jacobian(spec, r, values, res.data(), nullptr);
     central_jacobian(spec, r, values, step, jac.data());
-    for (int i = 0; i < m; ++i) {
-      c[static_cast<std::size_t>(r)] +=
-          0.5 * res[static_cast<std::size_t>(i)] * res[static_cast<std::size_t>(i)];
+    for (int i = 0; i < m; ++i)
       for (int j = 0; j < nv; ++j)
         g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)] +=
             jac[static_cast<std::size_t>(i) * nv + j] * res[static_cast<std::size_t>(i)];
-    }
   }
   std::vector<double> out(static_cast<std::size_t>(nv), 0.0);
-  double total = 0.0;
-  for (int r = 0; r < runs; ++r) {
-    total += c[static_cast<std::size_t>(r)];
+  for (int r = 0; r < runs; ++r)
     for (int j = 0; j < nv; ++j)
       out[static_cast<std::size_t>(j)] +=
           g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)];
-  }
-  if (cost) *cost = total;
   return out;
 }
 

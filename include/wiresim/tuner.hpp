@@ -231,10 +231,10 @@ double difference_step(const TuneVariable& variable, double x, double step);
 void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains, double step,
                       double* jacobian);
 
-/// dF/dx = sum over the training runs of J^T r with central_jacobian (`cost`: F).
+/// dF/dx = sum over the training runs of J^T r with central_jacobian.
 std::vector<double> central_difference_gradient(const TuneSpec& spec,
                                                 const std::vector<double>& values, double step,
-                                                int threads, double* cost = nullptr);
+                                                int threads);
 
 /// The stability residual of training run `run` at `gains` (w_s max(0, max Re(eig) + margin);
 /// 0 when the penalty is off or the run is not on the elastic plant): an algebraic function
