@@ -391,12 +391,17 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
 // docs/tuning.md): on the boundary-layer rig run T_3 turns parallel to rail 3 and back four
 // times, and at each band edge t_3* jumps between |T_3| and t_floor and lambda_3* from one rail
 // end to the other. The sensitivity run's dtau/dp (recorded per located root) against central
-// differences of the same roots' times in runs at p (1 +- h), all at rtol 1e-12, within the
-// difference's own error |CD(h) - CD(h/2)| plus 1e-5 relative for the references' event-time
-// noise (measured: K_D within 2e-6 relative, under |CD(h) - CD(h/2)| at every event; eta
-// within 2.4e-5 at the last four, 1.2-1.3 times |CD(h) - CD(h/2)| there). The witness of
-// dtau/dp was sin^2 - 1e-12 (zero at the band edge, 1e-6 of its curvature from a double root):
-// its differences at the simulator's step came out 4e-4 to 1.5e-3 wrong, 40 times this bound.
+// differences of the same roots' times in runs at p (1 +- h), h = 1e-3, all at rtol 1e-12. The
+// references take a plain run's steps (no sensitivity error control, staggered corrector), so
+// their event times do not depend on the sensitivity right-hand side's arithmetic. Their
+// difference is allowed its own error: the truncation |CD(h) - CD(h/2)| plus the event times'
+// integration noise, measured as each time's change from rtol 1e-12 to 2e-13 (dtau_noise; the
+// difference at step h/2 carries up to 2 dtau_noise / h). Measured: at most 0.44 of that
+// allowance; K_D's differences are 1/3 of |CD(h) - CD(h/2)|, as an O(h^2) truncation makes
+// them; eta's within 1.3e-6 relative. (At h = 1e-4 the references' noise was 3e-5 of eta's
+// derivatives, more than their truncation estimate.) The witness of dtau/dp was sin^2 - 1e-12 (zero at the
+// band edge, 1e-6 of its curvature from a double root): its differences at the simulator's
+// step came out 4e-4 to 1.5e-3 wrong, 40 times this bound.
 TEST(ElasticCommandPoles, EventTimeDerivativesMatchCentralDifferencesOfTheEventTimes) {
   Scenario s0 = base(ControllerKind::robust, SwitchRealisation::boundary_layer, Rig::plain);
   s0.solver.rtol = 1e-12, s0.solver.atol = 1e-15;  // the sensitivity run as the references
@@ -418,24 +423,36 @@ TEST(ElasticCommandPoles, EventTimeDerivativesMatchCentralDifferencesOfTheEventT
     ASSERT_EQ(t0.size(), 8u) << key << ": the run should pass the pole four times";
     const Scenario& s = s0;
     std::vector<double> cd[2];
-    const double h = 1e-4;
+    const double h = 1e-3;
+    SensitivityResult::Settings plain_steps;
+    plain_steps.error_control = false;
+    plain_steps.staggered = true;
+    Scenario tight = s;
+    tight.solver.rtol = 2e-13;
+    const auto t_ref = pole_times(simulate_sensitivities(s, {key}, {}, plain_steps), nullptr);
+    const auto t_tight = pole_times(simulate_sensitivities(tight, {key}, {}, plain_steps), nullptr);
+    ASSERT_EQ(t_ref.size(), t0.size()) << key;
+    ASSERT_EQ(t_tight.size(), t0.size()) << key;
     for (int halving = 0; halving < 2; ++halving) {
       const double hh = halving == 0 ? h : h / 2;
-      const auto ta =
-          pole_times(simulate_sensitivities(with_gain(s, key, p * (1 + hh), p), {key}), nullptr);
-      const auto tb =
-          pole_times(simulate_sensitivities(with_gain(s, key, p * (1 - hh), p), {key}), nullptr);
+      const auto ta = pole_times(
+          simulate_sensitivities(with_gain(s, key, p * (1 + hh), p), {key}, {}, plain_steps),
+          nullptr);
+      const auto tb = pole_times(
+          simulate_sensitivities(with_gain(s, key, p * (1 - hh), p), {key}, {}, plain_steps),
+          nullptr);
       ASSERT_EQ(ta.size(), t0.size()) << key;
       ASSERT_EQ(tb.size(), t0.size()) << key;
       for (std::size_t k = 0; k < t0.size(); ++k) cd[halving].push_back((ta[k] - tb[k]) / (2 * hh));
     }
     for (std::size_t k = 0; k < t0.size(); ++k) {
       const double sens = p * dtau[k], est = std::abs(cd[0][k] - cd[1][k]);
-      std::printf("%s pole event %zu t %.9f  p dtau/dp %.7e  CD %.7e  est %.1e\n", key.c_str(), k,
-                  t0[k], sens, cd[1][k], est);
+      const double noise = 2.0 * std::abs(t_ref[k] - t_tight[k]) / h;
+      std::printf(
+          "%s pole event %zu t %.9f  p dtau/dp %.7e  CD %.7e  |diff| %.1e  est %.1e  noise %.1e\n",
+          key.c_str(), k, t0[k], sens, cd[1][k], std::abs(sens - cd[1][k]), est, noise);
       EXPECT_GT(std::abs(sens), 1e-4) << key << " event " << k << ": not trivially zero";
-      EXPECT_LE(std::abs(sens - cd[1][k]), est + 1e-5 * std::abs(cd[1][k]))
-          << key << " event " << k;
+      EXPECT_LE(std::abs(sens - cd[1][k]), est + noise) << key << " event " << k;
     }
   }
 }

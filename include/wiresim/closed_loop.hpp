@@ -182,10 +182,7 @@ class ClosedLoop {
       ev.ctrl.k.setZero();
       return ev;
     }
-    ev.ctrl = control_output(law_, ev.ts, nu.tail<3>(), adapted_estimates(c, y));
-    ev.sigma.setZero();
-    if (rule_.active) ev.sigma = switching_values(c, ev, nu);
-    ev.command = ev.ctrl.w0 - ev.ctrl.k.cwiseProduct(ev.sigma);
+    controller_command(c, y, nu, ev);
     const bool tensions = with_tensions || Plant::kCommandsInRhs;
     if (tensions) {
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
@@ -198,6 +195,16 @@ class ClosedLoop {
                     ? body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench)
                     : Vec6::Zero();
     return ev;
+  }
+
+  /// The controller's part of evaluate() (continuous controllers): its output, the switching
+  /// values and the commanded wrench, with ev.load and ev.ts already set.
+  void controller_command(const Context& c, const double* y, const Eigen::Map<const Vec6>& nu,
+                          Evaluation& ev) const {
+    ev.ctrl = control_output(law_, ev.ts, nu.tail<3>(), adapted_estimates(c, y));
+    ev.sigma.setZero();
+    if (rule_.active) ev.sigma = switching_values(c, ev, nu);
+    ev.command = ev.ctrl.w0 - ev.ctrl.k.cwiseProduct(ev.sigma);
   }
 
   /// The right-hand side's and the witnesses' evaluation inside a held segment (sampled
@@ -295,25 +302,52 @@ class ClosedLoop {
   // --- forward sensitivities on a plant with an exact part (Plant::kSensitivityJacobian) ------
   static constexpr bool kSensitivityJacobian = requires { Plant::kSensitivityJacobian; };
 
-  /// The plant's commands on the given branch at (t, y), and the estimates' rates dp_hat/dt
-  /// (the right-hand side's last rows; `rates` may be null) (simulator.hpp's sensitivity RHS).
+  /// The wire solve u0 = B0^{-1} [w0; 0] at a sensitivity RHS's nominal (t, y), kept for its
+  /// 2N perturbed evaluations (sensitivity_commands).
+  struct WireSolve {
+    Eigen::PartialPivLU<Mat9> lu;
+    Vec9 u = Vec9::Zero();
+  };
+
+  /// The plant's commands on the given branch at a perturbed (t, y) near the nominal one of
+  /// `nominal`, and the estimates' rates dp_hat/dt (the right-hand side's last rows; `rates`
+  /// may be null) (simulator.hpp's sensitivity RHS, which differences them centrally).
+  /// u = B^{-1} [w; 0] is taken to first order about the nominal solve,
+  ///   u = u0 + B0^{-1} ([w; 0] - B u0),
+  /// which differs from the exact solve by O(|y - y0|^2) terms even in the perturbation, so
+  /// a central difference of the commands keeps its O(h^2) truncation: one LU of B per
+  /// (t, y) instead of one per evaluation (docs/tuning.md, "The elastic plant"). The body's
+  /// acceleration and the wires' actual wrench are not computed: the commands do not read them.
   template <class Branch, class CommandVec>
   void sensitivity_commands(const Context& c, double t, const double* y, const Branch& b,
-                            CommandVec& cmd, double* rates) const {
-    const Evaluation ev = evaluate(c, t, y, false);
+                            const WireSolve& nominal, CommandVec& cmd, double* rates) const {
+    Evaluation ev;
+    const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
+    ev.load = load_.at(t);
+    ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
+    controller_command(c, y, nu, ev);
+    ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
+    Vec9 r;
+    r << ev.command, Vec3::Zero();
+    r.noalias() -= distribution_matrix(ev.frame) * nominal.u;
+    ev.u = nominal.u + nominal.lu.solve(r);
+    ev.wrench.setZero();
+    ev.nu_dot.setZero();
     cmd = plant_.sensitivity_commands(plant_args(c, ev, t, y, true), b);
     if (rates)
       for (int a = 0; a < layout_.estimates.size; ++a) rates[a] = ev.ctrl.p_hat_dot(a);
   }
-  /// The branch of the commands, f_y and f_u of the plant's rows (0 .. Plant::kSensRows) at
-  /// (t, y) with the nominal gains.
+  /// The branch of the commands, f_y and f_u of the plant's rows (0 .. Plant::kSensRows) and
+  /// the wire solve at (t, y) with the nominal gains.
   template <class Branch, class StateJacobian, class CommandJacobian>
   void sensitivity_jacobian(const Context& c, double t, const double* y, Branch& b,
-                            StateJacobian& dfdy, CommandJacobian& dfdu) const {
+                            StateJacobian& dfdy, CommandJacobian& dfdu, WireSolve& ws) const {
     const Evaluation ev = evaluate(c, t, y, false);
     const PlantArgs<Plant> a = plant_args(c, ev, t, y, true);
     b = plant_.sensitivity_branch(a);
     plant_.sensitivity_jacobian(a, dfdy, dfdu);
+    ws.lu.compute(ev.b);
+    ws.u = ev.u;
   }
 
   /// At a located root of witness `w` with the modes `before` and the state y after it:

@@ -81,6 +81,7 @@ struct SensExact<Loop, true> {
   typename P::SensBranch branch;
   typename P::SensStateJacobian dfdy;
   typename P::SensCommandJacobian dfdu;
+  typename Loop::WireSolve wires;
 };
 
 // Forward sensitivities (docs/tuning.md): the right-hand side reads the tuned gains from the
@@ -121,7 +122,7 @@ struct SensBound {
       constexpr int R = P::kSensRows;
       SensExact<Loop>& x = *b->exact;
       if (!x.valid || x.t != t || !std::equal(y, y + ny, x.y.begin())) {
-        b->loop->sensitivity_jacobian(*b->ctx, t, y, x.branch, x.dfdy, x.dfdu);
+        b->loop->sensitivity_jacobian(*b->ctx, t, y, x.branch, x.dfdy, x.dfdu, x.wires);
         std::copy(y, y + ny, x.y.begin());
         x.t = t;
         x.valid = true;
@@ -129,9 +130,11 @@ struct SensBound {
       typename P::SensCommandVec ca, cb;
       const bool rates = ny > R;
       b->loop->set_gain(b->gains[j], b->nominal[j] + h);
-      b->loop->sensitivity_commands(*b->ctx, t, b->ya, x.branch, ca, rates ? b->fa + R : nullptr);
+      b->loop->sensitivity_commands(*b->ctx, t, b->ya, x.branch, x.wires, ca,
+                                    rates ? b->fa + R : nullptr);
       b->loop->set_gain(b->gains[j], b->nominal[j] - h);
-      b->loop->sensitivity_commands(*b->ctx, t, b->yb, x.branch, cb, rates ? b->fb + R : nullptr);
+      b->loop->sensitivity_commands(*b->ctx, t, b->yb, x.branch, x.wires, cb,
+                                    rates ? b->fb + R : nullptr);
       b->loop->set_gain(b->gains[j], b->nominal[j]);
       const typename P::SensCommandVec du = (ca - cb) / (2.0 * h);
       Eigen::Map<Eigen::Matrix<double, R, 1>> out(sdot);
