@@ -288,6 +288,46 @@ void elastic_jacobian(const Geometry& geometry, const Body& body, const ElasticP
   }
 }
 
+namespace {
+// elastic_directional's passes: W directions of (dy, du) through rhs_t at once.
+template <int W>
+void directional_pass(const Geometry& geometry, const Body& body, const ElasticParams& p,
+                      const ElasticModes& modes, const ElasticInputs& in, const ElasticState& y,
+                      int n, const ElasticState* dy, const ElasticCommandVec* du,
+                      ElasticState* out) {
+  using Der = Eigen::Matrix<double, W, 1>;
+  using AdW = Eigen::AutoDiffScalar<Der>;
+  for (int k0 = 0; k0 < n; k0 += W) {
+    const int m = std::min(W, n - k0);
+    VY<AdW> ya;
+    VC<AdW> ca;
+    for (int r = 0; r < kElasticStates; ++r) {
+      Der d = Der::Zero();
+      for (int k = 0; k < m; ++k) d(k) = dy[k0 + k](r);
+      ya(r) = AdW(y(r), d);
+    }
+    for (int r = 0; r < kElasticCommands; ++r) {
+      Der d = Der::Zero();
+      for (int k = 0; k < m; ++k) d(k) = du[k0 + k](r);
+      ca(r) = AdW(in.command(r), d);
+    }
+    const VY<AdW> f = rhs_t<AdW>(geometry, body, p, modes, in, ya, ca);
+    for (int k = 0; k < m; ++k)
+      for (int r = 0; r < kElasticStates; ++r) out[k0 + k](r) = f(r).derivatives()(k);
+  }
+}
+}  // namespace
+
+void elastic_directional(const Geometry& geometry, const Body& body, const ElasticParams& p,
+                         const ElasticModes& modes, const ElasticInputs& in,
+                         const ElasticState& y, int n, const ElasticState* dy,
+                         const ElasticCommandVec* du, ElasticState* out) {
+  if (n <= 4)
+    directional_pass<4>(geometry, body, p, modes, in, y, n, dy, du, out);
+  else
+    directional_pass<8>(geometry, body, p, modes, in, y, n, dy, du, out);
+}
+
 double elastic_energy(const Geometry& geometry, const Body& body, const ElasticParams& p,
                       const ElasticState& y) {
   const Vec3 v = y.segment<3>(ix::velocity);

@@ -48,6 +48,22 @@ int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector
   return 0;
 }
 
+// CVSensRhsFn: every sensitivity at once (OdeSystem::sens_rhs_all, n_params <= kMaxSensBatch).
+int sens_all_callback(int ns, sunrealtype t, N_Vector y, N_Vector, N_Vector* ys, N_Vector* ysdot,
+                      void* user, N_Vector, N_Vector) {
+  const auto* sys = static_cast<const OdeSystem*>(user);
+  using sundials_callbacks::data;
+  const double* s[OdeSystem::kMaxSensBatch] = {};
+  double* sdot[OdeSystem::kMaxSensBatch] = {};
+  for (int j = 0; j < ns; ++j) s[j] = data(ys[j]), sdot[j] = data(ysdot[j]);
+  const int r = sys->sens_rhs_all(t, data(y), s, sdot, sys->user);
+  if (r != 0) return r;
+  for (int j = 0; j < ns; ++j)
+    for (int i = 0; i < sys->size; ++i)
+      if (!std::isfinite(sdot[j][i])) return 1;
+  return 0;
+}
+
 // CVodeGetDky (k = 0) sums the Nordsieck array as N_VLinearCombination(q + 1, c, zn, dky),
 // dispatched on dky's own operations. A serial vector without fused operations (the default)
 // takes the generic path: N_VScale(c_0, zn[q], dky), then N_VLinearSum(c_j, zn[j], 1, dky, dky)
@@ -177,6 +193,9 @@ struct CvodeIntegrator::Impl {
   std::string message;            // CVODE's own words for its last error
   SolverStatistics done;          // counters of the finished segments
   int sens_method() const { return opt.sens_staggered ? CV_STAGGERED : CV_SIMULTANEOUS; }
+  bool batched_sens() const {
+    return sys.sens_rhs_all != nullptr && ns <= OdeSystem::kMaxSensBatch;
+  }
 
   ~Impl() {
     if (mem) CVodeFree(&mem);
@@ -210,8 +229,10 @@ struct CvodeIntegrator::Impl {
     check(CVodeGetNumGEvals(mem, &v), "CVodeGetNumGEvals"), st.root_evals += v;
     if (ns > 0) {
       // The sensitivities' right-hand sides are difference quotients of f: count those calls.
+      // each user sensitivity RHS is two evaluations of f per parameter; CVODES counts a
+      // batched call (all parameters) once
       check(CVodeGetSensNumRhsEvals(mem, &v), "CVodeGetSensNumRhsEvals"),
-          st.rhs_evals += 2 * v;  // each user sensitivity RHS is two evaluations of f
+          st.rhs_evals += 2 * v * (batched_sens() ? ns : 1);
       check(CVodeGetNumRhsEvalsSens(mem, &v), "CVodeGetNumRhsEvalsSens"), st.rhs_evals += v;
       check(CVodeGetSensNumErrTestFails(mem, &v), "CVodeGetSensNumErrTestFails"),
           st.err_test_fails += v;
@@ -296,7 +317,9 @@ void CvodeIntegrator::initialise(double t0) {
   if (!m.dense) throw std::runtime_error("N_VClone failed");
   if (m.opt.sensitivities) {
     // s_j(t0) as the caller wrote it into sensitivity(j) (zero unless written).
-    if (m.sys.sens_rhs) {
+    if (m.batched_sens()) {
+      check(CVodeSensInit(m.mem, m.ns, m.sens_method(), sens_all_callback, m.ys), "CVodeSensInit");
+    } else if (m.sys.sens_rhs) {
       check(CVodeSensInit1(m.mem, m.ns, m.sens_method(), sens_callback, m.ys), "CVodeSensInit1");
     } else {
       check(CVodeSensInit(m.mem, m.ns, m.sens_method(), nullptr, m.ys), "CVodeSensInit");

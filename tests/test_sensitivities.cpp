@@ -494,7 +494,7 @@ TEST(ElasticSensitivityRhs, MatchesExtrapolatedDifferencesOfTheClosedLoop) {
       nominal.push_back(gain_value(loop.law(), gains.back()));
     }
     std::vector<double> p = nominal;
-    detail::SensExact<Loop> exact(n);
+    detail::SensExact<Loop> exact(n, static_cast<int>(gains.size()));
     detail::SensBound<Loop> b{&loop,
                               &ctx,
                               gains.data(),
@@ -506,11 +506,15 @@ TEST(ElasticSensitivityRhs, MatchesExtrapolatedDifferencesOfTheClosedLoop) {
                               scratch.data() + 2 * n,
                               scratch.data() + 3 * n,
                               &exact};
-    for (int j = 0; j < static_cast<int>(gains.size()); ++j) {
+    const int np = static_cast<int>(gains.size());
+    std::vector<std::vector<double>> directions(np), single(np);
+    for (int j = 0; j < np; ++j) {
       // A sensitivity-like direction: p_j s moves every state by ~1e-2 of its size.
       for (int i = 0; i < n; ++i)
         sv[i] = 1e-2 * std::sin(1.3 * i + 0.4 + j) * (1.0 + std::abs(y[i])) / nominal[j];
       detail::SensBound<Loop>::sens_rhs(t, y.data(), nullptr, j, sv.data(), out.data(), &b);
+      directions[j] = sv;
+      single[j] = out;
       // Directional difference of f along (s, e_j) with relative step e (p e_j moves by e p).
       auto dd = [&](double e, std::vector<double>& fa, std::vector<double>& fb) {
         const double h = e * nominal[j];
@@ -548,6 +552,22 @@ TEST(ElasticSensitivityRhs, MatchesExtrapolatedDifferencesOfTheClosedLoop) {
           "whole-RHS difference at 1e-5: %.2e (relative to max|ds/dt|)\n",
           keys[j].c_str(), scale, err / scale, 3 * richardson / scale, err5 / scale);
       EXPECT_LT(err, 1e-8 * scale) << keys[j];
+    }
+    // Every parameter in one call (what CVODES calls: one automatic-differentiation pass for
+    // the N directions) gives each parameter's own result.
+    std::vector<std::vector<double>> batched(np, std::vector<double>(n));
+    std::vector<const double*> sp(np);
+    std::vector<double*> dp(np);
+    for (int j = 0; j < np; ++j) sp[j] = directions[j].data(), dp[j] = batched[j].data();
+    detail::SensBound<Loop>::sens_rhs_all(t, y.data(), sp.data(), dp.data(), &b);
+    for (int j = 0; j < np; ++j) {
+      double scale = 0.0, diff = 0.0;
+      for (int i = 0; i < n; ++i) {
+        scale = std::max(scale, std::abs(single[j][i]));
+        diff = std::max(diff, std::abs(batched[j][i] - single[j][i]));
+      }
+      EXPECT_GT(scale, 0.1) << keys[j] << ": not trivially zero";
+      EXPECT_LE(diff, 1e-13 * scale) << keys[j] << ": batched against one parameter";
     }
   }
 }

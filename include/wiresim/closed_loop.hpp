@@ -337,17 +337,23 @@ class ClosedLoop {
     if (rates)
       for (int a = 0; a < layout_.estimates.size; ++a) rates[a] = ev.ctrl.p_hat_dot(a);
   }
-  /// The branch of the commands, f_y and f_u of the plant's rows (0 .. Plant::kSensRows) and
-  /// the wire solve at (t, y) with the nominal gains.
-  template <class Branch, class StateJacobian, class CommandJacobian>
-  void sensitivity_jacobian(const Context& c, double t, const double* y, Branch& b,
-                            StateJacobian& dfdy, CommandJacobian& dfdu, WireSolve& ws) const {
-    const Evaluation ev = evaluate(c, t, y, false);
-    const PlantArgs<Plant> a = plant_args(c, ev, t, y, true);
-    b = plant_.sensitivity_branch(a);
-    plant_.sensitivity_jacobian(a, dfdy, dfdu);
+  /// The evaluation at (t, y) with the nominal gains, the branch of its commands and its wire
+  /// solve: what the sensitivity RHS differentiates about.
+  template <class Branch>
+  void sensitivity_nominal(const Context& c, double t, const double* y, Evaluation& ev, Branch& b,
+                           WireSolve& ws) const {
+    ev = evaluate(c, t, y, false);
+    b = plant_.sensitivity_branch(plant_args(c, ev, t, y, true));
     ws.lu.compute(ev.b);
     ws.u = ev.u;
+  }
+  /// f_y dy_k + f_u du_k of the plant's rows (0 .. Plant::kSensRows) at the nominal
+  /// evaluation `ev` of (t, y), for n directions.
+  template <class StateVec, class CommandVec>
+  void sensitivity_directions(const Context& c, const Evaluation& ev, double t, const double* y,
+                              int n, const StateVec* dy, const CommandVec* du,
+                              StateVec* out) const {
+    plant_.sensitivity_directions(plant_args(c, ev, t, y, true), n, dy, du, out);
   }
 
   /// At a located root of witness `w` with the modes `before` and the state y after it:

@@ -203,6 +203,15 @@ void elastic_jacobian(const Geometry& geometry, const Body& body, const ElasticP
                       const ElasticModes& modes, const ElasticInputs& in, const ElasticState& y,
                       ElasticJacobian& dfdy, ElasticCommandJacobian& dfdu);
 
+/// Directional derivatives of elastic_rhs for n directions (dy_k, du_k) at once:
+/// out_k = d(dy/dt)/dy dy_k + d(dy/dt)/d(command) du_k (forward-mode automatic
+/// differentiation with a fixed-size derivative of 4 or 8 directions per pass, as
+/// elastic_jacobian's 30; no allocation). The forward sensitivities' exact rows (simulator.hpp).
+void elastic_directional(const Geometry& geometry, const Body& body, const ElasticParams& p,
+                         const ElasticModes& modes, const ElasticInputs& in,
+                         const ElasticState& y, int n, const ElasticState* dy,
+                         const ElasticCommandVec* du, ElasticState* out);
+
 /// Total energy (MODEL.md §10 test 2): kinetic 1/2 m v^2 + 1/2 omega^T J omega, gravity
 /// -m g . x (z down), and the ropes' elastic 1/2 (EA_i/L_i) e_i^2 for e_i > 0. Trolleys and
 /// winches are servo-driven, not masses of the model: they carry no energy term.

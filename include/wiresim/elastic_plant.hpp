@@ -195,17 +195,16 @@ class ElasticPlant {
 
   // --- forward sensitivities (simulator.hpp, docs/tuning.md) ---------------------------------
   /// The sensitivity right-hand side's rows of the body and of this plant (states 0..23) are
-  /// exact: ds/dt = f_y s + f_u du, with f_y and f_u from elastic_jacobian (automatic
-  /// differentiation) and du the directional derivative of the commands u = (lambda*, t*)
-  /// along (s, e_p). A difference of the whole right-hand side along s would difference the
+  /// exact: ds/dt = f_y s + f_u du, by automatic differentiation along the N directions
+  /// (s_j, du_j) at once (elastic_directional), with du_j the directional derivative of the
+  /// commands u = (lambda*, t*) along (s_j, e_j). A difference of the whole right-hand side along s would difference the
   /// stiff rope and servo terms (EA/L (l - L), omega_w^2 (L* - L): differences of metre-sized
   /// numbers, times 5e3 N/m and 2.25e4 /s^2), whose rounding divided by the step swamps the
   /// sensitivities (docs/tuning.md, "The elastic plant").
   static constexpr bool kSensitivityJacobian = true;
   /// Where L_1..3 sit in this plant's slice (the sensitivity parameter initial.wire_length.i).
   static constexpr int kLengthState = 6;
-  using SensStateJacobian = ElasticJacobian;
-  using SensCommandJacobian = ElasticCommandJacobian;
+  using SensStateVec = ElasticState;
   using SensCommandVec = ElasticCommandVec;
   static constexpr int kSensRows = kElasticStates;
   /// The branch of the commands at the nominal evaluation (the floor t_floor and the travel
@@ -245,10 +244,12 @@ class ElasticPlant {
     }
     return v;
   }
-  /// f_y and f_u of the plant's right-hand side (with the body's) at an evaluation.
-  void sensitivity_jacobian(const PlantArgs<ElasticPlant>& a, ElasticJacobian& dfdy,
-                            ElasticCommandJacobian& dfdu) const {
-    elastic_jacobian(s_->geometry, s_->body, p_, a.modes->plant, inputs(a), state(a.y), dfdy, dfdu);
+  /// f_y dy_k + f_u du_k of the plant's right-hand side (with the body's) at an evaluation,
+  /// for n directions.
+  void sensitivity_directions(const PlantArgs<ElasticPlant>& a, int n, const ElasticState* dy,
+                              const ElasticCommandVec* du, ElasticState* out) const {
+    elastic_directional(s_->geometry, s_->body, p_, a.modes->plant, inputs(a), state(a.y), n, dy,
+                        du, out);
   }
 
   void derivatives(const PlantArgs<ElasticPlant>& a, double* yp_dot) const {

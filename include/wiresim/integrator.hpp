@@ -44,6 +44,12 @@ struct OdeSystem {
   /// difference quotients on `params` (CVodeSetSensParams).
   int (*sens_rhs)(double t, const double* y, const double* ydot, int j, const double* s,
                   double* sdot, void* user) = nullptr;
+  /// ds_j/dt for all n_params parameters in one call (CVodeSensInit with a CVSensRhsFn:
+  /// s[j], sdot[j] the j-th sensitivity and its derivative); used instead of sens_rhs when set
+  /// and n_params <= kMaxSensBatch.
+  int (*sens_rhs_all)(double t, const double* y, const double* const* s, double* const* sdot,
+                      void* user) = nullptr;
+  static constexpr int kMaxSensBatch = 64;
   const double* param_scales = nullptr;
   int n_params = 0;
 };

@@ -63,25 +63,32 @@ struct Bound {
 };
 
 // Forward sensitivities on a plant with an exact part (Plant::kSensitivityJacobian, the elastic
-// plant): f_y and f_u of its rows at the last (t, y) the sensitivity RHS saw, kept across the
-// N calls CVODES makes there (one per parameter). Fixed-size but for y (sized once).
+// plant): the nominal evaluation at the last (t, y) the sensitivity RHS saw (its commands'
+// branch and wire solve), kept across the calls CVODES makes there (the staggered corrector's
+// iterations), and the directions' storage, sized once for the N parameters.
 template <class Loop, bool = Loop::kSensitivityJacobian>
 struct SensExact {
-  explicit SensExact(int) {}
+  SensExact(int, int) {}
   void invalidate() {}
 };
 template <class Loop>
 struct SensExact<Loop, true> {
   using P = typename Loop::PlantType;
-  explicit SensExact(int n) : y(static_cast<std::size_t>(n)) {}
+  SensExact(int n, int params)
+      : y(static_cast<std::size_t>(n)),
+        dy(static_cast<std::size_t>(params)),
+        du(static_cast<std::size_t>(params)),
+        out(static_cast<std::size_t>(params)) {}
   void invalidate() { valid = false; }
   bool valid = false;
   double t = 0.0;
   std::vector<double> y;
+  Evaluation ev;
   typename P::SensBranch branch;
-  typename P::SensStateJacobian dfdy;
-  typename P::SensCommandJacobian dfdu;
   typename Loop::WireSolve wires;
+  std::vector<typename P::SensStateVec> dy;
+  std::vector<typename P::SensCommandVec> du;
+  std::vector<typename P::SensStateVec> out;
 };
 
 // Forward sensitivities (docs/tuning.md): the right-hand side reads the tuned gains from the
@@ -101,54 +108,82 @@ struct SensBound {
   double* fa;
   double* fb;
   SensExact<Loop>* exact;
-  // ds_j/dt = f_y s_j + f_p_j as ONE directional central difference of f along (s_j, e_j),
-  // with relative step eps = 1e-5 in p_j (error ~ eps^2 + rounding / eps, both ~1e-10 of the
-  // scaled sensitivity p_j s_j). CVODES' own quotients scale the y step by the error weights,
-  // which at atol 1e-13 makes it so small that rounding dominates (docs/tuning.md).
-  static int sens_rhs(double t, const double* y, const double*, int j, const double* s,
-                      double* sdot, void* user) {
-    auto* b = static_cast<SensBound*>(user);
-    const int ny = b->loop->state_size();
-    const double h = 1e-5 * (b->nominal[j] != 0.0 ? std::abs(b->nominal[j]) : 1.0);
+  // The relative step of the directional differences below: eps = 1e-5 in p_j (error
+  // ~ eps^2 + rounding / eps, both ~1e-10 of the scaled sensitivity p_j s_j). CVODES' own
+  // quotients scale the y step by the error weights, which at atol 1e-13 makes it so small
+  // that rounding dominates (docs/tuning.md).
+  double step(int j) const { return 1e-5 * (nominal[j] != 0.0 ? std::abs(nominal[j]) : 1.0); }
+  void perturb(const double* y, const double* s, double h) {
+    const int ny = loop->state_size();
     for (int i = 0; i < ny; ++i) {
-      b->ya[i] = y[i] + h * s[i];
-      b->yb[i] = y[i] - h * s[i];
+      ya[i] = y[i] + h * s[i];
+      yb[i] = y[i] - h * s[i];
     }
+  }
+  // ds_j/dt = f_y s_j + f_p_j for the m parameters j0 .. j0 + m - 1 (s[k], sdot[k] those of
+  // j0 + k). On a plant with an exact part the body's and the plant's rows are exact, f_y s_j
+  // + f_u du_j by automatic differentiation along the m directions at once; du_j, the
+  // commands' directional derivative along (s_j, e_j), and the estimates' rows are central
+  // differences. Otherwise each ds_j/dt is ONE directional central difference of f along
+  // (s_j, e_j).
+  void sensitivities(double t, const double* y, int j0, int m, const double* const* s,
+                     double* const* sdot) {
+    const int ny = loop->state_size();
     if constexpr (Loop::kSensitivityJacobian) {
-      // The body's and the plant's rows exact (f_y s_j + f_u du_j, the plant's Jacobians at
-      // (t, y), computed once for the N parameters); du_j, the commands' directional
-      // derivative along (s_j, e_j), and the estimates' rows by central differences.
       using P = typename Loop::PlantType;
       constexpr int R = P::kSensRows;
-      SensExact<Loop>& x = *b->exact;
+      SensExact<Loop>& x = *exact;
       if (!x.valid || x.t != t || !std::equal(y, y + ny, x.y.begin())) {
-        b->loop->sensitivity_jacobian(*b->ctx, t, y, x.branch, x.dfdy, x.dfdu, x.wires);
+        loop->sensitivity_nominal(*ctx, t, y, x.ev, x.branch, x.wires);
         std::copy(y, y + ny, x.y.begin());
         x.t = t;
         x.valid = true;
       }
-      typename P::SensCommandVec ca, cb;
       const bool rates = ny > R;
-      b->loop->set_gain(b->gains[j], b->nominal[j] + h);
-      b->loop->sensitivity_commands(*b->ctx, t, b->ya, x.branch, x.wires, ca,
-                                    rates ? b->fa + R : nullptr);
-      b->loop->set_gain(b->gains[j], b->nominal[j] - h);
-      b->loop->sensitivity_commands(*b->ctx, t, b->yb, x.branch, x.wires, cb,
-                                    rates ? b->fb + R : nullptr);
-      b->loop->set_gain(b->gains[j], b->nominal[j]);
-      const typename P::SensCommandVec du = (ca - cb) / (2.0 * h);
-      Eigen::Map<Eigen::Matrix<double, R, 1>> out(sdot);
-      out.noalias() = x.dfdy * Eigen::Map<const Eigen::Matrix<double, R, 1>>(s);
-      out.noalias() += x.dfdu * du;
-      for (int i = R; i < ny; ++i) sdot[i] = (b->fa[i] - b->fb[i]) / (2.0 * h);
-      return 0;
+      for (int k = 0; k < m; ++k) {
+        const int j = j0 + k;
+        const double h = step(j);
+        perturb(y, s[k], h);
+        typename P::SensCommandVec ca, cb;
+        loop->set_gain(gains[j], nominal[j] + h);
+        loop->sensitivity_commands(*ctx, t, ya, x.branch, x.wires, ca, rates ? fa + R : nullptr);
+        loop->set_gain(gains[j], nominal[j] - h);
+        loop->sensitivity_commands(*ctx, t, yb, x.branch, x.wires, cb, rates ? fb + R : nullptr);
+        loop->set_gain(gains[j], nominal[j]);
+        x.du[k] = (ca - cb) / (2.0 * h);
+        x.dy[k] = Eigen::Map<const Eigen::Matrix<double, R, 1>>(s[k]);
+        for (int i = R; i < ny; ++i) sdot[k][i] = (fa[i] - fb[i]) / (2.0 * h);
+      }
+      loop->sensitivity_directions(*ctx, x.ev, t, y, m, x.dy.data(), x.du.data(), x.out.data());
+      for (int k = 0; k < m; ++k) {
+        Eigen::Map<Eigen::Matrix<double, R, 1>> rows(sdot[k]);
+        rows = x.out[k];
+      }
+      return;
     }
-    b->loop->set_gain(b->gains[j], b->nominal[j] + h);
-    b->loop->rhs(*b->ctx, t, b->ya, b->fa);
-    b->loop->set_gain(b->gains[j], b->nominal[j] - h);
-    b->loop->rhs(*b->ctx, t, b->yb, b->fb);
-    b->loop->set_gain(b->gains[j], b->nominal[j]);
-    for (int i = 0; i < ny; ++i) sdot[i] = (b->fa[i] - b->fb[i]) / (2.0 * h);
+    for (int k = 0; k < m; ++k) {
+      const int j = j0 + k;
+      const double h = step(j);
+      perturb(y, s[k], h);
+      loop->set_gain(gains[j], nominal[j] + h);
+      loop->rhs(*ctx, t, ya, fa);
+      loop->set_gain(gains[j], nominal[j] - h);
+      loop->rhs(*ctx, t, yb, fb);
+      loop->set_gain(gains[j], nominal[j]);
+      for (int i = 0; i < ny; ++i) sdot[k][i] = (fa[i] - fb[i]) / (2.0 * h);
+    }
+  }
+  // OdeSystem::sens_rhs: one parameter.
+  static int sens_rhs(double t, const double* y, const double*, int j, const double* s,
+                      double* sdot, void* user) {
+    static_cast<SensBound*>(user)->sensitivities(t, y, j, 1, &s, &sdot);
+    return 0;
+  }
+  // OdeSystem::sens_rhs_all: every parameter at once (the exact rows' one pass).
+  static int sens_rhs_all(double t, const double* y, const double* const* s, double* const* sdot,
+                          void* user) {
+    auto* b = static_cast<SensBound*>(user);
+    b->sensitivities(t, y, 0, b->n, s, sdot);
     return 0;
   }
   static int rhs(double t, const double* y, double* ydot, void* user) {
@@ -228,7 +263,7 @@ class Simulator {
         p_(nominal_),
         pbar_(gain_scales()),
         scratch_(sens ? 4 * static_cast<std::size_t>(sys_.state_size()) : 0),
-        sens_exact_(sys_.state_size()),
+        sens_exact_(sys_.state_size(), static_cast<int>(gains_.size())),
         sbound_{&sys_,
                 &ctx_,
                 gains_.data(),
@@ -308,6 +343,7 @@ class Simulator {
     if (sens_) {
       o.rhs = &detail::SensBound<Loop>::rhs;
       o.sens_rhs = &detail::SensBound<Loop>::sens_rhs;
+      if constexpr (Loop::kSensitivityJacobian) o.sens_rhs_all = &detail::SensBound<Loop>::sens_rhs_all;
       o.root_values = &detail::SensBound<Loop>::roots;
       if constexpr (Loop::kExactJacobian) o.jacobian = &detail::SensBound<Loop>::jacobian;
       o.user = &sbound_;
