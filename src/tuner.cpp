@@ -29,6 +29,7 @@
 #include <optional>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
 
 #include "wiresim/elastic_plant.hpp"
 #include "wiresim/fields.hpp"
@@ -762,16 +763,12 @@ std::string plain_run_unvalidated(const Scenario& s, const RunSummary& sum, bool
 std::string sensitivity_unvalidated(const Scenario& s, const SensitivityResult& sens) {
   if (s.plant.kind != PlantKind::elastic) return "";
   const bool errcon = sens.settings.error_control;
-  const auto validated = [&](const std::string& w) {
-    const auto ends = [&](const char* tail) {
-      const std::string t(tail);
-      return w.size() > t.size() && w.compare(w.size() - t.size(), t.size(), t) == 0;
-    };
-    if (w.rfind("command ", 0) == 0 && ends(" unrealisable")) return true;
+  const auto validated = [&](std::string_view w) {
+    if (w.starts_with("command ") && w.ends_with(" unrealisable")) return true;
     if (!errcon) return false;
-    return (w.rfind("wire ", 0) == 0 && (ends(" stretch") || ends(" force"))) ||
-           (w.rfind("command ", 0) == 0 && ends(" clipped")) ||
-           (w.rfind("trolley ", 0) == 0 && (ends(" min") || ends(" max")));
+    return (w.starts_with("wire ") && (w.ends_with(" stretch") || w.ends_with(" force"))) ||
+           (w.starts_with("command ") && w.ends_with(" clipped")) ||
+           (w.starts_with("trolley ") && (w.ends_with(" min") || w.ends_with(" max")));
   };
   Reasons r;
   summary_reasons(sens.run.summary, errcon, r);
@@ -825,25 +822,39 @@ double difference_step(const TuneVariable& v, double x, double step) {
                : std::max(std::sqrt(std::numeric_limits<double>::epsilon()), step * std::abs(x));
 }
 
-void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains, double step,
-                      double* jacobian) {
+// Central differences in the encoded variables x = encode(gains), each variable stepped by
+// difference_step: f(gains', out) writes m values; column j of the row-major m x N `jacobian`
+// is (f(x + delta_j e_j) - f(x - delta_j e_j)) / (2 delta_j).
+template <class F>
+void central_columns(const TuneSpec& spec, const std::vector<double>& gains, double step, int m,
+                     F&& f, double* jacobian) {
   const int nv = static_cast<int>(spec.variables.size());
-  const int m =
-      residual_count(spec.training.runs.at(static_cast<std::size_t>(run)).scenario, spec.objective);
   const std::vector<double> x = encode(spec.variables, gains);
-  std::vector<double> rp(static_cast<std::size_t>(m)), rm(static_cast<std::size_t>(m));
+  std::vector<double> fp(static_cast<std::size_t>(m)), fm(static_cast<std::size_t>(m));
   for (int j = 0; j < nv; ++j) {
     const std::size_t jj = static_cast<std::size_t>(j);
     const double delta = difference_step(spec.variables[jj], x[jj], step);
     std::vector<double> xp = x, xm = x;
     xp[jj] += delta;
     xm[jj] -= delta;
-    residuals_and_jacobian(spec, run, decode(spec.variables, xp.data()), rp.data(), nullptr);
-    residuals_and_jacobian(spec, run, decode(spec.variables, xm.data()), rm.data(), nullptr);
+    f(decode(spec.variables, xp.data()), fp.data());
+    f(decode(spec.variables, xm.data()), fm.data());
     for (int i = 0; i < m; ++i)
       jacobian[static_cast<std::size_t>(i) * nv + j] =
-          (rp[static_cast<std::size_t>(i)] - rm[static_cast<std::size_t>(i)]) / (2.0 * delta);
+          (fp[static_cast<std::size_t>(i)] - fm[static_cast<std::size_t>(i)]) / (2.0 * delta);
   }
+}
+
+void central_jacobian(const TuneSpec& spec, int run, const std::vector<double>& gains, double step,
+                      double* jacobian) {
+  const int m =
+      residual_count(spec.training.runs.at(static_cast<std::size_t>(run)).scenario, spec.objective);
+  central_columns(
+      spec, gains, step, m,
+      [&](const std::vector<double>& g, double* r) {
+        residuals_and_jacobian(spec, run, g, r, nullptr);
+      },
+      jacobian);
 }
 
 std::vector<double> central_difference_gradient(const TuneSpec& spec,
@@ -894,19 +905,14 @@ std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
                             .at(static_cast<std::size_t>(run))
                             .scenario;
   const ParameterVector parameters = spec.parameters();
-  const auto residual = [&](const std::vector<double>& x) {
-    Scenario s = base;
-    parameters.set(s, decode(spec.variables, x.data()));
-    return stability_hinge(spec.objective, s);
-  };
-  const std::vector<double> x = encode(spec.variables, gains);
-  for (std::size_t j = 0; j < nv; ++j) {
-    const double delta = difference_step(spec.variables[j], x[j], step);
-    std::vector<double> xp = x, xm = x;
-    xp[j] += delta;
-    xm[j] -= delta;
-    row[j] = (residual(xp) - residual(xm)) / (2.0 * delta);
-  }
+  central_columns(
+      spec, gains, step, 1,
+      [&](const std::vector<double>& g, double* r) {
+        Scenario s = base;
+        parameters.set(s, g);
+        r[0] = stability_hinge(spec.objective, s);
+      },
+      row.data());
   return row;
 }
 
