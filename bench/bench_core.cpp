@@ -146,22 +146,27 @@ void BM_MethodRobustSampled1k(benchmark::State& st) {
 // one run each; issue 11 wants the continuous controllers <= 10 ms (issue 9: <= 30 ms) and the
 // sampled robust controller at 1 kHz <= 150 ms. Argument as above (1: series stored).
 void rig_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series,
-             IntegratorMethod method = IntegratorMethod::automatic) {
+             IntegratorMethod method = IntegratorMethod::automatic,
+             SampleSwitching sampled_switching = SampleSwitching::sgn) {
   Scenario s = rig_scenario(kind, r);
   s.solver.method = method;
+  s.controller.sample_switching = sampled_switching;
   RunOptions opt;
   opt.record_series = series;
   long steps = 0, rhs = 0, jac = 0;
+  double end = 0.0;
   for (auto _ : state) {
     const RunResult res = simulate(s, opt);
     steps = res.summary.stats.steps;
     rhs = res.summary.stats.rhs_evals;
     jac = res.summary.stats.jac_evals;
+    end = res.summary.t_end;
     benchmark::DoNotOptimize(res.summary.metrics.rms_position);
   }
   state.counters["steps"] = static_cast<double>(steps);
   state.counters["rhs_evals"] = static_cast<double>(rhs);
   state.counters["jac_evals"] = static_cast<double>(jac);
+  state.counters["t_end"] = end;  // s: the horizon, or where the run stopped
 }
 void BM_RigRunAdaptive(benchmark::State& st) {
   rig_run(st, ControllerKind::adaptive, SwitchRealisation::boundary_layer, st.range(0));
@@ -172,9 +177,17 @@ void BM_RigRunRobustLayer(benchmark::State& st) {
 void BM_RigRunRobustSampled1k(benchmark::State& st) {
   rig_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0));
 }
+// The same with sat(s_k / phi) in the samples (controller.sample_switching = "boundary_layer",
+// issue 12's sampled validation): the sgn(s_k) row above loses the rig at 0.42 s (a winch winds
+// its wire in), so it is not the 10 s run issue 11's 150 ms row measures; this one is.
+void BM_RigRunRobustSampled1kLayer(benchmark::State& st) {
+  rig_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0),
+          IntegratorMethod::automatic, SampleSwitching::boundary_layer);
+}
 BENCHMARK(BM_RigRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustLayer)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustSampled1k)->Arg(0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigRunRobustSampled1kLayer)->Arg(0)->Unit(benchmark::kMillisecond);
 
 // Argument: 1 = store the time series (10 ms grid), 0 = summary only.
 BENCHMARK(BM_PaperRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);

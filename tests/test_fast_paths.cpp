@@ -122,6 +122,38 @@ INSTANTIATE_TEST_SUITE_P(Methods, SampledFastPath,
                            return std::string(info.param == IntegratorMethod::erk ? "erk" : "dirk");
                          });
 
+// The §11 rig sampled at 1 kHz with sat(s_k / phi) in the samples (controller.sample_switching
+// = "boundary_layer"; with sgn(s_k) a winch winds its wire in at 0.38 s): the whole 10 s run on
+// its default path (automatic: ERK between the samples, bench BM_RigRunRobustSampled1kLayer)
+// against BDF, the present path, by its metrics within 1 % and the same samples.
+TEST(SampledFastPath, RigWithTheBoundaryLayerInTheSamplesWithinOnePercentOfBdf) {
+  Scenario fast = rig_scenario(ControllerKind::robust, SwitchRealisation::sampled);
+  fast.controller.sample_switching = SampleSwitching::boundary_layer;
+  Scenario bdf = fast;
+  bdf.solver.method = IntegratorMethod::bdf;
+  const RunResult a = simulate(bdf, {"bdf", false});
+  const RunResult b = simulate(fast, {"fast", false});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  EXPECT_EQ(effective_method(fast), IntegratorMethod::erk);
+  const TrackingMetrics& ma = a.summary.metrics;
+  const TrackingMetrics& mb = b.summary.metrics;
+  auto within = [](double fast, double ref, const char* what) {
+    EXPECT_NEAR(fast, ref, 0.01 * std::abs(ref)) << what;
+  };
+  within(mb.rms_position, ma.rms_position, "rms_position");
+  within(mb.max_position, ma.max_position, "max_position");
+  within(mb.rms_attitude, ma.rms_attitude, "rms_attitude");
+  within(mb.max_attitude, ma.max_attitude, "max_attitude");
+  within(mb.final_position, ma.final_position, "final_position");
+  within(b.summary.assumptions.min_tension, a.summary.assumptions.min_tension, "min_tension");
+  EXPECT_EQ(b.summary.stats.restarts, a.summary.stats.restarts);
+  std::printf("rig sampled (layer): rms position bdf %.9g erk %.9g; min tension bdf %.6g erk "
+              "%.6g; steps bdf %ld erk %ld\n",
+              ma.rms_position, mb.rms_position, a.summary.assumptions.min_tension,
+              b.summary.assumptions.min_tension, a.summary.stats.steps, b.summary.stats.steps);
+}
+
 // CVODE's Newton systems solved by Eigen's LU (the elastic plant's default, solver.linear_solver
 // = "auto") against SUNDIALS' own dense LU (the present path, "sundials"): the same algorithm,
 // different rounding, so the two trajectories agree at the study's tolerance (10 rtol max(1,
