@@ -931,7 +931,7 @@ void JacobianFallbacks::merge(const JacobianFallbacks& o) {
 
 ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
                                      const std::vector<double>& gains, double* residuals,
-                                     double* jacobian, const std::string& known_unvalidated) {
+                                     double* jacobian, const PlainRunAtGains* known) {
   const std::vector<double>* ref = spec.objective.kind == ObjectiveKind::trajectory
                                        ? &spec.training_reference.at(static_cast<std::size_t>(run))
                                        : nullptr;
@@ -954,7 +954,7 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
     if (!jacobian) return plain();
     const int m = residual_count(scenario, spec.objective);
     ScenarioScore sc;
-    std::string why = known_unvalidated;
+    std::string why = known ? known->score.plain_unvalidated : "";
     if (why.empty()) {
       std::vector<std::string> keys;
       for (const TuneVariable& v : spec.variables) keys.push_back(v.key);
@@ -980,8 +980,14 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
       }
     } else {
       // known from this point's plain run (the trial step Ceres made before asking for the
-      // Jacobian here): no sensitivity run
-      sc = plain();
+      // Jacobian here): neither a sensitivity run nor that plain run again
+      if (known->residuals.size() != static_cast<std::size_t>(m))
+        throw std::logic_error("residuals_and_jacobian: the known plain run has " +
+                               std::to_string(known->residuals.size()) + " residuals, not " +
+                               std::to_string(m));
+      sc = known->score;
+      sc.simulations = 0;
+      std::copy(known->residuals.begin(), known->residuals.end(), residuals);
       if (sc.status != RunStatus::ok) {
         std::fill(jacobian, jacobian + static_cast<std::size_t>(m) * nv, 0.0);
         return sc;
@@ -1113,18 +1119,21 @@ class SensitivityResidual final : public ceres::CostFunction {
     const auto t0 = Clock::now();
     double* jac = jacobians ? jacobians[0] : nullptr;
     // Ceres asks for the Jacobian at a point where it has just run the residuals (the accepted
-    // trial step): what that plain run showed is known, and spares a sensitivity run that
-    // would only fall back (or stall after a rail-stop arrival).
-    std::string known;
+    // trial step): when that plain run showed a reason the sensitivities do not hold, it spares
+    // a sensitivity run that would only fall back (or stall after a rail-stop arrival) and the
+    // plain run itself.
+    std::optional<PlainRunAtGains> known;
     if (jac) {
       const std::lock_guard<std::mutex> lock(mutex_);
-      if (x == last_x_) known = last_unvalidated_;
+      if (x == last_x_ && !last_.score.plain_unvalidated.empty()) known = last_;
     }
-    const ScenarioScore sc = residuals_and_jacobian(*spec_, run_, gains, residuals, jac, known);
+    const ScenarioScore sc =
+        residuals_and_jacobian(*spec_, run_, gains, residuals, jac, known ? &*known : nullptr);
     if (!jac) {
       const std::lock_guard<std::mutex> lock(mutex_);
       last_x_ = x;
-      last_unvalidated_ = sc.plain_unvalidated;
+      last_.score = sc;
+      last_.residuals.assign(residuals, residuals + num_residuals());
     }
     log_failure(*spec_, gains, sc, seconds_since(t0), *log_, sc.simulations);
     if (jac) log_->jacobian(sc.jacobian_fallback);
@@ -1137,7 +1146,7 @@ class SensitivityResidual final : public ceres::CostFunction {
   SearchLog* log_;
   mutable std::mutex mutex_;
   mutable std::vector<double> last_x_;  ///< the last residuals-only evaluation's x
-  mutable std::string last_unvalidated_;
+  mutable PlainRunAtGains last_;        ///< and its plain run
 };
 
 /// Adds one residual block per training run to `problem`, on the parameter block x.

@@ -1120,8 +1120,12 @@ TEST(TunerSensitivities, SensitivityRunFailingWhereThePlainRunDoesNotFallsBack) 
   EXPECT_NE(sc.jacobian_fallback.find("max_steps"), std::string::npos) << sc.jacobian_fallback;
   // exactly a block known to fall back: central differences of the plain run's residuals
   std::vector<double> r_ref(r.size()), jac_ref(jac.size());
+  PlainRunAtGains known;
+  known.residuals.resize(r.size());
+  known.score = residuals_and_jacobian(spec, 0, gains, known.residuals.data(), nullptr);
+  known.score.plain_unvalidated = "a reason known from elsewhere";
   const ScenarioScore ref =
-      residuals_and_jacobian(spec, 0, gains, r_ref.data(), jac_ref.data(), "known");
+      residuals_and_jacobian(spec, 0, gains, r_ref.data(), jac_ref.data(), &known);
   ASSERT_EQ(ref.status, RunStatus::ok) << ref.message;
   EXPECT_EQ(r, r_ref);
   EXPECT_EQ(jac, jac_ref);
@@ -1151,12 +1155,16 @@ TEST(TunerSensitivities, RunPassingARailStopFallsBackToCentralDifferencesAndIsCo
   ASSERT_EQ(plain.status, RunStatus::ok) << plain.message;
   EXPECT_NE(plain.plain_unvalidated.find("trolley 1 arrival at its rail end"), std::string::npos)
       << plain.plain_unvalidated;
-  // the Jacobian with that reason known: central differences, no sensitivity run
+  // the Jacobian with that plain run known: central differences, no sensitivity run and not
+  // the plain run again; the residuals are the plain run's
+  const PlainRunAtGains known{plain, r};
+  std::vector<double> r_known(r.size(), 0.0);
   const ScenarioScore sc =
-      residuals_and_jacobian(spec, 0, gains, r.data(), jac.data(), plain.plain_unvalidated);
+      residuals_and_jacobian(spec, 0, gains, r_known.data(), jac.data(), &known);
   ASSERT_EQ(sc.status, RunStatus::ok) << sc.message;
   EXPECT_EQ(sc.jacobian_fallback, plain.plain_unvalidated);
-  EXPECT_EQ(sc.simulations, 1 + 2 * nv);
+  EXPECT_EQ(sc.simulations, 2 * nv);
+  EXPECT_EQ(r_known, r);
   std::vector<double> x;
   for (double g : gains) x.push_back(std::log(g));
   double largest = 0.0;

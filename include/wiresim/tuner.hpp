@@ -207,17 +207,24 @@ std::string sensitivity_refusal(const Scenario& scenario);
 /// the ideal plant: always "".
 std::string sensitivity_unvalidated(const Scenario& scenario, const SensitivityResult& sens);
 
+/// A plain run of one training run at the gains a Jacobian is asked for (the residuals-only
+/// evaluation Ceres made there before): its score and residuals.
+struct PlainRunAtGains {
+  ScenarioScore score;
+  std::vector<double> residuals;
+};
+
 /// The residuals r_j(x) of training run `run` and, if `jacobian` is not null, their Jacobian
 /// dr_j/dx (row-major, residual_count x variables; x = log gain where `log`): from forward
 /// sensitivities, except the stability residual's row (stability_jacobian_row), and except
 /// where the sensitivities do not hold: sensitivity_unvalidated names a reason, the sensitivity
-/// run fails where the plain run does not (elastic plant), or the caller already knows a
-/// reason (`known_unvalidated`, e.g. from this point's plain run: then no sensitivity run).
-/// Then the whole block is central_jacobian (2N plain runs, relative_step) and the score's
-/// `jacobian_fallback` says why. Returns the score.
+/// run fails where the plain run does not (elastic plant), or `known`, this point's plain run,
+/// already showed one (its plain_unvalidated: then neither a sensitivity run nor another plain
+/// run, its residuals are `known`'s). Then the whole block is central_jacobian (2N plain runs,
+/// relative_step) and the score's `jacobian_fallback` says why. Returns the score.
 ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
                                      const std::vector<double>& gains, double* residuals,
-                                     double* jacobian, const std::string& known_unvalidated = "");
+                                     double* jacobian, const PlainRunAtGains* known = nullptr);
 
 /// The step of the tuner's own central differences in x (the stability row, a fallback block,
 /// the comparison with the exact gradient): `step` for a log variable (a relative change of the
