@@ -178,7 +178,7 @@ void BM_RigRunRobustSampled1k(benchmark::State& st) {
   rig_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0));
 }
 // The same with sat(s_k / phi) in the samples (controller.sample_switching = "boundary_layer",
-// issue 12's sampled validation): the sgn(s_k) row above loses the rig at 0.42 s (a winch winds
+// issue 12's sampled validation): the sgn(s_k) row above loses the rig at 0.38 s (a winch winds
 // its wire in), so it is not the 10 s run issue 11's 150 ms row measures; this one is.
 void BM_RigRunRobustSampled1kLayer(benchmark::State& st) {
   rig_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0),

@@ -210,7 +210,8 @@ std::array<WireCommand, 3> actuator_commands(const Geometry& geometry, const Wir
     const Vec3 d = rail.origin - frame.attachment[i];
     const double tt = t.dot(t), ts = t.dot(s), ss = s.dot(s);
     const double td = t.dot(d), sd = s.dot(d);
-    const double det = t.cross(s).squaredNorm();  // = tt ss - ts^2 (Lagrange), without its cancellation near the rail
+    // = tt ss - ts^2 (Lagrange), without its cancellation near the rail
+    const double det = t.cross(s).squaredNorm();
     const double n_mu = ss * td - ts * sd;      // = T . d_perp (d_perp: d without its s part)
     const double n_lambda = ts * td - tt * sd;  // lambda* = n_lambda / det
     const double tnorm = std::sqrt(tt);

@@ -48,19 +48,23 @@ int sens_callback(int, sunrealtype t, N_Vector y, N_Vector ydot, int j, N_Vector
   return 0;
 }
 
-// CVSensRhsFn: every sensitivity at once (OdeSystem::sens_rhs_all, n_params <= kMaxSensBatch).
+// CVSensRhsFn: every sensitivity at once (OdeSystem::sens_rhs_all), in chunks of kSensChunk
+// parameters (the pointer arrays on the stack: no allocation).
 int sens_all_callback(int ns, sunrealtype t, N_Vector y, N_Vector, N_Vector* ys, N_Vector* ysdot,
                       void* user, N_Vector, N_Vector) {
   const auto* sys = static_cast<const OdeSystem*>(user);
   using sundials_callbacks::data;
-  const double* s[OdeSystem::kMaxSensBatch] = {};
-  double* sdot[OdeSystem::kMaxSensBatch] = {};
-  for (int j = 0; j < ns; ++j) s[j] = data(ys[j]), sdot[j] = data(ysdot[j]);
-  const int r = sys->sens_rhs_all(t, data(y), s, sdot, sys->user);
-  if (r != 0) return r;
-  for (int j = 0; j < ns; ++j)
-    for (int i = 0; i < sys->size; ++i)
-      if (!std::isfinite(sdot[j][i])) return 1;
+  const double* s[OdeSystem::kSensChunk] = {};
+  double* sdot[OdeSystem::kSensChunk] = {};
+  for (int j0 = 0; j0 < ns; j0 += OdeSystem::kSensChunk) {
+    const int n = std::min(OdeSystem::kSensChunk, ns - j0);
+    for (int k = 0; k < n; ++k) s[k] = data(ys[j0 + k]), sdot[k] = data(ysdot[j0 + k]);
+    const int r = sys->sens_rhs_all(t, data(y), j0, n, s, sdot, sys->user);
+    if (r != 0) return r;
+    for (int k = 0; k < n; ++k)
+      for (int i = 0; i < sys->size; ++i)
+        if (!std::isfinite(sdot[k][i])) return 1;
+  }
   return 0;
 }
 
@@ -193,9 +197,7 @@ struct CvodeIntegrator::Impl {
   std::string message;            // CVODE's own words for its last error
   SolverStatistics done;          // counters of the finished segments
   int sens_method() const { return opt.sens_staggered ? CV_STAGGERED : CV_SIMULTANEOUS; }
-  bool batched_sens() const {
-    return sys.sens_rhs_all != nullptr && ns <= OdeSystem::kMaxSensBatch;
-  }
+  bool batched_sens() const { return sys.sens_rhs_all != nullptr; }
 
   ~Impl() {
     if (mem) CVodeFree(&mem);

@@ -938,6 +938,11 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
   const int nv = static_cast<int>(spec.variables.size());
   Scenario scenario = spec.training.runs[static_cast<std::size_t>(run)].scenario;
   std::string id = spec.training.runs[static_cast<std::size_t>(run)].id;
+  if (known && known->residuals.size() !=
+                   static_cast<std::size_t>(residual_count(scenario, spec.objective)))
+    throw std::logic_error("residuals_and_jacobian: the known plain run has " +
+                           std::to_string(known->residuals.size()) + " residuals, not " +
+                           std::to_string(residual_count(scenario, spec.objective)));
   try {
     std::vector<RunSpec> runs = resolve_runs(spec.training, spec.variables, gains, spec.rtol);
     scenario = runs[static_cast<std::size_t>(run)].scenario;
@@ -981,10 +986,6 @@ ScenarioScore residuals_and_jacobian(const TuneSpec& spec, int run,
     } else {
       // known from this point's plain run (the trial step Ceres made before asking for the
       // Jacobian here): neither a sensitivity run nor that plain run again
-      if (known->residuals.size() != static_cast<std::size_t>(m))
-        throw std::logic_error("residuals_and_jacobian: the known plain run has " +
-                               std::to_string(known->residuals.size()) + " residuals, not " +
-                               std::to_string(m));
       sc = known->score;
       sc.simulations = 0;
       std::copy(known->residuals.begin(), known->residuals.end(), residuals);

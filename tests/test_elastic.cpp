@@ -2,8 +2,11 @@
 // actuator commands and their unrealisable witness, the trolley feedforward, the rig's start.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
+#include <vector>
 
 #include "elastic_rig.hpp"
 #include "wiresim/elastic.hpp"
@@ -150,6 +153,55 @@ TEST(ElasticJacobian, DiffersBetweenTautAndSlackByTheRopeStiffness) {
   // d(v_dot)/d(L_1) of a taut wire: about (EA/L)(1 + e/L)/m along n_hat_1, so > 100 /s^2 here
   const Vec3 col = (a - b).block<3, 1>(ix::velocity, ix::length);
   EXPECT_GT(col.norm(), 0.9 * p.ea(0) / pt.y(ix::length) / body.mass);
+}
+
+// The forward sensitivities' exact rows (elastic_directional: N directions through one
+// automatic-differentiation pass of 4 or 8 lanes, several passes beyond 8) against the full
+// Jacobian times each direction, for 1, 5 and 9 directions (one 4-lane pass, one 8-lane pass,
+// two 8-lane passes), in a sample of the mode combinations. Both are exact derivatives of the
+// same arithmetic: they agree to rounding.
+TEST(ElasticDirectional, EqualsTheJacobianTimesEachDirection) {
+  const Geometry g = rig_geometry();
+  const Body body;
+  std::mt19937 rng(20261223);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double worst = 0.0;
+  for (int code = 0; code < 14 * 14 * 14; code += 97) {
+    ElasticModes m;
+    int c = code;
+    for (int i = 0; i < 3; ++i) {
+      m.wire[i] = (c % 2) ? WireMode::slack : WireMode::taut;
+      c /= 2;
+      m.trolley[i] = kTrolleyModes[c % 7];
+      c /= 7;
+    }
+    ElasticParams p;
+    p.ea = Vec3(8e3, 1e4, 1.3e4);
+    p.beta = Vec3(1e-3, 2e-3, 4e-3);
+    p.trolley_speed_limit = 2.0;
+    p.trolley_accel_limit = 5.0;
+    const RandomPoint pt = random_point(rng, g, p);
+    ElasticJacobian dfdy;
+    ElasticCommandJacobian dfdu;
+    elastic_jacobian(g, body, p, m, pt.in, pt.y, dfdy, dfdu);
+    for (int n : {1, 5, 9}) {
+      std::vector<ElasticState> dy(n), out(n);
+      std::vector<ElasticCommandVec> du(n);
+      for (int k = 0; k < n; ++k) {
+        for (int r = 0; r < kElasticStates; ++r) dy[k](r) = u(rng);
+        for (int r = 0; r < kElasticCommands; ++r) du[k](r) = 10.0 * u(rng);
+      }
+      elastic_directional(g, body, p, m, pt.in, pt.y, n, dy.data(), du.data(), out.data());
+      for (int k = 0; k < n; ++k) {
+        const ElasticState want = dfdy * dy[k] + dfdu * du[k];
+        const double scale = dfdy.cwiseAbs().maxCoeff() + dfdu.cwiseAbs().maxCoeff();
+        const double err = (out[k] - want).cwiseAbs().maxCoeff() / scale;
+        worst = std::max(worst, err);
+        ASSERT_LT(err, 1e-13) << "code " << code << " n " << n << " direction " << k;
+      }
+    }
+  }
+  std::printf("worst |directional - J d| / max|J| = %.2e\n", worst);
 }
 
 TEST(ElasticRope, TensionIsNeverNegativeAndIsTheForceWhenTaut) {

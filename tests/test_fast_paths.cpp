@@ -126,7 +126,7 @@ INSTANTIATE_TEST_SUITE_P(Methods, SampledFastPath,
 // = "boundary_layer"; with sgn(s_k) a winch winds its wire in at 0.38 s): the whole 10 s run on
 // its default path (automatic: ERK between the samples, bench BM_RigRunRobustSampled1kLayer)
 // against BDF, the present path, by its metrics within 1 % and the same samples.
-TEST(SampledFastPath, RigWithTheBoundaryLayerInTheSamplesWithinOnePercentOfBdf) {
+TEST(SampledFastPathRig, WithTheBoundaryLayerInTheSamplesWithinOnePercentOfBdf) {
   Scenario fast = rig_scenario(ControllerKind::robust, SwitchRealisation::sampled);
   fast.controller.sample_switching = SampleSwitching::boundary_layer;
   Scenario bdf = fast;
@@ -138,8 +138,8 @@ TEST(SampledFastPath, RigWithTheBoundaryLayerInTheSamplesWithinOnePercentOfBdf) 
   EXPECT_EQ(effective_method(fast), IntegratorMethod::erk);
   const TrackingMetrics& ma = a.summary.metrics;
   const TrackingMetrics& mb = b.summary.metrics;
-  auto within = [](double fast, double ref, const char* what) {
-    EXPECT_NEAR(fast, ref, 0.01 * std::abs(ref)) << what;
+  auto within = [](double value, double ref, const char* what) {
+    EXPECT_NEAR(value, ref, 0.01 * std::abs(ref)) << what;
   };
   within(mb.rms_position, ma.rms_position, "rms_position");
   within(mb.max_position, ma.max_position, "max_position");

@@ -391,9 +391,12 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_ElasticPlant, Sensitivities,
 // docs/tuning.md): on the boundary-layer rig run T_3 turns parallel to rail 3 and back four
 // times, and at each band edge t_3* jumps between |T_3| and t_floor and lambda_3* from one rail
 // end to the other. The sensitivity run's dtau/dp (recorded per located root) against central
-// differences of the same roots' times in runs at p (1 +- h), h = 1e-3, all at rtol 1e-12. The
-// references take a plain run's steps (no sensitivity error control, staggered corrector), so
-// their event times do not depend on the sensitivity right-hand side's arithmetic. Their
+// differences of the same roots' times in runs at p (1 +- h), h = 1e-3, all at rtol 1e-12.
+// The
+// references take a plain run's steps (no sensitivity error control, staggered corrector: only
+// a failed sensitivity corrector could shrink a step), so their event times do not move with
+// the sensitivity right-hand side's arithmetic (measured: the same to the bit before and after
+// the sixth session's changes to it). Their
 // difference is allowed its own error: the truncation |CD(h) - CD(h/2)| plus the event times'
 // integration noise, measured as each time's change from rtol 1e-12 to 2e-13 (dtau_noise; the
 // difference at step h/2 carries up to 2 dtau_noise / h). Measured: at most 0.44 of that
@@ -559,15 +562,29 @@ TEST(ElasticSensitivityRhs, MatchesExtrapolatedDifferencesOfTheClosedLoop) {
     std::vector<const double*> sp(np);
     std::vector<double*> dp(np);
     for (int j = 0; j < np; ++j) sp[j] = directions[j].data(), dp[j] = batched[j].data();
-    detail::SensBound<Loop>::sens_rhs_all(t, y.data(), sp.data(), dp.data(), &b);
+    EXPECT_EQ(detail::SensBound<Loop>::sens_rhs_all(t, y.data(), 0, np, sp.data(), dp.data(), &b),
+              0);
+    // and in two chunks (the integrator's, beyond OdeSystem::kSensChunk parameters)
+    std::vector<std::vector<double>> chunked(np, std::vector<double>(n));
+    for (int j = 0; j < np; ++j) dp[j] = chunked[j].data();
+    EXPECT_EQ(detail::SensBound<Loop>::sens_rhs_all(t, y.data(), 0, 2, sp.data(), dp.data(), &b),
+              0);
+    EXPECT_EQ(detail::SensBound<Loop>::sens_rhs_all(t, y.data(), 2, np - 2, sp.data() + 2,
+                                                    dp.data() + 2, &b),
+              0);
+    EXPECT_NE(detail::SensBound<Loop>::sens_rhs_all(t, y.data(), 1, np, sp.data(), dp.data(), &b),
+              0)
+        << "parameters beyond the last are refused";
     for (int j = 0; j < np; ++j) {
-      double scale = 0.0, diff = 0.0;
+      double scale = 0.0, diff = 0.0, diff_chunked = 0.0;
       for (int i = 0; i < n; ++i) {
         scale = std::max(scale, std::abs(single[j][i]));
         diff = std::max(diff, std::abs(batched[j][i] - single[j][i]));
+        diff_chunked = std::max(diff_chunked, std::abs(chunked[j][i] - single[j][i]));
       }
       EXPECT_GT(scale, 0.1) << keys[j] << ": not trivially zero";
       EXPECT_LE(diff, 1e-13 * scale) << keys[j] << ": batched against one parameter";
+      EXPECT_LE(diff_chunked, 1e-13 * scale) << keys[j] << ": in two chunks";
     }
   }
 }

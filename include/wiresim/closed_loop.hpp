@@ -11,6 +11,7 @@
 
 #include <Eigen/LU>
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
@@ -165,8 +166,7 @@ class ClosedLoop {
                       double* condition = nullptr, bool with_acceleration = true) const {
     Evaluation ev;
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
-    ev.load = load_.at(t);
-    ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
+    begin_evaluation(t, q, nu, ev);
     if (sampled_) {
       // Zero-order hold of the tension vectors commanded at the last sample.
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
@@ -197,6 +197,12 @@ class ClosedLoop {
     return ev;
   }
 
+  /// The start of evaluate(): the load and the tracking state.
+  void begin_evaluation(double t, const Eigen::Map<const Vec6>& q,
+                        const Eigen::Map<const Vec6>& nu, Evaluation& ev) const {
+    ev.load = load_.at(t);
+    ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
+  }
   /// The controller's part of evaluate() (continuous controllers): its output, the switching
   /// values and the commanded wrench, with ev.load and ev.ts already set.
   void controller_command(const Context& c, const double* y, const Eigen::Map<const Vec6>& nu,
@@ -316,15 +322,17 @@ class ClosedLoop {
   ///   u = u0 + B0^{-1} ([w; 0] - B u0),
   /// which differs from the exact solve by O(|y - y0|^2) terms even in the perturbation, so
   /// a central difference of the commands keeps its O(h^2) truncation: one LU of B per
-  /// (t, y) instead of one per evaluation (docs/tuning.md, "The elastic plant"). The body's
-  /// acceleration and the wires' actual wrench are not computed: the commands do not read them.
+  /// (t, y), kept with the nominal evaluation, instead of one per perturbed evaluation
+  /// (docs/tuning.md, "The elastic plant"). The body's acceleration and the wires' actual
+  /// wrench are not computed: the commands do not read them. Continuous controllers only
+  /// (Simulator::make_gains refuses sensitivities of a sampled realisation).
   template <class Branch, class CommandVec>
   void sensitivity_commands(const Context& c, double t, const double* y, const Branch& b,
                             const WireSolve& nominal, CommandVec& cmd, double* rates) const {
+    assert(!sampled_);
     Evaluation ev;
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
-    ev.load = load_.at(t);
-    ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
+    begin_evaluation(t, q, nu, ev);
     controller_command(c, y, nu, ev);
     ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
     Vec9 r;
@@ -338,10 +346,12 @@ class ClosedLoop {
       for (int a = 0; a < layout_.estimates.size; ++a) rates[a] = ev.ctrl.p_hat_dot(a);
   }
   /// The evaluation at (t, y) with the nominal gains, the branch of its commands and its wire
-  /// solve: what the sensitivity RHS differentiates about.
+  /// solve: what the sensitivity RHS differentiates about (B factorised once more for it,
+  /// besides evaluate()'s own solve). Continuous controllers only, as sensitivity_commands.
   template <class Branch>
   void sensitivity_nominal(const Context& c, double t, const double* y, Evaluation& ev, Branch& b,
                            WireSolve& ws) const {
+    assert(!sampled_);
     ev = evaluate(c, t, y, false);
     b = plant_.sensitivity_branch(plant_args(c, ev, t, y, true));
     ws.lu.compute(ev.b);

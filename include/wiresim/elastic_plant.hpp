@@ -197,10 +197,10 @@ class ElasticPlant {
   /// The sensitivity right-hand side's rows of the body and of this plant (states 0..23) are
   /// exact: ds/dt = f_y s + f_u du, by automatic differentiation along the N directions
   /// (s_j, du_j) at once (elastic_directional), with du_j the directional derivative of the
-  /// commands u = (lambda*, t*) along (s_j, e_j). A difference of the whole right-hand side along s would difference the
-  /// stiff rope and servo terms (EA/L (l - L), omega_w^2 (L* - L): differences of metre-sized
-  /// numbers, times 5e3 N/m and 2.25e4 /s^2), whose rounding divided by the step swamps the
-  /// sensitivities (docs/tuning.md, "The elastic plant").
+  /// commands u = (lambda*, t*) along (s_j, e_j). A difference of the whole right-hand side
+  /// along s would difference the stiff rope and servo terms (EA/L (l - L), omega_w^2 (L* - L):
+  /// differences of metre-sized numbers, times 5e3 N/m and 2.25e4 /s^2), whose rounding divided
+  /// by the step swamps the sensitivities (docs/tuning.md, "The elastic plant").
   static constexpr bool kSensitivityJacobian = true;
   /// Where L_1..3 sit in this plant's slice (the sensitivity parameter initial.wire_length.i).
   static constexpr int kLengthState = 6;

@@ -11,7 +11,8 @@
 // IntegratorOptions::method.
 // CVODES forward sensitivities (issue 12, docs/tuning.md): IntegratorOptions::sensitivities.
 // The library is CVODES (a superset of CVODE: without sensitivities the same algorithm); the
-// sensitivity right-hand side is supplied by the system (CVodeSensInit1; docs/tuning.md says how).
+// sensitivity right-hand side is supplied by the system (CVodeSensInit1 per parameter, or
+// CVodeSensInit with all parameters at once; docs/tuning.md says how).
 // - An exact Jacobian (the elastic plant, MODEL.md §10): OdeSystem::jacobian and
 //   JacobianKind::exact (CVodeSetJacFn); per-state absolute tolerances (atol_vector).
 #pragma once
@@ -44,12 +45,12 @@ struct OdeSystem {
   /// difference quotients on `params` (CVodeSetSensParams).
   int (*sens_rhs)(double t, const double* y, const double* ydot, int j, const double* s,
                   double* sdot, void* user) = nullptr;
-  /// ds_j/dt for all n_params parameters in one call (CVodeSensInit with a CVSensRhsFn:
-  /// s[j], sdot[j] the j-th sensitivity and its derivative); used instead of sens_rhs when set
-  /// and n_params <= kMaxSensBatch.
-  int (*sens_rhs_all)(double t, const double* y, const double* const* s, double* const* sdot,
-                      void* user) = nullptr;
-  static constexpr int kMaxSensBatch = 64;
+  /// ds_j/dt for the parameters j0 .. j0 + n - 1 in one call (s[k], sdot[k] those of j0 + k);
+  /// when set, used instead of sens_rhs (CVodeSensInit with a CVSensRhsFn, which hands over
+  /// every parameter at once: the integrator passes them in chunks of kSensChunk).
+  int (*sens_rhs_all)(double t, const double* y, int j0, int n, const double* const* s,
+                      double* const* sdot, void* user) = nullptr;
+  static constexpr int kSensChunk = 64;
   const double* param_scales = nullptr;
   int n_params = 0;
 };

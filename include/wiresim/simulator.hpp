@@ -179,11 +179,12 @@ struct SensBound {
     static_cast<SensBound*>(user)->sensitivities(t, y, j, 1, &s, &sdot);
     return 0;
   }
-  // OdeSystem::sens_rhs_all: every parameter at once (the exact rows' one pass).
-  static int sens_rhs_all(double t, const double* y, const double* const* s, double* const* sdot,
-                          void* user) {
+  // OdeSystem::sens_rhs_all: the parameters j0 .. j0 + m - 1 at once (the exact rows' one pass).
+  static int sens_rhs_all(double t, const double* y, int j0, int m, const double* const* s,
+                          double* const* sdot, void* user) {
     auto* b = static_cast<SensBound*>(user);
-    b->sensitivities(t, y, 0, b->n, s, sdot);
+    if (j0 < 0 || m < 0 || j0 + m > b->n) return -1;
+    b->sensitivities(t, y, j0, m, s, sdot);
     return 0;
   }
   static int rhs(double t, const double* y, double* ydot, void* user) {
@@ -343,7 +344,8 @@ class Simulator {
     if (sens_) {
       o.rhs = &detail::SensBound<Loop>::rhs;
       o.sens_rhs = &detail::SensBound<Loop>::sens_rhs;
-      if constexpr (Loop::kSensitivityJacobian) o.sens_rhs_all = &detail::SensBound<Loop>::sens_rhs_all;
+      if constexpr (Loop::kSensitivityJacobian)
+        o.sens_rhs_all = &detail::SensBound<Loop>::sens_rhs_all;
       o.root_values = &detail::SensBound<Loop>::roots;
       if constexpr (Loop::kExactJacobian) o.jacobian = &detail::SensBound<Loop>::jacobian;
       o.user = &sbound_;
