@@ -79,6 +79,29 @@ constexpr std::array<TrolleyMode, 7> kTrolleyModes{
     TrolleyMode::free,      TrolleyMode::stop_min,  TrolleyMode::stop_max, TrolleyMode::speed_min,
     TrolleyMode::speed_max, TrolleyMode::accel_min, TrolleyMode::accel_max};
 
+// Mode combination `code` (0 .. 14^3 - 1): per wire, taut or slack and one of the 7 trolley
+// modes.
+ElasticModes mode_combination(int code) {
+  ElasticModes m;
+  for (int i = 0; i < 3; ++i) {
+    m.wire[i] = (code % 2) ? WireMode::slack : WireMode::taut;
+    code /= 2;
+    m.trolley[i] = kTrolleyModes[code % 7];
+    code /= 7;
+  }
+  return m;
+}
+
+// Parameters that differ per wire, with the trolley limits on.
+ElasticParams varied_params() {
+  ElasticParams p;
+  p.ea = Vec3(8e3, 1e4, 1.3e4);
+  p.beta = Vec3(1e-3, 2e-3, 4e-3);
+  p.trolley_speed_limit = 2.0;
+  p.trolley_accel_limit = 5.0;
+  return p;
+}
+
 // Every combination of wire mode (taut, slack) and trolley mode (7) on every wire:
 // (2 x 7)^3 = 2744 mode combinations, each at its own random state, with the winch driven by
 // its tension command and with both feedforwards on; every 7th combination with the winch held
@@ -91,19 +114,8 @@ TEST(ElasticJacobian, MatchesCentralDifferencesInEveryModeCombination) {
   int worst_row = 0, worst_col = 0;
   int combos = 0;
   for (int code = 0; code < 14 * 14 * 14; ++code) {
-    ElasticModes m;
-    int c = code;
-    for (int i = 0; i < 3; ++i) {
-      m.wire[i] = (c % 2) ? WireMode::slack : WireMode::taut;
-      c /= 2;
-      m.trolley[i] = kTrolleyModes[c % 7];
-      c /= 7;
-    }
-    ElasticParams p;
-    p.ea = Vec3(8e3, 1e4, 1.3e4);
-    p.beta = Vec3(1e-3, 2e-3, 4e-3);
-    p.trolley_speed_limit = 2.0;
-    p.trolley_accel_limit = 5.0;
+    const ElasticModes m = mode_combination(code);
+    ElasticParams p = varied_params();
     RandomPoint pt = random_point(rng, g, p);
     if (code % 7 == 3) {
       p.trolley_feedforward = false;
@@ -167,19 +179,8 @@ TEST(ElasticDirectional, EqualsTheJacobianTimesEachDirection) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   double worst = 0.0;
   for (int code = 0; code < 14 * 14 * 14; code += 97) {
-    ElasticModes m;
-    int c = code;
-    for (int i = 0; i < 3; ++i) {
-      m.wire[i] = (c % 2) ? WireMode::slack : WireMode::taut;
-      c /= 2;
-      m.trolley[i] = kTrolleyModes[c % 7];
-      c /= 7;
-    }
-    ElasticParams p;
-    p.ea = Vec3(8e3, 1e4, 1.3e4);
-    p.beta = Vec3(1e-3, 2e-3, 4e-3);
-    p.trolley_speed_limit = 2.0;
-    p.trolley_accel_limit = 5.0;
+    const ElasticModes m = mode_combination(code);
+    const ElasticParams p = varied_params();
     const RandomPoint pt = random_point(rng, g, p);
     ElasticJacobian dfdy;
     ElasticCommandJacobian dfdu;

@@ -27,6 +27,16 @@ const Channel& channel(const RunResult& r, const char* name) {
   return *c;
 }
 
+// `fast` on its own path (b) and on BDF, the present path (a); both must finish ok.
+void run_fast_and_bdf(const Scenario& fast, bool series, RunResult& a, RunResult& b) {
+  Scenario bdf = fast;
+  bdf.solver.method = IntegratorMethod::bdf;
+  a = simulate(bdf, {"bdf", series});
+  b = simulate(fast, {"fast", series});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+}
+
 // max_k |q_a(t_k) - q_b(t_k)| over the output grid (positions in m, angles in rad).
 double max_difference(const RunResult& a, const RunResult& b) {
   const Channel& qa = channel(a, "q");
@@ -55,12 +65,8 @@ TEST_P(SmoothFastPath, MatchesBdfPointwiseAtTheStudyTolerance) {
   Scenario fast = paper(c.kind, c.realisation, c.method);
   fast.solver.horizon = 4.0;  // the manoeuvre (T_f = 3 s) and a second of hold
   fast.output.interval = 0.01;
-  Scenario bdf = fast;
-  bdf.solver.method = IntegratorMethod::bdf;
-  const RunResult a = simulate(bdf, {"bdf", true});
-  const RunResult b = simulate(fast, {"fast", true});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  RunResult a, b;
+  ASSERT_NO_FATAL_FAILURE(run_fast_and_bdf(fast, true, a, b));
   const double d = max_difference(a, b);
   std::printf("%s: max |q_fast - q_bdf| = %.3g (steps bdf %ld, fast %ld)\n", c.name, d,
               a.summary.stats.steps, b.summary.stats.steps);
@@ -89,20 +95,13 @@ INSTANTIATE_TEST_SUITE_P(
 
 class SampledFastPath : public ::testing::TestWithParam<IntegratorMethod> {};
 
-// The whole 10 s paper run, sampled at 1 kHz: every metric within 1 % of BDF's, and the same
-// number of controller samples (restarts).
-TEST_P(SampledFastPath, MetricsWithinOnePercentOfBdf) {
-  const Scenario fast = paper(ControllerKind::robust, SwitchRealisation::sampled, GetParam());
-  Scenario bdf = fast;
-  bdf.solver.method = IntegratorMethod::bdf;
-  const RunResult a = simulate(bdf, {"bdf", false});
-  const RunResult b = simulate(fast, {"fast", false});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+// A sampled run's fast path `b` against BDF's `a` (both ok): every metric within 1 % and the
+// same number of controller samples (restarts).
+void expect_sampled_metrics_within_one_percent(const RunResult& a, const RunResult& b) {
   const TrackingMetrics& ma = a.summary.metrics;
   const TrackingMetrics& mb = b.summary.metrics;
-  auto within = [](double fast, double ref, const char* what) {
-    EXPECT_NEAR(fast, ref, 0.01 * std::abs(ref)) << what;
+  auto within = [](double value, double ref, const char* what) {
+    EXPECT_NEAR(value, ref, 0.01 * std::abs(ref)) << what;
   };
   within(mb.rms_position, ma.rms_position, "rms_position");
   within(mb.max_position, ma.max_position, "max_position");
@@ -111,6 +110,17 @@ TEST_P(SampledFastPath, MetricsWithinOnePercentOfBdf) {
   within(mb.final_position, ma.final_position, "final_position");
   within(b.summary.assumptions.min_tension, a.summary.assumptions.min_tension, "min_tension");
   EXPECT_EQ(b.summary.stats.restarts, a.summary.stats.restarts);
+}
+
+// The whole 10 s paper run, sampled at 1 kHz: every metric within 1 % of BDF's, and the same
+// number of controller samples (restarts).
+TEST_P(SampledFastPath, MetricsWithinOnePercentOfBdf) {
+  const Scenario fast = paper(ControllerKind::robust, SwitchRealisation::sampled, GetParam());
+  RunResult a, b;
+  ASSERT_NO_FATAL_FAILURE(run_fast_and_bdf(fast, false, a, b));
+  expect_sampled_metrics_within_one_percent(a, b);
+  const TrackingMetrics& ma = a.summary.metrics;
+  const TrackingMetrics& mb = b.summary.metrics;
   std::printf("rms position bdf %.9g fast %.9g; steps bdf %ld fast %ld\n", ma.rms_position,
               mb.rms_position, a.summary.stats.steps, b.summary.stats.steps);
   EXPECT_LT(b.summary.stats.steps, a.summary.stats.steps / 5);  // what the fast path is for
@@ -129,25 +139,12 @@ INSTANTIATE_TEST_SUITE_P(Methods, SampledFastPath,
 TEST(SampledFastPathRig, WithTheBoundaryLayerInTheSamplesWithinOnePercentOfBdf) {
   Scenario fast = rig_scenario(ControllerKind::robust, SwitchRealisation::sampled);
   fast.controller.sample_switching = SampleSwitching::boundary_layer;
-  Scenario bdf = fast;
-  bdf.solver.method = IntegratorMethod::bdf;
-  const RunResult a = simulate(bdf, {"bdf", false});
-  const RunResult b = simulate(fast, {"fast", false});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  RunResult a, b;
+  ASSERT_NO_FATAL_FAILURE(run_fast_and_bdf(fast, false, a, b));
   EXPECT_EQ(effective_method(fast), IntegratorMethod::erk);
+  expect_sampled_metrics_within_one_percent(a, b);
   const TrackingMetrics& ma = a.summary.metrics;
   const TrackingMetrics& mb = b.summary.metrics;
-  auto within = [](double value, double ref, const char* what) {
-    EXPECT_NEAR(value, ref, 0.01 * std::abs(ref)) << what;
-  };
-  within(mb.rms_position, ma.rms_position, "rms_position");
-  within(mb.max_position, ma.max_position, "max_position");
-  within(mb.rms_attitude, ma.rms_attitude, "rms_attitude");
-  within(mb.max_attitude, ma.max_attitude, "max_attitude");
-  within(mb.final_position, ma.final_position, "final_position");
-  within(b.summary.assumptions.min_tension, a.summary.assumptions.min_tension, "min_tension");
-  EXPECT_EQ(b.summary.stats.restarts, a.summary.stats.restarts);
   std::printf("rig sampled (layer): rms position bdf %.9g erk %.9g; min tension bdf %.6g erk "
               "%.6g; steps bdf %ld erk %ld\n",
               ma.rms_position, mb.rms_position, a.summary.assumptions.min_tension,
