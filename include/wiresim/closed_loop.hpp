@@ -352,7 +352,7 @@ class ClosedLoop {
   void sensitivity_nominal(const Context& c, double t, const double* y, Evaluation& ev, Branch& b,
                            WireSolve& ws) const {
     assert(!sampled_);
-    ev = evaluate(c, t, y, false);
+    ev = evaluate(c, t, y, false, nullptr, false);
     b = plant_.sensitivity_branch(plant_args(c, ev, t, y, true));
     ws.lu.compute(ev.b);
     ws.u = ev.u;

@@ -653,7 +653,8 @@ class Simulator {
     if (k % grid_.out_every != 0) return;
     if (sens_) observe_sensitivities(t, y, dense);
     double cond = 0.0;
-    const Evaluation ev = sys_.evaluate(ctx_, t, y, true, &cond);
+    // nu_dot is read by the right-hand side only: not computed here (issue 11)
+    const Evaluation ev = sys_.evaluate(ctx_, t, y, true, &cond, false);
     const auto w = sys_.wires(ctx_, ev, t, y);
     check_finite(t, w, cond);
     wires_.on_sample(t, w, cond);
