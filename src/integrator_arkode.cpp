@@ -190,6 +190,7 @@ void ArkodeIntegrator::initialise(double t0) {
     if (!m.jac) throw std::runtime_error("dense matrix allocation failed");
     if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);
     m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+    if (m.ls && m.opt.fast_kernels) sundials_fast::use_fast_dense_solver(m.ls);
     if (!m.ls) throw std::runtime_error("dense linear solver allocation failed");
     check(ARKStepSetLinearSolver(m.mem, m.ls, m.jac), "ARKStepSetLinearSolver");
     if (m.opt.jacobian == JacobianKind::exact)

@@ -295,10 +295,13 @@ void CvodeIntegrator::initialise(double t0) {
   m.jac = SUNDenseMatrix(m.sys.size, m.sys.size, m.ctx);
   if (!m.jac) throw std::runtime_error("dense matrix allocation failed");
   if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);  // and CVODE's clone of it
-  if (m.opt.linear_solver == LinearSolverKind::eigen)
+  if (m.opt.linear_solver == LinearSolverKind::eigen) {
     m.ls = eigen_linear_solver(m.sys.size, m.ctx);
-  else
+  } else {
     m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
+    // SUNDIALS' own factorisation, compiled with optimisation when the build has its source
+    if (m.ls && m.opt.fast_kernels) sundials_fast::use_fast_dense_solver(m.ls);
+  }
   if (!m.ls) throw std::runtime_error("dense linear solver allocation failed");
   check(CVodeSetLinearSolver(m.mem, m.ls, m.jac), "CVodeSetLinearSolver");
   if (m.opt.jacobian == JacobianKind::exact)

@@ -4,6 +4,7 @@
 #include "sundials_fast.hpp"
 
 #include <sundials/sundials_matrix.h>
+#include <sunlinsol/sunlinsol_dense.h>
 #include <sundials/sundials_nvector.h>
 
 #include <cmath>
@@ -386,5 +387,58 @@ void use_fast_matrix_ops(SUNMatrix a) {
   a->ops->scaleaddi = mat_scale_add_identity;
   a->ops->clone = mat_clone;
 }
+
+#ifdef WIRESIM_SUNDIALS_DENSE_O2
+namespace {
+// sunlinsol_dense.c's SUNLinSolSetup_Dense and SUNLinSolSolve_Dense (their checks, flags and
+// steps), calling SUNDIALS' own GETRF / GETRS compiled with optimisation
+// (src/sundials_dense_o2.c).
+sunindextype& last_flag(SUNLinearSolver s) {
+  return static_cast<SUNLinearSolverContent_Dense>(s->content)->last_flag;
+}
+sunindextype* pivots(SUNLinearSolver s) {
+  return static_cast<SUNLinearSolverContent_Dense>(s->content)->pivots;
+}
+
+int dense_setup(SUNLinearSolver s, SUNMatrix a) {
+  if (a == nullptr || s == nullptr) return SUNLS_MEM_NULL;
+  if (SUNMatGetID(a) != SUNMATRIX_DENSE) {
+    last_flag(s) = SUNLS_ILL_INPUT;
+    return SUNLS_ILL_INPUT;
+  }
+  realtype** cols = SUNDenseMatrix_Cols(a);
+  if (cols == nullptr || pivots(s) == nullptr) {
+    last_flag(s) = SUNLS_MEM_FAIL;
+    return SUNLS_MEM_FAIL;
+  }
+  last_flag(s) = wiresim_sundials_denseGETRF(cols, SUNDenseMatrix_Rows(a),
+                                             SUNDenseMatrix_Columns(a), pivots(s));
+  return last_flag(s) > 0 ? SUNLS_LUFACT_FAIL : SUNLS_SUCCESS;
+}
+
+int dense_solve(SUNLinearSolver s, SUNMatrix a, N_Vector x, N_Vector b, realtype) {
+  if (a == nullptr || s == nullptr || x == nullptr || b == nullptr) return SUNLS_MEM_NULL;
+  N_VScale(1.0, b, x);
+  realtype** cols = SUNDenseMatrix_Cols(a);
+  realtype* xdata = N_VGetArrayPointer(x);
+  if (cols == nullptr || xdata == nullptr || pivots(s) == nullptr) {
+    last_flag(s) = SUNLS_MEM_FAIL;
+    return SUNLS_MEM_FAIL;
+  }
+  wiresim_sundials_denseGETRS(cols, SUNDenseMatrix_Rows(a), pivots(s), xdata);
+  last_flag(s) = SUNLS_SUCCESS;
+  return SUNLS_SUCCESS;
+}
+}  // namespace
+
+bool use_fast_dense_solver(SUNLinearSolver ls) {
+  if (SUNLinSolGetID(ls) != SUNLINEARSOLVER_DENSE) return false;
+  ls->ops->setup = dense_setup;
+  ls->ops->solve = dense_solve;
+  return true;
+}
+#else
+bool use_fast_dense_solver(SUNLinearSolver) { return false; }
+#endif
 
 }  // namespace wiresim::sundials_fast

@@ -13,13 +13,24 @@
 // arithmetic the serial N_Vector's and the dense SUNMatrix's documentation define, in the
 // library's operation order (sequential sums), compiled with -O3 and -ffp-contract=off: the
 // same bits (FastKernels.*). No factorisation is written here: the Newton systems are factored
-// by SUNDIALS' SUNLinSol_Dense or by Eigen's PartialPivLU (solver.linear_solver).
+// by SUNDIALS' SUNLinSol_Dense (its own GETRF / GETRS, compiled from SUNDIALS' source with
+// optimisation when the build has it: use_fast_dense_solver) or by Eigen's PartialPivLU
+// (solver.linear_solver).
 #pragma once
 
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
 #include <sundials/sundials_linearsolver.h>
 #include <sunmatrix/sunmatrix_dense.h>
+
+#ifdef WIRESIM_SUNDIALS_DENSE_O2
+extern "C" {
+// SUNDIALS' SUNDlsMat_denseGETRF / SUNDlsMat_denseGETRS, compiled by src/sundials_dense_o2.c.
+sunindextype wiresim_sundials_denseGETRF(realtype** a, sunindextype m, sunindextype n,
+                                         sunindextype* p);
+void wiresim_sundials_denseGETRS(realtype** a, sunindextype n, sunindextype* p, realtype* b);
+}
+#endif
 
 namespace wiresim::sundials_fast {
 
@@ -32,5 +43,10 @@ void use_fast_vector_ops(N_Vector v);
 /// Replaces the dense matrix's copy, zero and scale-add-identity (and its clone, so that the
 /// clones CVODE makes carry the same table).
 void use_fast_matrix_ops(SUNMatrix a);
+
+/// Makes a SUNLinSol_Dense factor and solve with SUNDIALS' own GETRF / GETRS compiled with
+/// optimisation (src/sundials_dense_o2.c, from Debian's source package: the same bits), when
+/// the build has that source (WIRESIM_SUNDIALS_DENSE_O2); returns whether it did.
+bool use_fast_dense_solver(SUNLinearSolver ls);
 
 }  // namespace wiresim::sundials_fast

@@ -277,6 +277,61 @@ TEST(FastKernels, MatrixCopyAndScaleAddIdentityHaveTheLibrarysBits) {
   SUNMatDestroy(fast);
 }
 
+// SUNDIALS' own dense LU compiled with optimisation (src/sundials_dense_o2.c, when the build
+// has Debian's source of it) against the library's: the factors, the pivots, the solution and
+// the flags the same bits, on a random well-scaled matrix and on a singular one.
+TEST(FastKernels, DenseLuHasTheLibrarysBits) {
+  Ctx c;
+  std::mt19937 rng(17);
+  N_Vector y = N_VNew_Serial(kN, c.ctx);
+  SUNMatrix a_lib = SUNDenseMatrix(kN, kN, c.ctx), a_fast = SUNDenseMatrix(kN, kN, c.ctx);
+  SUNLinearSolver lib = SUNLinSol_Dense(y, a_lib, c.ctx), fast = SUNLinSol_Dense(y, a_fast, c.ctx);
+  const bool optimised = sundials_fast::use_fast_dense_solver(fast);
+#ifdef WIRESIM_SUNDIALS_DENSE_O2
+  EXPECT_TRUE(optimised);
+#else
+  EXPECT_FALSE(optimised);
+  GTEST_SKIP() << "built without SUNDIALS' dense LU source (scripts/fetch-sundials-source.sh): "
+                  "the library's routines serve";
+#endif
+  ASSERT_NE(lib->ops->setup, fast->ops->setup);
+  for (int trial = 0; trial < 2; ++trial) {
+    random_matrix(a_lib, rng);
+    if (trial == 1)  // singular: column 5 zero (an exact zero pivot, whatever the rounding)
+      for (sunindextype i = 0; i < kN; ++i) SM_ELEMENT_D(a_lib, i, 5) = 0.0;
+    SUNMatCopy(a_lib, a_fast);
+    const int flag_lib = SUNLinSolSetup(lib, a_lib), flag_fast = SUNLinSolSetup(fast, a_fast);
+    EXPECT_EQ(flag_lib, flag_fast) << "trial " << trial;
+    EXPECT_EQ(SUNLinSolLastFlag(lib), SUNLinSolLastFlag(fast)) << "trial " << trial;
+    EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(a_lib), SUNDenseMatrix_Data(a_fast), kN * kN))
+        << "trial " << trial << ": the factors";
+    const auto* pl = static_cast<SUNLinearSolverContent_Dense>(lib->content)->pivots;
+    const auto* pf = static_cast<SUNLinearSolverContent_Dense>(fast->content)->pivots;
+    EXPECT_TRUE(std::equal(pl, pl + kN, pf)) << "trial " << trial << ": the pivots";
+    if (trial == 1) {
+      EXPECT_EQ(flag_fast, SUNLS_LUFACT_FAIL);
+      continue;
+    }
+    ASSERT_EQ(flag_fast, SUNLS_SUCCESS);
+    N_Vector b = N_VNew_Serial(kN, c.ctx), x_lib = N_VClone(b), x_fast = N_VClone(b);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    for (sunindextype i = 0; i < kN; ++i) NV_Ith_S(b, i) = u(rng);
+    EXPECT_EQ(SUNLinSolSolve(lib, a_lib, x_lib, b, 0.0), SUNLinSolSolve(fast, a_fast, x_fast, b, 0.0));
+    EXPECT_TRUE(same_bits(NV_DATA_S(x_lib), NV_DATA_S(x_fast), kN)) << "the solution";
+    double largest = 0.0;
+    for (sunindextype i = 0; i < kN; ++i) largest = std::max(largest, std::abs(NV_Ith_S(x_fast, i)));
+    EXPECT_GT(largest, 0.0);
+    N_VDestroy(b);
+    N_VDestroy(x_lib);
+    N_VDestroy(x_fast);
+  }
+  SUNLinSolFree(lib);
+  SUNLinSolFree(fast);
+  SUNMatDestroy(a_lib);
+  SUNMatDestroy(a_fast);
+  N_VDestroy(y);
+}
+
 struct RunCase {
   const char* name;
   bool rig;

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# SUNDIALS' own dense LU (src/sundials/sundials_dense.c) from Debian's source package of the
+# installed libsundials-dev, into third_party/sundials/<version>/, where CMake finds it
+# (src/sundials_dense_o2.c; docs/performance.md, "Sixth session"). Debian builds the library
+# without optimisation (its rules pass -DCMAKE_C_FLAGS=-fcommon and no build type, so dpkg's
+# -O2 never reaches the compiler), and CVODE's dense factorisation and solve are then the
+# largest part of an ideal-plant run. Compiled with -O2 and without contraction, the same source
+# gives the same bits.
+#
+# Best effort: without the source (no network, another version) the build uses the library's
+# own routines, the same bits, slower. Downloads through apt with a private source list and
+# state directory (the system's apt configuration is not touched), so apt checks the files
+# against Debian's signed Sources index.
+set -uo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+version="$(dpkg-query -W -f='${Version}' libsundials-dev 2>/dev/null)" || exit 0
+dest="$root/third_party/sundials/$version"
+[[ -f "$dest/sundials_dense.c" ]] && exit 0
+
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+codename="$(. /etc/os-release && echo "${VERSION_CODENAME:-}")"
+[[ -n $codename ]] || exit 0
+mkdir -p "$work/lists/partial" "$work/get"
+printf 'deb-src [signed-by=/usr/share/keyrings/debian-archive-keyring.gpg] http://deb.debian.org/debian %s main\n' \
+  "$codename" > "$work/sources.list"
+apt_opts=(-q -o "Dir::Etc::SourceList=$work/sources.list" -o Dir::Etc::SourceParts=/dev/null
+          -o "Dir::State::Lists=$work/lists" -o Debug::NoLocking=1 -o APT::Sandbox::User=root)
+if ! (apt-get "${apt_opts[@]}" update > "$work/log" 2>&1 &&
+      cd "$work/get" && apt-get "${apt_opts[@]}" source --download-only "sundials=$version" \
+        >> "$work/log" 2>&1); then
+  echo "fetch-sundials-source: could not fetch Debian's sundials $version source; the build" \
+       "uses the library's unoptimised dense LU (the same results, slower)" >&2
+  exit 0
+fi
+orig=("$work"/get/sundials_*.orig.tar.*)
+if ! tar -xf "${orig[0]}" -C "$work" --wildcards '*/src/sundials/sundials_dense.c' 2>> "$work/log"; then
+  echo "fetch-sundials-source: sundials_dense.c not found in ${orig[0]##*/}" >&2
+  exit 0
+fi
+mkdir -p "$dest"
+cp "$work"/sundials-*/src/sundials/sundials_dense.c "$dest/"
+echo "fetch-sundials-source: SUNDIALS' dense LU source ($version) in ${dest#"$root"/}" >&2
