@@ -71,7 +71,8 @@ struct IntegratorOptions {
   /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
   /// here: the scenario resolves it, effective_linear_solver).
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
-  /// CVODE and ARKODE: the engine's optimised serial-vector and dense-matrix operations
+  /// CVODE and ARKODE: the engine's optimised serial-vector and dense-matrix operations and
+  /// SUNDIALS' dense LU compiled with optimisation when the build has its source
   /// (sundials_fast.hpp, the same bits as the library's); false: SUNDIALS' own (-O0) ones.
   bool fast_kernels = true;
   /// ARKODE's Hermite dense output (erk, dirk): its polynomial degree, 0 .. 5; -1: ARKODE's
