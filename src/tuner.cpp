@@ -61,6 +61,19 @@ double cpu_seconds() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+/// Runs f(k) for k = 0 .. repeats - 1 and keeps its least wall and CPU time (s).
+template <class F>
+void least_times(int repeats, F&& f, double& wall, double& cpu) {
+  wall = cpu = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < repeats; ++k) {
+    const auto t0 = Clock::now();
+    const double c0 = cpu_seconds();
+    f(k);
+    wall = std::min(wall, seconds_since(t0));
+    cpu = std::min(cpu, cpu_seconds() - c0);
+  }
+}
+
 std::string float_text(double v) { return toml_float_text(v); }
 
 std::string fmt(const char* format, double v) {
@@ -647,9 +660,7 @@ ScenarioScore score_run(const Scenario& scenario, const RunResult& result, const
   }
   if (ob.stability_weight > 0) {
     // The last residual: the closed loop at t = 0 (elastic plant; 0 on the ideal one).
-    double r = 0.0;
-    if (scenario.plant.kind == PlantKind::elastic)
-      r = stability_hinge(ob, scenario, &sc.max_real_at_start);
+    const double r = stability_hinge(ob, scenario, &sc.max_real_at_start);
     if (residuals) residuals[m - 1] = r;
     cost += 0.5 * r * r;
     pen += 0.5 * r * r;
@@ -691,7 +702,6 @@ std::string sensitivity_refusal(const Scenario& s) {
 
 namespace {
 
-/// Counts of named reasons, in the order first seen ("a, b x2, c").
 // Counts `n` more of `what` in a list of (reason, count), first seen first.
 template <class Count>
 void count_reason(std::vector<std::pair<std::string, Count>>& seen, const std::string& what,
@@ -701,6 +711,7 @@ void count_reason(std::vector<std::pair<std::string, Count>>& seen, const std::s
   seen.emplace_back(what, n);
 }
 
+// Counts of named reasons, in the order first seen ("a, b x2, c").
 struct Reasons {
   std::vector<std::pair<std::string, int>> seen;
   void add(const std::string& what) { count_reason(seen, what, 1); }
@@ -882,14 +893,6 @@ std::vector<double> central_difference_gradient(const TuneSpec& spec,
       out[static_cast<std::size_t>(j)] +=
           g[static_cast<std::size_t>(r)][static_cast<std::size_t>(j)];
   return out;
-}
-
-double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains) {
-  if (!(spec.objective.stability_weight > 0)) return 0.0;
-  return stability_hinge(spec.objective,
-                         resolve_runs(spec.training, spec.variables, gains, spec.rtol)
-                             .at(static_cast<std::size_t>(run))
-                             .scenario);
 }
 
 std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
@@ -1206,25 +1209,22 @@ GradientComparison compare_gradients(const TuneSpec& spec, const std::vector<dou
   g.step_b = step_b;
   // Each gradient kTimingRepeats times, its least CPU and wall time kept (the same numbers
   // each time; the fallbacks counted once).
-  g.time_a = g.time_b = g.cpu_a = g.cpu_b = std::numeric_limits<double>::infinity();
-  for (int k = 0; k < kTimingRepeats; ++k) {
-    const auto t1 = Clock::now();
-    const double c1 = cpu_seconds();
-    g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a,
-                                  k == 0 ? &g.fallbacks_a : nullptr);
-    g.time_a = std::min(g.time_a, seconds_since(t1));
-    g.cpu_a = std::min(g.cpu_a, cpu_seconds() - c1);
-  }
-  for (int k = 0; k < kTimingRepeats; ++k) {
-    const auto t1 = Clock::now();
-    const double c1 = cpu_seconds();
-    // against the exact gradient: the tuner's own central differences (difference_step: a log
-    // variable's step is relative_step in x, which Ceres' h |x| is not at a gain of 1, x = 0)
-    g.gradient_b = g.exact_a ? central_difference_gradient(spec, values, step_b, threads)
-                             : ceres_gradient(spec, values, step_b, threads);
-    g.time_b = std::min(g.time_b, seconds_since(t1));
-    g.cpu_b = std::min(g.cpu_b, cpu_seconds() - c1);
-  }
+  least_times(
+      kTimingRepeats,
+      [&](int k) {
+        g.gradient_a = ceres_gradient(spec, values, step_a, threads, nullptr, gradient_a,
+                                      k == 0 ? &g.fallbacks_a : nullptr);
+      },
+      g.time_a, g.cpu_a);
+  // against the exact gradient: the tuner's own central differences (difference_step: a log
+  // variable's step is relative_step in x, which Ceres' h |x| is not at a gain of 1, x = 0)
+  least_times(
+      kTimingRepeats,
+      [&](int) {
+        g.gradient_b = g.exact_a ? central_difference_gradient(spec, values, step_b, threads)
+                                 : ceres_gradient(spec, values, step_b, threads);
+      },
+      g.time_b, g.cpu_b);
   double diff = 0.0, na = 0.0, nb = 0.0;
   for (std::size_t i = 0; i < g.gradient_a.size(); ++i) {
     diff += std::pow(g.gradient_a[i] - g.gradient_b[i], 2);
@@ -1305,15 +1305,11 @@ TuneReport tune(const TuneSpec& spec, const TuneOptions& options) {
   const int threads = std::max(1, options.threads);
 
   // One objective evaluation (the unit of the gradient's cost), timed kTimingRepeats times.
-  double objective_time = std::numeric_limits<double>::infinity();
-  rep.objective_cpu = std::numeric_limits<double>::infinity();
-  for (int k = 0; k < (options.compare_gradients ? kTimingRepeats : 1); ++k) {
-    const auto t_eval = Clock::now();
-    const double c_eval = cpu_seconds();
-    rep.training_before = evaluate(spec, spec.training, rep.start, threads);
-    objective_time = std::min(objective_time, seconds_since(t_eval));
-    rep.objective_cpu = std::min(rep.objective_cpu, cpu_seconds() - c_eval);
-  }
+  double objective_time = 0.0;
+  least_times(
+      options.compare_gradients ? kTimingRepeats : 1,
+      [&](int) { rep.training_before = evaluate(spec, spec.training, rep.start, threads); },
+      objective_time, rep.objective_cpu);
   rep.validation_before = evaluate(spec, spec.validation, rep.start, threads);
   for (const auto* set : {&rep.training_before, &rep.validation_before})
     for (const ScenarioScore& s : *set)

@@ -54,6 +54,11 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // 12's new key, "sgn" everywhere) was added and /summary@columns_doc changed (a figure never
 // measured is NaN); perf-ideal's earlier regeneration (ERK dense output of degree 3) changed the
 // sampled runs' RHS counts and some event times by at most 1.6e-8 s, no trajectory.
+// Fifth session (commit 60305ee): rig.h5 and paper_elastic.h5 regenerated for the elastic
+// plant's band edge computed without cancellation (actuator_commands' det = |T x s|^2 instead
+// of tt ss - ts^2), compared object by object: the rig results moved by <= 7e-6 of a series'
+// largest value (2e-6 on metrics), the diverging paper_elastic run by <= 5e-4 in its last
+// milliseconds; the ideal-plant files unchanged.
 const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {

@@ -639,6 +639,17 @@ support_amplitude = 0.15
 foot_lever = [0.0, 0.02, 0.05]
 )";
 
+// The rig studies' end: the horizon, a 20 ms output grid and the sweep over (W, level, the
+// initial force estimate).
+std::string rig_study_tail(const std::string& horizon, const std::string& sweep_values) {
+  return "[solver]\nhorizon = " + horizon + R"(
+[output]
+interval = 0.02
+[[sweep]]
+keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
+values = )" + sweep_values + "\n";
+}
+
 // The rig of MODEL.md §11 on the elastic plant, robust law with the boundary layer, gait loads
 // of a body-weight-support rig, a short manoeuvre (1 s, 1.5 s horizon) so that the test takes
 // seconds: the shape of studies/tune_rig.toml, not its numbers.
@@ -664,14 +675,7 @@ inertia = 0.1
 )" + kRigInitialEstimate +
          R"([controller.robust_bounds]
 source = "envelope"
-[solver]
-horizon = 1.5
-[output]
-interval = 0.02
-[[sweep]]
-keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
-values = )" +
-         sweep_values + "\n";
+)" + rig_study_tail("1.5", sweep_values);
 }
 
 // The rig tuning problems' shared parts: Lambda and K_D position, and the objective's weights.
@@ -888,16 +892,7 @@ mass = 10.0
 torque = 20.0
 inertia = 0.1
 )" + kRigInitialEstimate +
-         R"([solver]
-horizon = )" +
-         horizon +
-         R"(
-[output]
-interval = 0.02
-[[sweep]]
-keys = ["loads.body_weight", "loads.level", "controller.initial_estimate.force_z"]
-values = )" +
-         sweep + "\n";
+         rig_study_tail(horizon, sweep);
 }
 
 const std::string kRigSensTune = R"([tune]

@@ -243,14 +243,11 @@ std::vector<double> central_difference_gradient(const TuneSpec& spec,
                                                 const std::vector<double>& values, double step,
                                                 int threads);
 
-/// The stability residual of training run `run` at `gains` (w_s max(0, max Re(eig) + margin);
-/// 0 when the penalty is off or the run is not on the elastic plant): an algebraic function
-/// of the gains, no simulation.
-double stability_residual(const TuneSpec& spec, int run, const std::vector<double>& gains);
-
-/// Its derivatives d/dx_j (x = log gain where `log`), by central differences of
-/// stability_residual at difference_step: the row the analytic cost function gives Ceres for
-/// that residual (2N eigenvalue computations).
+/// The derivatives d/dx_j (x = log gain where `log`) of training run `run`'s stability residual
+/// (w_s max(0, max Re(eig) + margin) at t = 0; an algebraic function of the gains, no
+/// simulation), by central differences at difference_step: the row the analytic cost function
+/// gives Ceres for that residual (2N eigenvalue computations; zeros when the penalty is off or
+/// the run is not on the elastic plant).
 std::vector<double> stability_jacobian_row(const TuneSpec& spec, int run,
                                            const std::vector<double>& gains, double step);
 
