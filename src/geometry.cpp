@@ -3,6 +3,7 @@
 #include <Eigen/LU>
 #include <Eigen/SVD>
 #include <cmath>
+#include <limits>
 
 #include "wiresim/rotation.hpp"
 
@@ -90,22 +91,30 @@ double condition_number(const Mat9& b) {
   return sv(0) / sv(8);
 }
 
-// GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's rcond estimator.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-double condition_estimate(const Mat9& b) {
-  const Eigen::PartialPivLU<Mat9> lu(b);
-  return 1.0 / lu.rcond();
+namespace {
+// kappa_1(B) = ||B||_1 ||B^-1||_1 from the LU of B, exactly: the inverse's columns are the LU's
+// solves of the unit vectors. Eigen's rcond() estimates ||B^-1||_1 from below by Hager's
+// iteration (LAPACK's xGECON) through its generic triangular solves and cost four times the LU
+// itself on a 9 x 9; the explicit inverse costs less than half of that (issue 11) and is the
+// number the estimate approximates. A zero pivot (B singular) gives inf.
+double condition_from(const Eigen::PartialPivLU<Mat9>& lu, const Mat9& b) {
+  if ((lu.matrixLU().diagonal().array() == 0.0).any())
+    return std::numeric_limits<double>::infinity();
+  const Mat9 inverse = lu.inverse();
+  return b.cwiseAbs().colwise().sum().maxCoeff() *
+         inverse.cwiseAbs().colwise().sum().maxCoeff();
 }
+}  // namespace
+
+double condition_one_norm(const Mat9& b) { return condition_from(Eigen::PartialPivLU<Mat9>(b), b); }
 
 // The same factorisation serves both (issue 11: one 9 x 9 LU per output point instead of two).
 Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition) {
   const Eigen::PartialPivLU<Mat9> lu(b);
   Vec9 rhs;
   rhs << wrench, Vec3::Zero();
-  condition = 1.0 / lu.rcond();
+  condition = condition_from(lu, b);
   return lu.solve(rhs);
 }
-#pragma GCC diagnostic pop
 
 }  // namespace wiresim

@@ -180,6 +180,27 @@ Wrench Load::at(double t) const {
   return w;
 }
 
+std::array<bool, 6> Load::constant_components() const {
+  std::array<bool, 6> c{};
+  switch (spec_.model) {
+    case LoadModel::paper:  // only f_dz = 1050 + 350 sin(pi t) varies
+      c = {true, true, false, true, true, true};
+      break;
+    case LoadModel::material:
+      c.fill(true);
+      break;
+    case LoadModel::harmonic:  // f0 + 0 sin(omega t) == f0 (a -0 may come back +0)
+      for (int k = 0; k < 3; ++k) {
+        c[k] = spec_.force_amplitude(k) == 0.0;
+        c[3 + k] = spec_.torque_amplitude(k) == 0.0;
+      }
+      break;
+    default:  // gait, passive, table: every component may vary
+      break;
+  }
+  return c;
+}
+
 Load::Envelope Load::envelope() const {
   Envelope e;
   switch (spec_.model) {

@@ -136,17 +136,24 @@ BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Loa
     (k < 3 ? w.force : w.torque)(k % 3) = 1.0;
     pk[k] = parameter_vector(law.layout, s.body, w);
   }
+  const std::array<bool, 6> constant = load.constant_components();
+  const Wrench w0 = load.at(0.0);
   for (int r = 0; r < law.n_robust; ++r) {
     const int j = law.robust[r];
     int component = -1;
     for (int k = 0; k < 6; ++k)  // bits, not values: a NaN body entry is not a load entry
       if (std::memcmp(&pk[k](j), &p0(j), sizeof(double)) != 0) component = k;
     const double limit = law.bound(j) * (1.0 + 1e-9) + 1e-9;
-    if (component < 0) {
-      const double dev = std::abs(p0(j) - law.nominal(j));
-      body_ratio_ = std::max(body_ratio_, bound_ratio(dev, law.bound(j)));
-      body_breaks_ = body_breaks_ || dev > limit;
-      body_entries_ = true;
+    if (component < 0 || constant[component]) {
+      // The body's entries, and load components that never change: the same deviation on
+      // every grid point, taken once.
+      const double value = component < 0   ? p0(j)
+                           : component < 3 ? w0.force(component)
+                                           : w0.torque(component - 3);
+      const double dev = std::abs(value - law.nominal(j));
+      fixed_ratio_ = std::max(fixed_ratio_, bound_ratio(dev, law.bound(j)));
+      fixed_breaks_ = fixed_breaks_ || dev > limit;
+      fixed_entries_ = true;
     } else {
       if (n_load_ == 6)  // parameter_vector has one entry per load component
         throw std::logic_error("BoundsMonitor: more than six load entries");
@@ -162,9 +169,9 @@ void BoundsMonitor::on_grid(double t) {
   if (!robust_) return;
   double worst = as_.worst_bound_ratio;
   bool within = as_.loads_within_bounds;
-  if (body_entries_) {
-    worst = std::max(worst, body_ratio_);
-    within = within && !body_breaks_;
+  if (fixed_entries_) {
+    worst = std::max(worst, fixed_ratio_);
+    within = within && !fixed_breaks_;
   }
   if (n_load_ > 0) {
     const Wrench w = load_.at(t);
@@ -256,7 +263,7 @@ Recorder::Recorder(const Scenario& s, const ControlLaw& law, std::size_t n, bool
   if (want("sigma"))
     c_sig_ = add("sigma", repeated_unit("1", 6), "switching values (sgn, sigma_eq, sat)", 6, n);
   if (want("k")) c_k_ = add("k", "N, N, N, N m, N m, N m", "switching gains k_i", 6, n);
-  if (want("cond_B")) c_cond_ = add("cond_B", "1", "1-norm condition estimate of B", 1, n);
+  if (want("cond_B")) c_cond_ = add("cond_B", "1", "1-norm condition number of B", 1, n);
   int width = 0;
   first_plant_ = static_cast<int>(channels_.size());
   for (int p = 0; p < n_plant; ++p) {

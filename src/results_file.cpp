@@ -1023,7 +1023,7 @@ constexpr const char* kColumnsDoc =
     "wires_pulling, trolleys_on_rails, loads_within_bounds, pitch_ok, projection_active: "
     "uint8 0/1.\n"
     "worst_bound_ratio: max_j |p_j - p_bar_j| / P_j (robust bounds held if <= 1).\n"
-    "worst_condition: max condition estimate of the distribution matrix B.\n"
+    "worst_condition: max 1-norm condition number of the distribution matrix B.\n"
     "projection_clips: how often the p_hat projection clipped an entry.\n"
     "events: the solver's mode changes (switching, sliding entry/exit, boundary layer).\n"
     "sliding_time_total: s, sliding time summed over the six components.\n"

@@ -59,6 +59,11 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // of tt ss - ts^2), compared object by object: the rig results moved by <= 7e-6 of a series'
 // largest value (2e-6 on metrics), the diverging paper_elastic run by <= 5e-4 in its last
 // milliseconds; the ideal-plant files unchanged.
+// Seventh session: every file regenerated for cond(B) computed exactly, ||B||_1 ||B^-1||_1 from
+// the LU's inverse, instead of Hager's estimate (issue 11; docs/model.md, "Metrics"), compared
+// object by object: only worst_condition (up by at most 1.2e-3 relative, never down), the
+// cond_B series (up by at most a factor 3.3 at single samples), the two texts that name it
+// (/summary@columns_doc, cond_B's description) and the provenance attributes changed.
 const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {

@@ -444,7 +444,8 @@ TEST(NumbersThatLie, TheCliExitsThreeAndTheFileRecordsNonFiniteWithoutAZeroTensi
   const CliResult r = run_cli({"run", study.string(), "-o", out.string()});
   EXPECT_EQ(r.code, 3) << r.out << r.err;
   EXPECT_TRUE(contains(r.out, "non_finite")) << r.out;
-  EXPECT_TRUE(contains(r.out, "cond(B) = nan at t = 0 s")) << r.out;
+  // Coincident rails and attachments: B has a zero pivot, and its condition number is inf.
+  EXPECT_TRUE(contains(r.out, "cond(B) = inf at t = 0 s")) << r.out;
   const StudyFileContents f = read_study_file(out.string());
   ASSERT_EQ(f.runs.size(), 1u);
   EXPECT_EQ(f.runs[0].status, RunStatus::non_finite);

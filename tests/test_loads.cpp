@@ -1,6 +1,7 @@
 // Load models of MODEL.md §8: bounds, period, torques.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <fstream>
 
@@ -90,6 +91,46 @@ TEST(PaperLoads, AreTheLiteralNumbersAndSitOnTheEnvelope) {
   const auto env = load.envelope();
   EXPECT_NEAR(env.centre.force.x() + env.half_width.force.x(), 250.0, 1e-12);
   EXPECT_NEAR(env.centre.force.z() + env.half_width.force.z(), 1400.0, 1e-12);
+}
+
+TEST(Loads, ComponentsDeclaredConstantHaveOneValueAndTheOthersVary) {
+  // The bounds monitor takes the components constant_components() names once (issue 11);
+  // each must be the same value at every t (a -0 mean may come back +0, which leaves
+  // |value - nominal| as it was), and each component it leaves out must move.
+  LoadSpec paper;
+  LoadSpec harmonic;
+  harmonic.model = LoadModel::harmonic;
+  harmonic.force_amplitude = Vec3(0.0, -40.0, 0.0);
+  harmonic.torque_amplitude = Vec3(5.0, 0.0, 0.0);
+  harmonic.force_mean = Vec3(0.0, 10.0, -0.0);
+  LoadSpec material;
+  material.model = LoadModel::material;
+  LoadSpec gait;
+  gait.model = LoadModel::gait;
+  const std::array<bool, 6> expected[] = {{true, true, false, true, true, true},
+                                          {true, false, true, false, true, true},
+                                          {true, true, true, true, true, true},
+                                          {false, false, false, false, false, false}};
+  const LoadSpec* specs[] = {&paper, &harmonic, &material, &gait};
+  for (int m = 0; m < 4; ++m) {
+    const Load load(*specs[m], WalkingFrame{});
+    const std::array<bool, 6> c = load.constant_components();
+    EXPECT_EQ(c, expected[m]) << "model " << m;
+    const Wrench w0 = load.at(0.0);
+    std::array<bool, 6> moved{};
+    for (int k = 1; k <= 997; ++k) {
+      const double t = 0.01 * k + 1e-3 * std::sin(k);
+      const Wrench w = load.at(t);
+      for (int j = 0; j < 6; ++j) {
+        const double a = j < 3 ? w.force(j) : w.torque(j - 3);
+        const double b = j < 3 ? w0.force(j) : w0.torque(j - 3);
+        if (c[j]) EXPECT_EQ(a, b) << "model " << m << " component " << j << " t " << t;
+        moved[j] = moved[j] || a != b;
+      }
+    }
+    for (int j = 0; j < 6; ++j)
+      if (m != 3) EXPECT_NE(moved[j], c[j]) << "model " << m << " component " << j;
+  }
 }
 
 TEST(TableLoads, InterpolateLinearlyAndRejectMalformedRows) {

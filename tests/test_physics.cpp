@@ -190,6 +190,45 @@ TEST(Geometry, DegenerateWiresAreFlagged) {
   EXPECT_EQ(wires[1].degeneracy, WireDegeneracy::parallel_to_rail);
 }
 
+
+TEST(Geometry, ConditionNumberIsTheExactOneNormOneBoundedByTheEstimateAndTheTwoNorm) {
+  // kappa_1(B) = ||B||_1 ||B^-1||_1 (what the monitors record) against a dynamic-size inverse
+  // by full pivoting; Hager's estimate (Eigen's rcond) can only fall short of it, and norm
+  // equivalence in R^9 puts it within [kappa_2 / 9, 9 kappa_2].
+  Rng rng;
+  const Geometry g = paper_geometry();
+  int estimate_short = 0;
+  for (int k = 0; k < 200; ++k) {
+    const Vec3 x(rng.uniform(0, 5), rng.uniform(1, 6), rng.uniform(0.5, 1.5));
+    const WireFrame f = wire_frame(g, x, rotation_matrix(0.3 * rng.attitude()));
+    const Mat9 b = distribution_matrix(f);
+    const Eigen::MatrixXd inv = Eigen::MatrixXd(b).fullPivLu().inverse();
+    const double exact = b.cwiseAbs().colwise().sum().maxCoeff() *
+                         inv.cwiseAbs().colwise().sum().maxCoeff();
+    const double kappa = condition_one_norm(b);
+    EXPECT_NEAR(kappa, exact, 1e-12 * exact);
+    double from_solve = 0.0;
+    const Vec6 w = rng.vec6(800);
+    const Vec9 u = wire_tension_vectors(b, w, from_solve);
+    EXPECT_EQ(from_solve, kappa);  // the same LU, the same bits
+    EXPECT_EQ(u, wire_tension_vectors(b, w));
+    const double estimate = 1.0 / b.partialPivLu().rcond();
+    EXPECT_LE(estimate, kappa * (1.0 + 1e-12));
+    if (estimate < kappa * (1.0 - 1e-9)) ++estimate_short;
+    const double k2 = condition_number(b);
+    EXPECT_GE(kappa, k2 / 9.0);
+    EXPECT_LE(kappa, 9.0 * k2);
+  }
+  std::printf("Hager's estimate fell short of kappa_1 in %d of 200 poses\n", estimate_short);
+  // Coincident rails: a zero row block, B singular
+  Geometry same = g;
+  same.rails[1] = same.rails[0];
+  same.rails[2] = same.rails[0];
+  same.attachments[1] = same.attachments[0];
+  same.attachments[2] = same.attachments[0];
+  const Mat9 singular = distribution_matrix(wire_frame(same, Vec3(2, 3, 1), Mat3::Identity()));
+  EXPECT_TRUE(std::isinf(condition_one_norm(singular)));
+}
 TEST(Trajectory, QuinticIsRestToRestAndDerivativesAreConsistent) {
   const Scenario s = paper_scenario();
   const auto p0 = reference_at(s.reference, 0.0), p1 = reference_at(s.reference, 8.0);

@@ -160,7 +160,7 @@ class ClosedLoop {
   }
 
   /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots);
-  /// `condition` (with tensions): also cond(B) (condition_estimate), from the same LU of B.
+  /// `condition` (with tensions): also cond(B) (condition_one_norm), from the same LU of B.
   /// `with_acceleration` false: nu_dot is not computed (zero; the witnesses do not read it).
   Evaluation evaluate(const Context& c, double t, const double* y, bool with_tensions,
                       double* condition = nullptr, bool with_acceleration = true) const {
@@ -171,7 +171,7 @@ class ClosedLoop {
       // Zero-order hold of the tension vectors commanded at the last sample.
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
       if (with_tensions) ev.b = distribution_matrix(ev.frame);
-      if (with_tensions && condition) *condition = condition_estimate(ev.b);
+      if (with_tensions && condition) *condition = condition_one_norm(ev.b);
       ev.u = c.held_u;
       ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
       ev.command = ev.wrench;

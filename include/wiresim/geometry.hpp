@@ -66,11 +66,11 @@ std::array<WireState, 3> solve_wires(const Geometry& geometry, const WireFrame& 
 /// 2-norm condition number of B (singular values).
 double condition_number(const Mat9& b);
 
-/// 1-norm condition estimate of B from its LU factors (LAPACK-style rcond): cheap, for
-/// monitoring along a run.
-double condition_estimate(const Mat9& b);
+/// 1-norm condition number of B, ||B||_1 ||B^-1||_1, from its LU factors (exact, not an
+/// estimate; inf if B is singular): for monitoring along a run.
+double condition_one_norm(const Mat9& b);
 
-/// wire_tension_vectors and condition_estimate from one LU of B (the same bits as the two).
+/// wire_tension_vectors and condition_one_norm from one LU of B (the same bits as the two).
 Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition);
 
 /// Largest |lambda| a trolley may take before it is reported as "off any sensible rail".

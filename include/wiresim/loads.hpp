@@ -71,6 +71,11 @@ class Load {
   };
   Envelope envelope() const;
 
+  /// Which components of at(t) (0..2 force, 3..5 torque) take the same value at every t, as
+  /// the model is written (paper, material, harmonic without amplitude): the monitors that
+  /// read the load on every grid point evaluate those once.
+  std::array<bool, 6> constant_components() const;
+
   const LoadSpec& spec() const { return spec_; }
 
  private:

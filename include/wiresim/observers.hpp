@@ -79,10 +79,12 @@ class BoundsMonitor {
   const Load& load_;
   Assumptions& as_;
   bool robust_ = false;
-  bool body_entries_ = false;  ///< some robust entry is the body's
-  double body_ratio_ = 0.0;    ///< the largest ratio of the body's robust entries
-  bool body_breaks_ = false;   ///< one of them breaks its bound
-  int n_load_ = 0;             ///< robust entries that are load components
+  /// Robust entries with one value along the run: the body's, and load components that
+  /// Load::constant_components says never change (issue 11: not re-read on every grid point).
+  bool fixed_entries_ = false;
+  double fixed_ratio_ = 0.0;   ///< the largest ratio of those entries
+  bool fixed_breaks_ = false;  ///< one of them breaks its bound
+  int n_load_ = 0;             ///< robust entries that are varying load components
   /// Per load entry: the component (0..2 force, 3..5 torque), p_bar_j, P_j and the flag's
   /// limit P_j (1 + 1e-9) + 1e-9.
   std::array<int, 6> component_{};

@@ -94,7 +94,7 @@ struct Assumptions {
   /// finished summary).
   Vec3 max_tension = Vec3::Constant(-1e300);
   bool pitch_ok = true;            ///< |pitch| below the guard throughout
-  double worst_condition = 0.0;    ///< max 1-norm condition estimate of B (LU rcond)
+  double worst_condition = 0.0;    ///< max 1-norm condition number of B, ||B||_1 ||B^-1||_1
   bool projection_active = false;  ///< p_hat projection clipped some entry
   long projection_clips = 0;
 };
