@@ -96,7 +96,7 @@ if(WIRESIM_SUNDIALS_DEB_VERSION AND EXISTS "${WIRESIM_SUNDIALS_DENSE_SOURCE}")
   message(STATUS "wiresim: SUNDIALS' dense LU compiled from ${WIRESIM_SUNDIALS_DENSE_SOURCE}")
   target_sources(wiresim_sim PRIVATE src/sundials_dense_o2.c)
   set_source_files_properties(src/sundials_dense_o2.c PROPERTIES
-    COMPILE_OPTIONS "-O2;-ffp-contract=off;-fvisibility=hidden;-w"
+    COMPILE_OPTIONS "-O3;-ffp-contract=off;-fvisibility=hidden;-w"
     COMPILE_DEFINITIONS "WIRESIM_SUNDIALS_DENSE_C=\"${WIRESIM_SUNDIALS_DENSE_SOURCE}\"")
   target_compile_definitions(wiresim_sim PUBLIC WIRESIM_SUNDIALS_DENSE_O2=1)
 else()

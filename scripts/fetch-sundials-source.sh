@@ -4,7 +4,7 @@
 # (src/sundials_dense_o2.c; docs/performance.md, "Sixth session"). Debian builds the library
 # without optimisation (its rules pass -DCMAKE_C_FLAGS=-fcommon and no build type, so dpkg's
 # -O2 never reaches the compiler), and CVODE's dense factorisation and solve are then the
-# largest part of an ideal-plant run. Compiled with -O2 and without contraction, the same source
+# largest part of an ideal-plant run. Compiled with -O3 and without contraction, the same source
 # gives the same bits.
 #
 # Best effort: without the source (no network, another version) the build uses the library's

@@ -1,8 +1,9 @@
 /* SUNDIALS' own dense LU factorisation and solve, the routines SUNLinSol_Dense calls
  * (SUNDlsMat_denseGETRF, SUNDlsMat_denseGETRS), compiled from SUNDIALS' source
  * (src/sundials/sundials_dense.c of Debian's source package of the installed
- * libsundials-dev, fetched by scripts/fetch-sundials-source.sh) with -O2 and
- * -ffp-contract=off: Debian's build of the library has no optimisation (docs/performance.md,
+ * libsundials-dev, fetched by scripts/fetch-sundials-source.sh) with -O3 and
+ * -ffp-contract=off (-O3 vectorises the element-wise column updates with run-time alias checks;
+ * no loop there is a reduction, so no operation is reordered): Debian's build of the library has no optimisation (docs/performance.md,
  * "Sixth session"), and the same source compiled this way performs the same IEEE operations
  * in the same order, so the same bits (FastKernels.DenseLuHasTheLibrarysBits, the golden files).
  * Nothing here is written by wiresim but the renaming: the two entry points become
