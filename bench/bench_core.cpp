@@ -147,9 +147,11 @@ void BM_MethodRobustSampled1k(benchmark::State& st) {
 // sampled robust controller at 1 kHz <= 150 ms. Argument as above (1: series stored).
 void rig_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, bool series,
              IntegratorMethod method = IntegratorMethod::automatic,
-             SampleSwitching sampled_switching = SampleSwitching::sgn) {
+             SampleSwitching sampled_switching = SampleSwitching::sgn,
+             LinearSolverKind linear_solver = LinearSolverKind::automatic) {
   Scenario s = rig_scenario(kind, r);
   s.solver.method = method;
+  s.solver.linear_solver = linear_solver;
   s.controller.sample_switching = sampled_switching;
   RunOptions opt;
   opt.record_series = series;
@@ -171,6 +173,12 @@ void rig_run(benchmark::State& state, ControllerKind kind, SwitchRealisation r, 
 void BM_RigRunAdaptive(benchmark::State& st) {
   rig_run(st, ControllerKind::adaptive, SwitchRealisation::boundary_layer, st.range(0));
 }
+// The adaptive rig run with the Schur-complement Newton solver (solver.linear_solver = "schur",
+// an option: the estimates' 18 states eliminated first, 24 x 24 instead of 42 x 42).
+void BM_RigRunAdaptiveSchur(benchmark::State& st) {
+  rig_run(st, ControllerKind::adaptive, SwitchRealisation::boundary_layer, st.range(0),
+          IntegratorMethod::automatic, SampleSwitching::sgn, LinearSolverKind::schur);
+}
 void BM_RigRunRobustLayer(benchmark::State& st) {
   rig_run(st, ControllerKind::robust, SwitchRealisation::boundary_layer, st.range(0));
 }
@@ -185,6 +193,7 @@ void BM_RigRunRobustSampled1kLayer(benchmark::State& st) {
           IntegratorMethod::automatic, SampleSwitching::boundary_layer);
 }
 BENCHMARK(BM_RigRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigRunAdaptiveSchur)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustLayer)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustSampled1k)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustSampled1kLayer)->Arg(0)->Unit(benchmark::kMillisecond);

@@ -2,7 +2,7 @@
 // of a run is deterministic, unlike its time on a shared machine (docs/performance.md).
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
-//                       [--linear-solver auto|sundials|eigen] [--plain-kernels]
+//                       [--linear-solver auto|sundials|eigen|schur] [--plain-kernels]
 //                       [--rtol R] [--dump FILE]
 //                       [--hermite-degree D] [--max-order Q] [--lsetup-frequency N]
 //                       [--jac-frequency N] [--nonlin-coef C]
@@ -105,6 +105,7 @@ int main(int argc, char** argv) {
       using wiresim::LinearSolverKind;
       s.solver.linear_solver = l == "sundials" ? LinearSolverKind::sundials
                                : l == "eigen"  ? LinearSolverKind::eigen
+                               : l == "schur"  ? LinearSolverKind::schur
                                                : LinearSolverKind::automatic;
     } else if (a == "--method" && i + 1 < argc) {
       const std::string m = argv[++i];

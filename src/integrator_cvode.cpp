@@ -258,6 +258,8 @@ CvodeIntegrator::CvodeIntegrator(const OdeSystem& system, const IntegratorOption
     throw std::invalid_argument("linear solver 'auto' must be resolved by the scenario");
   if (options.jacobian == JacobianKind::exact && !system.jacobian)
     throw std::invalid_argument("an exact Jacobian was asked for but the system supplies none");
+  if (options.unit_block < 0 || options.unit_block >= system.size)
+    throw std::invalid_argument("unit_block must lie in [0, the state size)");
   if (!options.atol_vector.empty() && static_cast<int>(options.atol_vector.size()) != system.size)
     throw std::invalid_argument("atol_vector does not have one entry per state");
   if (system.roots > 64) throw std::invalid_argument("more than 64 root functions");
@@ -297,7 +299,10 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);  // and CVODE's clone of it
   if (m.opt.linear_solver == LinearSolverKind::eigen) {
     m.ls = eigen_linear_solver(m.sys.size, m.ctx);
-  } else {
+  } else if (m.opt.linear_solver == LinearSolverKind::schur && m.opt.unit_block > 0) {
+    m.ls = sundials_fast::schur_linear_solver(m.sys.size, m.opt.unit_block, m.opt.fast_kernels,
+                                              m.ctx);
+  } else {  // sundials, or schur without a block to eliminate (the same arithmetic)
     m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
     // SUNDIALS' own factorisation, compiled with optimisation when the build has its source
     if (m.ls && m.opt.fast_kernels) sundials_fast::use_fast_dense_solver(m.ls);

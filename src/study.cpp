@@ -1470,7 +1470,8 @@ const std::vector<Field>& schema() {
       choice("solver.linear_solver", WIRESIM_MEMBER(solver.linear_solver))
           .records("solver/linear_solver")
           .says("CVODE's Newton linear solver: auto (eigen on the elastic plant, else sundials), "
-                "sundials (SUNLinSol_Dense), eigen (Eigen's partial-pivoting LU)"),
+                "sundials (SUNLinSol_Dense), eigen (Eigen's partial-pivoting LU), schur (the "
+                "adapted estimates eliminated first, SUNDIALS' LU on the rest)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
       real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
       // At least one step of the 1 ms metric grid (issue 10: duration = horizon = 1e-6 ran "ok"

@@ -3,12 +3,16 @@
 // library's separate multiply and add.
 #include "sundials_fast.hpp"
 
+#include <sundials/sundials_dense.h>
+
 #include <sundials/sundials_matrix.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sundials/sundials_nvector.h>
 
+#include <Eigen/Dense>
 #include <cmath>
 #include <cstring>
+#include <vector>
 
 namespace wiresim::sundials_fast {
 
@@ -440,5 +444,118 @@ bool use_fast_dense_solver(SUNLinearSolver ls) {
 #else
 bool use_fast_dense_solver(SUNLinearSolver) { return false; }
 #endif
+
+sunindextype dense_getrf(realtype** a, sunindextype m, sunindextype n, sunindextype* p,
+                         bool fast) {
+#ifdef WIRESIM_SUNDIALS_DENSE_O2
+  if (fast) return wiresim_sundials_denseGETRF(a, m, n, p);
+#endif
+  (void)fast;
+  return SUNDlsMat_denseGETRF(a, m, n, p);
+}
+
+void dense_getrs(realtype** a, sunindextype n, sunindextype* p, realtype* b, bool fast) {
+#ifdef WIRESIM_SUNDIALS_DENSE_O2
+  if (fast) return wiresim_sundials_denseGETRS(a, n, p, b);
+#endif
+  (void)fast;
+  SUNDlsMat_denseGETRS(a, n, p, b);
+}
+
+namespace {
+// The Schur-complement solver (LinearSolverKind::schur). With the nb adapted estimates last,
+// M = I - gamma J = [A B; C D], and D = I exactly whenever the estimates' rates do not read the
+// estimates (the adaptation laws, without an active projection; a difference quotient of a
+// function that does not read a state is exactly zero). Then
+//   S = A - B C,   S x_a = b_a - B b_p,   x_p = b_p - C x_a,
+// with SUNDIALS' dense LU (row pivoting, the present path's algorithm) on the na x na S instead
+// of the n x n M: for the ideal plant's adaptive runs 12 x 12 instead of 30 x 30, on the rig
+// 24 x 24 instead of 42 x 42. Eliminating the identity block needs no pivoting. B and C are
+// read from M itself at each solve (CVODE leaves it as it was set up; this solver does not
+// overwrite it). A setup whose D is not exactly the identity factors the whole of M as
+// SUNLinSol_Dense does, with its bits. The results agree with the present path to the run's
+// tolerance, not bit for bit (FastKernels.SchurSolver*, Integrator.SchurSolver*, SchurLinearSolver.*). All storage
+// is allocated here, once.
+struct SchurLu {
+  SchurLu(int size, int block, bool fast_kernels)
+      : n(size), nb(block), na(size - block), fast(fast_kernels), s(na, na), m(size, size),
+        s_cols(na), m_cols(size), pivots(size) {
+    for (int j = 0; j < na; ++j) s_cols[j] = s.data() + static_cast<std::ptrdiff_t>(j) * na;
+    for (int j = 0; j < n; ++j) m_cols[j] = m.data() + static_cast<std::ptrdiff_t>(j) * n;
+  }
+  int n, nb, na;
+  bool fast;
+  bool whole = false;  ///< the last setup factored all of M (its estimates block was not I)
+  Eigen::MatrixXd s, m;
+  std::vector<double*> s_cols, m_cols;
+  std::vector<sunindextype> pivots;
+};
+
+SUNLinearSolver_Type schur_ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
+SUNLinearSolver_ID schur_ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
+
+int schur_ls_setup(SUNLinearSolver ls, SUNMatrix a) {
+  auto* c = static_cast<SchurLu*>(ls->content);
+  const Eigen::Map<const Eigen::MatrixXd> mm(SUNDenseMatrix_Data(a), c->n, c->n);
+  const auto d = mm.bottomRightCorner(c->nb, c->nb);
+  bool identity = true;
+  for (int j = 0; j < c->nb && identity; ++j)
+    for (int i = 0; i < c->nb; ++i)
+      if (d(i, j) != (i == j ? 1.0 : 0.0)) {
+        identity = false;
+        break;
+      }
+  c->whole = !identity;
+  sunindextype flag = 0;
+  if (identity) {
+    c->s = mm.topLeftCorner(c->na, c->na);
+    c->s.noalias() -= mm.topRightCorner(c->na, c->nb) * mm.bottomLeftCorner(c->nb, c->na);
+    flag = dense_getrf(c->s_cols.data(), c->na, c->na, c->pivots.data(), c->fast);
+  } else {
+    c->m = mm;
+    flag = dense_getrf(c->m_cols.data(), c->n, c->n, c->pivots.data(), c->fast);
+  }
+  // A zero pivot: the recoverable failure SUNLinSol_Dense reports (CVODE retries smaller).
+  return flag > 0 ? SUNLS_LUFACT_FAIL : SUNLS_SUCCESS;
+}
+
+int schur_ls_solve(SUNLinearSolver ls, SUNMatrix a, N_Vector x, N_Vector b, sunrealtype) {
+  auto* c = static_cast<SchurLu*>(ls->content);
+  if (x != b) N_VScale(1.0, b, x);
+  double* xd = N_VGetArrayPointer(x);
+  if (c->whole) {
+    dense_getrs(c->m_cols.data(), c->n, c->pivots.data(), xd, c->fast);
+    return SUNLS_SUCCESS;
+  }
+  const Eigen::Map<const Eigen::MatrixXd> mm(SUNDenseMatrix_Data(a), c->n, c->n);
+  Eigen::Map<Eigen::VectorXd> xa(xd, c->na), xp(xd + c->na, c->nb);
+  xa.noalias() -= mm.topRightCorner(c->na, c->nb) * xp;  // b_a - B b_p
+  dense_getrs(c->s_cols.data(), c->na, c->pivots.data(), xa.data(), c->fast);
+  xp.noalias() -= mm.bottomLeftCorner(c->nb, c->na) * xa;  // b_p - C x_a
+  return SUNLS_SUCCESS;
+}
+
+int schur_ls_free(SUNLinearSolver ls) {
+  if (ls == nullptr) return SUNLS_SUCCESS;
+  delete static_cast<SchurLu*>(ls->content);
+  ls->content = nullptr;
+  SUNLinSolFreeEmpty(ls);
+  return SUNLS_SUCCESS;
+}
+
+}  // namespace
+
+SUNLinearSolver schur_linear_solver(int n, int block, bool fast, SUNContext ctx) {
+  SUNLinearSolver ls = SUNLinSolNewEmpty(ctx);
+  if (!ls) return nullptr;
+  ls->ops->gettype = schur_ls_type;
+  ls->ops->getid = schur_ls_id;
+  ls->ops->setup = schur_ls_setup;
+  ls->ops->solve = schur_ls_solve;
+  ls->ops->free = schur_ls_free;
+  ls->content = new SchurLu(n, block, fast);
+  return ls;
+}
+
 
 }  // namespace wiresim::sundials_fast

@@ -49,4 +49,16 @@ void use_fast_matrix_ops(SUNMatrix a);
 /// the build has that source (WIRESIM_SUNDIALS_DENSE_O2); returns whether it did.
 bool use_fast_dense_solver(SUNLinearSolver ls);
 
+/// SUNDIALS' SUNDlsMat_denseGETRF / SUNDlsMat_denseGETRS on column pointers `a` (m x n,
+/// column-major): the optimised copy when the build has it and `fast`, the library's own
+/// otherwise (the same bits).
+sunindextype dense_getrf(realtype** a, sunindextype m, sunindextype n, sunindextype* p, bool fast);
+void dense_getrs(realtype** a, sunindextype n, sunindextype* p, realtype* b, bool fast);
+
+/// The Schur-complement direct solver of CVODE's dense Newton matrices (LinearSolverKind::schur):
+/// the last `block` states eliminated first when their block of M is exactly the identity,
+/// dense_getrf / dense_getrs on the Schur complement of the other n - block; the whole of M
+/// otherwise (sundials_fast.cpp).
+SUNLinearSolver schur_linear_solver(int n, int block, bool fast, SUNContext ctx);
+
 }  // namespace wiresim::sundials_fast

@@ -195,6 +195,44 @@ TEST_P(EigenLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
   // paper adaptive run, difference-quotient Jacobian, takes 966 steps with eigen, 794 without).
 }
 
+// The Schur-complement solver (solver.linear_solver = "schur", an option, not a default): the
+// adapted estimates eliminated first, SUNDIALS' LU on the rest. Against the present path
+// (sundials) on the adaptive runs of both plants: the same systems, different rounding, so the
+// trajectories agree at the study's tolerance as above. docs/performance.md ("Seventh
+// session") has its timings; the work is not asserted (the step sequence follows the rounding).
+class SchurLinearSolver : public ::testing::TestWithParam<LinearSolverCase> {};
+
+TEST_P(SchurLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
+  const LinearSolverCase c = GetParam();
+  Scenario sun = c.rig ? rig_scenario(c.kind, c.realisation)
+                       : paper(c.kind, c.realisation, IntegratorMethod::automatic);
+  sun.output.interval = 0.01;
+  sun.solver.linear_solver = LinearSolverKind::sundials;
+  Scenario sch = sun;
+  sch.solver.linear_solver = LinearSolverKind::schur;
+  const RunResult a = simulate(sun, {"sundials", true});
+  const RunResult b = simulate(sch, {"schur", true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  const double d = max_difference(a, b);
+  std::printf("%s: max |q_schur - q_sundials| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", c.name,
+              d, a.summary.stats.steps, b.summary.stats.steps, a.summary.stats.lin_setups,
+              b.summary.stats.lin_setups);
+  const double bound = 10.0 * sun.solver.rtol * 7.0;
+  EXPECT_LT(d, bound);
+  EXPECT_GT(d, 0.0);  // the estimates were eliminated: not SUNLinSol_Dense's bits
+  EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
+  EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Runs, SchurLinearSolver,
+    ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,
+                                       SwitchRealisation::boundary_layer},
+                      LinearSolverCase{"paper_adaptive", false, ControllerKind::adaptive,
+                                       SwitchRealisation::filippov}),
+    [](const auto& info) { return std::string(info.param.name); });
+
 INSTANTIATE_TEST_SUITE_P(
     Runs, EigenLinearSolver,
     ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,

@@ -1,6 +1,7 @@
 // The integrator layer (integrator.hpp) on ODEs with closed-form solutions: it knows no wires.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <vector>
@@ -242,6 +243,81 @@ TEST(Integrator, PerStateToleranceLoosensOnlyItsComponent) {
   EXPECT_GT(err_loose, 10 * err_tight);
 }
 
+// A stiff oscillator with two "estimates" p, the state's last block, adapted from it:
+//   x' = v,  v' = -k x - c v + p1 + p2,  p1' = -g1 v,  p2' = -g2 (x + v) - eps p2.
+// With eps = 0 the estimates' rows of J do not read them (their block of M = I - gamma J is
+// the identity), as for the adaptation laws; eps != 0 breaks that.
+struct Adapted {
+  double k = 4.0e4, c = 300.0, g1 = 50.0, g2 = 20.0, eps = 0.0;
+  static int rhs(double, const double* y, double* yd, void* u) {
+    const auto* a = static_cast<const Adapted*>(u);
+    yd[0] = y[1];
+    yd[1] = -a->k * y[0] - a->c * y[1] + y[2] + y[3];
+    yd[2] = -a->g1 * y[1];
+    yd[3] = -a->g2 * (y[0] + y[1]) - a->eps * y[3];
+    return 0;
+  }
+  OdeSystem system() {
+    OdeSystem o;
+    o.size = 4;
+    o.rhs = &Adapted::rhs;
+    o.user = this;
+    return o;
+  }
+  // y(0.5) with the given Newton linear solver; `stats` gets the run's counters
+  std::vector<double> solve(LinearSolverKind ls, double rtol, SolverStatistics* stats = nullptr) {
+    IntegratorOptions o;
+    o.rtol = rtol;
+    o.atol = rtol * 1e-3;
+    o.linear_solver = ls;
+    o.unit_block = 2;
+    CvodeIntegrator integ(system(), o);
+    const double y0[4] = {0.01, 0.0, 30.0, -5.0};
+    std::copy(y0, y0 + 4, integ.state());
+    integ.initialise(0.0);
+    run(integ, 0.5);
+    if (stats) integ.statistics(*stats);
+    return std::vector<double>(integ.state(), integ.state() + 4);
+  }
+};
+
+TEST(Integrator, SchurSolverEliminatesTheEstimatesBlockAndAgreesAtTheTolerance) {
+  Adapted a;
+  const std::vector<double> ref = a.solve(LinearSolverKind::sundials, 1e-12);
+  SolverStatistics ss, sc;
+  const std::vector<double> dense = a.solve(LinearSolverKind::sundials, 1e-6, &ss);
+  const std::vector<double> schur = a.solve(LinearSolverKind::schur, 1e-6, &sc);
+  double diff = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    const double scale = std::max(1.0, std::abs(ref[i]));
+    // both within the tolerance's global error of the tight reference, and of each other
+    EXPECT_NEAR(dense[i], ref[i], 1e-4 * scale) << i;
+    EXPECT_NEAR(schur[i], ref[i], 1e-4 * scale) << i;
+    diff = std::max(diff, std::abs(schur[i] - dense[i]) / scale);
+  }
+  EXPECT_LT(diff, 1e-4);
+  EXPECT_GT(diff, 0.0);  // another arithmetic: the option selected something
+  EXPECT_GT(sc.lin_setups, 0);
+  // An inexact solve would still converge (a modified Newton) but slower: the Newton work per
+  // step is the dense solver's.
+  std::printf("dense: %ld steps, %ld Newton iterations, %ld failures; schur: %ld, %ld, %ld\n",
+              ss.steps, ss.nonlin_iters, ss.nonlin_conv_fails, sc.steps, sc.nonlin_iters,
+              sc.nonlin_conv_fails);
+  EXPECT_NEAR(static_cast<double>(sc.nonlin_iters) / sc.steps,
+              static_cast<double>(ss.nonlin_iters) / ss.steps, 0.05);
+  EXPECT_LE(sc.nonlin_conv_fails, ss.nonlin_conv_fails + 1);
+}
+
+TEST(Integrator, SchurSolverFactorsTheWholeMatrixWhenTheEstimatesReadThemselves) {
+  // eps != 0: the estimates' block of M is not the identity at any setup, so every setup
+  // factors all of M with SUNDIALS' own LU: the run is SUNLinSol_Dense's to the bit.
+  Adapted a;
+  a.eps = 3.0;
+  const std::vector<double> dense = a.solve(LinearSolverKind::sundials, 1e-6);
+  const std::vector<double> schur = a.solve(LinearSolverKind::schur, 1e-6);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(std::memcmp(&dense[i], &schur[i], sizeof(double)), 0) << i;
+}
+
 TEST(Integrator, BadOptionsAreRefusedWithTheReason) {
   Decay d;
   IntegratorOptions o;
@@ -252,6 +328,10 @@ TEST(Integrator, BadOptionsAreRefusedWithTheReason) {
   EXPECT_THROW(CvodeIntegrator(d.system(false), o), std::invalid_argument);  // no jacobian fn
   o.jacobian = JacobianKind::difference_quotient;
   o.atol_vector = {1e-9};  // one entry for two states
+  EXPECT_THROW(CvodeIntegrator(d.system(false), o), std::invalid_argument);
+  o.atol_vector.clear();
+  o.linear_solver = LinearSolverKind::schur;
+  o.unit_block = 2;  // the whole state: nothing left to factor
   EXPECT_THROW(CvodeIntegrator(d.system(false), o), std::invalid_argument);
 }
 

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <sunlinsol/sunlinsol_dense.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -329,6 +330,65 @@ TEST(FastKernels, DenseLuHasTheLibrarysBits) {
   SUNLinSolFree(fast);
   SUNMatDestroy(a_lib);
   SUNMatDestroy(a_fast);
+  N_VDestroy(y);
+}
+
+// The Schur-complement solver on Newton-like matrices M = I - gamma J whose last 18 rows of J do
+// not read the last 18 states (D = I exactly): M x = b to rounding (against Eigen's full-pivoting
+// LU), in place too; and with D != I, the whole of M factored, SUNLinSol_Dense's bits.
+TEST(FastKernels, SchurSolverSolvesTheNewtonSystemAndFallsBackToTheDenseLuBitForBit) {
+  constexpr int kBlock = 18;
+  Ctx c;
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  N_Vector y = N_VNew_Serial(kN, c.ctx);
+  SUNMatrix a = SUNDenseMatrix(kN, kN, c.ctx), a_dense = SUNDenseMatrix(kN, kN, c.ctx);
+  SUNLinearSolver schur = sundials_fast::schur_linear_solver(kN, kBlock, true, c.ctx);
+  SUNLinearSolver dense = SUNLinSol_Dense(y, a_dense, c.ctx);
+  sundials_fast::use_fast_dense_solver(dense);
+  N_Vector b = N_VNew_Serial(kN, c.ctx), x = N_VClone(b), x_dense = N_VClone(b);
+  for (int trial = 0; trial < 3; ++trial) {
+    const double gamma = 0.05;
+    random_matrix(a, rng);  // J, then M = I - gamma J
+    for (sunindextype j = 0; j < kN; ++j)
+      for (sunindextype i = 0; i < kN; ++i) {
+        double& m = SM_ELEMENT_D(a, i, j);
+        const bool estimates_block = i >= kN - kBlock && j >= kN - kBlock;
+        m = (i == j ? 1.0 : 0.0) - gamma * (estimates_block && trial < 2 ? 0.0 : 20.0 * m);
+      }
+    SUNMatCopy(a, a_dense);
+    const Eigen::MatrixXd m = Eigen::Map<const Eigen::MatrixXd>(SUNDenseMatrix_Data(a), kN, kN);
+    ASSERT_EQ(SUNLinSolSetup(schur, a), SUNLS_SUCCESS) << "trial " << trial;
+    ASSERT_EQ(SUNLinSolSetup(dense, a_dense), SUNLS_SUCCESS);
+    for (sunindextype i = 0; i < kN; ++i) NV_Ith_S(b, i) = u(rng);
+    const Eigen::VectorXd bv = Eigen::Map<const Eigen::VectorXd>(NV_DATA_S(b), kN);
+    ASSERT_EQ(SUNLinSolSolve(schur, a, x, b, 0.0), SUNLS_SUCCESS);
+    ASSERT_EQ(SUNLinSolSolve(dense, a_dense, x_dense, b, 0.0), SUNLS_SUCCESS);
+    const Eigen::VectorXd xv = Eigen::Map<const Eigen::VectorXd>(NV_DATA_S(x), kN);
+    const Eigen::VectorXd ref = m.fullPivLu().solve(bv);
+    EXPECT_LT((xv - ref).norm(), 1e-13 * ref.norm()) << "trial " << trial;
+    EXPECT_LT((m * xv - bv).norm(), 1e-13 * bv.norm()) << "trial " << trial;
+    // M itself is left as it was (the solve reads B and C from it)
+    EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(a), m.data(), kN * kN));
+    const bool whole = trial == 2;
+    EXPECT_EQ(same_bits(NV_DATA_S(x), NV_DATA_S(x_dense), kN), whole) << "trial " << trial;
+    // in place, as CVODE calls it
+    N_VScale(1.0, b, x);
+    ASSERT_EQ(SUNLinSolSolve(schur, a, x, x, 0.0), SUNLS_SUCCESS);
+    EXPECT_TRUE(same_bits(NV_DATA_S(x), xv.data(), kN)) << "trial " << trial;
+  }
+  // A singular Schur complement: the recoverable failure, as SUNLinSol_Dense's
+  for (sunindextype j = 0; j < kN; ++j) SM_ELEMENT_D(a, 0, j) = 0.0;  // a zero row of S
+  for (sunindextype j = kN - kBlock; j < kN; ++j)
+    for (sunindextype i = kN - kBlock; i < kN; ++i) SM_ELEMENT_D(a, i, j) = i == j ? 1.0 : 0.0;
+  EXPECT_EQ(SUNLinSolSetup(schur, a), SUNLS_LUFACT_FAIL);
+  N_VDestroy(b);
+  N_VDestroy(x);
+  N_VDestroy(x_dense);
+  SUNLinSolFree(schur);
+  SUNLinSolFree(dense);
+  SUNMatDestroy(a);
+  SUNMatDestroy(a_dense);
   N_VDestroy(y);
 }
 

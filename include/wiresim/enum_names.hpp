@@ -45,10 +45,11 @@ inline constexpr std::array<EnumName<IntegratorMethod>, 5> kIntegratorMethodName
     {IntegratorMethod::erk, "erk"},
     {IntegratorMethod::dirk, "dirk"},
 }};
-inline constexpr std::array<EnumName<LinearSolverKind>, 3> kLinearSolverKindNames{{
+inline constexpr std::array<EnumName<LinearSolverKind>, 4> kLinearSolverKindNames{{
     {LinearSolverKind::automatic, "auto"},
     {LinearSolverKind::sundials, "sundials"},
     {LinearSolverKind::eigen, "eigen"},
+    {LinearSolverKind::schur, "schur"},
 }};
 inline constexpr std::array<EnumName<LoadModel>, 6> kLoadModelNames{{
     {LoadModel::paper, "paper"},

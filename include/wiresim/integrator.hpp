@@ -71,6 +71,10 @@ struct IntegratorOptions {
   /// CVODE's Newton systems: SUNLinSol_Dense or Eigen's PartialPivLU (automatic is not valid
   /// here: the scenario resolves it, effective_linear_solver).
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
+  /// `schur`: the number of trailing states whose block of M = I - gamma J is the identity
+  /// when their rows of J do not depend on them (the adapted estimates). A setup where that
+  /// block is not exactly the identity (a projection active) factors the whole of M instead.
+  int unit_block = 0;
   /// CVODE and ARKODE: the engine's optimised serial-vector and dense-matrix operations and
   /// SUNDIALS' dense LU compiled with optimisation when the build has its source
   /// (sundials_fast.hpp, the same bits as the library's); false: SUNDIALS' own (-O0) ones.

@@ -368,6 +368,7 @@ class Simulator {
                      ? JacobianKind::exact
                      : JacobianKind::difference_quotient;
     o.linear_solver = effective_linear_solver(s_);
+    o.unit_block = sys_.layout().estimates.size;
     o.fast_kernels = s_.solver.fast_kernels;
     o.max_order = s_.solver.max_order;
     o.lsetup_frequency = s_.solver.lsetup_frequency;
