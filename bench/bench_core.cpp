@@ -1,7 +1,13 @@
 // Google Benchmark: hot paths of the model and one full paper run per controller.
 //   cmake -S . -B build -DWIRESIM_BUILD_BENCHMARKS=ON && cmake --build build -j2 --target
 //   wiresim_bench build/bench/wiresim_bench
+// GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's rcond estimator, which
+// BM_WireDistributionWithRcondEstimate instantiates at the end of this file.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include <benchmark/benchmark.h>
+
+#include <Eigen/LU>
 
 #include "wiresim/closed_loop.hpp"
 #include "wiresim/controller.hpp"
@@ -37,6 +43,38 @@ void BM_WireDistribution(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_WireDistribution);
+
+// The output grid's wire solve with cond(B): the exact 1-norm condition number from the LU's
+// inverse (what the engine records, issue 11) against Eigen's rcond() estimate (what it
+// recorded before the seventh session; docs/performance.md).
+void BM_WireDistributionWithCondition(benchmark::State& state) {
+  const Scenario s = paper_scenario();
+  const WireFrame f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
+  Vec6 w;
+  w << 100, 200, -1500, 50, 20, 10;
+  const Mat9 b = distribution_matrix(f);
+  double cond = 0.0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(wire_tension_vectors(b, w, cond));
+    benchmark::DoNotOptimize(cond);
+  }
+}
+BENCHMARK(BM_WireDistributionWithCondition);
+void BM_WireDistributionWithRcondEstimate(benchmark::State& state) {
+  const Scenario s = paper_scenario();
+  const WireFrame f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
+  Vec6 w;
+  w << 100, 200, -1500, 50, 20, 10;
+  const Mat9 b = distribution_matrix(f);
+  Vec9 rhs;
+  rhs << w, Vec3::Zero();
+  for (auto _ : state) {
+    const Eigen::PartialPivLU<Mat9> lu(b);
+    benchmark::DoNotOptimize(lu.solve(rhs));
+    benchmark::DoNotOptimize(1.0 / lu.rcond());
+  }
+}
+BENCHMARK(BM_WireDistributionWithRcondEstimate);
 
 void BM_ControlLaw(benchmark::State& state) {
   Scenario s = paper_scenario();

@@ -121,7 +121,7 @@ std::string format_report(const Scenario& s, const FeasibilityReport& r) {
                   e.length_max);
     out += buf;
   }
-  std::snprintf(buf, sizeof buf, "worst cond(B) %.3f at t = %.3f s; max |pitch| %.3f rad\n",
+  std::snprintf(buf, sizeof buf, "worst cond_2(B) %.3f at t = %.3f s; max |pitch| %.3f rad\n",
                 r.worst_condition, r.worst_condition_time, r.max_pitch);
   out += buf;
   if (r.feasible()) {

@@ -96,13 +96,15 @@ namespace {
 // solves of the unit vectors. Eigen's rcond() estimates ||B^-1||_1 from below by Hager's
 // iteration (LAPACK's xGECON) through its generic triangular solves and cost four times the LU
 // itself on a 9 x 9; the explicit inverse costs less than half of that (issue 11) and is the
-// number the estimate approximates. A zero pivot (B singular) gives inf.
+// number the estimate approximates. A singular B gives inf: an exact zero pivot, or an inverse
+// that overflows (inf - inf makes NaNs in it); a B with a NaN entry gives NaN.
 double condition_from(const Eigen::PartialPivLU<Mat9>& lu, const Mat9& b) {
-  if ((lu.matrixLU().diagonal().array() == 0.0).any())
-    return std::numeric_limits<double>::infinity();
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (!b.allFinite()) return std::numeric_limits<double>::quiet_NaN();
+  if ((lu.matrixLU().diagonal().array() == 0.0).any()) return kInf;
   const Mat9 inverse = lu.inverse();
-  return b.cwiseAbs().colwise().sum().maxCoeff() *
-         inverse.cwiseAbs().colwise().sum().maxCoeff();
+  if (!inverse.allFinite()) return kInf;
+  return b.cwiseAbs().colwise().sum().maxCoeff() * inverse.cwiseAbs().colwise().sum().maxCoeff();
 }
 }  // namespace
 

@@ -300,8 +300,8 @@ void CvodeIntegrator::initialise(double t0) {
   if (m.opt.linear_solver == LinearSolverKind::eigen) {
     m.ls = eigen_linear_solver(m.sys.size, m.ctx);
   } else if (m.opt.linear_solver == LinearSolverKind::schur && m.opt.unit_block > 0) {
-    m.ls = sundials_fast::schur_linear_solver(m.sys.size, m.opt.unit_block, m.opt.fast_kernels,
-                                              m.ctx);
+    m.ls =
+        sundials_fast::schur_linear_solver(m.sys.size, m.opt.unit_block, m.opt.fast_kernels, m.ctx);
   } else {  // sundials, or schur without a block to eliminate (the same arithmetic)
     m.ls = SUNLinSol_Dense(m.y, m.jac, m.ctx);
     // SUNDIALS' own factorisation, compiled with optimisation when the build has its source

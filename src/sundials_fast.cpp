@@ -465,27 +465,36 @@ void dense_getrs(realtype** a, sunindextype n, sunindextype* p, realtype* b, boo
 namespace {
 // The Schur-complement solver (LinearSolverKind::schur). With the nb adapted estimates last,
 // M = I - gamma J = [A B; C D], and D = I exactly whenever the estimates' rates do not read the
-// estimates (the adaptation laws, without an active projection; a difference quotient of a
-// function that does not read a state is exactly zero). Then
+// estimates: the continuous adaptation law p_hat' = -Gamma Y^T s never does (the projection acts
+// only in the sampled update, whose estimates are not states), and a difference quotient or
+// derivative of a function that does not read a state is exactly zero. Then
 //   S = A - B C,   S x_a = b_a - B b_p,   x_p = b_p - C x_a,
 // with SUNDIALS' dense LU (row pivoting, the present path's algorithm) on the na x na S instead
 // of the n x n M: for the ideal plant's adaptive runs 12 x 12 instead of 30 x 30, on the rig
 // 24 x 24 instead of 42 x 42. Eliminating the identity block needs no pivoting. B and C are
 // read from M itself at each solve (CVODE leaves it as it was set up; this solver does not
-// overwrite it). A setup whose D is not exactly the identity factors the whole of M as
-// SUNLinSol_Dense does, with its bits. The results agree with the present path to the run's
-// tolerance, not bit for bit (FastKernels.SchurSolver*, Integrator.SchurSolver*, SchurLinearSolver.*). All storage
-// is allocated here, once.
+// overwrite it). A setup whose D is not exactly the identity (another system), or whose B C
+// dwarfs A (kGrowth: no pivoting across the blocks, so S would lose digits to cancellation),
+// factors the whole of M as SUNLinSol_Dense does, with its bits. The results agree with the
+// present path to the run's tolerance, not bit for bit (FastKernels.SchurSolver*,
+// Integrator.SchurSolver*, Runs/SchurLinearSolver.*). All storage is allocated here, once.
 struct SchurLu {
   SchurLu(int size, int block, bool fast_kernels)
-      : n(size), nb(block), na(size - block), fast(fast_kernels), s(na, na), m(size, size),
-        s_cols(na), m_cols(size), pivots(size) {
+      : n(size),
+        nb(block),
+        na(size - block),
+        fast(fast_kernels),
+        s(na, na),
+        m(size, size),
+        s_cols(na),
+        m_cols(size),
+        pivots(size) {
     for (int j = 0; j < na; ++j) s_cols[j] = s.data() + static_cast<std::ptrdiff_t>(j) * na;
     for (int j = 0; j < n; ++j) m_cols[j] = m.data() + static_cast<std::ptrdiff_t>(j) * n;
   }
   int n, nb, na;
   bool fast;
-  bool whole = false;  ///< the last setup factored all of M (its estimates block was not I)
+  bool whole = false;  ///< the last setup factored all of M (D was not I, or B C too large)
   Eigen::MatrixXd s, m;
   std::vector<double*> s_cols, m_cols;
   std::vector<sunindextype> pivots;
@@ -505,6 +514,14 @@ int schur_ls_setup(SUNLinearSolver ls, SUNMatrix a) {
         identity = false;
         break;
       }
+  // max|B| max|C| nb bounds every entry of B C; beyond kGrowth max|A|, S = A - B C would keep
+  // fewer than 16 - log10(kGrowth) of A's digits.
+  constexpr double kGrowth = 1e4;
+  if (identity) {
+    const double bc = mm.topRightCorner(c->na, c->nb).cwiseAbs().maxCoeff() *
+                      mm.bottomLeftCorner(c->nb, c->na).cwiseAbs().maxCoeff() * c->nb;
+    identity = bc <= kGrowth * mm.topLeftCorner(c->na, c->na).cwiseAbs().maxCoeff();
+  }
   c->whole = !identity;
   sunindextype flag = 0;
   if (identity) {
@@ -556,6 +573,5 @@ SUNLinearSolver schur_linear_solver(int n, int block, bool fast, SUNContext ctx)
   ls->content = new SchurLu(n, block, fast);
   return ls;
 }
-
 
 }  // namespace wiresim::sundials_fast

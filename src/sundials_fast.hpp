@@ -14,8 +14,9 @@
 // library's operation order (sequential sums), compiled with -O3 and -ffp-contract=off: the
 // same bits (FastKernels.*). No factorisation is written here: the Newton systems are factored
 // by SUNDIALS' SUNLinSol_Dense (its own GETRF / GETRS, compiled from SUNDIALS' source with
-// optimisation when the build has it: use_fast_dense_solver) or by Eigen's PartialPivLU
-// (solver.linear_solver).
+// optimisation when the build has it: use_fast_dense_solver), by Eigen's PartialPivLU, or, for
+// solver.linear_solver = "schur", by the block elimination here (schur_linear_solver) around
+// SUNDIALS' own GETRF / GETRS on the Schur complement.
 #pragma once
 
 #include <nvector/nvector_serial.h>

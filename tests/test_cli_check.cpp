@@ -26,7 +26,7 @@ TEST(CliCheck, PaperStudyIsFeasibleWithItsFigures) {
   EXPECT_EQ(o.status, 0) << o.text;
   EXPECT_NE(o.text.find("verdict: FEASIBLE"), std::string::npos) << o.text;
   EXPECT_NE(o.text.find("289.5"), std::string::npos) << o.text;  // min tension, wire 3
-  EXPECT_NE(o.text.find("worst cond(B) 14.5"), std::string::npos) << o.text;
+  EXPECT_NE(o.text.find("worst cond_2(B) 14.5"), std::string::npos) << o.text;
 }
 
 TEST(CliCheck, SingularGeometryNamesFileKeyAndLine) {

@@ -6,9 +6,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "wiresim/scenario.hpp"
 #include "wiresim/simulation.hpp"
+#include "wiresim/simulator.hpp"
 
 namespace wiresim {
 namespace {
@@ -223,6 +225,57 @@ TEST_P(SchurLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
   EXPECT_GT(d, 0.0);  // the estimates were eliminated: not SUNLinSol_Dense's bits
   EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
   EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
+}
+
+// A sampled run's estimates are not states (unit_block 0): "schur" is SUNLinSol_Dense, on BDF
+// every stored sample the same bits.
+TEST(SchurLinearSolverRuns, WithoutEstimatesInTheStateIsTheDenseSolverBitForBit) {
+  Scenario sun = paper(ControllerKind::robust, SwitchRealisation::sampled, IntegratorMethod::bdf);
+  sun.output.interval = 0.01;
+  sun.solver.horizon = 1.0;
+  sun.solver.linear_solver = LinearSolverKind::sundials;
+  Scenario sch = sun;
+  sch.solver.linear_solver = LinearSolverKind::schur;
+  const RunResult a = simulate(sun, {"sundials", true});
+  const RunResult b = simulate(sch, {"schur", true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.stats.steps, a.summary.stats.steps);
+  const Channel& qa = channel(a, "q");
+  const Channel& qb = channel(b, "q");
+  ASSERT_EQ(qa.data.size(), qb.data.size());
+  EXPECT_EQ(std::memcmp(qa.data.data(), qb.data.data(), qa.data.size() * sizeof(double)), 0);
+}
+
+// Forward sensitivities (CVODES reuses the Newton solver for them, simultaneous and staggered
+// correctors): dq/dp with "schur" against "sundials" at the sensitivities' own tolerance.
+TEST(SchurLinearSolverRuns, SensitivitiesAgreeWithTheDenseSolversInBothCorrectors) {
+  for (const bool staggered : {false, true}) {
+    Scenario sun = paper(ControllerKind::adaptive, SwitchRealisation::filippov,
+                         IntegratorMethod::automatic);
+    sun.solver.horizon = 2.0;
+    sun.output.interval = 0.01;
+    sun.solver.linear_solver = LinearSolverKind::sundials;
+    Scenario sch = sun;
+    sch.solver.linear_solver = LinearSolverKind::schur;
+    SensitivityResult::Settings settings;
+    settings.staggered = staggered;
+    const std::vector<std::string> keys = {"controller.kd.position", "controller.lambda.attitude"};
+    const SensitivityResult a = simulate_sensitivities(sun, keys, {}, settings);
+    const SensitivityResult b = simulate_sensitivities(sch, keys, {}, settings);
+    ASSERT_EQ(a.run.summary.status, RunStatus::ok) << a.run.summary.message;
+    ASSERT_EQ(b.run.summary.status, RunStatus::ok) << b.run.summary.message;
+    ASSERT_EQ(a.dq.size(), b.dq.size());
+    double largest = 0.0, diff = 0.0;
+    for (std::size_t i = 0; i < a.dq.size(); ++i) {
+      largest = std::max(largest, std::abs(a.dq[i]));
+      diff = std::max(diff, std::abs(a.dq[i] - b.dq[i]));
+    }
+    std::printf("staggered %d: max |dq_schur - dq_sundials| = %.3g of max |dq| %.3g\n",
+                staggered, diff, largest);
+    EXPECT_GT(largest, 0.0);
+    EXPECT_LT(diff, 1e-4 * largest);
+    EXPECT_GT(diff, 0.0);  // the Schur path ran
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(

@@ -61,9 +61,9 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // milliseconds; the ideal-plant files unchanged.
 // Seventh session: every file regenerated for cond(B) computed exactly, ||B||_1 ||B^-1||_1 from
 // the LU's inverse, instead of Hager's estimate (issue 11; docs/model.md, "Metrics"), compared
-// object by object: only worst_condition (up by at most 1.2e-3 relative, never down), the
-// cond_B series (up by at most a factor 3.3 at single samples), the two texts that name it
-// (/summary@columns_doc, cond_B's description) and the provenance attributes changed.
+// object by object: only worst_condition (up by at most 1.2e-3 relative, down by at most
+// 4e-16), the cond_B series (up by at most a factor 3.3 at single samples), the two texts that
+// name it (/summary@columns_doc, cond_B's description) and the provenance attributes changed.
 const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {

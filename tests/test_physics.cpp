@@ -190,8 +190,7 @@ TEST(Geometry, DegenerateWiresAreFlagged) {
   EXPECT_EQ(wires[1].degeneracy, WireDegeneracy::parallel_to_rail);
 }
 
-
-TEST(Geometry, ConditionNumberIsTheExactOneNormOneBoundedByTheEstimateAndTheTwoNorm) {
+TEST(Geometry, ConditionNumberIsTheExactOneNormBoundedByTheEstimateAndTheTwoNorm) {
   // kappa_1(B) = ||B||_1 ||B^-1||_1 (what the monitors record) against a dynamic-size inverse
   // by full pivoting; Hager's estimate (Eigen's rcond) can only fall short of it, and norm
   // equivalence in R^9 puts it within [kappa_2 / 9, 9 kappa_2].
@@ -203,8 +202,8 @@ TEST(Geometry, ConditionNumberIsTheExactOneNormOneBoundedByTheEstimateAndTheTwoN
     const WireFrame f = wire_frame(g, x, rotation_matrix(0.3 * rng.attitude()));
     const Mat9 b = distribution_matrix(f);
     const Eigen::MatrixXd inv = Eigen::MatrixXd(b).fullPivLu().inverse();
-    const double exact = b.cwiseAbs().colwise().sum().maxCoeff() *
-                         inv.cwiseAbs().colwise().sum().maxCoeff();
+    const double exact =
+        b.cwiseAbs().colwise().sum().maxCoeff() * inv.cwiseAbs().colwise().sum().maxCoeff();
     const double kappa = condition_one_norm(b);
     EXPECT_NEAR(kappa, exact, 1e-12 * exact);
     double from_solve = 0.0;

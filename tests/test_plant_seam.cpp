@@ -277,13 +277,15 @@ void reference_bounds(const ControlLaw& law, const Body& body, const Load& load,
 
 // BoundsMonitor reads each robust entry from the body or from one load component: the same
 // worst ratio (bit for bit) and the same flag as the full parameter vector, at every point, for
-// both layouts, every combination of robust groups, the gait and the paper loads, bounds that
-// hold and bounds that fail.
+// both layouts, every combination of robust groups, the gait, paper, harmonic and material
+// loads (the last three with components the monitor takes once: Load::constant_components; the
+// harmonic one with a -0.0 mean under a zero amplitude), bounds that hold and bounds that fail.
 TEST(BoundsMonitor, SameRatioAndFlagAsTheFullParameterVector) {
   int checked = 0, failing = 0;
   for (const ParameterLayout layout : {ParameterLayout::paper18, ParameterLayout::minimal13}) {
     for (int groups = 0; groups < 16; ++groups) {
-      for (const LoadModel model : {LoadModel::gait, LoadModel::paper}) {
+      for (const LoadModel model :
+           {LoadModel::gait, LoadModel::paper, LoadModel::harmonic, LoadModel::material}) {
         for (const double scale : {1.0, 0.6}) {  // envelope bounds, then bounds too small
           Scenario s = paper_scenario();
           s.controller.kind = ControllerKind::robust;
@@ -295,6 +297,13 @@ TEST(BoundsMonitor, SameRatioAndFlagAsTheFullParameterVector) {
           s.controller.bound.inertia = 0.02;
           s.loads.model = model;
           s.loads.cadence = 1.7;
+          if (model == LoadModel::harmonic) {
+            s.loads.force_mean = Vec3(240.0, -0.0, 1000.0);
+            s.loads.force_amplitude = Vec3(0.0, 0.0, 300.0);
+            s.loads.torque_mean = Vec3(200.0, 20.0, -0.0);
+            s.loads.torque_amplitude = Vec3(0.0, 30.0, 0.0);
+            s.loads.frequency = 2.5;
+          }
           const Load load(s.loads, walking_frame(s.reference.start, s.reference.goal));
           ControlLaw law = make_control_law(s, load);
           law.bound *= scale;
@@ -314,7 +323,7 @@ TEST(BoundsMonitor, SameRatioAndFlagAsTheFullParameterVector) {
       }
     }
   }
-  EXPECT_EQ(checked, 2 * 16 * 2 * 2);
+  EXPECT_EQ(checked, 2 * 16 * 4 * 2);
   EXPECT_GT(failing, 0);        // some cases break their bounds
   EXPECT_LT(failing, checked);  // and some hold them
 }

@@ -284,58 +284,66 @@ TEST(FastKernels, MatrixCopyAndScaleAddIdentityHaveTheLibrarysBits) {
 TEST(FastKernels, DenseLuHasTheLibrarysBits) {
   Ctx c;
   std::mt19937 rng(17);
-  N_Vector y = N_VNew_Serial(kN, c.ctx);
-  SUNMatrix a_lib = SUNDenseMatrix(kN, kN, c.ctx), a_fast = SUNDenseMatrix(kN, kN, c.ctx);
-  SUNLinearSolver lib = SUNLinSol_Dense(y, a_lib, c.ctx), fast = SUNLinSol_Dense(y, a_fast, c.ctx);
-  const bool optimised = sundials_fast::use_fast_dense_solver(fast);
+  // the sizes of the Newton systems and of their Schur complements (12, 24, 33 - 9, 42), and odd
+  // ones for the vectorised loops' remainders
+  for (const sunindextype n : {12, 17, 24, 30, 33, 42}) {
+    N_Vector y = N_VNew_Serial(n, c.ctx);
+    SUNMatrix a_lib = SUNDenseMatrix(n, n, c.ctx), a_fast = SUNDenseMatrix(n, n, c.ctx);
+    SUNLinearSolver lib = SUNLinSol_Dense(y, a_lib, c.ctx),
+                    fast = SUNLinSol_Dense(y, a_fast, c.ctx);
+    const bool optimised = sundials_fast::use_fast_dense_solver(fast);
 #ifdef WIRESIM_SUNDIALS_DENSE_O2
-  EXPECT_TRUE(optimised);
+    EXPECT_TRUE(optimised);
 #else
-  EXPECT_FALSE(optimised);
-  GTEST_SKIP() << "built without SUNDIALS' dense LU source (scripts/fetch-sundials-source.sh): "
-                  "the library's routines serve";
+    EXPECT_FALSE(optimised);
+    GTEST_SKIP() << "built without SUNDIALS' dense LU source (scripts/fetch-sundials-source.sh): "
+                    "the library's routines serve";
 #endif
-  ASSERT_NE(lib->ops->setup, fast->ops->setup);
-  for (int trial = 0; trial < 2; ++trial) {
-    random_matrix(a_lib, rng);
-    if (trial == 1)  // singular: column 5 zero (an exact zero pivot, whatever the rounding)
-      for (sunindextype i = 0; i < kN; ++i) SM_ELEMENT_D(a_lib, i, 5) = 0.0;
-    SUNMatCopy(a_lib, a_fast);
-    const int flag_lib = SUNLinSolSetup(lib, a_lib), flag_fast = SUNLinSolSetup(fast, a_fast);
-    EXPECT_EQ(flag_lib, flag_fast) << "trial " << trial;
-    EXPECT_EQ(SUNLinSolLastFlag(lib), SUNLinSolLastFlag(fast)) << "trial " << trial;
-    EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(a_lib), SUNDenseMatrix_Data(a_fast), kN * kN))
-        << "trial " << trial << ": the factors";
-    const auto* pl = static_cast<SUNLinearSolverContent_Dense>(lib->content)->pivots;
-    const auto* pf = static_cast<SUNLinearSolverContent_Dense>(fast->content)->pivots;
-    EXPECT_TRUE(std::equal(pl, pl + kN, pf)) << "trial " << trial << ": the pivots";
-    if (trial == 1) {
-      EXPECT_EQ(flag_fast, SUNLS_LUFACT_FAIL);
-      continue;
+    ASSERT_NE(lib->ops->setup, fast->ops->setup);
+    for (int trial = 0; trial < 2; ++trial) {
+      random_matrix(a_lib, rng);
+      if (trial == 1)  // singular: column 5 zero (an exact zero pivot, whatever the rounding)
+        for (sunindextype i = 0; i < n; ++i) SM_ELEMENT_D(a_lib, i, 5) = 0.0;
+      SUNMatCopy(a_lib, a_fast);
+      const int flag_lib = SUNLinSolSetup(lib, a_lib), flag_fast = SUNLinSolSetup(fast, a_fast);
+      EXPECT_EQ(flag_lib, flag_fast) << "trial " << trial;
+      EXPECT_EQ(SUNLinSolLastFlag(lib), SUNLinSolLastFlag(fast)) << "trial " << trial;
+      EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(a_lib), SUNDenseMatrix_Data(a_fast), n * n))
+          << "trial " << trial << ": the factors";
+      const auto* pl = static_cast<SUNLinearSolverContent_Dense>(lib->content)->pivots;
+      const auto* pf = static_cast<SUNLinearSolverContent_Dense>(fast->content)->pivots;
+      EXPECT_TRUE(std::equal(pl, pl + n, pf)) << "trial " << trial << ": the pivots";
+      if (trial == 1) {
+        EXPECT_EQ(flag_fast, SUNLS_LUFACT_FAIL);
+        continue;
+      }
+      ASSERT_EQ(flag_fast, SUNLS_SUCCESS);
+      N_Vector b = N_VNew_Serial(n, c.ctx), x_lib = N_VClone(b), x_fast = N_VClone(b);
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      for (sunindextype i = 0; i < n; ++i) NV_Ith_S(b, i) = u(rng);
+      EXPECT_EQ(SUNLinSolSolve(lib, a_lib, x_lib, b, 0.0),
+                SUNLinSolSolve(fast, a_fast, x_fast, b, 0.0));
+      EXPECT_TRUE(same_bits(NV_DATA_S(x_lib), NV_DATA_S(x_fast), n)) << "the solution";
+      double largest = 0.0;
+      for (sunindextype i = 0; i < n; ++i)
+        largest = std::max(largest, std::abs(NV_Ith_S(x_fast, i)));
+      EXPECT_GT(largest, 0.0);
+      N_VDestroy(b);
+      N_VDestroy(x_lib);
+      N_VDestroy(x_fast);
     }
-    ASSERT_EQ(flag_fast, SUNLS_SUCCESS);
-    N_Vector b = N_VNew_Serial(kN, c.ctx), x_lib = N_VClone(b), x_fast = N_VClone(b);
-    std::uniform_real_distribution<double> u(-1.0, 1.0);
-    for (sunindextype i = 0; i < kN; ++i) NV_Ith_S(b, i) = u(rng);
-    EXPECT_EQ(SUNLinSolSolve(lib, a_lib, x_lib, b, 0.0), SUNLinSolSolve(fast, a_fast, x_fast, b, 0.0));
-    EXPECT_TRUE(same_bits(NV_DATA_S(x_lib), NV_DATA_S(x_fast), kN)) << "the solution";
-    double largest = 0.0;
-    for (sunindextype i = 0; i < kN; ++i) largest = std::max(largest, std::abs(NV_Ith_S(x_fast, i)));
-    EXPECT_GT(largest, 0.0);
-    N_VDestroy(b);
-    N_VDestroy(x_lib);
-    N_VDestroy(x_fast);
+    SUNLinSolFree(lib);
+    SUNLinSolFree(fast);
+    SUNMatDestroy(a_lib);
+    SUNMatDestroy(a_fast);
+    N_VDestroy(y);
   }
-  SUNLinSolFree(lib);
-  SUNLinSolFree(fast);
-  SUNMatDestroy(a_lib);
-  SUNMatDestroy(a_fast);
-  N_VDestroy(y);
 }
 
 // The Schur-complement solver on Newton-like matrices M = I - gamma J whose last 18 rows of J do
 // not read the last 18 states (D = I exactly): M x = b to rounding (against Eigen's full-pivoting
-// LU), in place too; and with D != I, the whole of M factored, SUNLinSol_Dense's bits.
+// LU), in place too; and with D != I, or with a coupling B C far larger than A, the whole of M
+// factored, SUNLinSol_Dense's bits.
 TEST(FastKernels, SchurSolverSolvesTheNewtonSystemAndFallsBackToTheDenseLuBitForBit) {
   constexpr int kBlock = 18;
   Ctx c;
@@ -347,14 +355,18 @@ TEST(FastKernels, SchurSolverSolvesTheNewtonSystemAndFallsBackToTheDenseLuBitFor
   SUNLinearSolver dense = SUNLinSol_Dense(y, a_dense, c.ctx);
   sundials_fast::use_fast_dense_solver(dense);
   N_Vector b = N_VNew_Serial(kN, c.ctx), x = N_VClone(b), x_dense = N_VClone(b);
-  for (int trial = 0; trial < 3; ++trial) {
+  for (int trial = 0; trial < 4; ++trial) {
     const double gamma = 0.05;
     random_matrix(a, rng);  // J, then M = I - gamma J
     for (sunindextype j = 0; j < kN; ++j)
       for (sunindextype i = 0; i < kN; ++i) {
         double& m = SM_ELEMENT_D(a, i, j);
         const bool estimates_block = i >= kN - kBlock && j >= kN - kBlock;
-        m = (i == j ? 1.0 : 0.0) - gamma * (estimates_block && trial < 2 ? 0.0 : 20.0 * m);
+        // trial 2: D != I; trial 3: D = I but B and C so large that B C dwarfs A (kGrowth)
+        const bool coupling = (i >= kN - kBlock) != (j >= kN - kBlock);
+        const double scale = trial == 3 && coupling ? 1e4 : 20.0;
+        m = (i == j ? 1.0 : 0.0) -
+            gamma * (estimates_block && trial != 2 ? 0.0 : scale * m);
       }
     SUNMatCopy(a, a_dense);
     const Eigen::MatrixXd m = Eigen::Map<const Eigen::MatrixXd>(SUNDenseMatrix_Data(a), kN, kN);
@@ -366,13 +378,14 @@ TEST(FastKernels, SchurSolverSolvesTheNewtonSystemAndFallsBackToTheDenseLuBitFor
     ASSERT_EQ(SUNLinSolSolve(dense, a_dense, x_dense, b, 0.0), SUNLS_SUCCESS);
     const Eigen::VectorXd xv = Eigen::Map<const Eigen::VectorXd>(NV_DATA_S(x), kN);
     const Eigen::VectorXd ref = m.fullPivLu().solve(bv);
-    EXPECT_LT((xv - ref).norm(), 1e-13 * ref.norm()) << "trial " << trial;
-    EXPECT_LT((m * xv - bv).norm(), 1e-13 * bv.norm()) << "trial " << trial;
+    // backward error (a backward-stable solve), and, well conditioned, the forward error
+    EXPECT_LT((m * xv - bv).norm(), 1e-14 * (m.norm() * xv.norm() + bv.norm())) << "trial " << trial;
+    if (trial < 3) EXPECT_LT((xv - ref).norm(), 1e-13 * ref.norm()) << "trial " << trial;
     // M itself is left as it was (the solve reads B and C from it)
     EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(a), m.data(), kN * kN));
-    const bool whole = trial == 2;
+    const bool whole = trial >= 2;
     EXPECT_EQ(same_bits(NV_DATA_S(x), NV_DATA_S(x_dense), kN), whole) << "trial " << trial;
-    // in place, as CVODE calls it
+    // in place (x == b), which the interface allows (CVODE itself passes x != b)
     N_VScale(1.0, b, x);
     ASSERT_EQ(SUNLinSolSolve(schur, a, x, x, 0.0), SUNLS_SUCCESS);
     EXPECT_TRUE(same_bits(NV_DATA_S(x), xv.data(), kN)) << "trial " << trial;

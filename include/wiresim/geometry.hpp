@@ -67,7 +67,8 @@ std::array<WireState, 3> solve_wires(const Geometry& geometry, const WireFrame& 
 double condition_number(const Mat9& b);
 
 /// 1-norm condition number of B, ||B||_1 ||B^-1||_1, from its LU factors (exact, not an
-/// estimate; inf if B is singular): for monitoring along a run.
+/// estimate; inf if B is singular to working precision, NaN if B has a NaN entry): for
+/// monitoring along a run.
 double condition_one_norm(const Mat9& b);
 
 /// wire_tension_vectors and condition_one_norm from one LU of B (the same bits as the two).

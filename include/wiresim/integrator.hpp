@@ -73,7 +73,8 @@ struct IntegratorOptions {
   LinearSolverKind linear_solver = LinearSolverKind::sundials;
   /// `schur`: the number of trailing states whose block of M = I - gamma J is the identity
   /// when their rows of J do not depend on them (the adapted estimates). A setup where that
-  /// block is not exactly the identity (a projection active) factors the whole of M instead.
+  /// block is not exactly the identity, or where eliminating it would cancel digits, factors
+  /// the whole of M instead (sundials_fast.cpp).
   int unit_block = 0;
   /// CVODE and ARKODE: the engine's optimised serial-vector and dense-matrix operations and
   /// SUNDIALS' dense LU compiled with optimisation when the build has its source

@@ -107,8 +107,8 @@ enum class IntegratorMethod { automatic, bdf, adams, erk, dirk };
 /// `automatic` (the default) is eigen on the elastic plant (about 4x fewer instructions for its
 /// 42 x 42 systems) and sundials on the ideal plant (its results are pinned bit for bit by the
 /// golden files); effective_linear_solver() resolves it. `schur`: the adapted estimates, the
-/// state's last block, eliminated first (their rows of J do not depend on them, so their block
-/// of M is the identity) and SUNDIALS' dense LU on the Schur complement of the rest
+/// state's last block, eliminated first (their rates do not read them, so their block of M is
+/// the identity) and SUNDIALS' dense LU on the Schur complement of the rest
 /// (IntegratorOptions::unit_block; docs/performance.md, "Seventh session").
 enum class LinearSolverKind { automatic, sundials, eigen, schur };
 

@@ -283,7 +283,7 @@ int cmd_check(const std::string& path, CheckMode mode) {
         study.name.c_str());
     std::printf("%-10s %-17s %s%10s %4s %10s %4s %9s  %s\n", "run", "controller",
                 swept_header(cols, false).c_str(), "min t[N]", "wire", "max t[N]", "wire",
-                "cond(B)", "verdict");
+                "cond_2(B)", "verdict");
     for (std::size_t r = 0; r < checked.size(); ++r) {
       const Checked& c = checked[r];
       int lo = 0, hi = 0;
@@ -694,7 +694,7 @@ int main(int argc, char** argv) {
 
   std::string check_path;
   auto* check = app.add_subcommand(
-      "check", "feasibility of a study's reference: tensions, trolley travel, cond(B)");
+      "check", "feasibility of a study's reference: tensions, trolley travel, cond_2(B)");
   check->add_option("study", check_path, "study file (TOML)")->check(CLI::ExistingFile);
   bool check_brief = false, check_full = false;
   auto* brief_flag = check->add_flag(
