@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <cstring>
 #include <random>
 
 #include "wiresim/dynamics.hpp"
@@ -242,6 +243,12 @@ TEST(Trajectory, QuinticIsRestToRestAndDerivativesAreConsistent) {
     EXPECT_LT(((b.q_dot - a.q_dot) / (2 * h) - c.q_ddot).norm(), 1e-8);
   }
   EXPECT_LT((reference_at(s.reference, 9.5).q - s.reference.goal).norm(), 1e-14);
+  // the metric grid's pose-only evaluation: the same bits, before, during and after the move
+  for (int k = -10; k <= 10010; ++k) {
+    const double t = 1e-3 * k;
+    const Vec6 q = reference_pose_at(s.reference, t), full = reference_at(s.reference, t).q;
+    ASSERT_EQ(std::memcmp(q.data(), full.data(), sizeof(double) * 6), 0) << "t " << t;
+  }
 }
 
 TEST(Feedforward, PlantAccelerationUnderFeedforwardTensionsIsTheReference) {

@@ -643,8 +643,7 @@ class Simulator {
   // and the recorded channels (sign changes in between are located by the witnesses).
   void observe_grid(double t, long k, const double* y, bool dense) {
     const Eigen::Map<const Vec6> q(y + sys_.layout().pose.offset);
-    const ReferencePoint ref = reference_at(s_.reference, t);
-    const Vec6 e = q - ref.q;
+    const Vec6 e = q - reference_pose_at(s_.reference, t);
     const double ex = e.head<3>().norm(), eth = e.tail<3>().norm();
     if (!std::isfinite(ex) || !std::isfinite(eth))
       non_finite(t, !std::isfinite(ex) ? "|e_x|" : "|e_theta|", !std::isfinite(ex) ? ex : eth,

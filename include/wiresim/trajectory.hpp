@@ -21,5 +21,7 @@ struct ReferencePoint {
 /// q_d(t) = q1 + (q2 - q1) s(t/T_f), s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, held at q2 after T_f
 /// (and at q1 before 0).
 ReferencePoint reference_at(const ReferenceSpec& spec, double t);
+/// reference_at(spec, t).q alone, the same bits (the metric grid reads only the pose).
+Vec6 reference_pose_at(const ReferenceSpec& spec, double t);
 
 }  // namespace wiresim
