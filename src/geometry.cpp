@@ -99,12 +99,15 @@ namespace {
 // number the estimate approximates. A singular B gives inf: an exact zero pivot, or an inverse
 // that overflows (inf - inf makes NaNs in it); a B with a NaN entry gives NaN.
 double condition_from(const Eigen::PartialPivLU<Mat9>& lu, const Mat9& b) {
-  constexpr double kInf = std::numeric_limits<double>::infinity();
-  if (!b.allFinite()) return std::numeric_limits<double>::quiet_NaN();
-  if ((lu.matrixLU().diagonal().array() == 0.0).any()) return kInf;
-  const Mat9 inverse = lu.inverse();
-  if (!inverse.allFinite()) return kInf;
-  return b.cwiseAbs().colwise().sum().maxCoeff() * inverse.cwiseAbs().colwise().sum().maxCoeff();
+  double k = std::numeric_limits<double>::infinity();
+  if (!(lu.matrixLU().diagonal().array() == 0.0).any()) {
+    const Mat9 inverse = lu.inverse();
+    k = b.cwiseAbs().colwise().sum().maxCoeff<Eigen::PropagateNaN>() *
+        inverse.cwiseAbs().colwise().sum().maxCoeff<Eigen::PropagateNaN>();
+  }
+  if (std::isfinite(k)) return k;
+  return b.allFinite() ? std::numeric_limits<double>::infinity()
+                       : std::numeric_limits<double>::quiet_NaN();
 }
 }  // namespace
 

@@ -3,6 +3,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "wiresim/dynamics.hpp"
@@ -228,6 +229,16 @@ TEST(Geometry, ConditionNumberIsTheExactOneNormBoundedByTheEstimateAndTheTwoNorm
   same.attachments[2] = same.attachments[0];
   const Mat9 singular = distribution_matrix(wire_frame(same, Vec3(2, 3, 1), Mat3::Identity()));
   EXPECT_TRUE(std::isinf(condition_one_norm(singular)));
+  // singular to working precision (a row of 1e-310: the inverse overflows), and a NaN entry
+  Mat9 tiny = distribution_matrix(wire_frame(g, Vec3(2, 3, 1), Mat3::Identity()));
+  tiny.row(4) *= 1e-310;
+  EXPECT_TRUE(std::isinf(condition_one_norm(tiny)));
+  double k = 0.0;
+  wire_tension_vectors(tiny, Vec6::Ones(), k);
+  EXPECT_TRUE(std::isinf(k));
+  Mat9 nan = tiny;
+  nan(2, 3) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(std::isnan(condition_one_norm(nan)));
 }
 TEST(Trajectory, QuinticIsRestToRestAndDerivativesAreConsistent) {
   const Scenario s = paper_scenario();
