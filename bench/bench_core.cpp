@@ -32,11 +32,21 @@ void BM_Regressor(benchmark::State& state) {
 }
 BENCHMARK(BM_Regressor);
 
-void BM_WireDistribution(benchmark::State& state) {
-  const Scenario s = paper_scenario();
-  const WireFrame f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
+// A pose of the paper's geometry and a wrench, for the wire-solve rows.
+struct WireCase {
+  WireFrame f;
   Vec6 w;
-  w << 100, 200, -1500, 50, 20, 10;
+  WireCase() {
+    const Scenario s = paper_scenario();
+    f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
+    w << 100, 200, -1500, 50, 20, 10;
+  }
+};
+
+void BM_WireDistribution(benchmark::State& state) {
+  const WireCase wc;
+  const WireFrame& f = wc.f;
+  const Vec6& w = wc.w;
   for (auto _ : state) {
     const Mat9 b = distribution_matrix(f);
     benchmark::DoNotOptimize(wire_tension_vectors(b, w));
@@ -48,26 +58,20 @@ BENCHMARK(BM_WireDistribution);
 // inverse (what the engine records, issue 11) against Eigen's rcond() estimate (what it
 // recorded before the seventh session; docs/performance.md).
 void BM_WireDistributionWithCondition(benchmark::State& state) {
-  const Scenario s = paper_scenario();
-  const WireFrame f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
-  Vec6 w;
-  w << 100, 200, -1500, 50, 20, 10;
-  const Mat9 b = distribution_matrix(f);
+  const WireCase wc;
+  const Mat9 b = distribution_matrix(wc.f);
   double cond = 0.0;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(wire_tension_vectors(b, w, cond));
+    benchmark::DoNotOptimize(wire_tension_vectors(b, wc.w, cond));
     benchmark::DoNotOptimize(cond);
   }
 }
 BENCHMARK(BM_WireDistributionWithCondition);
 void BM_WireDistributionWithRcondEstimate(benchmark::State& state) {
-  const Scenario s = paper_scenario();
-  const WireFrame f = wire_frame(s.geometry, Vec3(2, 3, 1), rotation_matrix(Vec3(0.05, 0.1, 0.3)));
-  Vec6 w;
-  w << 100, 200, -1500, 50, 20, 10;
-  const Mat9 b = distribution_matrix(f);
+  const WireCase wc;
+  const Mat9 b = distribution_matrix(wc.f);
   Vec9 rhs;
-  rhs << w, Vec3::Zero();
+  rhs << wc.w, Vec3::Zero();
   for (auto _ : state) {
     const Eigen::PartialPivLU<Mat9> lu(b);
     benchmark::DoNotOptimize(lu.solve(rhs));

@@ -165,66 +165,53 @@ struct LinearSolverCase {
   SwitchRealisation realisation;
 };
 
+// The run of case `c` with `kind` against the same with "sundials" (the present path): the
+// trajectories agree at the study's tolerance (10 rtol max(1, |q|), |q| <= 7 m on the rig) and
+// are not bit for bit (a bit-identical run would mean the option selected nothing). The work is
+// not asserted: the step sequence follows the rounding (docs/performance.md: the paper adaptive
+// run, difference-quotient Jacobian, takes 794 steps with sundials, 966 with eigen, 930 with
+// schur).
+void expect_matches_sundials(const LinearSolverCase& c, LinearSolverKind kind, const char* label) {
+  Scenario sun = c.rig ? rig_scenario(c.kind, c.realisation)
+                       : paper(c.kind, c.realisation, IntegratorMethod::automatic);
+  sun.output.interval = 0.01;
+  sun.solver.linear_solver = LinearSolverKind::sundials;
+  Scenario other = sun;
+  other.solver.linear_solver = kind;
+  const RunResult a = simulate(sun, {"sundials", true});
+  const RunResult b = simulate(other, {label, true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  const double d = max_difference(a, b);
+  std::printf("%s: max |q_%s - q_sundials| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", c.name,
+              label, d, a.summary.stats.steps, b.summary.stats.steps, a.summary.stats.lin_setups,
+              b.summary.stats.lin_setups);
+  const double bound = 10.0 * sun.solver.rtol * 7.0;
+  EXPECT_LT(d, bound);
+  EXPECT_GT(d, 0.0);
+  EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
+  EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
+}
+
 class EigenLinearSolver : public ::testing::TestWithParam<LinearSolverCase> {};
 
 TEST_P(EigenLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
   const LinearSolverCase c = GetParam();
-  Scenario sun = c.rig ? rig_scenario(c.kind, c.realisation)
-                       : paper(c.kind, c.realisation, IntegratorMethod::automatic);
-  sun.output.interval = 0.01;
-  sun.solver.linear_solver = LinearSolverKind::sundials;
-  Scenario eig = sun;
-  eig.solver.linear_solver = LinearSolverKind::eigen;
-  Scenario automatic = sun;
+  Scenario automatic = c.rig ? rig_scenario(c.kind, c.realisation)
+                             : paper(c.kind, c.realisation, IntegratorMethod::automatic);
   automatic.solver.linear_solver = LinearSolverKind::automatic;
   EXPECT_EQ(effective_linear_solver(automatic),
             c.rig ? LinearSolverKind::eigen : LinearSolverKind::sundials);
-  const RunResult a = simulate(sun, {"sundials", true});
-  const RunResult b = simulate(eig, {"eigen", true});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
-  const double d = max_difference(a, b);
-  std::printf("%s: max |q_eigen - q_sundials| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", c.name,
-              d, a.summary.stats.steps, b.summary.stats.steps, a.summary.stats.lin_setups,
-              b.summary.stats.lin_setups);
-  const double bound = 10.0 * sun.solver.rtol * 7.0;
-  EXPECT_LT(d, bound);
-  // Different arithmetic: a bit-identical run would mean the option selected nothing.
-  EXPECT_GT(d, 0.0);
-  EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
-  EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
-  // The work is not asserted: the step sequence follows the rounding (docs/performance.md: the
-  // paper adaptive run, difference-quotient Jacobian, takes 966 steps with eigen, 794 without).
+  expect_matches_sundials(c, LinearSolverKind::eigen, "eigen");
 }
 
 // The Schur-complement solver (solver.linear_solver = "schur", an option, not a default): the
-// adapted estimates eliminated first, SUNDIALS' LU on the rest. Against the present path
-// (sundials) on the adaptive runs of both plants: the same systems, different rounding, so the
-// trajectories agree at the study's tolerance as above. docs/performance.md ("Seventh
-// session") has its timings; the work is not asserted (the step sequence follows the rounding).
+// adapted estimates eliminated first, SUNDIALS' LU on the rest, on the adaptive runs of both
+// plants; docs/performance.md ("Seventh session") has its timings.
 class SchurLinearSolver : public ::testing::TestWithParam<LinearSolverCase> {};
 
 TEST_P(SchurLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
-  const LinearSolverCase c = GetParam();
-  Scenario sun = c.rig ? rig_scenario(c.kind, c.realisation)
-                       : paper(c.kind, c.realisation, IntegratorMethod::automatic);
-  sun.output.interval = 0.01;
-  sun.solver.linear_solver = LinearSolverKind::sundials;
-  Scenario sch = sun;
-  sch.solver.linear_solver = LinearSolverKind::schur;
-  const RunResult a = simulate(sun, {"sundials", true});
-  const RunResult b = simulate(sch, {"schur", true});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
-  const double d = max_difference(a, b);
-  std::printf("%s: max |q_schur - q_sundials| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", c.name,
-              d, a.summary.stats.steps, b.summary.stats.steps, a.summary.stats.lin_setups,
-              b.summary.stats.lin_setups);
-  const double bound = 10.0 * sun.solver.rtol * 7.0;
-  EXPECT_LT(d, bound);
-  EXPECT_GT(d, 0.0);  // the estimates were eliminated: not SUNLinSol_Dense's bits
-  EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
-  EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
+  expect_matches_sundials(GetParam(), LinearSolverKind::schur, "schur");
 }
 
 // A sampled run's estimates are not states (unit_block 0): "schur" is SUNLinSol_Dense, on BDF
