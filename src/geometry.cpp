@@ -94,9 +94,9 @@ double condition_number(const Mat9& b) {
 namespace {
 // kappa_1(B) = ||B||_1 ||B^-1||_1 from the LU of B, exactly: the inverse's columns are the LU's
 // solves of the unit vectors. Eigen's rcond() estimates ||B^-1||_1 from below by Hager's
-// iteration (LAPACK's xGECON) through its generic triangular solves and cost four times the LU
-// itself on a 9 x 9; the explicit inverse costs less than half of that (issue 11) and is the
-// number the estimate approximates. A singular B gives inf: an exact zero pivot, or an inverse
+// iteration (LAPACK's xGECON) through its generic triangular solves and cost more than the LU
+// and the solve together (542 ns against 395 ns); the explicit inverse costs 377 ns
+// (BM_WireDistribution*, issue 11) and is the number the estimate approximates. A singular B gives inf: an exact zero pivot, or an inverse
 // that overflows (inf - inf makes NaNs in it); a B with a NaN entry gives NaN.
 double condition_from(const Eigen::PartialPivLU<Mat9>& lu, const Mat9& b) {
   double k = std::numeric_limits<double>::infinity();

@@ -7,7 +7,6 @@
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
-#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -103,67 +102,6 @@ int capture_linear_combination(int nvec, sunrealtype*, N_Vector* x, N_Vector z) 
   v->count = nvec;
   for (int i = 0; i < nvec; ++i) v->zn[i] = N_VGetArrayPointer(x[i]);
   return 0;
-}
-
-// Eigen's partial-pivoting LU as a SUNLinearSolver (LinearSolverKind::eigen): a direct solver
-// of CVODE's dense Newton matrices M = I - gamma J (SUNDIALS forms M in the SUNDenseMatrix and
-// scales the solution by 2/(1 + gamrat) itself, as for SUNLinSol_Dense). The same algorithm as
-// SUNDIALS' denseGETRF/GETRS (row pivoting), blocked and vectorised: the rounding differs in
-// the last bits, so results agree to the run's tolerance, not bit for bit
-// (EigenLinearSolver.MatchesSundialsDensePointwiseAtTheStudyTolerance). The storage is allocated
-// once.
-struct EigenLu {
-  explicit EigenLu(int size) : n(size), lu(size), scratch(size) {}
-  int n;
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
-  Eigen::VectorXd scratch;
-};
-
-SUNLinearSolver_Type eigen_ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
-SUNLinearSolver_ID eigen_ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
-
-int eigen_ls_setup(SUNLinearSolver s, SUNMatrix a) {
-  auto* c = static_cast<EigenLu*>(s->content);
-  c->lu.compute(Eigen::Map<const Eigen::MatrixXd>(SUNDenseMatrix_Data(a), c->n, c->n));
-  // A zero pivot: the recoverable failure SUNLinSol_Dense reports (CVODE retries smaller).
-  const auto d = c->lu.matrixLU().diagonal();
-  for (int i = 0; i < c->n; ++i)
-    if (d(i) == 0.0) return SUNLS_LUFACT_FAIL;
-  return SUNLS_SUCCESS;
-}
-
-int eigen_ls_solve(SUNLinearSolver s, SUNMatrix, N_Vector x, N_Vector b, sunrealtype) {
-  auto* c = static_cast<EigenLu*>(s->content);
-  Eigen::Map<Eigen::VectorXd> xv(N_VGetArrayPointer(x), c->n);
-  const double* bd = N_VGetArrayPointer(b);
-  if (bd == xv.data()) {  // solved in place: the right-hand side is copied first
-    c->scratch = xv;
-    bd = c->scratch.data();
-  }
-  xv.noalias() = c->lu.permutationP() * Eigen::Map<const Eigen::VectorXd>(bd, c->n);
-  c->lu.matrixLU().triangularView<Eigen::UnitLower>().solveInPlace(xv);
-  c->lu.matrixLU().triangularView<Eigen::Upper>().solveInPlace(xv);
-  return SUNLS_SUCCESS;
-}
-
-int eigen_ls_free(SUNLinearSolver s) {
-  if (s == nullptr) return SUNLS_SUCCESS;
-  delete static_cast<EigenLu*>(s->content);
-  s->content = nullptr;
-  SUNLinSolFreeEmpty(s);
-  return SUNLS_SUCCESS;
-}
-
-SUNLinearSolver eigen_linear_solver(int n, SUNContext ctx) {
-  SUNLinearSolver s = SUNLinSolNewEmpty(ctx);
-  if (!s) return nullptr;
-  s->ops->gettype = eigen_ls_type;
-  s->ops->getid = eigen_ls_id;
-  s->ops->setup = eigen_ls_setup;
-  s->ops->solve = eigen_ls_solve;
-  s->ops->free = eigen_ls_free;
-  s->content = new EigenLu(n);
-  return s;
 }
 
 }  // namespace
@@ -298,7 +236,7 @@ void CvodeIntegrator::initialise(double t0) {
   if (!m.jac) throw std::runtime_error("dense matrix allocation failed");
   if (m.opt.fast_kernels) sundials_fast::use_fast_matrix_ops(m.jac);  // and CVODE's clone of it
   if (m.opt.linear_solver == LinearSolverKind::eigen) {
-    m.ls = eigen_linear_solver(m.sys.size, m.ctx);
+    m.ls = sundials_fast::eigen_linear_solver(m.sys.size, m.ctx);
   } else if (m.opt.linear_solver == LinearSolverKind::schur && m.opt.unit_block > 0) {
     m.ls =
         sundials_fast::schur_linear_solver(m.sys.size, m.opt.unit_block, m.opt.fast_kernels, m.ctx);

@@ -463,6 +463,75 @@ void dense_getrs(realtype** a, sunindextype n, sunindextype* p, realtype* b, boo
 }
 
 namespace {
+// A direct SUNLinearSolver (CVODE scales its solution by 2/(1 + gamrat) itself, as for
+// SUNLinSol_Dense) over a `Content` made from `args` and owned by it: the engine's own
+// solvers below share the type, id and free.
+SUNLinearSolver_Type direct_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
+SUNLinearSolver_ID custom_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
+
+template <class Content>
+int direct_free(SUNLinearSolver ls) {
+  if (ls == nullptr) return SUNLS_SUCCESS;
+  delete static_cast<Content*>(ls->content);
+  ls->content = nullptr;
+  SUNLinSolFreeEmpty(ls);
+  return SUNLS_SUCCESS;
+}
+
+template <class Content, class... Args>
+SUNLinearSolver direct_linear_solver(SUNContext ctx, int (*setup)(SUNLinearSolver, SUNMatrix),
+                                     int (*solve)(SUNLinearSolver, SUNMatrix, N_Vector, N_Vector,
+                                                  sunrealtype),
+                                     Args... args) {
+  SUNLinearSolver ls = SUNLinSolNewEmpty(ctx);
+  if (!ls) return nullptr;
+  ls->ops->gettype = direct_type;
+  ls->ops->getid = custom_id;
+  ls->ops->setup = setup;
+  ls->ops->solve = solve;
+  ls->ops->free = direct_free<Content>;
+  ls->content = new Content(args...);
+  return ls;
+}
+
+// Eigen's partial-pivoting LU as a SUNLinearSolver (LinearSolverKind::eigen): a direct solver
+// of CVODE's dense Newton matrices M = I - gamma J (SUNDIALS forms M in the SUNDenseMatrix and
+// scales the solution by 2/(1 + gamrat) itself, as for SUNLinSol_Dense). The same algorithm as
+// SUNDIALS' denseGETRF/GETRS (row pivoting), blocked and vectorised: the rounding differs in
+// the last bits, so results agree to the run's tolerance, not bit for bit
+// (EigenLinearSolver.MatchesSundialsDensePointwiseAtTheStudyTolerance). The storage is allocated
+// once.
+struct EigenLu {
+  explicit EigenLu(int size) : n(size), lu(size), scratch(size) {}
+  int n;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
+  Eigen::VectorXd scratch;
+};
+
+int eigen_ls_setup(SUNLinearSolver s, SUNMatrix a) {
+  auto* c = static_cast<EigenLu*>(s->content);
+  c->lu.compute(Eigen::Map<const Eigen::MatrixXd>(SUNDenseMatrix_Data(a), c->n, c->n));
+  // A zero pivot: the recoverable failure SUNLinSol_Dense reports (CVODE retries smaller).
+  const auto d = c->lu.matrixLU().diagonal();
+  for (int i = 0; i < c->n; ++i)
+    if (d(i) == 0.0) return SUNLS_LUFACT_FAIL;
+  return SUNLS_SUCCESS;
+}
+
+int eigen_ls_solve(SUNLinearSolver s, SUNMatrix, N_Vector x, N_Vector b, sunrealtype) {
+  auto* c = static_cast<EigenLu*>(s->content);
+  Eigen::Map<Eigen::VectorXd> xv(N_VGetArrayPointer(x), c->n);
+  const double* bd = N_VGetArrayPointer(b);
+  if (bd == xv.data()) {  // solved in place: the right-hand side is copied first
+    c->scratch = xv;
+    bd = c->scratch.data();
+  }
+  xv.noalias() = c->lu.permutationP() * Eigen::Map<const Eigen::VectorXd>(bd, c->n);
+  c->lu.matrixLU().triangularView<Eigen::UnitLower>().solveInPlace(xv);
+  c->lu.matrixLU().triangularView<Eigen::Upper>().solveInPlace(xv);
+  return SUNLS_SUCCESS;
+}
+
 // The Schur-complement solver (LinearSolverKind::schur). With the nb adapted estimates last,
 // M = I - gamma J = [A B; C D], and D = I exactly whenever the estimates' rates do not read the
 // estimates: the continuous adaptation law p_hat' = -Gamma Y^T s never does (the projection acts
@@ -499,9 +568,6 @@ struct SchurLu {
   std::vector<double*> s_cols, m_cols;
   std::vector<sunindextype> pivots;
 };
-
-SUNLinearSolver_Type schur_ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
-SUNLinearSolver_ID schur_ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
 
 int schur_ls_setup(SUNLinearSolver ls, SUNMatrix a) {
   auto* c = static_cast<SchurLu*>(ls->content);
@@ -552,26 +618,14 @@ int schur_ls_solve(SUNLinearSolver ls, SUNMatrix a, N_Vector x, N_Vector b, sunr
   return SUNLS_SUCCESS;
 }
 
-int schur_ls_free(SUNLinearSolver ls) {
-  if (ls == nullptr) return SUNLS_SUCCESS;
-  delete static_cast<SchurLu*>(ls->content);
-  ls->content = nullptr;
-  SUNLinSolFreeEmpty(ls);
-  return SUNLS_SUCCESS;
-}
-
 }  // namespace
 
 SUNLinearSolver schur_linear_solver(int n, int block, bool fast, SUNContext ctx) {
-  SUNLinearSolver ls = SUNLinSolNewEmpty(ctx);
-  if (!ls) return nullptr;
-  ls->ops->gettype = schur_ls_type;
-  ls->ops->getid = schur_ls_id;
-  ls->ops->setup = schur_ls_setup;
-  ls->ops->solve = schur_ls_solve;
-  ls->ops->free = schur_ls_free;
-  ls->content = new SchurLu(n, block, fast);
-  return ls;
+  return direct_linear_solver<SchurLu>(ctx, schur_ls_setup, schur_ls_solve, n, block, fast);
+}
+
+SUNLinearSolver eigen_linear_solver(int n, SUNContext ctx) {
+  return direct_linear_solver<EigenLu>(ctx, eigen_ls_setup, eigen_ls_solve, n);
 }
 
 }  // namespace wiresim::sundials_fast

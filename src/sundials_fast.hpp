@@ -62,4 +62,8 @@ void dense_getrs(realtype** a, sunindextype n, sunindextype* p, realtype* b, boo
 /// otherwise (sundials_fast.cpp).
 SUNLinearSolver schur_linear_solver(int n, int block, bool fast, SUNContext ctx);
 
+/// Eigen's partial-pivoting LU as the direct solver of CVODE's dense Newton matrices
+/// (LinearSolverKind::eigen; sundials_fast.cpp).
+SUNLinearSolver eigen_linear_solver(int n, SUNContext ctx);
+
 }  // namespace wiresim::sundials_fast

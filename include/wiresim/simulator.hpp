@@ -732,9 +732,10 @@ class Simulator {
     std::snprintf(buf, sizeof buf, "%s = %g at t = %.9g s", what, value, t);
     stop(RunStatus::non_finite, std::string(buf) + ": " + why, t);
   }
-  // cond(B) (1-norm condition number, MODEL.md §4) and every wire's tension, trolley position and length
-  // on the output grid. cond(B) = inf or NaN: B is singular (parallel rails, coincident
-  // attachments) or out of range (rails 1e200 m away); the tensions are then meaningless.
+  // cond(B) (1-norm condition number, MODEL.md §4) and every wire's tension, trolley position
+  // and length on the output grid. cond(B) = inf or NaN: B is singular (parallel rails,
+  // coincident attachments) or out of range (rails 1e200 m away); the tensions are then
+  // meaningless.
   void check_finite(double t, const std::array<WireState, 3>& w, double cond) {
     if (!std::isfinite(cond))
       non_finite(t, "cond(B)", cond,
