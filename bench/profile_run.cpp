@@ -3,6 +3,7 @@
 //
 //   wiresim_profile_run NAME [N] [--series] [--method auto|bdf|adams|erk|dirk]
 //                       [--linear-solver auto|sundials|eigen|schur] [--plain-kernels]
+//                       [--wire-solve reduced|full]
 //                       [--rtol R] [--dump FILE]
 //                       [--hermite-degree D] [--max-order Q] [--lsetup-frequency N]
 //                       [--jac-frequency N] [--nonlin-coef C]
@@ -66,7 +67,8 @@ int main(int argc, char** argv) {
   if (argc < 2) {
     std::fprintf(
         stderr,
-        "usage: %s NAME [N] [--series] [--method M] [--linear-solver L] [--plain-kernels]\n",
+        "usage: %s NAME [N] [--series] [--method M] [--linear-solver L] [--wire-solve W] "
+        "[--plain-kernels]\n",
         argv[0]);
     return 2;
   }
@@ -107,6 +109,9 @@ int main(int argc, char** argv) {
                                : l == "eigen"  ? LinearSolverKind::eigen
                                : l == "schur"  ? LinearSolverKind::schur
                                                : LinearSolverKind::automatic;
+    } else if (a == "--wire-solve" && i + 1 < argc) {
+      s.solver.wire_solve = std::string(argv[++i]) == "full" ? wiresim::WireSolveKind::full
+                                                             : wiresim::WireSolveKind::reduced;
     } else if (a == "--method" && i + 1 < argc) {
       const std::string m = argv[++i];
       using wiresim::IntegratorMethod;

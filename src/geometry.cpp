@@ -92,22 +92,34 @@ double condition_number(const Mat9& b) {
 }
 
 namespace {
+// ||B||_1 ||B^-1||_1; a product that is not finite (an inverse that overflowed) is inf, or NaN
+// when B itself has a NaN entry. `inverse` null: B is singular (an exact zero pivot).
+double one_norm_condition(const Mat9& b, const Mat9* inverse) {
+  double k = std::numeric_limits<double>::infinity();
+  if (inverse)
+    k = b.cwiseAbs().colwise().sum().maxCoeff<Eigen::PropagateNaN>() *
+        inverse->cwiseAbs().colwise().sum().maxCoeff<Eigen::PropagateNaN>();
+  if (std::isfinite(k)) return k;
+  return b.allFinite() ? std::numeric_limits<double>::infinity()
+                       : std::numeric_limits<double>::quiet_NaN();
+}
+
+template <class Lu>
+bool has_zero_pivot(const Lu& lu) {
+  return (lu.matrixLU().diagonal().array() == 0.0).any();
+}
+
 // kappa_1(B) = ||B||_1 ||B^-1||_1 from the LU of B, exactly: the inverse's columns are the LU's
 // solves of the unit vectors. Eigen's rcond() estimates ||B^-1||_1 from below by Hager's
 // iteration (LAPACK's xGECON) through its generic triangular solves and cost more than the LU
 // and the solve together (542 ns against 395 ns); the explicit inverse costs 377 ns
-// (BM_WireDistribution*, issue 11) and is the number the estimate approximates. A singular B gives inf: an exact zero pivot, or an inverse
-// that overflows (inf - inf makes NaNs in it); a B with a NaN entry gives NaN.
+// (BM_WireDistribution*, issue 11) and is the number the estimate approximates. A singular B
+// gives inf: an exact zero pivot, or an inverse that overflows (inf - inf makes NaNs in it); a
+// B with a NaN entry gives NaN.
 double condition_from(const Eigen::PartialPivLU<Mat9>& lu, const Mat9& b) {
-  double k = std::numeric_limits<double>::infinity();
-  if (!(lu.matrixLU().diagonal().array() == 0.0).any()) {
-    const Mat9 inverse = lu.inverse();
-    k = b.cwiseAbs().colwise().sum().maxCoeff<Eigen::PropagateNaN>() *
-        inverse.cwiseAbs().colwise().sum().maxCoeff<Eigen::PropagateNaN>();
-  }
-  if (std::isfinite(k)) return k;
-  return b.allFinite() ? std::numeric_limits<double>::infinity()
-                       : std::numeric_limits<double>::quiet_NaN();
+  if (has_zero_pivot(lu)) return one_norm_condition(b, nullptr);
+  const Mat9 inverse = lu.inverse();
+  return one_norm_condition(b, &inverse);
 }
 }  // namespace
 
@@ -120,6 +132,67 @@ Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition) 
   rhs << wrench, Vec3::Zero();
   condition = condition_from(lu, b);
   return lu.solve(rhs);
+}
+
+void WireSolver::compute(const WireFrame& frame, WireSolveKind kind) {
+  kind_ = kind;
+  lever_ = frame.lever;
+  normal_ = frame.normal;
+  if (kind == WireSolveKind::full) {
+    full_.compute(distribution_matrix(frame));
+    return;
+  }
+  Mat6 r = Mat6::Zero();
+  r.block<3, 3>(0, 0) = skew(lever_[0] - lever_[2]);
+  r.block<3, 3>(0, 3) = skew(lever_[1] - lever_[2]);
+  r.block<1, 3>(3, 0) = normal_[0].transpose();
+  r.block<1, 3>(4, 3) = normal_[1].transpose();
+  r.block<1, 3>(5, 0) = normal_[2].transpose();
+  r.block<1, 3>(5, 3) = normal_[2].transpose();
+  reduced_.compute(r);
+}
+
+Vec9 WireSolver::solve(const Vec9& rhs) const {
+  if (kind_ == WireSolveKind::full) return full_.solve(rhs);
+  const Vec3 f = rhs.head<3>();
+  Vec6 r;
+  r.head<3>() = rhs.segment<3>(3) - lever_[2].cross(f);
+  r(3) = rhs(6);
+  r(4) = rhs(7);
+  r(5) = normal_[2].dot(f) - rhs(8);
+  const Vec6 x = reduced_.solve(r);
+  Vec9 u;
+  u << x, f - x.head<3>() - x.tail<3>();
+  return u;
+}
+
+Vec9 WireSolver::tensions(const Vec6& wrench) const {
+  Vec9 rhs;
+  rhs << wrench, Vec3::Zero();
+  return solve(rhs);
+}
+
+double WireSolver::condition_one_norm() const {
+  WireFrame frame;
+  frame.lever = lever_;
+  frame.normal = normal_;
+  const Mat9 b = distribution_matrix(frame);
+  if (kind_ == WireSolveKind::full) return condition_from(full_, b);
+  if (has_zero_pivot(reduced_)) return one_norm_condition(b, nullptr);
+  // B^{-1} column by column, solve(e_j): the nine reduced right-hand sides in one 6 x 9 solve
+  Eigen::Matrix<double, 6, 9> rhs = Eigen::Matrix<double, 6, 9>::Zero();
+  rhs.block<3, 3>(0, 0) = -skew(lever_[2]);
+  rhs.block<3, 3>(0, 3).setIdentity();
+  rhs(3, 6) = 1.0;
+  rhs(4, 7) = 1.0;
+  rhs.block<1, 3>(5, 0) = normal_[2].transpose();
+  rhs(5, 8) = -1.0;
+  const Eigen::Matrix<double, 6, 9> x = reduced_.solve(rhs);
+  Mat9 inverse;
+  inverse.topRows<6>() = x;
+  inverse.bottomRows<3>() = -x.topRows<3>() - x.bottomRows<3>();
+  inverse.block<3, 3>(6, 0) += Mat3::Identity();
+  return one_norm_condition(b, &inverse);
 }
 
 }  // namespace wiresim

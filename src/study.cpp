@@ -1472,6 +1472,10 @@ const std::vector<Field>& schema() {
           .says("CVODE's Newton linear solver: auto (eigen on the elastic plant, else sundials), "
                 "sundials (SUNLinSol_Dense), eigen (Eigen's partial-pivoting LU), schur (the "
                 "adapted estimates eliminated first, SUNDIALS' LU on the rest)"),
+      choice("solver.wire_solve", WIRESIM_MEMBER(solver.wire_solve))
+          .records("solver/wire_solve")
+          .says("the wire distribution B u = [w; 0]: reduced (the force balance eliminates T3, "
+                "a 6 x 6 LU), full (the 9 x 9 LU of B)"),
       real("solver.rtol", rtol, WIRESIM_MEMBER(solver.rtol)).records("solver/rtol"),
       real("solver.atol", kPositive, WIRESIM_MEMBER(solver.atol)).records("solver/atol"),
       // At least one step of the 1 ms metric grid (issue 10: duration = horizon = 1e-6 ran "ok"

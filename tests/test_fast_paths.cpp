@@ -165,32 +165,42 @@ struct LinearSolverCase {
   SwitchRealisation realisation;
 };
 
-// The run of case `c` with `kind` against the same with "sundials" (the present path): the
-// trajectories agree at the study's tolerance (10 rtol max(1, |q|), |q| <= 7 m on the rig) and
-// are not bit for bit (a bit-identical run would mean the option selected nothing). The work is
-// not asserted: the step sequence follows the rounding (docs/performance.md: the paper adaptive
-// run, difference-quotient Jacobian, takes 794 steps with sundials, 966 with eigen, 930 with
-// schur).
-void expect_matches_sundials(const LinearSolverCase& c, LinearSolverKind kind, const char* label) {
-  Scenario sun = c.rig ? rig_scenario(c.kind, c.realisation)
-                       : paper(c.kind, c.realisation, IntegratorMethod::automatic);
-  sun.output.interval = 0.01;
-  sun.solver.linear_solver = LinearSolverKind::sundials;
-  Scenario other = sun;
-  other.solver.linear_solver = kind;
-  const RunResult a = simulate(sun, {"sundials", true});
+// Run `other` against `present` (the present path) with full series: the trajectories agree at
+// the study's tolerance (10 rtol max(1, |q|), |q| <= 7 m on the rig) and are not bit for bit (a
+// bit-identical run would mean the option selected nothing). The work is not asserted: the step
+// sequence follows the rounding (docs/performance.md: the paper adaptive run, difference-quotient
+// Jacobian, takes 794 steps with sundials, 966 with eigen, 930 with schur).
+void expect_pointwise_at_the_tolerance(const char* name, const Scenario& present,
+                                       const Scenario& other, const char* label) {
+  const RunResult a = simulate(present, {"present", true});
   const RunResult b = simulate(other, {label, true});
   ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
   ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
   const double d = max_difference(a, b);
-  std::printf("%s: max |q_%s - q_sundials| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", c.name,
+  std::printf("%s: max |q_%s - q_present| = %.3g (steps %ld / %ld, setups %ld / %ld)\n", name,
               label, d, a.summary.stats.steps, b.summary.stats.steps, a.summary.stats.lin_setups,
               b.summary.stats.lin_setups);
-  const double bound = 10.0 * sun.solver.rtol * 7.0;
+  const double bound = 10.0 * present.solver.rtol * 7.0;
   EXPECT_LT(d, bound);
   EXPECT_GT(d, 0.0);
   EXPECT_NEAR(b.summary.metrics.rms_position, a.summary.metrics.rms_position, bound);
   EXPECT_NEAR(b.summary.metrics.max_position, a.summary.metrics.max_position, bound);
+}
+
+Scenario linear_solver_case(const LinearSolverCase& c) {
+  Scenario s = c.rig ? rig_scenario(c.kind, c.realisation)
+                     : paper(c.kind, c.realisation, IntegratorMethod::automatic);
+  s.output.interval = 0.01;
+  return s;
+}
+
+// The run of case `c` with `kind` against the same with "sundials" (the present path).
+void expect_matches_sundials(const LinearSolverCase& c, LinearSolverKind kind, const char* label) {
+  Scenario sun = linear_solver_case(c);
+  sun.solver.linear_solver = LinearSolverKind::sundials;
+  Scenario other = sun;
+  other.solver.linear_solver = kind;
+  expect_pointwise_at_the_tolerance(c.name, sun, other, label);
 }
 
 class EigenLinearSolver : public ::testing::TestWithParam<LinearSolverCase> {};
@@ -284,6 +294,78 @@ INSTANTIATE_TEST_SUITE_P(
                       LinearSolverCase{"paper_layer", false, ControllerKind::robust,
                                        SwitchRealisation::boundary_layer}),
     [](const auto& info) { return std::string(info.param.name); });
+
+// solver.wire_solve = "reduced" (the default; geometry.hpp) against "full", the 9 x 9 LU of B
+// (the present path). On the rig the commanded tension vectors drive the winches and trolleys,
+// so the continuous runs agree at the study's tolerance; the sampled rig run by its metrics
+// within 1 %.
+class ReducedWireSolve : public ::testing::TestWithParam<LinearSolverCase> {};
+
+TEST_P(ReducedWireSolve, MatchesTheFullLuOfB) {
+  const LinearSolverCase c = GetParam();
+  Scenario full = linear_solver_case(c);
+  full.solver.wire_solve = WireSolveKind::full;
+  // the sampled rig with sgn(s_k) winds a wire in at 0.38 s (SampledFastPathRig above)
+  full.controller.sample_switching = SampleSwitching::boundary_layer;
+  Scenario reduced = full;
+  reduced.solver.wire_solve = WireSolveKind::reduced;
+  EXPECT_EQ(Scenario{}.solver.wire_solve, WireSolveKind::reduced);
+  if (c.realisation == SwitchRealisation::sampled) {
+    RunResult a = simulate(full, {"full", false}), b = simulate(reduced, {"reduced", false});
+    ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+    ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+    expect_sampled_metrics_within_one_percent(a, b);
+    return;
+  }
+  expect_pointwise_at_the_tolerance(c.name, full, reduced, "reduced");
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Runs, ReducedWireSolve,
+    ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,
+                                       SwitchRealisation::boundary_layer},
+                      LinearSolverCase{"rig_layer", true, ControllerKind::robust,
+                                       SwitchRealisation::boundary_layer},
+                      LinearSolverCase{"rig_sampled", true, ControllerKind::robust,
+                                       SwitchRealisation::sampled}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+// On the ideal plant the wire solve feeds only the witnesses and the observers (the body moves
+// under the commanded wrench itself): a paper run without restarts takes the same steps to the
+// bit with either, and only the wire channels (u, tensions, trolleys, lengths, cond(B)) and the
+// located event times move, by rounding.
+TEST(ReducedWireSolveRuns, OnTheIdealPlantMovesOnlyTheWireChannelsByRounding) {
+  for (const auto r : {SwitchRealisation::filippov, SwitchRealisation::boundary_layer}) {
+    Scenario full = paper(ControllerKind::robust, r, IntegratorMethod::automatic);
+    full.output.interval = 0.01;
+    full.solver.wire_solve = WireSolveKind::full;
+    Scenario reduced = full;
+    reduced.solver.wire_solve = WireSolveKind::reduced;
+    const RunResult a = simulate(full, {"full", true}), b = simulate(reduced, {"reduced", true});
+    ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+    ASSERT_EQ(a.summary.stats.restarts, 0);  // its events (trolley limits) restart nothing
+    EXPECT_EQ(b.summary.stats.steps, a.summary.stats.steps);
+    const Channel& qa = channel(a, "q");
+    const Channel& qb = channel(b, "q");
+    ASSERT_EQ(qa.data.size(), qb.data.size());
+    EXPECT_EQ(std::memcmp(qa.data.data(), qb.data.data(), qa.data.size() * sizeof(double)), 0);
+    for (const char* name : {"tension", "cond_B"}) {
+      const Channel& ca = channel(a, name);
+      const Channel& cb = channel(b, name);
+      ASSERT_EQ(ca.data.size(), cb.data.size());
+      double largest = 0.0, diff = 0.0;
+      for (std::size_t k = 0; k < ca.data.size(); ++k) {
+        largest = std::max(largest, std::abs(ca.data[k]));
+        diff = std::max(diff, std::abs(ca.data[k] - cb.data[k]));
+      }
+      std::printf("%s: max |%s_reduced - %s_full| = %.3g of %.3g\n",
+                  r == SwitchRealisation::filippov ? "filippov" : "layer", name, name, diff,
+                  largest);
+      EXPECT_GT(diff, 0.0);
+      EXPECT_LT(diff, 1e-12 * largest);
+    }
+  }
+}
 
 }  // namespace
 }  // namespace wiresim

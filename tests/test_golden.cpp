@@ -64,6 +64,14 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // object by object: only worst_condition (up by at most 1.2e-3 relative, down by at most
 // 4e-16), the cond_B series (up by at most a factor 3.3 at single samples), the two texts that
 // name it (/summary@columns_doc, cond_B's description) and the provenance attributes changed.
+// Eighth session: every file regenerated for solver.wire_solve = "reduced" (B u = [w; 0] by a
+// 6 x 6 LU after T3 = f - T1 - T2, issue 11; geometry.hpp), compared object by object: the same
+// studies with wire_solve = "full" reproduce the files before bit for bit (only wall times
+// differ); with "reduced" the ideal-plant series moved by at most 5e-12 of a series' largest
+// value (trolley; tension 1.4e-13, e 9e-13 where events restart a run), event times by at
+// most 1.3e-12 s (one repeated trolley_limit at the same instant of gait_sweep's run-00034 is
+// now recorded once), and the elastic files by at most 2.5e-5 of e's largest value (rig.h5;
+// a run's rms position by 3.3e-7 relative), the diverging paper_elastic run by 3.4e-5.
 const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {

@@ -240,6 +240,60 @@ TEST(Geometry, ConditionNumberIsTheExactOneNormBoundedByTheEstimateAndTheTwoNorm
   nan(2, 3) = std::numeric_limits<double>::quiet_NaN();
   EXPECT_TRUE(std::isnan(condition_one_norm(nan)));
 }
+// solver.wire_solve = "reduced" (the default): T3 eliminated through the force balance, a 6 x 6
+// LU, against "full", Eigen's LU of the whole 9 x 9 B (the path before, wire_tension_vectors'
+// bits): both backward stable, so they agree within a small multiple of kappa(B) eps.
+TEST(Geometry, ReducedWireSolveAgreesWithTheFullLuWithinKappaEps) {
+  Rng rng;
+  const Geometry g = paper_geometry();
+  constexpr double eps = std::numeric_limits<double>::epsilon();
+  double worst = 0.0;
+  for (int k = 0; k < 200; ++k) {
+    const Vec3 x(rng.uniform(0, 5), rng.uniform(1, 6), rng.uniform(0.5, 1.5));
+    const WireFrame f = wire_frame(g, x, rotation_matrix(0.3 * rng.attitude()));
+    const Mat9 b = distribution_matrix(f);
+    const WireSolver reduced(f, WireSolveKind::reduced), full(f, WireSolveKind::full);
+    const Vec6 w = rng.vec6(800);
+    const Vec9 uf = full.tensions(w);
+    EXPECT_EQ(uf, wire_tension_vectors(b, w));  // "full" is the present path, bit for bit
+    EXPECT_EQ(full.condition_one_norm(), condition_one_norm(b));
+    const double kappa = condition_one_norm(b);
+    const Vec9 ur = reduced.tensions(w);
+    EXPECT_LT((ur - uf).norm(), 10.0 * kappa * eps * uf.norm());
+    worst = std::max(worst, (ur - uf).norm() / (kappa * eps * uf.norm()));
+    EXPECT_LT((applied_wrench(f, ur) - w).norm(), 1e-12 * w.norm());
+    for (int i = 0; i < 3; ++i)  // n_i . T_i = 0 (eq. 4)
+      EXPECT_NEAR(f.normal[i].dot(ur.segment<3>(3 * i)), 0.0,
+                  1e-12 * ur.norm() * f.normal[i].norm());
+    // a general right-hand side [f; tau; c] (the sensitivities' first-order correction)
+    Vec9 rhs;
+    rhs << rng.vec6(800), rng.vec6(10).head<3>();
+    const Vec9 xr = reduced.solve(rhs);
+    EXPECT_LT((b * xr - rhs).norm(), 1e-12 * (b.norm() * xr.norm()));
+    EXPECT_LT((xr - full.solve(rhs)).norm(), 10.0 * kappa * eps * xr.norm());
+    // cond(B) from the reduced inverse: the same number to rounding
+    EXPECT_NEAR(reduced.condition_one_norm(), kappa, 10.0 * kappa * eps * kappa);
+  }
+  std::printf("|u_reduced - u_full| <= %.2f kappa_1(B) eps |u|\n", worst);
+  // Coincident rails and attachments: B singular, exactly (an exact zero pivot of R)
+  Geometry same = g;
+  same.rails[1] = same.rails[0];
+  same.rails[2] = same.rails[0];
+  same.attachments[1] = same.attachments[0];
+  same.attachments[2] = same.attachments[0];
+  const WireFrame coincident = wire_frame(same, Vec3(2, 3, 1), Mat3::Identity());
+  EXPECT_TRUE(std::isinf(WireSolver(coincident, WireSolveKind::reduced).condition_one_norm()));
+  EXPECT_TRUE(std::isinf(WireSolver(coincident, WireSolveKind::full).condition_one_norm()));
+  // singular to working precision (a plane normal of 1e-310: the inverse overflows), and NaN
+  WireFrame tiny = wire_frame(g, Vec3(2, 3, 1), Mat3::Identity());
+  tiny.normal[1] *= 1e-310;
+  EXPECT_TRUE(std::isinf(WireSolver(tiny, WireSolveKind::reduced).condition_one_norm()));
+  WireFrame nan = tiny;
+  nan.lever[0](1) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(std::isnan(WireSolver(nan, WireSolveKind::reduced).condition_one_norm()));
+  EXPECT_TRUE(std::isnan(WireSolver(nan, WireSolveKind::full).condition_one_norm()));
+}
+
 TEST(Trajectory, QuinticIsRestToRestAndDerivativesAreConsistent) {
   const Scenario s = paper_scenario();
   const auto p0 = reference_at(s.reference, 0.0), p1 = reference_at(s.reference, 8.0);

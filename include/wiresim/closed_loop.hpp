@@ -160,7 +160,8 @@ class ClosedLoop {
   }
 
   /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots);
-  /// `condition` (with tensions): also cond(B) (condition_one_norm), from the same LU of B.
+  /// `condition` (with tensions): also cond(B) (WireSolver::condition_one_norm), from the same
+  /// factorisation (solver.wire_solve).
   /// `with_acceleration` false: nu_dot is not computed (zero; the witnesses do not read it).
   Evaluation evaluate(const Context& c, double t, const double* y, bool with_tensions,
                       double* condition = nullptr, bool with_acceleration = true) const {
@@ -170,8 +171,8 @@ class ClosedLoop {
     if (sampled_) {
       // Zero-order hold of the tension vectors commanded at the last sample.
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
-      if (with_tensions) ev.b = distribution_matrix(ev.frame);
-      if (with_tensions && condition) *condition = condition_one_norm(ev.b);
+      if (with_tensions && condition)
+        *condition = WireSolver(ev.frame, s_.solver.wire_solve).condition_one_norm();
       ev.u = c.held_u;
       ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
       ev.command = ev.wrench;
@@ -186,9 +187,9 @@ class ClosedLoop {
     const bool tensions = with_tensions || Plant::kCommandsInRhs;
     if (tensions) {
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
-      ev.b = distribution_matrix(ev.frame);
-      ev.u = with_tensions && condition ? wire_tension_vectors(ev.b, ev.command, *condition)
-                                        : wire_tension_vectors(ev.b, ev.command);
+      const WireSolver wires(ev.frame, s_.solver.wire_solve);
+      ev.u = wires.tensions(ev.command);
+      if (with_tensions && condition) *condition = wires.condition_one_norm();
     }
     ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, tensions));
     ev.nu_dot = with_acceleration
@@ -311,7 +312,7 @@ class ClosedLoop {
   /// The wire solve u0 = B0^{-1} [w0; 0] at a sensitivity RHS's nominal (t, y), kept for its
   /// 2N perturbed evaluations (sensitivity_commands).
   struct WireSolve {
-    Eigen::PartialPivLU<Mat9> lu;
+    WireSolver solver;
     Vec9 u = Vec9::Zero();
   };
 
@@ -338,7 +339,7 @@ class ClosedLoop {
     Vec9 r;
     r << ev.command, Vec3::Zero();
     r.noalias() -= distribution_matrix(ev.frame) * nominal.u;
-    ev.u = nominal.u + nominal.lu.solve(r);
+    ev.u = nominal.u + nominal.solver.solve(r);
     ev.wrench.setZero();
     ev.nu_dot.setZero();
     cmd = plant_.sensitivity_commands(plant_args(c, ev, t, y, true), b);
@@ -354,7 +355,7 @@ class ClosedLoop {
     assert(!sampled_);
     ev = evaluate(c, t, y, false, nullptr, false);
     b = plant_.sensitivity_branch(plant_args(c, ev, t, y, true));
-    ws.lu.compute(ev.b);
+    ws.solver.compute(ev.frame, s_.solver.wire_solve);
     ws.u = ev.u;
   }
   /// f_y dy_k + f_u du_k of the plant's rows (0 .. Plant::kSensRows) at the nominal
@@ -503,7 +504,7 @@ class ClosedLoop {
     ev.load = load_.at(t);
     ev.frame = wire_frame(s_.geometry, q.head<3>(), ts.rotation);
     ev.command = w;
-    const Vec9 u = wire_tension_vectors(distribution_matrix(ev.frame), w);
+    const Vec9 u = WireSolver(ev.frame, s_.solver.wire_solve).tensions(w);
     ev.u = u;
     const typename Plant::Input input = plant_.hold(plant_args(c, ev, t, y, true), u);
     if (!delay_ || k == 0) {

@@ -51,6 +51,10 @@ inline constexpr std::array<EnumName<LinearSolverKind>, 4> kLinearSolverKindName
     {LinearSolverKind::eigen, "eigen"},
     {LinearSolverKind::schur, "schur"},
 }};
+inline constexpr std::array<EnumName<WireSolveKind>, 2> kWireSolveKindNames{{
+    {WireSolveKind::reduced, "reduced"},
+    {WireSolveKind::full, "full"},
+}};
 inline constexpr std::array<EnumName<LoadModel>, 6> kLoadModelNames{{
     {LoadModel::paper, "paper"},
     {LoadModel::gait, "gait"},
@@ -106,6 +110,9 @@ constexpr std::span<const EnumName<IntegratorMethod>> enum_names(IntegratorMetho
 }
 constexpr std::span<const EnumName<LinearSolverKind>> enum_names(LinearSolverKind) {
   return kLinearSolverKindNames;
+}
+constexpr std::span<const EnumName<WireSolveKind>> enum_names(WireSolveKind) {
+  return kWireSolveKindNames;
 }
 constexpr std::span<const EnumName<LoadModel>> enum_names(LoadModel) { return kLoadModelNames; }
 constexpr std::span<const EnumName<ParameterLayout>> enum_names(ParameterLayout) {

@@ -20,7 +20,6 @@ struct Evaluation {
   Vec9 u;  ///< commanded tension vectors
   Wrench load;
   WireFrame frame;  ///< with_tensions (and sampled): the wires at this pose
-  Mat9 b;           ///< with_tensions: the distribution matrix B at this pose
 };
 
 }  // namespace wiresim

@@ -2,6 +2,7 @@
 // 27).
 #pragma once
 
+#include <Eigen/LU>
 #include <array>
 
 #include "wiresim/types.hpp"
@@ -73,6 +74,40 @@ double condition_one_norm(const Mat9& b);
 
 /// wire_tension_vectors and condition_one_norm from one LU of B (the same bits as the two).
 Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition);
+
+/// How B is factorised for u = B^{-1} [w; 0] and cond(B) (solver.wire_solve, issue 11).
+/// `reduced` (the default): the force balance T1 + T2 + T3 = f, B's identity blocks, gives
+/// T3 = f - T1 - T2, and the other six rows with it a 6 x 6 system in (T1, T2),
+///   [S(r1 - r3)  S(r2 - r3)] [T1]   [tau - r3 x f]
+///   [n1^T        0         ] [T2] = [0           ]
+///   [0           n2^T      ]        [0           ]
+///   [n3^T        n3^T      ]        [n3 . f      ],
+/// the Schur complement of B's first block (det B = -det R), solved by Eigen's
+/// partial-pivoting LU. `full`: Eigen's partial-pivoting LU of the whole 9 x 9 B (the path
+/// before; wire_tension_vectors(b, ...)'s bits).
+enum class WireSolveKind { reduced, full };
+
+/// B at one pose, factorised once for any number of solves and its condition number.
+class WireSolver {
+ public:
+  WireSolver() = default;
+  WireSolver(const WireFrame& frame, WireSolveKind kind) { compute(frame, kind); }
+  void compute(const WireFrame& frame, WireSolveKind kind);
+
+  /// B^{-1} rhs: rhs = [force; torque; plane residuals].
+  Vec9 solve(const Vec9& rhs) const;
+  /// u = B^{-1} [w; 0] (eq. 27).
+  Vec9 tensions(const Vec6& wrench) const;
+  /// ||B||_1 ||B^-1||_1, as condition_one_norm (inf if B is singular to working precision,
+  /// NaN if B has a NaN entry).
+  double condition_one_norm() const;
+
+ private:
+  WireSolveKind kind_ = WireSolveKind::reduced;
+  std::array<Vec3, 3> lever_, normal_;
+  Eigen::PartialPivLU<Mat6> reduced_;
+  Eigen::PartialPivLU<Mat9> full_;
+};
 
 /// Largest |lambda| a trolley may take before it is reported as "off any sensible rail".
 inline constexpr double kTrolleyFar = 1.0e6;

@@ -115,6 +115,8 @@ enum class LinearSolverKind { automatic, sundials, eigen, schur };
 struct SolverSpec {
   IntegratorMethod method = IntegratorMethod::automatic;
   LinearSolverKind linear_solver = LinearSolverKind::automatic;
+  /// How the closed loop solves B u = [w; 0] and cond(B) (WireSolveKind, geometry.hpp).
+  WireSolveKind wire_solve = WireSolveKind::reduced;
   /// ARKODE's dense-output degree (IntegratorOptions::hermite_degree): -1 (auto) is 3 for erk
   /// (cubic Hermite from y and f at the step's ends: no extra right-hand side; issue 11,
   /// docs/performance.md) and ARKODE's default for dirk; 5 is ARKODE's default for erk's
