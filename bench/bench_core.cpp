@@ -80,6 +80,23 @@ void BM_WireDistributionWithRcondEstimate(benchmark::State& state) {
 }
 BENCHMARK(BM_WireDistributionWithRcondEstimate);
 
+// The closed loop's wire solve (WireSolver, solver.wire_solve; docs/model.md, "Plant"): from
+// the frame, as the engine runs it, by blocks (the default) and with the 9 x 9 LU ("full", the
+// rows above); alone (the roots, the rig's right-hand side) and with cond(B) (the output grid).
+void BM_WireSolve(benchmark::State& state) {
+  const WireCase wc;
+  const auto kind = state.range(0) == 0 ? WireSolveKind::reduced : WireSolveKind::full;
+  const bool condition = state.range(1) != 0;
+  for (auto _ : state) {
+    const WireSolver solver(wc.f, kind);
+    benchmark::DoNotOptimize(solver.tensions(wc.w));
+    if (condition) benchmark::DoNotOptimize(solver.condition_one_norm());
+  }
+  state.SetLabel(std::string(kind == WireSolveKind::reduced ? "reduced" : "full") +
+                 (condition ? ", with cond(B)" : ""));
+}
+BENCHMARK(BM_WireSolve)->Args({0, 0})->Args({1, 0})->Args({0, 1})->Args({1, 1});
+
 void BM_ControlLaw(benchmark::State& state) {
   Scenario s = paper_scenario();
   s.controller.kind = ControllerKind::robust;
