@@ -25,14 +25,16 @@ constexpr double kTwoPi = 2.0 * std::numbers::pi;
 // Raw harmonic shapes (one step period = phase 0..1), before normalisation to [-1, 1].
 // Vertical: the dynamic-load-factor form of walking loads, F = G (1 + sum a_n sin(2 pi n f t -
 // phi_n)) with a = (0.4, 0.1, 0.1), phi = (0, pi/2, pi/2).
-double raw_vertical(double ph) {
-  return 0.4 * std::sin(kTwoPi * ph) + 0.1 * std::sin(2.0 * kTwoPi * ph - std::numbers::pi / 2) +
+// The _from forms take s1 = sin(2 pi ph), the fundamental both shapes share (Load::at
+// evaluates it once for the two: the same value, so the same bits).
+double raw_vertical_from(double s1, double ph) {
+  return 0.4 * s1 + 0.1 * std::sin(2.0 * kTwoPi * ph - std::numbers::pi / 2) +
          0.1 * std::sin(3.0 * kTwoPi * ph - std::numbers::pi / 2);
 }
+double raw_vertical(double ph) { return raw_vertical_from(std::sin(kTwoPi * ph), ph); }
 // Anterior-posterior: braking then propulsion within a step.
-double raw_anterior(double ph) {
-  return -std::sin(kTwoPi * ph) + 0.25 * std::sin(2.0 * kTwoPi * ph);
-}
+double raw_anterior_from(double s1, double ph) { return -s1 + 0.25 * std::sin(2.0 * kTwoPi * ph); }
+double raw_anterior(double ph) { return raw_anterior_from(std::sin(kTwoPi * ph), ph); }
 // Medial-lateral: one oscillation per stride (two steps).
 double raw_lateral(double ph) { return std::sin(std::numbers::pi * ph); }
 
@@ -142,12 +144,12 @@ Wrench Load::at(double t) const {
       // gait_*_profile with the normalisers and the walking box taken at construction
       const Normaliser nv{norm_[0], norm_[1]}, na{norm_[2], norm_[3]}, nl{norm_[4], norm_[5]};
       const double ph = spec_.cadence * t;
-      const double ap =
-          box_centre_.x() + box_half_.x() * apply(na, raw_anterior(ph - std::floor(ph)));
+      const double step = ph - std::floor(ph);
+      const double s1 = std::sin(kTwoPi * step);
+      const double ap = box_centre_.x() + box_half_.x() * apply(na, raw_anterior_from(s1, step));
       const double ph2 = ph - 2.0 * std::floor(0.5 * ph);
       const double ml = box_centre_.y() + box_half_.y() * apply(nl, raw_lateral(ph2));
-      const double v =
-          box_centre_.z() + box_half_.z() * apply(nv, raw_vertical(ph - std::floor(ph)));
+      const double v = box_centre_.z() + box_half_.z() * apply(nv, raw_vertical_from(s1, step));
       w.force = frame_.anterior * ap + frame_.lateral * ml + Vec3::UnitZ() * v;
       w.torque = lever_world_.cross(w.force);
       return w;
