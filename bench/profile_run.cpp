@@ -110,8 +110,13 @@ int main(int argc, char** argv) {
                                : l == "schur"  ? LinearSolverKind::schur
                                                : LinearSolverKind::automatic;
     } else if (a == "--wire-solve" && i + 1 < argc) {
-      s.solver.wire_solve = std::string(argv[++i]) == "full" ? wiresim::WireSolveKind::full
-                                                             : wiresim::WireSolveKind::reduced;
+      const std::string w = argv[++i];
+      if (w != "full" && w != "reduced") {
+        std::fprintf(stderr, "--wire-solve: reduced or full, not '%s'\n", w.c_str());
+        return 2;
+      }
+      s.solver.wire_solve = w == "full" ? wiresim::WireSolveKind::full
+                                        : wiresim::WireSolveKind::reduced;
     } else if (a == "--method" && i + 1 < argc) {
       const std::string m = argv[++i];
       using wiresim::IntegratorMethod;

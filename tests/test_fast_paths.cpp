@@ -315,6 +315,7 @@ TEST_P(ReducedWireSolve, MatchesTheFullLuOfB) {
     ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
     ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
     expect_sampled_metrics_within_one_percent(a, b);
+    EXPECT_NE(a.summary.metrics.rms_position, b.summary.metrics.rms_position);  // it selected
     return;
   }
   expect_pointwise_at_the_tolerance(c.name, full, reduced, "reduced");
@@ -330,8 +331,9 @@ INSTANTIATE_TEST_SUITE_P(
                                        SwitchRealisation::sampled}),
     [](const auto& info) { return std::string(info.param.name); });
 
-// On the ideal plant the wire solve feeds only the witnesses and the observers (the body moves
-// under the commanded wrench itself): a paper run without restarts takes the same steps to the
+// On the ideal plant under a continuous controller the wire solve feeds only the witnesses and
+// the observers (the body moves under the commanded wrench itself; a sampled controller's held
+// u_k does drive it): a paper run without restarts takes the same steps to the
 // bit with either, and only the wire channels (u, tensions, trolleys, lengths, cond(B)) and the
 // located event times move, by rounding.
 TEST(ReducedWireSolveRuns, OnTheIdealPlantMovesOnlyTheWireChannelsByRounding) {

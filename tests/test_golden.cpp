@@ -66,12 +66,14 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // name it (/summary@columns_doc, cond_B's description) and the provenance attributes changed.
 // Eighth session: every file regenerated for solver.wire_solve = "reduced" (B u = [w; 0] by a
 // 6 x 6 LU after T3 = f - T1 - T2, issue 11; geometry.hpp), compared object by object: the same
-// studies with wire_solve = "full" reproduce the files before bit for bit (only wall times
-// differ); with "reduced" the ideal-plant series moved by at most 5e-12 of a series' largest
-// value (trolley; tension 1.4e-13, e 9e-13 where events restart a run), event times by at
-// most 1.3e-12 s (one repeated trolley_limit at the same instant of gait_sweep's run-00034 is
-// now recorded once), and the elastic files by at most 2.5e-5 of e's largest value (rig.h5;
-// a run's rms position by 3.3e-7 relative), the diverging paper_elastic run by 3.4e-5.
+// studies with wire_solve = "full" reproduce the files before bit for bit (apart from wall
+// times, study text and hash and the new parameters/solver@wire_solve); with "reduced" the
+// ideal-plant series moved by at most 5.1e-11 of a series' largest value (trolley; tension
+// 1.4e-13; e 9e-13 in the sampled runs, whose plant applies B's wrench of the held u_k, and
+// where events restart a run), event times by at most 1.3e-12 s (one repeated trolley_limit at
+// the same instant of gait_sweep's run-00034 is now recorded once), and the elastic files by at
+// most 2.5e-5 of e's largest value (rig.h5; a run's rms position by 3.3e-7 relative), the
+// diverging paper_elastic run by 3.4e-5, one of its unrealisable events moving by 3.3 ms.
 const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {

@@ -245,6 +245,7 @@ TEST_P(Sensitivities, MatchCentralDifferencesWithinTheirOwnError) {
       full.solver.wire_solve = WireSolveKind::full;
       d2_full = central(full, c.keys[j], p, h / 2);
       ASSERT_EQ(d2_full.dq.size(), d2.dq.size());
+      ASSERT_EQ(d2_full.dt.size(), d2.dt.size());
     }
     auto rounding = [](const std::vector<double>& a, const std::vector<double>& b, std::size_t i) {
       return b.empty() ? 0.0 : std::abs(a[i] - b[i]);

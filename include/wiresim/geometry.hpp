@@ -82,9 +82,10 @@ Vec9 wire_tension_vectors(const Mat9& b, const Vec6& wrench, double& condition);
 ///   [n1^T        0         ] [T2] = [0           ]
 ///   [0           n2^T      ]        [0           ]
 ///   [n3^T        n3^T      ]        [n3 . f      ],
-/// the Schur complement of B's first block (det B = -det R), solved by Eigen's
-/// partial-pivoting LU. `full`: Eigen's partial-pivoting LU of the whole 9 x 9 B (the path
-/// before; wire_tension_vectors(b, ...)'s bits).
+/// the Schur complement of the identity block of the first three rows in T3's columns
+/// (det B = -det R), solved by Eigen's partial-pivoting LU. `full`: Eigen's partial-pivoting LU
+/// of the whole 9 x 9 B (the path before; wire_tension_vectors(b, ...)'s bits). At an exactly
+/// singular B both give cond = inf; `full`'s tensions may still be finite, `reduced`'s are NaN.
 enum class WireSolveKind { reduced, full };
 
 /// B at one pose, factorised once for any number of solves and its condition number.
