@@ -6,6 +6,9 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <memory>
+#include <mutex>
+#include <deque>
 #include <stdexcept>
 #include <string_view>
 
@@ -122,11 +125,63 @@ namespace {
 double bound_ratio(double dev, double bound) {
   return bound > 0 ? dev / bound : (dev > 0 ? 1e300 : 0.0);
 }
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+std::shared_ptr<const LoadGridBlock> make_block(const Load& load, double rate, long b) {
+  auto block = std::make_shared<LoadGridBlock>();
+  std::array<double, 6> hi, lo;
+  hi.fill(-kInf);
+  lo.fill(kInf);
+  for (long i = 0; i < LoadGridBlock::kPoints; ++i) {
+    // the grid's own t_k = k / rate (simulator.hpp, Grid::time)
+    const Wrench w = load.at(static_cast<double>(b * LoadGridBlock::kPoints + i) / rate);
+    for (int c = 0; c < 6; ++c) {
+      const double v = c < 3 ? w.force(c) : w.torque(c - 3);
+      if (v > hi[c]) hi[c] = v;  // a NaN compares false: skipped, as std::max skipped it
+      if (v < lo[c]) lo[c] = v;
+      block->max[c][i] = hi[c];
+      block->min[c][i] = lo[c];
+    }
+  }
+  return block;
+}
+
+// Block b of `load`'s grid at `rate`, made once per process while it stays among the last
+// kCached blocks asked for: the robust runs of a sweep that share a load (the controller
+// variants of one load point) read it once instead of once each.
+std::shared_ptr<const LoadGridBlock> load_grid_block(const Load& load, double rate, long b) {
+  struct Entry {
+    LoadSpec spec;
+    WalkingFrame frame;
+    double rate;
+    long block;
+    std::shared_ptr<const LoadGridBlock> data;
+  };
+  constexpr std::size_t kCached = 64;  // 64 x 96 kB
+  static std::mutex mutex;
+  static std::deque<Entry> cache;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    for (const Entry& e : cache)
+      if (e.block == b && e.rate == rate && e.frame == load.frame() && e.spec == load.spec())
+        return e.data;
+  }
+  auto block = make_block(load, rate, b);  // outside the lock: two threads may both make it
+  std::lock_guard<std::mutex> lock(mutex);
+  cache.push_back({load.spec(), load.frame(), rate, b, block});
+  if (cache.size() > kCached) cache.pop_front();
+  return block;
+}
 }  // namespace
 
 BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load,
-                             Assumptions& as)
-    : load_(load), as_(as), robust_(law.n_robust > 0) {
+                             Assumptions& as, double grid_rate)
+    : load_(load), as_(as), robust_(law.n_robust > 0), grid_rate_(grid_rate) {
+  max_before_.fill(-kInf);
+  min_before_.fill(kInf);
+  last_hi_.fill(std::numeric_limits<double>::quiet_NaN());  // equal to nothing: the first point
+  last_lo_.fill(std::numeric_limits<double>::quiet_NaN());  // is always taken
   // Which entries parameter_vector fills from the load: those that change when one load
   // component does (each is a copy of that component).
   const ParamVec p0 = parameter_vector(law.layout, s.body, Wrench{});
@@ -165,7 +220,7 @@ BoundsMonitor::BoundsMonitor(const Scenario& s, const ControlLaw& law, const Loa
   }
 }
 
-void BoundsMonitor::on_grid(double t) {
+void BoundsMonitor::on_grid(long k) {
   if (!robust_) return;
   double worst = as_.worst_bound_ratio;
   bool within = as_.loads_within_bounds;
@@ -174,10 +229,28 @@ void BoundsMonitor::on_grid(double t) {
     within = within && !fixed_breaks_;
   }
   if (n_load_ > 0) {
-    const Wrench w = load_.at(t);
+    const long b = k / LoadGridBlock::kPoints;
+    const long i = k % LoadGridBlock::kPoints;
+    while (block_index_ < b) {  // fold in every whole block passed, then take block b
+      if (block_)
+        for (int c = 0; c < 6; ++c) {
+          max_before_[c] = std::max(max_before_[c], block_->max[c][LoadGridBlock::kPoints - 1]);
+          min_before_[c] = std::min(min_before_[c], block_->min[c][LoadGridBlock::kPoints - 1]);
+        }
+      ++block_index_;
+      block_ = load_grid_block(load_, grid_rate_, block_index_);
+    }
     for (int r = 0; r < n_load_; ++r) {
-      const int k = component_[r];
-      const double dev = std::abs((k < 3 ? w.force(k) : w.torque(k - 3)) - nominal_[r]);
+      const int c = component_[r];
+      const double hi = std::max(max_before_[c], block_->max[c][i]);
+      const double lo = std::min(min_before_[c], block_->min[c][i]);
+      // The ratio and the flag only grow, and they do only where an extreme moved (rarely
+      // after the load's first period): an unchanged one adds nothing.
+      if (hi == last_hi_[r] && lo == last_lo_[r]) continue;
+      last_hi_[r] = hi;
+      last_lo_[r] = lo;
+      if (hi == -kInf) continue;  // only NaNs so far
+      const double dev = std::max(std::abs(hi - nominal_[r]), std::abs(lo - nominal_[r]));
       worst = std::max(worst, bound_ratio(dev, bound_[r]));
       if (dev > limit_[r]) within = false;
     }

@@ -280,6 +280,9 @@ void reference_bounds(const ControlLaw& law, const Body& body, const Load& load,
 // both layouts, every combination of robust groups, the gait, paper, harmonic and material
 // loads (the last three with components the monitor takes once: Load::constant_components; the
 // harmonic one with a -0.0 mean under a zero amplitude), bounds that hold and bounds that fail.
+// The varying components come from the load's grid extremes in blocks of 1000 points shared
+// through the process (observers.cpp): 3000 points cross two block edges, and the second
+// scale of each load reads the blocks the first one made.
 TEST(BoundsMonitor, SameRatioAndFlagAsTheFullParameterVector) {
   int checked = 0, failing = 0;
   for (const ParameterLayout layout : {ParameterLayout::paper18, ParameterLayout::minimal13}) {
@@ -308,10 +311,10 @@ TEST(BoundsMonitor, SameRatioAndFlagAsTheFullParameterVector) {
           ControlLaw law = make_control_law(s, load);
           law.bound *= scale;
           Assumptions a, b;
-          BoundsMonitor monitor(s, law, load, a);
+          BoundsMonitor monitor(s, law, load, a, 1000.0);
           for (int k = 0; k <= 3000; ++k) {
-            const double t = 1e-3 * k;
-            monitor.on_grid(t);
+            const double t = static_cast<double>(k) / 1000.0;
+            monitor.on_grid(k);
             reference_bounds(law, s.body, load, t, b);
             ASSERT_EQ(std::memcmp(&a.worst_bound_ratio, &b.worst_bound_ratio, sizeof(double)), 0)
                 << "layout " << static_cast<int>(layout) << ", groups " << groups << ", t " << t;

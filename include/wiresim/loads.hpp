@@ -19,6 +19,7 @@ struct LoadSample {
   double t = 0.0;
   Vec3 force = Vec3::Zero();
   Vec3 torque = Vec3::Zero();
+  bool operator==(const LoadSample&) const = default;
 };
 
 struct LoadSpec {
@@ -43,6 +44,8 @@ struct LoadSpec {
   double frequency = 3.14159265358979323846;     ///< omega, rad/s
   std::string table_file;                        ///< CSV file, for `table`
   std::vector<LoadSample> table;                 ///< the file's samples, sorted by t
+  /// Every field equal: the same load (the observers share work between such runs).
+  bool operator==(const LoadSpec&) const = default;
 };
 
 /// Horizontal unit vectors of the walking frame: anterior (along the reference's horizontal
@@ -50,6 +53,7 @@ struct LoadSpec {
 struct WalkingFrame {
   Vec3 anterior = Vec3::UnitX();
   Vec3 lateral = Vec3::UnitY();
+  bool operator==(const WalkingFrame&) const = default;
 };
 
 WalkingFrame walking_frame(const Vec6& start, const Vec6& goal);
@@ -77,6 +81,7 @@ class Load {
   std::array<bool, 6> constant_components() const;
 
   const LoadSpec& spec() const { return spec_; }
+  const WalkingFrame& frame() const { return frame_; }
 
  private:
   LoadSpec spec_;

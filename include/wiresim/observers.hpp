@@ -12,6 +12,7 @@
 
 #include <array>
 #include <deque>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -70,10 +71,22 @@ class WireMonitor {
 /// set_gain changes neither). The same ratios and flags as parameter_vector(layout, body,
 /// load.at(t)) entry by entry: the worst ratio is a maximum of non-negative numbers (a NaN ratio
 /// is skipped by std::max wherever it comes), so the order of the entries does not change it.
+/// A block of kPoints metric-grid points of one load: per component (0..2 force, 3..5 torque)
+/// and point i, the largest and smallest value over the block's points 0..i (a NaN is skipped;
+/// -inf and +inf: none yet). Immutable once made; shared by the runs of a process with the same
+/// load (observers.cpp).
+struct LoadGridBlock {
+  static constexpr long kPoints = 1000;
+  std::array<std::array<double, kPoints>, 6> max, min;
+};
+
 class BoundsMonitor {
  public:
-  BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load, Assumptions& as);
-  void on_grid(double t);
+  /// `grid_rate`: the metric grid's points per second (t_k = k / grid_rate).
+  BoundsMonitor(const Scenario& s, const ControlLaw& law, const Load& load, Assumptions& as,
+                double grid_rate);
+  /// Grid point k = 0, 1, 2, ... in order: the worst ratio and the flag over points 0..k.
+  void on_grid(long k);
 
  private:
   const Load& load_;
@@ -89,6 +102,15 @@ class BoundsMonitor {
   /// limit P_j (1 + 1e-9) + 1e-9.
   std::array<int, 6> component_{};
   std::array<double, 6> nominal_{}, bound_{}, limit_{};
+  /// The varying components' extremes (issue 11): the largest |p_j - p_bar_j| over points
+  /// 0..k is that of the component's largest or smallest value there (subtraction is
+  /// monotone), so the grid's extremes serve every run of the same load and bounds alike,
+  /// with the same bits as reading the load on every point.
+  double grid_rate_ = 1000.0;
+  long block_index_ = -1;
+  std::shared_ptr<const LoadGridBlock> block_;
+  std::array<double, 6> max_before_{}, min_before_{};  ///< over the blocks before block_
+  std::array<double, 6> last_hi_{}, last_lo_{};        ///< per entry, at the last point
 };
 
 /// "N, N, N" for ("N", 3): a channel's `unit` attribute, one unit per column (format 3).

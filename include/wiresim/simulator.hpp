@@ -281,7 +281,7 @@ class Simulator {
         grid_(s),
         events_(sum_, opt.max_recorded_events),
         wires_(s.geometry, sum_.assumptions, events_),
-        bounds_(s, sys_.law(), sys_.load(), sum_.assumptions),
+        bounds_(s, sys_.law(), sys_.load(), sum_.assumptions, Grid::kRate),
         recorder_(s, sys_.law(), grid_.n_out, opt.record_series, plant_specs(), plant_count()),
         sliding_(sum_.sliding_time),
         chatter_(s.solver),
@@ -649,7 +649,7 @@ class Simulator {
       non_finite(t, !std::isfinite(ex) ? "|e_x|" : "|e_theta|", !std::isfinite(ex) ? ex : eth,
                  "the pose is out of numeric range (q = " + vector_text(q) + ")");
     acc_.add(sum_.metrics, t, s_.reference.duration, ex, eth);
-    bounds_.on_grid(t);
+    bounds_.on_grid(k);
     if (k % grid_.out_every != 0) return;
     if (sens_) observe_sensitivities(t, y, dense);
     double cond = 0.0;
