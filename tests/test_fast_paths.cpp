@@ -203,6 +203,17 @@ void expect_matches_sundials(const LinearSolverCase& c, LinearSolverKind kind, c
   expect_pointwise_at_the_tolerance(c.name, sun, other, label);
 }
 
+const LinearSolverCase kRigAdaptive{"rig_adaptive", true, ControllerKind::adaptive,
+                                    SwitchRealisation::boundary_layer};
+const LinearSolverCase kRigLayer{"rig_layer", true, ControllerKind::robust,
+                                 SwitchRealisation::boundary_layer};
+const LinearSolverCase kRigSampled{"rig_sampled", true, ControllerKind::robust,
+                                   SwitchRealisation::sampled};
+const LinearSolverCase kPaperAdaptive{"paper_adaptive", false, ControllerKind::adaptive,
+                                      SwitchRealisation::filippov};
+const LinearSolverCase kPaperLayer{"paper_layer", false, ControllerKind::robust,
+                                   SwitchRealisation::boundary_layer};
+
 class EigenLinearSolver : public ::testing::TestWithParam<LinearSolverCase> {};
 
 TEST_P(EigenLinearSolver, MatchesSundialsDensePointwiseAtTheStudyTolerance) {
@@ -277,22 +288,16 @@ TEST(SchurLinearSolverRuns, SensitivitiesAgreeWithTheDenseSolversInBothCorrector
 
 INSTANTIATE_TEST_SUITE_P(
     Runs, SchurLinearSolver,
-    ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,
-                                       SwitchRealisation::boundary_layer},
-                      LinearSolverCase{"paper_adaptive", false, ControllerKind::adaptive,
-                                       SwitchRealisation::filippov}),
+    ::testing::Values(kRigAdaptive,
+                      kPaperAdaptive),
     [](const auto& info) { return std::string(info.param.name); });
 
 INSTANTIATE_TEST_SUITE_P(
     Runs, EigenLinearSolver,
-    ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,
-                                       SwitchRealisation::boundary_layer},
-                      LinearSolverCase{"rig_layer", true, ControllerKind::robust,
-                                       SwitchRealisation::boundary_layer},
-                      LinearSolverCase{"paper_adaptive", false, ControllerKind::adaptive,
-                                       SwitchRealisation::filippov},
-                      LinearSolverCase{"paper_layer", false, ControllerKind::robust,
-                                       SwitchRealisation::boundary_layer}),
+    ::testing::Values(kRigAdaptive,
+                      kRigLayer,
+                      kPaperAdaptive,
+                      kPaperLayer),
     [](const auto& info) { return std::string(info.param.name); });
 
 // solver.wire_solve = "reduced" (the default; geometry.hpp) against "full", the 9 x 9 LU of B
@@ -323,12 +328,9 @@ TEST_P(ReducedWireSolve, MatchesTheFullLuOfB) {
 
 INSTANTIATE_TEST_SUITE_P(
     Runs, ReducedWireSolve,
-    ::testing::Values(LinearSolverCase{"rig_adaptive", true, ControllerKind::adaptive,
-                                       SwitchRealisation::boundary_layer},
-                      LinearSolverCase{"rig_layer", true, ControllerKind::robust,
-                                       SwitchRealisation::boundary_layer},
-                      LinearSolverCase{"rig_sampled", true, ControllerKind::robust,
-                                       SwitchRealisation::sampled}),
+    ::testing::Values(kRigAdaptive,
+                      kRigLayer,
+                      kRigSampled),
     [](const auto& info) { return std::string(info.param.name); });
 
 // On the ideal plant under a continuous controller the wire solve feeds only the witnesses and

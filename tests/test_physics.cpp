@@ -192,6 +192,13 @@ TEST(Geometry, DegenerateWiresAreFlagged) {
   EXPECT_EQ(wires[1].degeneracy, WireDegeneracy::parallel_to_rail);
 }
 
+// The wires of `g` with all three rails and attachments made the first's: B is singular.
+WireFrame coincident_frame(Geometry g) {
+  g.rails[1] = g.rails[2] = g.rails[0];
+  g.attachments[1] = g.attachments[2] = g.attachments[0];
+  return wire_frame(g, Vec3(2, 3, 1), Mat3::Identity());
+}
+
 TEST(Geometry, ConditionNumberIsTheExactOneNormBoundedByTheEstimateAndTheTwoNorm) {
   // kappa_1(B) = ||B||_1 ||B^-1||_1 (what the monitors record) against a dynamic-size inverse
   // by full pivoting; Hager's estimate (Eigen's rcond) can only fall short of it, and norm
@@ -222,12 +229,7 @@ TEST(Geometry, ConditionNumberIsTheExactOneNormBoundedByTheEstimateAndTheTwoNorm
   }
   std::printf("Hager's estimate fell short of kappa_1 in %d of 200 poses\n", estimate_short);
   // Coincident rails: a zero row block, B singular
-  Geometry same = g;
-  same.rails[1] = same.rails[0];
-  same.rails[2] = same.rails[0];
-  same.attachments[1] = same.attachments[0];
-  same.attachments[2] = same.attachments[0];
-  const Mat9 singular = distribution_matrix(wire_frame(same, Vec3(2, 3, 1), Mat3::Identity()));
+  const Mat9 singular = distribution_matrix(coincident_frame(g));
   EXPECT_TRUE(std::isinf(condition_one_norm(singular)));
   // singular to working precision (a row of 1e-310: the inverse overflows), and a NaN entry
   Mat9 tiny = distribution_matrix(wire_frame(g, Vec3(2, 3, 1), Mat3::Identity()));
@@ -276,12 +278,7 @@ TEST(Geometry, ReducedWireSolveAgreesWithTheFullLuWithinKappaEps) {
   }
   std::printf("|u_reduced - u_full| <= %.2f kappa_1(B) eps |u|\n", worst);
   // Coincident rails and attachments: B singular, exactly (an exact zero pivot of R)
-  Geometry same = g;
-  same.rails[1] = same.rails[0];
-  same.rails[2] = same.rails[0];
-  same.attachments[1] = same.attachments[0];
-  same.attachments[2] = same.attachments[0];
-  const WireFrame coincident = wire_frame(same, Vec3(2, 3, 1), Mat3::Identity());
+  const WireFrame coincident = coincident_frame(g);
   EXPECT_TRUE(std::isinf(WireSolver(coincident, WireSolveKind::reduced).condition_one_norm()));
   EXPECT_TRUE(std::isinf(WireSolver(coincident, WireSolveKind::full).condition_one_norm()));
   // singular to working precision (a plane normal of 1e-310: the inverse overflows), and NaN

@@ -459,35 +459,26 @@ TEST(ElasticCommandPoles, EventTimeDerivativesMatchCentralDifferencesOfTheEventT
     const auto t_tight = pole_times(simulate_sensitivities(tight, {key}, {}, plain_steps), nullptr);
     ASSERT_EQ(t_ref.size(), t0.size()) << key;
     ASSERT_EQ(t_tight.size(), t0.size()) << key;
-    for (int halving = 0; halving < 2; ++halving) {
-      const double hh = halving == 0 ? h : h / 2;
+    // The central differences of the pole times at relative step hh, on scenario `sc`.
+    auto difference = [&](const Scenario& sc, double hh, std::vector<double>& cd_out) {
       const auto ta = pole_times(
-          simulate_sensitivities(with_gain(s, key, p * (1 + hh), p), {key}, {}, plain_steps),
+          simulate_sensitivities(with_gain(sc, key, p * (1 + hh), p), {key}, {}, plain_steps),
           nullptr);
       const auto tb = pole_times(
-          simulate_sensitivities(with_gain(s, key, p * (1 - hh), p), {key}, {}, plain_steps),
+          simulate_sensitivities(with_gain(sc, key, p * (1 - hh), p), {key}, {}, plain_steps),
           nullptr);
       ASSERT_EQ(ta.size(), t0.size()) << key;
       ASSERT_EQ(tb.size(), t0.size()) << key;
-      for (std::size_t k = 0; k < t0.size(); ++k) cd[halving].push_back((ta[k] - tb[k]) / (2 * hh));
-    }
+      for (std::size_t k = 0; k < t0.size(); ++k) cd_out.push_back((ta[k] - tb[k]) / (2 * hh));
+    };
+    ASSERT_NO_FATAL_FAILURE(difference(s, h, cd[0]));
+    ASSERT_NO_FATAL_FAILURE(difference(s, h / 2, cd[1]));
     // The difference at h/2 once more with the 9 x 9 LU of B (solver.wire_solve = "full"):
     // its change is the references' rounding noise (the test above).
     std::vector<double> cd_full;
-    {
-      Scenario full = s;
-      full.solver.wire_solve = WireSolveKind::full;
-      const double hh = h / 2;
-      const auto ta = pole_times(
-          simulate_sensitivities(with_gain(full, key, p * (1 + hh), p), {key}, {}, plain_steps),
-          nullptr);
-      const auto tb = pole_times(
-          simulate_sensitivities(with_gain(full, key, p * (1 - hh), p), {key}, {}, plain_steps),
-          nullptr);
-      ASSERT_EQ(ta.size(), t0.size()) << key;
-      ASSERT_EQ(tb.size(), t0.size()) << key;
-      for (std::size_t k = 0; k < t0.size(); ++k) cd_full.push_back((ta[k] - tb[k]) / (2 * hh));
-    }
+    Scenario full = s;
+    full.solver.wire_solve = WireSolveKind::full;
+    ASSERT_NO_FATAL_FAILURE(difference(full, h / 2, cd_full));
     for (std::size_t k = 0; k < t0.size(); ++k) {
       const double sens = p * dtau[k], est = std::abs(cd[0][k] - cd[1][k]);
       const double noise =
