@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <utility>
+#include <vector>
 
 #include "wiresim/scenario.hpp"
 #include "wiresim/simulation.hpp"
@@ -37,6 +39,17 @@ void run_fast_and_bdf(const Scenario& fast, bool series, RunResult& a, RunResult
   b = simulate(fast, {"fast", series});
   ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
   ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+}
+
+// max |a_i| and max |a_i - b_i| over two equally long series.
+std::pair<double, double> largest_and_difference(const std::vector<double>& a,
+                                                 const std::vector<double>& b) {
+  double largest = 0.0, diff = 0.0;
+  for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i) {
+    largest = std::max(largest, std::abs(a[i]));
+    diff = std::max(diff, std::abs(a[i] - b[i]));
+  }
+  return {largest, diff};
 }
 
 // max_k |q_a(t_k) - q_b(t_k)| over the output grid (positions in m, angles in rad).
@@ -273,11 +286,7 @@ TEST(SchurLinearSolverRuns, SensitivitiesAgreeWithTheDenseSolversInBothCorrector
     ASSERT_EQ(a.run.summary.status, RunStatus::ok) << a.run.summary.message;
     ASSERT_EQ(b.run.summary.status, RunStatus::ok) << b.run.summary.message;
     ASSERT_EQ(a.dq.size(), b.dq.size());
-    double largest = 0.0, diff = 0.0;
-    for (std::size_t i = 0; i < a.dq.size(); ++i) {
-      largest = std::max(largest, std::abs(a.dq[i]));
-      diff = std::max(diff, std::abs(a.dq[i] - b.dq[i]));
-    }
+    const auto [largest, diff] = largest_and_difference(a.dq, b.dq);
     std::printf("staggered %d: max |dq_schur - dq_sundials| = %.3g of max |dq| %.3g\n",
                 staggered, diff, largest);
     EXPECT_GT(largest, 0.0);
@@ -357,11 +366,7 @@ TEST(ReducedWireSolveRuns, OnTheIdealPlantMovesOnlyTheWireChannelsByRounding) {
       const Channel& ca = channel(a, name);
       const Channel& cb = channel(b, name);
       ASSERT_EQ(ca.data.size(), cb.data.size());
-      double largest = 0.0, diff = 0.0;
-      for (std::size_t k = 0; k < ca.data.size(); ++k) {
-        largest = std::max(largest, std::abs(ca.data[k]));
-        diff = std::max(diff, std::abs(ca.data[k] - cb.data[k]));
-      }
+      const auto [largest, diff] = largest_and_difference(ca.data, cb.data);
       std::printf("%s: max |%s_reduced - %s_full| = %.3g of %.3g\n",
                   r == SwitchRealisation::filippov ? "filippov" : "layer", name, name, diff,
                   largest);
