@@ -363,18 +363,20 @@ TEST(Batch, KilledStudyResumesToTheSameFileWithoutRepeatingRuns) {
   const fs::path dir = fresh_dir("kill");
   const fs::path study_path =
       write_study(dir, "kill",
-                  "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 8]\n\n"
+                  "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 25]\n\n"
                   "[[sweep]]\nkeys = [\"controller.kind\", \"controller.sgn\"]\n"
                   "values = [[\"adaptive\", \"filippov\"], [\"robust\", \"filippov\"], "
                   "[\"robust\", \"boundary_layer\"]]\n");
   const wiresim::Study study = wiresim::load_study(study_path.string());
-  ASSERT_EQ(study.runs.size(), 24u);
+  // 75 runs: enough to be still running when the third run file appears (24 of these runs
+  // took 0.15 s at -j 1 after issue 11's eighth session, against the 5 ms poll).
+  ASSERT_EQ(study.runs.size(), 75u);
 
   // The reference: an uninterrupted run.
   wiresim::BatchOptions ref;
   ref.output = (dir / "ref.h5").string();
   ref.threads = 2;
-  ASSERT_EQ(wiresim::run_study(study, ref).completed, 24);
+  ASSERT_EQ(wiresim::run_study(study, ref).completed, 75);
 
   // Kill the CLI once a few runs are on disk.
   const fs::path out = dir / "out.h5";
@@ -452,7 +454,7 @@ TEST(Batch, SigintStopsAfterRunsInFlightAndLeavesAResumableWorkDir) {
   const fs::path dir = fresh_dir("sigint");
   const fs::path study_path =
       write_study(dir, "sigint",
-                  "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 10]\n\n"
+                  "[[sweep]]\nkey = \"loads.body_weight\"\nrange = [400.0, 1000.0, 30]\n\n"
                   "[[sweep]]\nkeys = [\"controller.kind\", \"controller.sgn\"]\n"
                   "values = [[\"adaptive\", \"filippov\"], [\"robust\", \"boundary_layer\"]]\n");
   const fs::path out = dir / "out.h5";
@@ -469,7 +471,7 @@ TEST(Batch, SigintStopsAfterRunsInFlightAndLeavesAResumableWorkDir) {
   EXPECT_FALSE(fs::exists(out));
   const auto files = completed_run_files(work);
   EXPECT_GE(files.size(), 2u);
-  EXPECT_LT(files.size(), 20u);
+  EXPECT_LT(files.size(), 60u);  // of 60 runs: it stopped before the end
   for (const auto& e : fs::directory_iterator(work))
     EXPECT_NE(e.path().extension(), ".part") << "SIGINT leaves no partial file: " << e.path();
   ASSERT_EQ(run_cli({"run", study_path.string(), "-o", out.string(), "-q", "--resume"},
