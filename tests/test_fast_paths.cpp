@@ -376,5 +376,23 @@ TEST(ReducedWireSolveRuns, OnTheIdealPlantMovesOnlyTheWireChannelsByRounding) {
   }
 }
 
+// Under the sampled controller the ideal plant applies B's wrench of the held u_k, so there
+// the wire solve reaches the motion, by rounding only (docs/model.md, "Plant").
+TEST(ReducedWireSolveRuns, UnderTheSampledControllerMovesTheIdealPlantByRounding) {
+  Scenario full = paper(ControllerKind::robust, SwitchRealisation::sampled,
+                        IntegratorMethod::automatic);
+  full.output.interval = 0.01;
+  full.solver.wire_solve = WireSolveKind::full;
+  Scenario reduced = full;
+  reduced.solver.wire_solve = WireSolveKind::reduced;
+  const RunResult a = simulate(full, {"full", true}), b = simulate(reduced, {"reduced", true});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  const double d = max_difference(a, b);
+  std::printf("sampled: max |q_reduced - q_full| = %.3g m\n", d);
+  EXPECT_GT(d, 0.0);
+  EXPECT_LT(d, 1e-12);
+}
+
 }  // namespace
 }  // namespace wiresim

@@ -62,15 +62,6 @@ class WireMonitor {
   std::array<int, 3> trolley_in_{-1, -1, -1};  // 1 within its travel, 0 outside, -1 not known
 };
 
-/// The true load parameters within p_bar_R +- P at every grid point (the proof rests on it).
-/// Each robust entry of p is either the body's (mass, inertia: constant, so the largest of
-/// their ratios and whether one breaks its bound are formed once) or one component of the load
-/// (parameter_vector copies it): a grid point evaluates the load only if some robust entry is
-/// one, forms no parameter vector, and reads each load entry's component, nominal, bound and
-/// flag limit from the monitor's own arrays (the law's p_bar_R and P are fixed for a run;
-/// set_gain changes neither). The same ratios and flags as parameter_vector(layout, body,
-/// load.at(t)) entry by entry: the worst ratio is a maximum of non-negative numbers (a NaN ratio
-/// is skipped by std::max wherever it comes), so the order of the entries does not change it.
 /// A block of kPoints metric-grid points of one load: per component (0..2 force, 3..5 torque)
 /// and point i, the largest and smallest value over the block's points 0..i (a NaN is skipped;
 /// -inf and +inf: none yet). Immutable once made; shared by the runs of a process with the same
@@ -80,6 +71,16 @@ struct LoadGridBlock {
   std::array<std::array<double, kPoints>, 6> max, min;
 };
 
+/// The true load parameters within p_bar_R +- P at every grid point (the proof rests on it).
+/// Each robust entry of p is either the body's (mass, inertia: constant, so the largest of
+/// their ratios and whether one breaks its bound are formed once) or one component of the load
+/// (parameter_vector copies it): a grid point reads the load's running extremes (LoadGridBlock)
+/// only if some robust entry is one, forms no parameter vector, and reads each load entry's
+/// component, nominal, bound and flag limit from the monitor's own arrays (the law's p_bar_R
+/// and P are fixed for a run; set_gain changes neither). The same ratios and flags as
+/// parameter_vector(layout, body, load.at(t)) entry by entry: the worst ratio is a maximum of
+/// non-negative numbers (a NaN ratio is skipped by std::max wherever it comes), so the order
+/// of the entries does not change it.
 class BoundsMonitor {
  public:
   /// `grid_rate`: the metric grid's points per second (t_k = k / grid_rate).
