@@ -31,14 +31,20 @@ const Channel& channel(const RunResult& r, const char* name) {
   return *c;
 }
 
-// `fast` on its own path (b) and on BDF, the present path (a); both must finish ok.
+// The present path's scenario (a) and the other one (b), both of which must finish ok.
+void run_both(const Scenario& present, const Scenario& other, bool series, RunResult& a,
+              RunResult& b) {
+  a = simulate(present, {"present", series});
+  b = simulate(other, {"other", series});
+  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+}
+
+// `fast` on its own path (b) and on BDF, the present path (a).
 void run_fast_and_bdf(const Scenario& fast, bool series, RunResult& a, RunResult& b) {
   Scenario bdf = fast;
   bdf.solver.method = IntegratorMethod::bdf;
-  a = simulate(bdf, {"bdf", series});
-  b = simulate(fast, {"fast", series});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  run_both(bdf, fast, series, a, b);
 }
 
 // max |a_i| and max |a_i - b_i| over two equally long series.
@@ -347,15 +353,21 @@ INSTANTIATE_TEST_SUITE_P(
 // u_k does drive it): a paper run without restarts takes the same steps to the
 // bit with either, and only the wire channels (u, tensions, trolleys, lengths, cond(B)) and the
 // located event times move, by rounding.
+// The paper's robust run with realisation `r` (10 ms series) with wire_solve "full" (a) and
+// "reduced" (b); both must finish ok.
+void run_paper_full_and_reduced(SwitchRealisation r, RunResult& a, RunResult& b) {
+  Scenario full = paper(ControllerKind::robust, r, IntegratorMethod::automatic);
+  full.output.interval = 0.01;
+  full.solver.wire_solve = WireSolveKind::full;
+  Scenario reduced = full;
+  reduced.solver.wire_solve = WireSolveKind::reduced;
+  run_both(full, reduced, true, a, b);
+}
+
 TEST(ReducedWireSolveRuns, OnTheIdealPlantMovesOnlyTheWireChannelsByRounding) {
   for (const auto r : {SwitchRealisation::filippov, SwitchRealisation::boundary_layer}) {
-    Scenario full = paper(ControllerKind::robust, r, IntegratorMethod::automatic);
-    full.output.interval = 0.01;
-    full.solver.wire_solve = WireSolveKind::full;
-    Scenario reduced = full;
-    reduced.solver.wire_solve = WireSolveKind::reduced;
-    const RunResult a = simulate(full, {"full", true}), b = simulate(reduced, {"reduced", true});
-    ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
+    RunResult a, b;
+    ASSERT_NO_FATAL_FAILURE(run_paper_full_and_reduced(r, a, b));
     ASSERT_EQ(a.summary.stats.restarts, 0);  // its events (trolley limits) restart nothing
     EXPECT_EQ(b.summary.stats.steps, a.summary.stats.steps);
     const Channel& qa = channel(a, "q");
@@ -379,15 +391,8 @@ TEST(ReducedWireSolveRuns, OnTheIdealPlantMovesOnlyTheWireChannelsByRounding) {
 // Under the sampled controller the ideal plant applies B's wrench of the held u_k, so there
 // the wire solve reaches the motion, by rounding only (docs/model.md, "Plant").
 TEST(ReducedWireSolveRuns, UnderTheSampledControllerMovesTheIdealPlantByRounding) {
-  Scenario full = paper(ControllerKind::robust, SwitchRealisation::sampled,
-                        IntegratorMethod::automatic);
-  full.output.interval = 0.01;
-  full.solver.wire_solve = WireSolveKind::full;
-  Scenario reduced = full;
-  reduced.solver.wire_solve = WireSolveKind::reduced;
-  const RunResult a = simulate(full, {"full", true}), b = simulate(reduced, {"reduced", true});
-  ASSERT_EQ(a.summary.status, RunStatus::ok) << a.summary.message;
-  ASSERT_EQ(b.summary.status, RunStatus::ok) << b.summary.message;
+  RunResult a, b;
+  ASSERT_NO_FATAL_FAILURE(run_paper_full_and_reduced(SwitchRealisation::sampled, a, b));
   const double d = max_difference(a, b);
   std::printf("sampled: max |q_reduced - q_full| = %.3g m\n", d);
   EXPECT_GT(d, 0.0);
