@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
 #include <cstdlib>
 #include <new>
 
 #include "wiresim/closed_loop.hpp"
+#include "wiresim/elastic_plant.hpp"
 #include "wiresim/integrator.hpp"
 #include "wiresim/simulator.hpp"
 
@@ -102,6 +104,64 @@ INSTANTIATE_TEST_SUITE_P(EveryRealisation, RhsAllocation,
                                return std::string("sampled");
                            }
                          });
+
+// The same on the §11 rig (the elastic plant, MODEL.md §10-11, 42 states with adapted
+// estimates): its right-hand side solves the wire distribution and the winch and trolley
+// commands in every call, and its exact Jacobian (CVODE's setups) is ours too.
+struct RigCase {
+  const char* name;
+  ControllerKind kind;
+  SwitchRealisation realisation;
+};
+
+class RigRhsAllocation : public ::testing::TestWithParam<RigCase> {};
+
+TEST_P(RigRhsAllocation, RightHandSideRootsAndJacobianAllocateNothing) {
+  const Scenario s = rig_scenario(GetParam().kind, GetParam().realisation);
+  ClosedLoop<ElasticPlant> sys(s, ElasticPlant(s));
+  auto ctx = sys.make_context();
+  const int n = sys.state_size();
+  ASSERT_LE(n, 42);
+  // continuous controllers adapt their estimates in the state: the Jacobian's controller
+  // block (differences of the commands and the estimates' rates) is exercised too
+  if (!sys.sampled()) {
+    EXPECT_GT(n, kElasticStates);
+  }
+  std::array<double, 42> y{}, ydot{};
+  std::array<double, kMaxWitnesses> g{};
+  std::array<double, 42 * 42> jac{};
+  ASSERT_LE(sys.witness_count(), static_cast<int>(g.size()));
+  sys.initial_state(ctx, y.data());
+  ModeChange changes[6];
+  sys.decide_modes(ctx, 0.0, y.data(), 0, true, changes);
+  if (sys.sampled()) sys.sample(ctx, 0.0, y.data(), 1e-3);
+  sys.initialise_plant(ctx, y.data());
+  sys.rhs(ctx, 0.1, y.data(), ydot.data());  // warm-up: statics
+  for (int i = 0; i < n; ++i) EXPECT_TRUE(std::isfinite(ydot[i])) << "state " << i;
+  const long in_rhs = allocations_during([&] {
+    for (int k = 0; k < 200; ++k) sys.rhs(ctx, 0.01 * k, y.data(), ydot.data());
+  });
+  const long in_roots = allocations_during([&] {
+    for (int k = 0; k < 200; ++k) sys.roots(ctx, 0.01 * k, y.data(), g.data());
+  });
+  const long in_jacobian = allocations_during([&] {
+    for (int k = 0; k < 10; ++k) sys.jacobian(ctx, 0.01 * k, y.data(), jac.data());
+  });
+  EXPECT_EQ(in_rhs, 0);
+  EXPECT_EQ(in_roots, 0);
+  EXPECT_EQ(in_jacobian, 0);
+  // The Jacobian was computed (not a no-op): the body's rows read its twist (qdot = nu).
+  static_assert(ClosedLoop<ElasticPlant>::kExactJacobian);
+  const int po = 0, to = 6;  // pose and twist come first (state_layout.hpp)
+  EXPECT_EQ(jac[static_cast<std::size_t>(to) * n + po], 1.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryController, RigRhsAllocation,
+    ::testing::Values(RigCase{"adaptive", ControllerKind::adaptive, SwitchRealisation::boundary_layer},
+                      RigCase{"layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
+                      RigCase{"sampled", ControllerKind::robust, SwitchRealisation::sampled}),
+    [](const auto& info) { return std::string(info.param.name); });
 
 // The integrator paths of a sampled run (issue 11): steps to the next sample, the sample, the
 // reset, over 200 samples, with every integrator. Nothing on our side of the callbacks (RHS,

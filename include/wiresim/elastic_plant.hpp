@@ -315,8 +315,12 @@ class ElasticPlant {
     // controller output with or without `with_tensions` (kCommandsInRhs): the rates are read
     // from the evaluations the commands need anyway, not from a second right-hand side per
     // column (the same numbers, bit for bit; 30 fewer right-hand sides per Jacobian).
-    std::vector<double>& yy = scratch_;
-    yy.assign(y, y + n);
+    // The perturbed state, on the stack: the plant's states and at most kMaxParameters
+    // estimates (the Jacobian allocates nothing, test RigRhsAllocation).
+    std::array<double, kElasticStates + kMaxParameters> yy;
+    if (n > static_cast<int>(yy.size()))
+      throw std::logic_error("elastic Jacobian: more states than the plant and the estimates");
+    std::copy(y, y + n, yy.begin());
     const bool estimates = n > kElasticStates;
     if (estimates && ev.ctrl.p_hat_dot.size() != n - kElasticStates)
       throw std::logic_error("elastic Jacobian: estimates do not follow the plant's states");
@@ -345,7 +349,6 @@ class ElasticPlant {
   ElasticParams p_;
   bool held_ = false;  ///< plant.servos_held: the controller's commands reach no actuator
   TrolleyFeedforward ff_;
-  mutable std::vector<double> scratch_;  // Jacobian only, not the RHS
 };
 
 }  // namespace wiresim
