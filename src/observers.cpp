@@ -98,9 +98,15 @@ void WireMonitor::on_restart(double t, const std::array<WireState, 3>& wires) {
   }
 }
 
+// A root in the direction the monitor already has (a second "leaves" with no "back" between)
+// is a grazing witness: near a crossing its value is rounding noise (the wire solve's, ~1e-13
+// of the slope), and CVODE, restarting at the root, can see the noise's sign at the start of
+// the next step as the old side and report the same crossing again, 1e-13 s later
+// (gait_sweep's run-00034 under wire_solve = "full"). The state did not change: no event.
 void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
   if (kind == WitnessKind::wire_tension) {
     const bool push = sign < 0;
+    if (wire_sign_[i] == (push ? -1 : 1)) return;
     events_.add(t, push ? EventKind::wire_push : EventKind::wire_pull, i, 0.0);
     wire_sign_[i] = push ? -1 : 1;
     if (push) {
@@ -111,6 +117,7 @@ void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
   }
   if (kind == WitnessKind::trolley_min || kind == WitnessKind::trolley_max) {
     const bool leaves = sign < 0;  // the distance to the end of the travel falls through 0
+    if (trolley_in_[i] == (leaves ? 0 : 1)) return;
     trolley_in_[i] = leaves ? 0 : 1;
     if (leaves) as_.trolleys_on_rails = false;
     const Rail& rail = g_.rails[i];

@@ -11,6 +11,8 @@
 #include "wiresim/closed_loop.hpp"
 #include "wiresim/observers.hpp"
 #include "wiresim/simulator.hpp"
+#include "wiresim/simulation.hpp"
+#include "wiresim/study.hpp"
 
 namespace wiresim {
 namespace {
@@ -258,6 +260,43 @@ TEST(WireMonitor, SignChangesAcrossRestartsAreEventsGridSamplesAreNot) {
   m.on_restart(0.4, wires_with(100, 50, 300, 20.0));  // already known to pull: no new event
   EXPECT_EQ(sum.events.size(), 5u);
   EXPECT_EQ(sum.stats.recorded_events, 5);
+  // A root in the direction already known is a grazing witness seen twice: no event.
+  m.on_root(0.5, WitnessKind::wire_tension, 1, +1);         // pulls already
+  m.on_root(0.5, WitnessKind::trolley_max, 0, -1);          // outside its travel already
+  EXPECT_EQ(sum.events.size(), 5u);
+  m.on_root(0.6, WitnessKind::trolley_max, 0, +1);  // back within its travel: an event
+  m.on_root(0.6, WitnessKind::trolley_max, 0, +1);  // ... once
+  ASSERT_EQ(sum.events.size(), 6u);
+  EXPECT_EQ(sum.events.back().kind, EventKind::trolley_back);
+  m.on_root(0.7, WitnessKind::wire_tension, 1, -1);  // pushes: an event
+  m.on_root(0.7, WitnessKind::wire_tension, 1, -1);  // ... once
+  ASSERT_EQ(sum.events.size(), 7u);
+  EXPECT_EQ(sum.events.back().kind, EventKind::wire_push);
+}
+
+// The case that showed it: gait_sweep's run-00034 (robust boundary layer, trolley 3 leaving
+// and re-entering its travel 14 times) under the 9 x 9 wire solve recorded one trolley_limit
+// twice, 1.3e-13 s apart, with no trolley_back between. Under either wire solve each
+// trolley's events now alternate, leaving first.
+TEST(WireMonitor, GrazingTrolleyRootIsRecordedOnceUnderEitherWireSolve) {
+  const Study study = load_study(std::string(WIRESIM_SOURCE_DIR) + "/studies/gait_sweep.toml");
+  ASSERT_GT(study.runs.size(), 34u);
+  for (const WireSolveKind kind : {WireSolveKind::full, WireSolveKind::reduced}) {
+    Scenario s = study.runs[34].scenario;
+    s.solver.wire_solve = kind;
+    const RunResult r = simulate(s);
+    ASSERT_EQ(r.summary.status, RunStatus::ok) << r.summary.message;
+    std::array<int, 3> trolley_events{0, 0, 0};
+    for (const Event& e : r.summary.events) {
+      if (e.kind != EventKind::trolley_limit && e.kind != EventKind::trolley_back) continue;
+      const bool limit = e.kind == EventKind::trolley_limit;
+      EXPECT_EQ(limit, trolley_events[e.index] % 2 == 0)
+          << "trolley " << e.index + 1 << ": " << (limit ? "limit" : "back") << " at t = " << e.t
+          << " s follows another (" << (kind == WireSolveKind::full ? "full" : "reduced") << ")";
+      ++trolley_events[e.index];
+    }
+    EXPECT_EQ(trolley_events[2], 28);  // 14 times out and back
+  }
 }
 
 // The bounds check as it was written before it skipped the parameter vector: p_true from
