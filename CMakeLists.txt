@@ -82,7 +82,7 @@ add_library(wiresim_sim
 )
 # SUNDIALS' own bits: no fused multiply-add in its re-implemented kernels (sundials_fast.hpp)
 set_source_files_properties(src/sundials_fast.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
-# SUNDIALS' own dense LU compiled with optimisation (src/sundials_dense_o2.c): its source from
+# SUNDIALS' own dense LU compiled with optimisation (src/sundials_dense_opt.c): its source from
 # Debian's source package of the installed libsundials-dev (scripts/fetch-sundials-source.sh,
 # run by scripts/install-deps.sh). Without it the library's own unoptimised routines serve,
 # with the same bits.
@@ -94,11 +94,11 @@ set(WIRESIM_SUNDIALS_DENSE_SOURCE
     CACHE FILEPATH "SUNDIALS' src/sundials/sundials_dense.c for the installed SUNDIALS")
 if(WIRESIM_SUNDIALS_DEB_VERSION AND EXISTS "${WIRESIM_SUNDIALS_DENSE_SOURCE}")
   message(STATUS "wiresim: SUNDIALS' dense LU compiled from ${WIRESIM_SUNDIALS_DENSE_SOURCE}")
-  target_sources(wiresim_sim PRIVATE src/sundials_dense_o2.c)
-  set_source_files_properties(src/sundials_dense_o2.c PROPERTIES
+  target_sources(wiresim_sim PRIVATE src/sundials_dense_opt.c)
+  set_source_files_properties(src/sundials_dense_opt.c PROPERTIES
     COMPILE_OPTIONS "-O3;-ffp-contract=off;-fvisibility=hidden;-w"
     COMPILE_DEFINITIONS "WIRESIM_SUNDIALS_DENSE_C=\"${WIRESIM_SUNDIALS_DENSE_SOURCE}\"")
-  target_compile_definitions(wiresim_sim PUBLIC WIRESIM_SUNDIALS_DENSE_O2=1)
+  target_compile_definitions(wiresim_sim PUBLIC WIRESIM_SUNDIALS_DENSE_OPT=1)
 else()
   message(STATUS "wiresim: SUNDIALS' dense LU source not found (${WIRESIM_SUNDIALS_DENSE_SOURCE}):"
                  " CVODE's dense solver runs the library's unoptimised routines (the same bits)."

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # SUNDIALS' own dense LU (src/sundials/sundials_dense.c) from Debian's source package of the
 # installed libsundials-dev, into third_party/sundials/<version>/, where CMake finds it
-# (src/sundials_dense_o2.c; docs/performance.md, "Sixth session"). Debian builds the library
+# (src/sundials_dense_opt.c; docs/performance.md, "Sixth session"). Debian builds the library
 # without optimisation (its rules pass -DCMAKE_C_FLAGS=-fcommon and no build type, so dpkg's
 # -O2 never reaches the compiler), and CVODE's dense factorisation and solve are then the
 # largest part of an ideal-plant run. Compiled with -O3 and without contraction, the same source

@@ -392,11 +392,11 @@ void use_fast_matrix_ops(SUNMatrix a) {
   a->ops->clone = mat_clone;
 }
 
-#ifdef WIRESIM_SUNDIALS_DENSE_O2
+#ifdef WIRESIM_SUNDIALS_DENSE_OPT
 namespace {
 // sunlinsol_dense.c's SUNLinSolSetup_Dense and SUNLinSolSolve_Dense (their checks, flags and
 // steps), calling SUNDIALS' own GETRF / GETRS compiled with optimisation
-// (src/sundials_dense_o2.c).
+// (src/sundials_dense_opt.c).
 sunindextype& last_flag(SUNLinearSolver s) {
   return static_cast<SUNLinearSolverContent_Dense>(s->content)->last_flag;
 }
@@ -447,7 +447,7 @@ bool use_fast_dense_solver(SUNLinearSolver) { return false; }
 
 sunindextype dense_getrf(realtype** a, sunindextype m, sunindextype n, sunindextype* p,
                          bool fast) {
-#ifdef WIRESIM_SUNDIALS_DENSE_O2
+#ifdef WIRESIM_SUNDIALS_DENSE_OPT
   if (fast) return wiresim_sundials_denseGETRF(a, m, n, p);
 #endif
   (void)fast;
@@ -455,7 +455,7 @@ sunindextype dense_getrf(realtype** a, sunindextype m, sunindextype n, sunindext
 }
 
 void dense_getrs(realtype** a, sunindextype n, sunindextype* p, realtype* b, bool fast) {
-#ifdef WIRESIM_SUNDIALS_DENSE_O2
+#ifdef WIRESIM_SUNDIALS_DENSE_OPT
   if (fast) return wiresim_sundials_denseGETRS(a, n, p, b);
 #endif
   (void)fast;

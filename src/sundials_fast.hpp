@@ -24,9 +24,9 @@
 #include <sundials/sundials_linearsolver.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
-#ifdef WIRESIM_SUNDIALS_DENSE_O2
+#ifdef WIRESIM_SUNDIALS_DENSE_OPT
 extern "C" {
-// SUNDIALS' SUNDlsMat_denseGETRF / SUNDlsMat_denseGETRS, compiled by src/sundials_dense_o2.c.
+// SUNDIALS' SUNDlsMat_denseGETRF / SUNDlsMat_denseGETRS, compiled by src/sundials_dense_opt.c.
 sunindextype wiresim_sundials_denseGETRF(realtype** a, sunindextype m, sunindextype n,
                                          sunindextype* p);
 void wiresim_sundials_denseGETRS(realtype** a, sunindextype n, sunindextype* p, realtype* b);
@@ -46,8 +46,8 @@ void use_fast_vector_ops(N_Vector v);
 void use_fast_matrix_ops(SUNMatrix a);
 
 /// Makes a SUNLinSol_Dense factor and solve with SUNDIALS' own GETRF / GETRS compiled with
-/// optimisation (src/sundials_dense_o2.c, from Debian's source package: the same bits), when
-/// the build has that source (WIRESIM_SUNDIALS_DENSE_O2); returns whether it did.
+/// optimisation (src/sundials_dense_opt.c, from Debian's source package: the same bits), when
+/// the build has that source (WIRESIM_SUNDIALS_DENSE_OPT); returns whether it did.
 bool use_fast_dense_solver(SUNLinearSolver ls);
 
 /// SUNDIALS' SUNDlsMat_denseGETRF / SUNDlsMat_denseGETRS on column pointers `a` (m x n,

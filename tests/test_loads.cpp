@@ -124,12 +124,17 @@ TEST(Loads, ComponentsDeclaredConstantHaveOneValueAndTheOthersVary) {
       for (int j = 0; j < 6; ++j) {
         const double a = j < 3 ? w.force(j) : w.torque(j - 3);
         const double b = j < 3 ? w0.force(j) : w0.torque(j - 3);
-        if (c[j]) EXPECT_EQ(a, b) << "model " << m << " component " << j << " t " << t;
+        if (c[j]) {
+          EXPECT_EQ(a, b) << "model " << m << " component " << j << " t " << t;
+        }
         moved[j] = moved[j] || a != b;
       }
     }
-    for (int j = 0; j < 6; ++j)
-      if (m != 3) EXPECT_NE(moved[j], c[j]) << "model " << m << " component " << j;
+    for (int j = 0; j < 6; ++j) {
+      if (m != 3) {
+        EXPECT_NE(moved[j], c[j]) << "model " << m << " component " << j;
+      }
+    }
   }
 }
 

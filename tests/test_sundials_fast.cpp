@@ -278,7 +278,7 @@ TEST(FastKernels, MatrixCopyAndScaleAddIdentityHaveTheLibrarysBits) {
   SUNMatDestroy(fast);
 }
 
-// SUNDIALS' own dense LU compiled with optimisation (src/sundials_dense_o2.c, when the build
+// SUNDIALS' own dense LU compiled with optimisation (src/sundials_dense_opt.c, when the build
 // has Debian's source of it) against the library's: the factors, the pivots, the solution and
 // the flags the same bits, on a random well-scaled matrix and on a singular one.
 TEST(FastKernels, DenseLuHasTheLibrarysBits) {
@@ -292,7 +292,7 @@ TEST(FastKernels, DenseLuHasTheLibrarysBits) {
     SUNLinearSolver lib = SUNLinSol_Dense(y, a_lib, c.ctx),
                     fast = SUNLinSol_Dense(y, a_fast, c.ctx);
     const bool optimised = sundials_fast::use_fast_dense_solver(fast);
-#ifdef WIRESIM_SUNDIALS_DENSE_O2
+#ifdef WIRESIM_SUNDIALS_DENSE_OPT
     EXPECT_TRUE(optimised);
 #else
     EXPECT_FALSE(optimised);
@@ -380,7 +380,9 @@ TEST(FastKernels, SchurSolverSolvesTheNewtonSystemAndFallsBackToTheDenseLuBitFor
     const Eigen::VectorXd ref = m.fullPivLu().solve(bv);
     // backward error (a backward-stable solve), and, well conditioned, the forward error
     EXPECT_LT((m * xv - bv).norm(), 1e-14 * (m.norm() * xv.norm() + bv.norm())) << "trial " << trial;
-    if (trial < 3) EXPECT_LT((xv - ref).norm(), 1e-13 * ref.norm()) << "trial " << trial;
+    if (trial < 3) {
+      EXPECT_LT((xv - ref).norm(), 1e-13 * ref.norm()) << "trial " << trial;
+    }
     // M itself is left as it was (the solve reads B and C from it)
     EXPECT_TRUE(same_bits(SUNDenseMatrix_Data(a), m.data(), kN * kN));
     const bool whole = trial >= 2;
