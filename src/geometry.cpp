@@ -172,13 +172,8 @@ Vec9 WireSolver::tensions(const Vec6& wrench) const {
   return solve(rhs);
 }
 
-double WireSolver::condition_one_norm() const {
-  WireFrame frame;
-  frame.lever = lever_;
-  frame.normal = normal_;
-  const Mat9 b = distribution_matrix(frame);
-  if (kind_ == WireSolveKind::full) return condition_from(full_, b);
-  if (has_zero_pivot(reduced_)) return one_norm_condition(b, nullptr);
+Mat9 WireSolver::inverse() const {
+  if (kind_ == WireSolveKind::full) return full_.inverse();
   // B^{-1} column by column, solve(e_j): the nine reduced right-hand sides in one 6 x 9 solve
   Eigen::Matrix<double, 6, 9> rhs = Eigen::Matrix<double, 6, 9>::Zero();
   rhs.block<3, 3>(0, 0) = -skew(lever_[2]);
@@ -192,7 +187,18 @@ double WireSolver::condition_one_norm() const {
   inverse.topRows<6>() = x;
   inverse.bottomRows<3>() = -x.topRows<3>() - x.bottomRows<3>();
   inverse.block<3, 3>(6, 0) += Mat3::Identity();
-  return one_norm_condition(b, &inverse);
+  return inverse;
+}
+
+double WireSolver::condition_one_norm() const {
+  WireFrame frame;
+  frame.lever = lever_;
+  frame.normal = normal_;
+  const Mat9 b = distribution_matrix(frame);
+  if (kind_ == WireSolveKind::full) return condition_from(full_, b);
+  if (has_zero_pivot(reduced_)) return one_norm_condition(b, nullptr);
+  const Mat9 b_inverse = inverse();
+  return one_norm_condition(b, &b_inverse);
 }
 
 }  // namespace wiresim

@@ -275,6 +275,20 @@ TEST(Geometry, ReducedWireSolveAgreesWithTheFullLuWithinKappaEps) {
     EXPECT_LT((xr - full.solve(rhs)).norm(), 10.0 * kappa * eps * xr.norm());
     // cond(B) from the reduced inverse: the same number to rounding
     EXPECT_NEAR(reduced.condition_one_norm(), kappa, 10.0 * kappa * eps * kappa);
+    // ... whose columns are B^{-1}'s, each one (a sign slipped in one column of the assembly
+    // would leave the 1-norm as it is)
+    const Mat9 inv_r = reduced.inverse(), inv_f = full.inverse();
+    const double inv_norm = inv_f.cwiseAbs().colwise().sum().maxCoeff();
+    for (int j = 0; j < 9; ++j) {
+      EXPECT_LT((inv_r.col(j) - inv_f.col(j)).lpNorm<1>(), 10.0 * kappa * eps * inv_norm)
+          << "column " << j;
+      // the same factors' solve of e_j, to rounding (the 6 x 9 solve and the vector solve
+      // round differently, and so do (e_j - a) - b there and (-a - b) + e_j here)
+      EXPECT_LT((inv_r.col(j) - reduced.solve(Vec9::Unit(j))).lpNorm<1>(),
+                10.0 * kappa * eps * inv_norm)
+          << "column " << j;
+    }
+    EXPECT_LT((inv_r * b - Mat9::Identity()).lpNorm<Eigen::Infinity>(), 100.0 * kappa * eps);
   }
   std::printf("|u_reduced - u_full| <= %.2f kappa_1(B) eps |u|\n", worst);
   // Coincident rails and attachments: B singular, exactly (an exact zero pivot of R)

@@ -100,8 +100,11 @@ class WireSolver {
   /// u = B^{-1} [w; 0] (eq. 27).
   Vec9 tensions(const Vec6& wrench) const;
   /// ||B||_1 ||B^-1||_1, as condition_one_norm (inf if B is singular to working precision,
-  /// NaN if B has a NaN entry).
+  /// NaN if B has a NaN entry), from inverse().
   double condition_one_norm() const;
+  /// B^{-1} from the factors (reduced: the columns solve(e_j), assembled by blocks); not
+  /// meaningful for a singular B (condition_one_norm() tells).
+  Mat9 inverse() const;
 
  private:
   WireSolveKind kind_ = WireSolveKind::reduced;
