@@ -174,7 +174,9 @@ Vec9 WireSolver::tensions(const Vec6& wrench) const {
 
 Mat9 WireSolver::inverse() const {
   if (kind_ == WireSolveKind::full) return full_.inverse();
-  // B^{-1} column by column, solve(e_j): the nine reduced right-hand sides in one 6 x 9 solve
+  // B^{-1} column by column, solve(e_j): the nine reduced right-hand sides, solved one by one
+  // (Eigen's path for a 6 x 9 right-hand side, a blocked triangular solve that packs its
+  // operands, cost more than the nine vector solves: BM_WireSolve/0/1 569 -> 463 ns)
   Eigen::Matrix<double, 6, 9> rhs = Eigen::Matrix<double, 6, 9>::Zero();
   rhs.block<3, 3>(0, 0) = -skew(lever_[2]);
   rhs.block<3, 3>(0, 3).setIdentity();
@@ -182,7 +184,8 @@ Mat9 WireSolver::inverse() const {
   rhs(4, 7) = 1.0;
   rhs.block<1, 3>(5, 0) = normal_[2].transpose();
   rhs(5, 8) = -1.0;
-  const Eigen::Matrix<double, 6, 9> x = reduced_.solve(rhs);
+  Eigen::Matrix<double, 6, 9> x;
+  for (int j = 0; j < 9; ++j) x.col(j) = reduced_.solve(Vec6(rhs.col(j)));
   Mat9 inverse;
   inverse.topRows<6>() = x;
   inverse.bottomRows<3>() = -x.topRows<3>() - x.bottomRows<3>();

@@ -74,6 +74,12 @@ std::set<std::string> kIgnoredNames = kWhenAndHow;
 // the same instant of gait_sweep's run-00034 is now recorded once), and the elastic files by at
 // most 2.5e-5 of e's largest value (rig.h5; a run's rms position by 3.3e-7 relative), the
 // diverging paper_elastic run by 3.4e-5, one of its unrealisable events moving by 3.3 ms.
+// Ninth session: every file regenerated for cond(B)'s inverse taken column by column
+// (WireSolver::inverse(): nine 6 x 1 solves of the reduced LU instead of one 6 x 9 solve, whose
+// generic triangular-matrix path cost more than the nine together; issue 11, BM_WireSolve
+// 569 -> 463 ns with cond), compared object by object: only the cond(B) outputs changed, by
+// at most 5.5e-16 relative (runs/*@worst_condition, /summary#worst_condition, the cond_B
+// series), and the provenance attributes; nothing else, on either plant.
 const std::vector<std::string> kAllowedAdditions{};
 // Attributes whose value changed on purpose: {key, golden value, current value}.
 struct ChangedValue {
