@@ -144,11 +144,20 @@ ControlOutput control_output(const ControlLaw& law, const TrackingState& ts, con
     // roundings per row).
     Vec6 k = law.eta;
     const double eps = law.smoothing;
+    // Most of Y's entries are exactly 0 or -1 (the force, torque and mass columns' other rows,
+    // the inertia columns' translational rows): |.|_eps of those is one of two numbers, the
+    // same bits as smooth_abs computes for them, taken once instead of a sqrt per entry.
+    const double at_zero = smooth_abs(0.0, eps), at_one = smooth_abs(1.0, eps);
     for (int r = 0; r < law.n_robust; ++r) {
       const int j = law.robust[r];
       const double b = law.bound(j);
       const Vec6 yj = y.col(j);
-      for (int i = 0; i < 6; ++i) k(i) += smooth_abs(yj(i), eps) * b;
+      for (int i = 0; i < 6; ++i) {
+        const double v = yj(i);
+        const double a =
+            v == 0.0 ? at_zero : (std::abs(v) == 1.0 ? at_one : smooth_abs(v, eps));
+        k(i) += a * b;
+      }
     }
     out.k = k;
   }

@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "wiresim/controller.hpp"
+#include "wiresim/regressor.hpp"
 #include "wiresim/dynamics.hpp"
 #include "wiresim/rotation.hpp"
 #include "wiresim/scenario.hpp"
@@ -59,6 +60,46 @@ TEST(ClosedLoop, TrueParametersTrackAtIntegrationTolerance) {
   w.controller.initial_estimate = ControllerSpec{}.initial_estimate;
   const RunResult rw = simulate(w);
   EXPECT_GT(rw.summary.metrics.max_position, 100 * r.summary.metrics.max_position);
+}
+
+// The robust gain k_i = eta_i + sum_r |Y_i,j_r|_eps P_j_r, summed in the order of r, from the
+// regressor itself, bit for bit: control_output takes |.|_eps of the entries that are exactly 0
+// or -1 (most of Y's) as two numbers computed once, which must be the same bits.
+TEST(ControlLaw, RobustGainIsTheOrderedSumOfSmoothedRegressorEntries) {
+  for (const ParameterLayout layout : {ParameterLayout::paper18, ParameterLayout::minimal13})
+    for (const double eps : {1e-3, 0.0, 0.7}) {
+      Scenario s = paper_scenario();
+      s.controller.kind = ControllerKind::robust;
+      s.controller.layout = layout;
+      s.controller.gain_smoothing = eps;
+      const Load load(s.loads, walking_frame(s.reference.start, s.reference.goal));
+      const ControlLaw law = make_control_law(s, load);
+      ASSERT_GT(law.n_robust, 0);
+      ParamVec p(law.n_adapted);
+      for (int a = 0; a < law.n_adapted; ++a) p(a) = law.initial(law.adapted[a]);
+      int trivial = 0;
+      for (int trial = 0; trial < 50; ++trial) {
+        const double t = 0.17 * trial;
+        Vec6 q = s.reference.start, nu;
+        for (int i = 0; i < 6; ++i) {
+          q(i) += 0.1 * std::sin(1.3 * trial + i);
+          nu(i) = 0.5 * std::cos(0.7 * trial + 2 * i);
+        }
+        const TrackingState ts = tracking_state(s.reference, law.lambda, t, q, nu);
+        const ControlOutput out = control_output(law, ts, nu.tail<3>(), p);
+        const Regressor y = regressor(law.layout, ts.rotation, nu.tail<3>(), ts.nu_r, ts.nu_r_dot);
+        Vec6 k = law.eta;
+        for (int r = 0; r < law.n_robust; ++r) {
+          const int j = law.robust[r];
+          for (int i = 0; i < 6; ++i) {
+            k(i) += smooth_abs(y(i, j), eps) * law.bound(j);
+            if (y(i, j) == 0.0 || std::abs(y(i, j)) == 1.0) ++trivial;
+          }
+        }
+        for (int i = 0; i < 6; ++i) EXPECT_EQ(out.k(i), k(i)) << "row " << i << " trial " << trial;
+      }
+      EXPECT_GT(trivial, 50 * 6 * law.n_robust / 2);  // the shortcut is taken, mostly
+    }
 }
 
 // V = 1/2 s^T M s + 1/2 p~^T Gamma p~ along an adaptive run with constant loads.
