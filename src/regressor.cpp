@@ -1,5 +1,7 @@
 #include "wiresim/regressor.hpp"
 
+#include <array>
+
 #include "wiresim/enum_names.hpp"
 
 namespace wiresim {
@@ -13,11 +15,21 @@ constexpr std::array<std::string_view, 13> kMinimal13Names{
     "m",    "J0_xx", "J0_yy", "J0_zz",  "J0_xy",  "J0_xz", "J0_yz",
     "f_dx", "f_dy",  "f_dz",  "tau_dx", "tau_dy", "tau_dz"};
 
-// Column of the attitude rows for J0_kl: d/dJ0_kl of R (J0 a + b x (J0 c)).
-Vec3 inertia_column(const Mat3& r, const Vec3& a, const Vec3& b, const Vec3& c, int k, int l) {
-  const Vec3 ek = Vec3::Unit(k);
-  return r * (ek * a(l) + c(l) * b.cross(ek));
-}
+// Columns of the attitude rows for J0_kl: d/dJ0_kl of R (J0 a + b x (J0 c)), that is
+// R (e_k a_l + c_l (b x e_k)). The three b x e_k are formed once (the same numbers as formed
+// per column: the same bits).
+struct InertiaColumns {
+  const Mat3& r;
+  const Vec3 &a, &c;
+  std::array<Vec3, 3> b_cross_e;
+  InertiaColumns(const Mat3& rotation, const Vec3& a_, const Vec3& b, const Vec3& c_)
+      : r(rotation), a(a_), c(c_) {
+    for (int k = 0; k < 3; ++k) b_cross_e[k] = b.cross(Vec3::Unit(k));
+  }
+  Vec3 operator()(int k, int l) const {
+    return r * (Vec3::Unit(k) * a(l) + c(l) * b_cross_e[k]);
+  }
+};
 
 }  // namespace
 
@@ -64,6 +76,7 @@ Regressor regressor(ParameterLayout layout, const Mat3& rotation, const Vec3& om
   const Vec3 a = rotation.transpose() * nu_r_dot.tail<3>();
   const Vec3 b = rotation.transpose() * omega;
   const Vec3 c = rotation.transpose() * nu_r.tail<3>();
+  const InertiaColumns inertia_column(rotation, a, b, c);
   if (layout == ParameterLayout::paper18) {
     for (int i = 0; i < 3; ++i) {
       y(i, 2 * i) = lin(i);
@@ -72,19 +85,19 @@ Regressor regressor(ParameterLayout layout, const Mat3& rotation, const Vec3& om
     }
     for (int k = 0; k < 3; ++k)
       for (int l = 0; l < 3; ++l)
-        y.block<3, 1>(3, 9 + 3 * k + l) = inertia_column(rotation, a, b, c, k, l);
+        y.block<3, 1>(3, 9 + 3 * k + l) = inertia_column(k, l);
   } else {
     y.block<3, 1>(0, 0) = lin;
     for (int i = 0; i < 3; ++i) {
       y(i, 7 + i) = -1.0;
       y(3 + i, 10 + i) = -1.0;
-      y.block<3, 1>(3, 1 + i) = inertia_column(rotation, a, b, c, i, i);
+      y.block<3, 1>(3, 1 + i) = inertia_column(i, i);
     }
     constexpr std::array<std::array<int, 2>, 3> kOff{{{0, 1}, {0, 2}, {1, 2}}};
     for (int m = 0; m < 3; ++m) {
       const auto [k, l] = kOff[m];
       y.block<3, 1>(3, 4 + m) =
-          inertia_column(rotation, a, b, c, k, l) + inertia_column(rotation, a, b, c, l, k);
+          inertia_column(k, l) + inertia_column(l, k);
     }
   }
   return y;
