@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
@@ -201,7 +202,7 @@ class ClosedLoop {
   /// The start of evaluate(): the load and the tracking state.
   void begin_evaluation(double t, const Eigen::Map<const Vec6>& q,
                         const Eigen::Map<const Vec6>& nu, Evaluation& ev) const {
-    ev.load = load_.at(t);
+    ev.load = load_at(t);
     ev.ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
   }
   /// The controller's part of evaluate() (continuous controllers): its output, the switching
@@ -224,7 +225,7 @@ class ClosedLoop {
                            bool with_acceleration = true) const {
     Evaluation ev;
     const Eigen::Map<const Vec6> q(y + layout_.pose.offset), nu(y + layout_.twist.offset);
-    ev.load = load_.at(t);
+    ev.load = load_at(t);
     ev.ts.e.setZero();
     ev.ts.nu_r.setZero();
     ev.ts.nu_r_dot.setZero();
@@ -451,7 +452,7 @@ class ClosedLoop {
     const TrackingState ts = tracking_state(s_.reference, law_.lambda, t, q, nu);
     auto dynamics = [&]() -> SurfaceDynamics {
       if constexpr (Plant::kFilippovSliding) {
-        const Wrench load = load_.at(t);
+        const Wrench load = load_at(t);
         const ControlOutput ctrl = control_output(law_, ts, nu.tail<3>(), adapted_estimates(c, y));
         return plant_.surface_dynamics(ts, nu, load, ctrl);
       } else {
@@ -501,7 +502,7 @@ class ClosedLoop {
     const Vec6 w = ctrl.w0 - ctrl.k.cwiseProduct(sigma);
     Evaluation ev;
     ev.ts = ts;
-    ev.load = load_.at(t);
+    ev.load = load_at(t);
     ev.frame = wire_frame(s_.geometry, q.head<3>(), ts.rotation);
     ev.command = w;
     const Vec9 u = WireSolver(ev.frame, s_.solver.wire_solve).tensions(w);
@@ -597,7 +598,21 @@ class ClosedLoop {
  private:
   const Scenario& s_;
   Plant plant_;
+  /// The load at t, from a one-entry cache: the load is a function of t alone, and CVODE
+  /// evaluates at one t many times (the Newton iterations of a step, the root functions at its
+  /// end, the difference-quotient Jacobian's columns), so most evaluations find it there. The
+  /// same value, so the same bits. A ClosedLoop belongs to one run, on one thread.
+  const Wrench& load_at(double t) const {
+    if (t != load_t_) {
+      load_value_ = load_.at(t);
+      load_t_ = t;
+    }
+    return load_value_;
+  }
+
   Load load_;
+  mutable double load_t_ = std::numeric_limits<double>::quiet_NaN();  // NaN: nothing cached
+  mutable Wrench load_value_;
   ControlLaw law_;
   StateLayout layout_;
   SwitchingRule rule_;
