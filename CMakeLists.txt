@@ -28,6 +28,9 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# No errno from the math functions (nothing reads it): std::sqrt becomes one correctly rounded
+# instruction instead of an instruction, a check and a libm call. The same values, so the same bits.
+add_compile_options(-fno-math-errno)
 if(WIRESIM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
