@@ -4,6 +4,9 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <deque>
+#include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <unsupported/Eigen/AutoDiff>
@@ -486,50 +489,103 @@ Vec3 TrolleyFeedforward::evaluate(const Geometry& geometry, const ReferenceSpec&
   return out;
 }
 
+namespace {
+bool same_geometry(const Geometry& a, const Geometry& b) {
+  for (int i = 0; i < 3; ++i) {
+    const Rail &ra = a.rails[i], &rb = b.rails[i];
+    if (ra.origin != rb.origin || ra.direction != rb.direction ||
+        ra.travel_min != rb.travel_min || ra.travel_max != rb.travel_max ||
+        a.attachments[i] != b.attachments[i])
+      return false;
+  }
+  return true;
+}
+}  // namespace
+
 TrolleyFeedforward::TrolleyFeedforward(const Geometry& geometry, const ReferenceSpec& reference,
                                        ParameterLayout layout, const ParamVec& p0, int nodes)
     : tf_(reference.duration), n_(std::max(nodes, 4)) {
   h_ = tf_ / n_;
-  value_.resize(n_ + 1);
-  slope_.resize(n_ + 1);
-  for (int k = 0; k <= n_; ++k)
-    value_[k] = evaluate(geometry, reference, layout, p0, k == n_ ? tf_ : k * h_);
-  const auto& f = value_;
-  const double c = 1.0 / (12.0 * h_);
-  for (int k = 0; k <= n_; ++k) {
-    if (k >= 2 && k <= n_ - 2)
-      slope_[k] = c * (-f[k + 2] + 8.0 * f[k + 1] - 8.0 * f[k - 1] + f[k - 2]);
-    else if (k == 0)
-      slope_[k] = c * (-25.0 * f[0] + 48.0 * f[1] - 36.0 * f[2] + 16.0 * f[3] - 3.0 * f[4]);
-    else if (k == 1)
-      slope_[k] = c * (-3.0 * f[0] - 10.0 * f[1] + 18.0 * f[2] - 6.0 * f[3] + f[4]);
-    else if (k == n_ - 1)
-      slope_[k] =
-          c * (3.0 * f[n_] + 10.0 * f[n_ - 1] - 18.0 * f[n_ - 2] + 6.0 * f[n_ - 3] - f[n_ - 4]);
-    else
-      slope_[k] = c * (25.0 * f[n_] - 48.0 * f[n_ - 1] + 36.0 * f[n_ - 2] - 16.0 * f[n_ - 3] +
-                       3.0 * f[n_ - 4]);
+  // The tables of the last runs, shared: a sweep's runs mostly have one reference, one
+  // geometry and one p0 (801 in-plane solves each, about 5 % of a rig run). Exact equality of
+  // every input, so a hit is the table this run would have made.
+  struct Entry {
+    Geometry geometry;
+    ReferenceSpec reference;
+    ParameterLayout layout;
+    ParamVec p0;
+    int n;
+    std::shared_ptr<const Table> table;
+  };
+  constexpr std::size_t kCached = 16;  // 16 x 38 kB at 800 nodes
+  static std::mutex mutex;
+  static std::deque<Entry> cache;
+  auto matches = [&](const Entry& e) {
+    return e.n == n_ && e.layout == layout && e.reference.duration == reference.duration &&
+           e.reference.start == reference.start && e.reference.goal == reference.goal &&
+           e.p0.size() == p0.size() && e.p0 == p0 && same_geometry(e.geometry, geometry);
+  };
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    for (const Entry& e : cache)
+      if (matches(e)) {
+        table_ = e.table;
+        return;
+      }
   }
+  table_ = make_table(geometry, reference, layout, p0, n_);  // outside the lock
+  std::lock_guard<std::mutex> lock(mutex);
+  cache.push_back({geometry, reference, layout, p0, n_, table_});
+  if (cache.size() > kCached) cache.pop_front();
+}
+
+std::shared_ptr<const TrolleyFeedforward::Table> TrolleyFeedforward::make_table(
+    const Geometry& geometry, const ReferenceSpec& reference, ParameterLayout layout,
+    const ParamVec& p0, int n) {
+  const double tf = reference.duration, h = tf / n;
+  auto table = std::make_shared<Table>();
+  std::vector<Vec3>& f = table->value;
+  std::vector<Vec3>& slope = table->slope;
+  f.resize(n + 1);
+  slope.resize(n + 1);
+  for (int k = 0; k <= n; ++k) f[k] = evaluate(geometry, reference, layout, p0, k == n ? tf : k * h);
+  const double c = 1.0 / (12.0 * h);
+  for (int k = 0; k <= n; ++k) {
+    if (k >= 2 && k <= n - 2)
+      slope[k] = c * (-f[k + 2] + 8.0 * f[k + 1] - 8.0 * f[k - 1] + f[k - 2]);
+    else if (k == 0)
+      slope[k] = c * (-25.0 * f[0] + 48.0 * f[1] - 36.0 * f[2] + 16.0 * f[3] - 3.0 * f[4]);
+    else if (k == 1)
+      slope[k] = c * (-3.0 * f[0] - 10.0 * f[1] + 18.0 * f[2] - 6.0 * f[3] + f[4]);
+    else if (k == n - 1)
+      slope[k] = c * (3.0 * f[n] + 10.0 * f[n - 1] - 18.0 * f[n - 2] + 6.0 * f[n - 3] - f[n - 4]);
+    else
+      slope[k] = c * (25.0 * f[n] - 48.0 * f[n - 1] + 36.0 * f[n - 2] - 16.0 * f[n - 3] +
+                      3.0 * f[n - 4]);
+  }
+  return table;
 }
 
 Vec3 TrolleyFeedforward::value(double t) const {
   if (n_ == 0) return Vec3::Zero();
-  if (t <= 0.0) return value_[0];
-  if (t >= tf_) return value_[n_];
+  const std::vector<Vec3>&f = table_->value, &slope = table_->slope;
+  if (t <= 0.0) return f[0];
+  if (t >= tf_) return f[n_];
   const int k = std::min(static_cast<int>(t / h_), n_ - 1);
   const double u = t / h_ - k;
   const double u2 = u * u, u3 = u2 * u;
-  return (2 * u3 - 3 * u2 + 1) * value_[k] + (u3 - 2 * u2 + u) * h_ * slope_[k] +
-         (-2 * u3 + 3 * u2) * value_[k + 1] + (u3 - u2) * h_ * slope_[k + 1];
+  return (2 * u3 - 3 * u2 + 1) * f[k] + (u3 - 2 * u2 + u) * h_ * slope[k] +
+         (-2 * u3 + 3 * u2) * f[k + 1] + (u3 - u2) * h_ * slope[k + 1];
 }
 
 Vec3 TrolleyFeedforward::rate(double t) const {
   if (n_ == 0 || t < 0.0 || t >= tf_) return Vec3::Zero();
+  const std::vector<Vec3>&f = table_->value, &slope = table_->slope;
   const int k = std::min(static_cast<int>(t / h_), n_ - 1);
   const double u = t / h_ - k;
   const double u2 = u * u;
-  return (6 * u2 - 6 * u) / h_ * value_[k] + (3 * u2 - 4 * u + 1) * slope_[k] +
-         (-6 * u2 + 6 * u) / h_ * value_[k + 1] + (3 * u2 - 2 * u) * slope_[k + 1];
+  return (6 * u2 - 6 * u) / h_ * f[k] + (3 * u2 - 4 * u + 1) * slope[k] +
+         (-6 * u2 + 6 * u) / h_ * f[k + 1] + (3 * u2 - 2 * u) * slope[k + 1];
 }
 
 Geometry rig_geometry() {

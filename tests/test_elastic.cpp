@@ -462,6 +462,44 @@ TEST(TrolleyFeedforward, TableMatchesTheInPlaneSolveAndItsDerivative) {
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(ff.value(0.0)(i), rig.commands[i].trolley, 1e-12);
 }
 
+// The runs of a process share a table made from the same inputs (elastic.cpp): a shared table
+// has the bits of the one each run would make, and any changed input makes its own.
+TEST(TrolleyFeedforward, SharedTableIsTheOneTheInputsMake) {
+  const Geometry g = rig_geometry();
+  const ReferenceSpec ref = test::rig_reference();
+  const ParamVec p0 = test::rig_initial_estimates();
+  const int n = 97;  // a node count no other test uses: the first table is made here
+  const TrolleyFeedforward first(g, ref, ParameterLayout::paper18, p0, n);
+  const TrolleyFeedforward again(g, ref, ParameterLayout::paper18, p0, n);
+  const double h = ref.duration / n;
+  for (int k = 0; k <= n; ++k) {
+    const double t = k == n ? ref.duration - 1e-9 : k * h + 0.3 * h;
+    EXPECT_EQ(again.value(t), first.value(t)) << t;
+    EXPECT_EQ(again.rate(t), first.rate(t)) << t;
+  }
+  // at the nodes the table holds the in-plane solve itself (to the rounding of u = t/h - k)
+  for (int k = 0; k < n; ++k)
+    EXPECT_LT((again.value(k * h) -
+               TrolleyFeedforward::evaluate(g, ref, ParameterLayout::paper18, p0, k * h))
+                  .cwiseAbs()
+                  .maxCoeff(),
+              1e-13)
+        << k;
+  // each input changed: a table of its own, not the shared one
+  Geometry g2 = g;
+  g2.rails[1].origin.x() += 1e-6;
+  ReferenceSpec ref2 = ref;
+  ref2.goal(0) += 1e-6;
+  ParamVec p2 = p0;
+  p2(5) *= 1.0 + 1e-6;
+  const double t = 0.37 * ref.duration;
+  for (const TrolleyFeedforward& other :
+       {TrolleyFeedforward(g2, ref, ParameterLayout::paper18, p0, n),
+        TrolleyFeedforward(g, ref2, ParameterLayout::paper18, p0, n),
+        TrolleyFeedforward(g, ref, ParameterLayout::paper18, p2, n)})
+    EXPECT_NE(other.value(t), first.value(t));
+}
+
 // lambda^ff depends on the reference acceleration, whose rate (the jerk 60 dq / T_f^3) drops
 // to 0 at T_f: the rate jumps there from its left limit to 0, and lambda^ff is continuous.
 TEST(TrolleyFeedforward, RateJumpsAtTheEndOfTheManoeuvre) {

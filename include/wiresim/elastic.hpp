@@ -11,6 +11,7 @@
 #include <array>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <vector>
 
 #include "wiresim/dynamics.hpp"
@@ -277,7 +278,9 @@ class TrolleyFeedforward {
  public:
   TrolleyFeedforward() = default;
   /// `nodes` intervals over [0, T_f]. Throws std::domain_error where B is singular or a wire's
-  /// tension vector is degenerate along the reference.
+  /// tension vector is degenerate along the reference. The table is a function of the
+  /// arguments alone: the runs of a process with the same ones share it (elastic.cpp; the
+  /// same numbers as a table of their own).
   TrolleyFeedforward(const Geometry& geometry, const ReferenceSpec& reference,
                      ParameterLayout layout, const ParamVec& p0, int nodes = 800);
   Vec3 value(double t) const;
@@ -287,10 +290,17 @@ class TrolleyFeedforward {
                        ParameterLayout layout, const ParamVec& p0, double t);
 
  private:
+  struct Table {
+    std::vector<Vec3> value;  ///< lambda^ff at the nodes
+    std::vector<Vec3> slope;  ///< d lambda^ff / dt at the nodes
+  };
+  static std::shared_ptr<const Table> make_table(const Geometry& geometry,
+                                                 const ReferenceSpec& reference,
+                                                 ParameterLayout layout, const ParamVec& p0,
+                                                 int n);
   double tf_ = 0.0, h_ = 1.0;
   int n_ = 0;
-  std::vector<Vec3> value_;  ///< lambda^ff at the nodes (allocated once, at construction)
-  std::vector<Vec3> slope_;  ///< d lambda^ff / dt at the nodes
+  std::shared_ptr<const Table> table_;  ///< immutable once made (allocated at construction)
 };
 
 // ---------------------------------------------------------------------------------------------
