@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <deque>
 #include <memory>
 #include <mutex>
@@ -490,14 +491,20 @@ Vec3 TrolleyFeedforward::evaluate(const Geometry& geometry, const ReferenceSpec&
 }
 
 namespace {
+// Bit for bit (a -0.0 is not a +0.0), so that a shared table is the one these inputs make.
+template <class A, class B>
+bool same_bits(const A& a, const B& b) {
+  return a.size() == b.size() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+// What TrolleyFeedforward::evaluate reads of the geometry: the rails' origins and directions and
+// the attachments (not the travel).
 bool same_geometry(const Geometry& a, const Geometry& b) {
-  for (int i = 0; i < 3; ++i) {
-    const Rail &ra = a.rails[i], &rb = b.rails[i];
-    if (ra.origin != rb.origin || ra.direction != rb.direction ||
-        ra.travel_min != rb.travel_min || ra.travel_max != rb.travel_max ||
-        a.attachments[i] != b.attachments[i])
+  for (int i = 0; i < 3; ++i)
+    if (!same_bits(a.rails[i].origin, b.rails[i].origin) ||
+        !same_bits(a.rails[i].direction, b.rails[i].direction) ||
+        !same_bits(a.attachments[i], b.attachments[i]))
       return false;
-  }
   return true;
 }
 }  // namespace
@@ -507,8 +514,8 @@ TrolleyFeedforward::TrolleyFeedforward(const Geometry& geometry, const Reference
     : tf_(reference.duration), n_(std::max(nodes, 4)) {
   h_ = tf_ / n_;
   // The tables of the last runs, shared: a sweep's runs mostly have one reference, one
-  // geometry and one p0 (801 in-plane solves each, about 5 % of a rig run). Exact equality of
-  // every input, so a hit is the table this run would have made.
+  // geometry and one p0 (801 in-plane solves each, about 5 % of a rig run). Every input that
+  // evaluate() reads, compared bit for bit, so a hit is the table this run would have made.
   struct Entry {
     Geometry geometry;
     ReferenceSpec reference;
@@ -520,21 +527,30 @@ TrolleyFeedforward::TrolleyFeedforward(const Geometry& geometry, const Reference
   constexpr std::size_t kCached = 16;  // 16 x 38 kB at 800 nodes
   static std::mutex mutex;
   static std::deque<Entry> cache;
+  const Eigen::Matrix<double, 1, 1> duration(reference.duration);
   auto matches = [&](const Entry& e) {
-    return e.n == n_ && e.layout == layout && e.reference.duration == reference.duration &&
-           e.reference.start == reference.start && e.reference.goal == reference.goal &&
-           e.p0.size() == p0.size() && e.p0 == p0 && same_geometry(e.geometry, geometry);
+    return e.n == n_ && e.layout == layout &&
+           same_bits(Eigen::Matrix<double, 1, 1>(e.reference.duration), duration) &&
+           same_bits(e.reference.start, reference.start) &&
+           same_bits(e.reference.goal, reference.goal) && same_bits(e.p0, p0) &&
+           same_geometry(e.geometry, geometry);
   };
-  {
-    std::lock_guard<std::mutex> lock(mutex);
+  auto find = [&]() -> bool {
     for (const Entry& e : cache)
       if (matches(e)) {
         table_ = e.table;
-        return;
+        return true;
       }
+    return false;
+  };
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    if (find()) return;
   }
-  table_ = make_table(geometry, reference, layout, p0, n_);  // outside the lock
+  auto table = make_table(geometry, reference, layout, p0, n_);  // outside the lock
   std::lock_guard<std::mutex> lock(mutex);
+  if (find()) return;  // another thread made it meanwhile: one entry per inputs
+  table_ = std::move(table);
   cache.push_back({geometry, reference, layout, p0, n_, table_});
   if (cache.size() > kCached) cache.pop_front();
 }

@@ -88,21 +88,28 @@ void WireMonitor::on_restart(double t, const std::array<WireState, 3>& wires) {
     if (sign < 0) as_.wires_pulling = false;
     const Rail& rail = g_.rails[i];
     const double lam = wires[i].trolley;
-    const int in = lam >= rail.travel_min && lam <= rail.travel_max ? 1 : 0;
-    if (trolley_in_[i] >= 0 && in != trolley_in_[i])
+    const int side = lam < rail.travel_min ? kBelow : (lam > rail.travel_max ? kAbove : kWithin);
+    const bool in = side == kWithin;
+    if (trolley_side_[i] != kUnknown && in != (trolley_side_[i] == kWithin))
       events_.add(t, in ? EventKind::trolley_back : EventKind::trolley_limit, i, lam);
-    trolley_in_[i] = in;
+    trolley_side_[i] = side;
     if (!in) as_.trolleys_on_rails = false;
     as_.trolley_min(i) = std::min(as_.trolley_min(i), lam);
     as_.trolley_max(i) = std::max(as_.trolley_max(i), lam);
   }
 }
 
-// A root in the direction the monitor already has (a second "leaves" with no "back" between)
-// is a grazing witness: near a crossing its value is rounding noise (the wire solve's, ~1e-13
-// of the slope), and CVODE, restarting at the root, can see the noise's sign at the start of
-// the next step as the old side and report the same crossing again, 1e-13 s later
-// (gait_sweep's run-00034 under wire_solve = "full"). The state did not change: no event.
+// A root that does not change what the monitor knows is not recorded. Near a crossing the
+// witnesses' values are rounding noise (the wire solve's, ~1e-13 of the slope), and CVODE,
+// continuing from the root, can read the noise's sign at the start of the next step as the old
+// side and report the same crossing again 1e-13 s later (gait_sweep's run-00034 under
+// wire_solve = "full": a second trolley_limit with no trolley_back between).
+// A trolley is below, within or above its travel. On the ideal plant lambda can jump from one
+// side to the other in one step (a wire passing parallel to its rail), and then both ends'
+// roots fire at one instant; they arrive end by end (min first), so each is read against the
+// side the trolley is on: a "leaves" from beyond the other end passed through the travel
+// (its "back" there is recorded first), and a "back" through an end the trolley is not beyond
+// is that same passage, already recorded.
 void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
   if (kind == WitnessKind::wire_tension) {
     const bool push = sign < 0;
@@ -115,15 +122,24 @@ void WireMonitor::on_root(double t, WitnessKind kind, int i, int sign) {
     }
     return;
   }
-  if (kind == WitnessKind::trolley_min || kind == WitnessKind::trolley_max) {
-    const bool leaves = sign < 0;  // the distance to the end of the travel falls through 0
-    if (trolley_in_[i] == (leaves ? 0 : 1)) return;
-    trolley_in_[i] = leaves ? 0 : 1;
-    if (leaves) as_.trolleys_on_rails = false;
-    const Rail& rail = g_.rails[i];
-    events_.add(t, leaves ? EventKind::trolley_limit : EventKind::trolley_back, i,
-                kind == WitnessKind::trolley_min ? rail.travel_min : rail.travel_max);
+  if (kind != WitnessKind::trolley_min && kind != WitnessKind::trolley_max) return;
+  const Rail& rail = g_.rails[i];
+  const bool at_min = kind == WitnessKind::trolley_min;
+  const int beyond = at_min ? kBelow : kAbove;  // the side past this end
+  const double end = at_min ? rail.travel_min : rail.travel_max;
+  const double other_end = at_min ? rail.travel_max : rail.travel_min;
+  int& side = trolley_side_[i];
+  if (sign < 0) {  // the distance to this end falls through 0: leaves the travel here
+    if (side == beyond) return;
+    if (side == -beyond) events_.add(t, EventKind::trolley_back, i, other_end);
+    events_.add(t, EventKind::trolley_limit, i, end);
+    side = beyond;
+    as_.trolleys_on_rails = false;
+    return;
   }
+  if (side != beyond && side != kUnknown) return;
+  events_.add(t, EventKind::trolley_back, i, end);
+  side = kWithin;
 }
 
 // --- BoundsMonitor -----------------------------------------------------------------------------

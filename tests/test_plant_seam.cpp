@@ -272,6 +272,32 @@ TEST(WireMonitor, SignChangesAcrossRestartsAreEventsGridSamplesAreNot) {
   m.on_root(0.7, WitnessKind::wire_tension, 1, -1);  // ... once
   ASSERT_EQ(sum.events.size(), 7u);
   EXPECT_EQ(sum.events.back().kind, EventKind::wire_push);
+  // A trolley that jumps from beyond one end to beyond the other in one step (a wire passing
+  // parallel to its rail): both ends' roots at one instant, min first. It passed through its
+  // travel: back at the end it left, then out at the other; the max root that follows is that
+  // passage again; the later return through the min end is an event.
+  const Rail& rail = g.rails[0];
+  m.on_root(0.8, WitnessKind::trolley_max, 0, -1);  // out above
+  ASSERT_EQ(sum.events.size(), 8u);
+  m.on_root(0.9, WitnessKind::trolley_min, 0, -1);  // out below, from above
+  m.on_root(0.9, WitnessKind::trolley_max, 0, +1);  // "back" through max: the same passage
+  ASSERT_EQ(sum.events.size(), 10u);
+  EXPECT_EQ(sum.events[8].kind, EventKind::trolley_back);
+  EXPECT_EQ(sum.events[8].value, rail.travel_max);
+  EXPECT_EQ(sum.events[9].kind, EventKind::trolley_limit);
+  EXPECT_EQ(sum.events[9].value, rail.travel_min);
+  m.on_root(1.0, WitnessKind::trolley_min, 0, +1);  // back through min: recorded
+  ASSERT_EQ(sum.events.size(), 11u);
+  EXPECT_EQ(sum.events.back().kind, EventKind::trolley_back);
+  EXPECT_EQ(sum.events.back().value, rail.travel_min);
+  // the other way (below to above, min first): back through min, then out above
+  m.on_root(1.1, WitnessKind::trolley_min, 0, -1);
+  m.on_root(1.2, WitnessKind::trolley_min, 0, +1);
+  m.on_root(1.2, WitnessKind::trolley_max, 0, -1);
+  ASSERT_EQ(sum.events.size(), 14u);
+  EXPECT_EQ(sum.events[12].kind, EventKind::trolley_back);
+  EXPECT_EQ(sum.events[13].kind, EventKind::trolley_limit);
+  EXPECT_EQ(sum.events[13].value, rail.travel_max);
 }
 
 // The case that showed it: gait_sweep's run-00034 (robust boundary layer, trolley 3 leaving

@@ -58,8 +58,10 @@ class WireMonitor {
   const Geometry& g_;
   Assumptions& as_;
   EventLog& events_;
-  std::array<int, 3> wire_sign_{0, 0, 0};      // +1 pulling, -1 pushing, 0 not known yet
-  std::array<int, 3> trolley_in_{-1, -1, -1};  // 1 within its travel, 0 outside, -1 not known
+  // Where trolley i is against its travel (below, within, above), or not known yet.
+  static constexpr int kBelow = -1, kWithin = 0, kAbove = 1, kUnknown = 2;
+  std::array<int, 3> wire_sign_{0, 0, 0};  // +1 pulling, -1 pushing, 0 not known yet
+  std::array<int, 3> trolley_side_{kUnknown, kUnknown, kUnknown};
 };
 
 /// A block of kPoints metric-grid points of one load: per component (0..2 force, 3..5 torque)
