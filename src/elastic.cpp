@@ -5,13 +5,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <deque>
 #include <memory>
-#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <unsupported/Eigen/AutoDiff>
 
+#include "shared_cache.hpp"
 #include "wiresim/rotation.hpp"
 
 namespace wiresim {
@@ -492,6 +491,7 @@ Vec3 TrolleyFeedforward::evaluate(const Geometry& geometry, const ReferenceSpec&
 
 namespace {
 // Bit for bit (a -0.0 is not a +0.0), so that a shared table is the one these inputs make.
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 template <class A, class B>
 bool same_bits(const A& a, const B& b) {
   return a.size() == b.size() &&
@@ -516,43 +516,23 @@ TrolleyFeedforward::TrolleyFeedforward(const Geometry& geometry, const Reference
   // The tables of the last runs, shared: a sweep's runs mostly have one reference, one
   // geometry and one p0 (801 in-plane solves each, about 5 % of a rig run). Every input that
   // evaluate() reads, compared bit for bit, so a hit is the table this run would have made.
-  struct Entry {
+  struct Key {
     Geometry geometry;
     ReferenceSpec reference;
     ParameterLayout layout;
     ParamVec p0;
     int n;
-    std::shared_ptr<const Table> table;
   };
-  constexpr std::size_t kCached = 16;  // 16 x 38 kB at 800 nodes
-  static std::mutex mutex;
-  static std::deque<Entry> cache;
-  const Eigen::Matrix<double, 1, 1> duration(reference.duration);
-  auto matches = [&](const Entry& e) {
-    return e.n == n_ && e.layout == layout &&
-           same_bits(Eigen::Matrix<double, 1, 1>(e.reference.duration), duration) &&
-           same_bits(e.reference.start, reference.start) &&
-           same_bits(e.reference.goal, reference.goal) && same_bits(e.p0, p0) &&
-           same_geometry(e.geometry, geometry);
+  auto same = [](const Key& x, const Key& y) {
+    return x.n == y.n && x.layout == y.layout &&
+           same_bits(x.reference.duration, y.reference.duration) &&
+           same_bits(x.reference.start, y.reference.start) &&
+           same_bits(x.reference.goal, y.reference.goal) && same_bits(x.p0, y.p0) &&
+           same_geometry(x.geometry, y.geometry);
   };
-  auto find = [&]() -> bool {
-    for (const Entry& e : cache)
-      if (matches(e)) {
-        table_ = e.table;
-        return true;
-      }
-    return false;
-  };
-  {
-    std::lock_guard<std::mutex> lock(mutex);
-    if (find()) return;
-  }
-  auto table = make_table(geometry, reference, layout, p0, n_);  // outside the lock
-  std::lock_guard<std::mutex> lock(mutex);
-  if (find()) return;  // another thread made it meanwhile: one entry per inputs
-  table_ = std::move(table);
-  cache.push_back({geometry, reference, layout, p0, n_, table_});
-  if (cache.size() > kCached) cache.pop_front();
+  static detail::SharedCache<Key, Table, 16> cache;  // 16 x 38 kB at 800 nodes
+  table_ = cache.get(Key{geometry, reference, layout, p0, n_}, same,
+                     [&] { return make_table(geometry, reference, layout, p0, n_); });
 }
 
 std::shared_ptr<const TrolleyFeedforward::Table> TrolleyFeedforward::make_table(

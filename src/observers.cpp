@@ -5,13 +5,13 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <deque>
+#include <functional>
 #include <limits>
 #include <memory>
-#include <mutex>
 #include <stdexcept>
 #include <string_view>
 
+#include "shared_cache.hpp"
 #include "wiresim/regressor.hpp"
 
 namespace wiresim {
@@ -174,27 +174,16 @@ std::shared_ptr<const LoadGridBlock> make_block(const Load& load, double rate, l
 // kCached blocks asked for: the robust runs of a sweep that share a load (the controller
 // variants of one load point) read it once instead of once each.
 std::shared_ptr<const LoadGridBlock> load_grid_block(const Load& load, double rate, long b) {
-  struct Entry {
+  struct Key {
     LoadSpec spec;
     WalkingFrame frame;
     double rate;
     long block;
-    std::shared_ptr<const LoadGridBlock> data;
+    bool operator==(const Key&) const = default;
   };
-  constexpr std::size_t kCached = 64;  // 64 x 96 kB
-  static std::mutex mutex;
-  static std::deque<Entry> cache;
-  {
-    std::lock_guard<std::mutex> lock(mutex);
-    for (const Entry& e : cache)
-      if (e.block == b && e.rate == rate && e.frame == load.frame() && e.spec == load.spec())
-        return e.data;
-  }
-  auto block = make_block(load, rate, b);  // outside the lock: two threads may both make it
-  std::lock_guard<std::mutex> lock(mutex);
-  cache.push_back({load.spec(), load.frame(), rate, b, block});
-  if (cache.size() > kCached) cache.pop_front();
-  return block;
+  static detail::SharedCache<Key, LoadGridBlock, 64> cache;  // 64 x 96 kB
+  return cache.get(Key{load.spec(), load.frame(), rate, b}, std::equal_to<Key>(),
+                   [&] { return make_block(load, rate, b); });
 }
 }  // namespace
 
