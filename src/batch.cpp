@@ -175,7 +175,7 @@ double thread_cpu_seconds() {
 
 // The run files the writer left as NAME.part travel to the syncer, which makes them durable
 // and renames them in batches (commit_run_files: one journal commit per batch instead of two
-// fsyncs per run on the writer's path), then appends their manifest lines.
+// fsyncs per run on the writer's path), appending each run's manifest line after its rename.
 class Syncer {
  public:
   struct Item {
@@ -222,10 +222,13 @@ class Syncer {
         try {
           std::vector<std::string> paths;
           for (const auto& item : batch) paths.push_back(item.path);
-          commit_run_files(paths);
-          for (const auto& item : batch) manifest_ << item.id << " " << item.status << "\n";
-          manifest_.flush();
-          if (!manifest_) throw std::runtime_error("cannot write " + manifest_path_);
+          // Each run's manifest line follows its own rename, so that a kill leaves at most one
+          // renamed run unlisted (not a whole batch).
+          commit_run_files(paths, [&](std::size_t i) {
+            manifest_ << batch[i].id << " " << batch[i].status << "\n";
+            manifest_.flush();
+            if (!manifest_) throw std::runtime_error("cannot write " + manifest_path_);
+          });
         } catch (const std::exception& e) {
           error_ = e.what();
           failed_.store(true);

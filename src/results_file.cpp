@@ -1389,7 +1389,8 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
   part.commit();
 }
 
-void commit_run_files(const std::vector<std::string>& paths) {
+void commit_run_files(const std::vector<std::string>& paths,
+                      const std::function<void(std::size_t)>& renamed) {
   // Every file's writeback is started first, so that the journal commit of the first fdatasync
   // carries the others' blocks too (ext4, data=ordered) and the later ones find little to do.
   std::vector<int> fds(paths.size(), -1);
@@ -1404,11 +1405,13 @@ void commit_run_files(const std::vector<std::string>& paths) {
       ::close(fd);
     }
   std::set<std::string> dirs;
-  for (const auto& path : paths) {
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    const std::string& path = paths[i];
     const std::string part = path + ".part";
     if (std::rename(part.c_str(), path.c_str()) != 0)
       throw std::runtime_error("results file '" + part + "': cannot rename it to '" + path +
                                "': " + std::strerror(errno));
+    if (renamed) renamed(i);
     dirs.insert(PartFile::directory_of(path));
   }
   for (const auto& dir : dirs) PartFile::sync_path(dir, O_RDONLY | O_DIRECTORY);

@@ -520,7 +520,7 @@ TEST(ResultsFile, SmallSeriesAreOneChecksummedChunkLargeOnesDeflatedAndBothReadB
 
 // The batch runner's path: StudyFileAssembler::write_run leaves the run file complete as
 // NAME.part (not yet synced or renamed) and copies its group into the study file from the open
-// run file; commit_run_files renames it. The study file equals one assembled from run files
+// run file; commit_run_files renames it and reports each rename. The study file equals one assembled from run files
 // written by write_run_file, run by run and value by value.
 TEST(ResultsFile, WriteRunLeavesAPartThatCommitRenamesAndAssemblesTheSameStudyFile) {
   TempDir dir;
@@ -543,7 +543,17 @@ TEST(ResultsFile, WriteRunLeavesAPartThatCommitRenamesAndAssemblesTheSameStudyFi
       ref_files.push_back(dir.file("ref-" + spec.id + ".h5"));
       write_run_file(ref_files.back(), spec, result, prov);
     }
-    commit_run_files(files);
+    // Each rename is reported as it happens (the batch's manifest lines follow them one by
+    // one): at the call for file i, files up to i are renamed and the later ones still .part.
+    std::vector<std::size_t> reported;
+    commit_run_files(files, [&](std::size_t i) {
+      reported.push_back(i);
+      for (std::size_t k = 0; k < files.size(); ++k) {
+        EXPECT_EQ(fs::exists(files[k]), k <= i) << i << " " << k;
+        EXPECT_EQ(fs::exists(files[k] + ".part"), k > i) << i << " " << k;
+      }
+    });
+    EXPECT_EQ(reported, (std::vector<std::size_t>{0, 1, 2}));
     assembler.finish(study);
   }
   for (const auto& f : files) {

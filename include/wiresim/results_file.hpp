@@ -7,6 +7,7 @@
 // readable run files; `--resume` assembles from them and runs only what is missing.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -40,8 +41,11 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
 /// StudyFileAssembler::write_run: every file's data reach the disk (fdatasync) before any is
 /// renamed to PATH, and each directory is synced once after the renames. One call for many
 /// files costs about one journal commit, where write_run_file costs two per file. Throws
-/// std::runtime_error naming a file that cannot be renamed.
-void commit_run_files(const std::vector<std::string>& paths);
+/// std::runtime_error naming a file that cannot be renamed. `renamed`, when given, is called
+/// with each path's index right after its rename (the batch's manifest lines: a kill can then
+/// leave at most one renamed file unlisted).
+void commit_run_files(const std::vector<std::string>& paths,
+                      const std::function<void(std::size_t)>& renamed = {});
 
 /// The results format of the run files this build writes (the root attribute `format`).
 const char* run_file_format();
