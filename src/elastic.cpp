@@ -166,11 +166,15 @@ using Ad = Eigen::AutoDiffScalar<AdDer>;
 
 std::array<WireKinematics, 3> wire_kinematics(const Geometry& geometry, const ElasticParams& p,
                                               const ElasticState& y) {
+  return wire_kinematics(geometry, p, y, rotation_matrix(Vec3(y.segment<3>(ix::attitude))));
+}
+
+std::array<WireKinematics, 3> wire_kinematics(const Geometry& geometry, const ElasticParams& p,
+                                              const ElasticState& y, const Mat3& rot) {
   std::array<WireKinematics, 3> out;
   const Vec3 x = y.segment<3>(ix::position);
   const Vec3 v = y.segment<3>(ix::velocity);
   const Vec3 w = y.segment<3>(ix::omega);
-  const Mat3 rot = rotation_matrix(y.segment<3>(ix::attitude));
   for (int i = 0; i < 3; ++i) {
     const Rail& rail = geometry.rails[i];
     WireKinematics& k = out[i];
@@ -349,7 +353,11 @@ double elastic_energy(const Geometry& geometry, const Body& body, const ElasticP
 
 std::array<WireWitness, 3> wire_witnesses(const Geometry& geometry, const ElasticParams& p,
                                           const ElasticState& y) {
-  const auto wires = wire_kinematics(geometry, p, y);
+  return wire_witnesses(wire_kinematics(geometry, p, y), p, y);
+}
+
+std::array<WireWitness, 3> wire_witnesses(const std::array<WireKinematics, 3>& wires,
+                                          const ElasticParams& p, const ElasticState& y) {
   std::array<WireWitness, 3> out;
   for (int i = 0; i < 3; ++i) {
     out[i].stretch = wires[i].stretch;

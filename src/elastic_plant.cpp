@@ -120,19 +120,19 @@ void ElasticPlant::declare_witnesses(const Modes& m, WitnessSet& ws) const {
 
 void ElasticPlant::witness_values(const PlantArgs<ElasticPlant>& a, double* g) const {
   const ElasticState y = state(a.y);
-  const auto ww = wire_witnesses(s_->geometry, p_, y);
+  const auto ww = wire_witnesses(kinematics(a), p_, y);
   for (int i = 0; i < 3; ++i) {
     g[kWireSlots + 2 * i] = ww[i].stretch;
     g[kWireSlots + 2 * i + 1] = ww[i].force;
   }
-  const ElasticInputs in = inputs(a);
+  const auto cmd = commands(a);
+  const ElasticInputs in = inputs(a, &cmd);
   for (int i = 0; i < 3; ++i) {
     const TrolleyWitness tw =
         trolley_witness(a.modes->plant.trolley[i], s_->geometry.rails[i], p_, y(ix::trolley + i),
                         y(ix::trolley_rate + i), trolley_servo_acceleration(p_, in, y, i));
     for (int k = 0; k < 7; ++k) g[kTrolleySlots + 7 * i + k] = tw[k];
   }
-  const auto cmd = commands(a);
   for (int i = 0; i < 3; ++i) {
     // servos held: the commands reach no actuator (inactive witnesses return 1, plant.hpp)
     g[kUnrealisableSlots + i] =
@@ -148,8 +148,8 @@ bool ElasticPlant::on_witness(const PlantArgs<ElasticPlant>& a, const Witness& w
   const ElasticState y = state(a.y);
   if (slot < kTrolleySlots) {
     const int i = slot / 2;
-    const auto ww = wire_witnesses(s_->geometry, p_, y);
-    const auto kin = wire_kinematics(s_->geometry, p_, y);
+    const auto kin = kinematics(a);
+    const auto ww = wire_witnesses(kin, p_, y);
     if (m.plant.wire[i] == WireMode::taut && root_sign < 0) {
       m.plant.wire[i] = WireMode::slack;
       events.add(a.t, EventKind::slack, i, kin[i].stretch);
@@ -207,7 +207,7 @@ bool ElasticPlant::on_witness(const PlantArgs<ElasticPlant>& a, const Witness& w
   if (m.wound_in < 0) {
     m.wound_in = i;
     m.wound_in_tension = cmd[i].tension;
-    m.wound_in_span = wire_kinematics(s_->geometry, p_, y)[i].length;
+    m.wound_in_span = kinematics(a)[i].length;
   }
   return false;
 }
@@ -276,7 +276,7 @@ int ElasticPlant::channels(const ChannelSpec*& specs) const {
 void ElasticPlant::record(const PlantArgs<ElasticPlant>& a, double* out) const {
   const auto cmd = commands(a);
   const ElasticState y = state(a.y);
-  const auto w = wire_kinematics(s_->geometry, p_, y);
+  const auto w = kinematics(a);
   const Vec3 ff = ff_.value(a.t);
   for (int i = 0; i < 3; ++i) {
     out[i] = cmd[i].tension;
@@ -308,8 +308,9 @@ void ElasticPlant::absolute_tolerances(double atol, double* yp_atol) const {
 }
 
 void ElasticPlant::observe(const PlantArgs<ElasticPlant>& a, Observation, Report& r) const {
-  const ElasticState y = state(a.y);
-  const auto w = wire_kinematics(s_->geometry, p_, y);
+  const auto w = kinematics(a);
+  std::array<WireCommand, 3> cmd{};
+  if (!held_) cmd = commands(a);
   const double dt = r.started ? a.t - r.last_t : 0.0;
   for (int i = 0; i < 3; ++i) {
     r.min_tension(i) = std::min(r.min_tension(i), w[i].tension);
@@ -324,7 +325,7 @@ void ElasticPlant::observe(const PlantArgs<ElasticPlant>& a, Observation, Report
     if (r.started && wm == WireMode::slack && r.last_modes.wire[i] == WireMode::taut)
       ++r.slack_events[i];
     if (r.started && at_stop(tm) && !at_stop(r.last_modes.trolley[i])) ++r.arrivals[i];
-    const bool clipped = !held_ && commands(a)[i].clipped;
+    const bool clipped = !held_ && cmd[i].clipped;
     if (clipped && (!r.started || !r.last_clipped[i])) ++r.clipped_intervals[i];
     r.last_clipped[i] = clipped;
     const bool unrealisable = a.modes->unrealisable[i];

@@ -215,6 +215,25 @@ class ClosedLoop {
     ev.command = ev.ctrl.w0 - ev.ctrl.k.cwiseProduct(ev.sigma);
   }
 
+  /// evaluate(c, t, y, true) at a y that differs from `base`'s only in the estimates
+  /// (continuous controllers; `wires`: wire_solver(base)): the tracking state, the
+  /// load and the wires' frame and factorisation are base's, so only the controller's output,
+  /// the command and u are formed again; the same bits as evaluate() for those (the plant's
+  /// Jacobian, whose estimate columns perturb nothing else). The wrench and nu_dot are base's,
+  /// not the perturbed ones: callers read the commands and the estimates' rates only.
+  /// The wire solve evaluate() factorises at an evaluation's frame.
+  WireSolver wire_solver(const Evaluation& ev) const {
+    return WireSolver(ev.frame, s_.solver.wire_solve);
+  }
+  Evaluation evaluate_at_estimates(const Context& c, const Evaluation& base,
+                                   const WireSolver& wires, const double* y) const {
+    Evaluation ev = base;
+    const Eigen::Map<const Vec6> nu(y + layout_.twist.offset);
+    controller_command(c, y, nu, ev);
+    ev.u = wires.tensions(ev.command);
+    return ev;
+  }
+
   /// The right-hand side's and the witnesses' evaluation inside a held segment (sampled
   /// realisation, MODEL.md §7: the controller acts at the samples only): the body under the
   /// held u_k needs R(theta), the wires' frame and the load, not the tracking state. The same

@@ -109,6 +109,11 @@ struct WireKinematics {
 
 std::array<WireKinematics, 3> wire_kinematics(const Geometry& geometry, const ElasticParams& p,
                                               const ElasticState& y);
+/// The same with R(theta) of y's attitude given: `rotation` must be rotation_matrix of
+/// y.segment<3>(3) (an evaluation's TrackingState::rotation is), so that the result is the
+/// same bit for bit without three more sincos.
+std::array<WireKinematics, 3> wire_kinematics(const Geometry& geometry, const ElasticParams& p,
+                                              const ElasticState& y, const Mat3& rotation);
 
 /// The rope law t = f if e > 0 and f > 0, else 0: never negative.
 inline double rope_tension(double stretch, double force) {
@@ -232,6 +237,9 @@ struct WireWitness {
 };
 std::array<WireWitness, 3> wire_witnesses(const Geometry& geometry, const ElasticParams& p,
                                           const ElasticState& y);
+/// The same from the wires' kinematics at y.
+std::array<WireWitness, 3> wire_witnesses(const std::array<WireKinematics, 3>& wires,
+                                          const ElasticParams& p, const ElasticState& y);
 
 /// Trolley witnesses in its current mode, each with its event where it falls through 0; an
 /// entry that does not apply in the mode is +1. [0] lambda - lambda_min, [1] lambda_max -

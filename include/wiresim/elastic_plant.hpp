@@ -165,7 +165,10 @@ class ElasticPlant {
     return t.dot(d_perp) / (t.norm() * d_perp.norm());
   }
 
-  ElasticInputs inputs(const PlantArgs<ElasticPlant>& a) const {
+  ElasticInputs inputs(const PlantArgs<ElasticPlant>& a) const { return inputs(a, nullptr); }
+  /// The same with the commands at `a` already known (`cmd`: commands(a), or null).
+  ElasticInputs inputs(const PlantArgs<ElasticPlant>& a,
+                       const std::array<WireCommand, 3>* cmd) const {
     ElasticInputs in;
     if (held_) {  // plant.servos_held: lambda* = lambda(0), L* = L(0), no reference rates
       in.command.head<3>() = a.modes->held_trolley;
@@ -174,7 +177,7 @@ class ElasticPlant {
       in.load = *a.load;
       return in;
     }
-    in.command = a.held ? a.input->command : command_vector(commands(a));
+    in.command = a.held ? a.input->command : command_vector(cmd ? *cmd : commands(a));
     in.trolley_rate_ff = p_.trolley_feedforward ? ff_.rate(a.t) : Vec3::Zero();
     in.load = *a.load;
     return in;
@@ -186,8 +189,14 @@ class ElasticPlant {
 
   void initial_state(const PlantArgs<ElasticPlant>& a, Modes& m, double* yp) const;
 
+  /// The wires' kinematics at an evaluation, with its R(theta) (bit for bit the same).
+  std::array<WireKinematics, 3> kinematics(const PlantArgs<ElasticPlant>& a) const {
+    return a.ts ? wire_kinematics(s_->geometry, p_, state(a.y), a.ts->rotation)
+                : wire_kinematics(s_->geometry, p_, state(a.y));
+  }
+
   Vec6 wire_wrench(const PlantArgs<ElasticPlant>& a) const {
-    const auto w = wire_kinematics(s_->geometry, p_, state(a.y));
+    const auto w = kinematics(a);
     Vec3 t;
     for (int i = 0; i < 3; ++i) t(i) = a.modes->plant.wire[i] == WireMode::taut ? w[i].force : 0.0;
     return rope_wrench(w, t);
@@ -269,7 +278,7 @@ class ElasticPlant {
 
   /// The wires as they are: actual tension (>= 0), trolley, wire length.
   std::array<WireState, 3> wires(const PlantArgs<ElasticPlant>& a) const {
-    const auto w = wire_kinematics(s_->geometry, p_, state(a.y));
+    const auto w = kinematics(a);
     std::array<WireState, 3> out;
     for (int i = 0; i < 3; ++i) {
       out[i].tension = w[i].tension;
@@ -324,11 +333,16 @@ class ElasticPlant {
     const bool estimates = n > kElasticStates;
     if (estimates && ev.ctrl.p_hat_dot.size() != n - kElasticStates)
       throw std::logic_error("elastic Jacobian: estimates do not follow the plant's states");
+    // An estimate's column changes only the controller's output: its evaluations share ev's
+    // tracking state, frame and wire factorisation (evaluate_at_estimates, the same bits).
+    const WireSolver wires = loop.wire_solver(ev);
     for (int col = 0; col < n; ++col) {
       if (col >= 12 && col < kElasticStates) continue;
       const double h = 1e-7 * std::max(1.0, std::abs(y[col]));
       yy[col] = y[col] + h;
-      const Evaluation ep = loop.evaluate(c, t, yy.data(), true);
+      const Evaluation ep = col >= kElasticStates
+                                ? loop.evaluate_at_estimates(c, ev, wires, yy.data())
+                                : loop.evaluate(c, t, yy.data(), true);
       const ElasticInputs ip = inputs(loop.plant_args(c, ep, t, yy.data(), true));
       const ElasticCommandVec dcmd = (ip.command - in.command) / h;
       const ElasticState add = dfdu * dcmd;
