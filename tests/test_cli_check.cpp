@@ -3,7 +3,10 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <unistd.h>
+
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <string>
 
@@ -15,6 +18,14 @@ struct Output {
   int status = -1;
   std::string text;
 };
+
+// This process's directory for the files it writes (two suites at once do not collide;
+// test_temp_cleanup.cpp removes it).
+std::string scratch() {
+  const std::string dir = ::testing::TempDir() + "/wiresim_cli_check_" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  return dir;
+}
 
 Output run(const std::string& args) {
   const wiresim::testing::CliResult r = wiresim::testing::run_wiresim(args);
@@ -30,7 +41,7 @@ TEST(CliCheck, PaperStudyIsFeasibleWithItsFigures) {
 }
 
 TEST(CliCheck, SingularGeometryNamesFileKeyAndLine) {
-  const std::string path = ::testing::TempDir() + "/singular.toml";
+  const std::string path = scratch() + "/singular.toml";
   {
     std::ofstream f(path);
     f << "[study]\nname = \"singular\"\n\n[geometry]\n";
@@ -46,7 +57,7 @@ TEST(CliCheck, SingularGeometryNamesFileKeyAndLine) {
 }
 
 TEST(CliCheck, InfeasibleLoadSaysWhichWirePushes) {
-  const std::string dir = ::testing::TempDir();
+  const std::string dir = scratch();
   {
     std::ofstream f(dir + "/up.csv");
     f << "t,fx,fy,fz,tx,ty,tz\n0,0,0,-500,0,0,0\n10,0,0,-500,0,0,0\n";
@@ -60,7 +71,7 @@ TEST(CliCheck, InfeasibleLoadSaysWhichWirePushes) {
 }
 
 TEST(CliInspect, ShowsProvenanceAndEveryRunOfAStudyFile) {
-  const std::string dir = ::testing::TempDir();
+  const std::string dir = scratch();
   {
     std::ofstream s(dir + "/insp.toml");
     s << "[study]\nname = \"insp\"\n[reference]\nstart = [0.5, 1, 1, 0, 0, 0]\n"

@@ -3,6 +3,7 @@
 // the line, the key and what is wrong.
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -53,7 +54,8 @@ Scenario base_of(const std::string& body) { return load_study_text(kHead + body,
 /// A fresh directory for files written by one test.
 fs::path scratch_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(::testing::TempDir()) / "wiresim_study" / info->name();
+  const fs::path dir = fs::path(::testing::TempDir()) /
+                       ("wiresim_study_" + std::to_string(::getpid())) / info->name();
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;

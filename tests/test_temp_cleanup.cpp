@@ -18,11 +18,14 @@ namespace {
 namespace fs = std::filesystem;
 
 // Every per-process temporary name of tests/ (cli_run.hpp, test_hostile, test_output_safety,
-// test_limits, test_summary_columns, test_golden; test_batch removes its own).
-constexpr std::array<std::string_view, 9> kPrefixes{
-    "wiresim_cli_",         "wiresim_hostile_",    "wiresim_test_safety_",
-    "wiresim_test_limits_", "summary-cols-ideal-", "summary-cols-rig-",
-    "check-brief-up-",      "sweep-warn-",         "golden-tampered-"};
+// test_limits, test_summary_columns, test_golden, test_cli_check, test_loads, test_study,
+// test_tuner; test_batch removes its own).
+constexpr std::array<std::string_view, 13> kPrefixes{
+    "wiresim_cli_",         "wiresim_hostile_",      "wiresim_test_safety_",
+    "wiresim_test_limits_", "summary-cols-ideal-",   "summary-cols-rig-",
+    "check-brief-up-",      "sweep-warn-",           "golden-tampered-",
+    "wiresim_cli_check_",   "wiresim_loads_",        "wiresim_study_",
+    "wiresim_tuner_"};
 
 void remove_this_process_entries(const fs::path& dir) {
   const std::string pid = std::to_string(::getpid());

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -99,12 +100,20 @@ tension_weight = 1e-3
 effort_weight = 1e-6
 )";
 
+/// This process's directory NAME for one test's files, emptied (all of them sit in
+/// wiresim_tuner_PID, which test_temp_cleanup.cpp removes: two suites at once do not collide).
+fs::path tuner_dir(const std::string& name) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("wiresim_tuner_" + std::to_string(::getpid())) / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
 /// A scratch directory holding train.toml, valid.toml and the tuning file.
 fs::path scratch(const std::string& name, const std::string& tune = kTune,
                  const std::string& train = kTrainStudy) {
-  const fs::path dir = fs::temp_directory_path() / ("wiresim_tuner_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = tuner_dir(name);
   std::ofstream(dir / "train.toml") << train;
   std::ofstream(dir / "valid.toml") << kValidStudy;
   std::ofstream(dir / "tune.toml") << tune;
@@ -515,9 +524,7 @@ sample_interval = 0.02
 )";
 
 TEST(TunerSensitivities, PlantedGainsAreRecoveredFromTheTrajectoryDifference) {
-  const fs::path dir = fs::temp_directory_path() / "wiresim_tuner_planted";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = tuner_dir("planted");
   std::ofstream(dir / "train.toml") << kPlantedStudy;
   std::ofstream(dir / "valid.toml") << kPlantedStudy;
   std::ofstream(dir / "tune.toml") << kPlantedTune;
@@ -727,9 +734,7 @@ start = 8.0
 // stored `tension` series, not the command); stability at t = 0 is reported for every elastic
 // run at both gain sets; the sampled boundary-layer validation runs are scored.
 TEST(TunerRig, TwoIterationsLowerTheObjectiveAndTheKktReportIsConsistent) {
-  const fs::path dir = fs::temp_directory_path() / "wiresim_tuner_rig";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = tuner_dir("rig");
   std::ofstream(dir / "train.toml")
       << rig_study("rig_train", "boundary_layer", "[[600.0, 0.1, 270.0], [1100.0, 0.2, 495.0]]");
   std::ofstream(dir / "valid.toml")
@@ -918,9 +923,7 @@ stability_margin = 4.0
 
 TuneSpec rig_sens_spec(const std::string& name, const std::string& horizon = "0.3",
                        const std::string& duration = "0.3") {
-  const fs::path dir = fs::temp_directory_path() / ("wiresim_tuner_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = tuner_dir(name);
   std::ofstream(dir / "train.toml") << rig_adaptive_study(
       "rig_train", horizon, duration, "[[600.0, 0.1, 270.0], [1100.0, 0.2, 495.0]]");
   std::ofstream(dir / "valid.toml")
