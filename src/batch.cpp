@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <cstdint>
 #include <condition_variable>
 #include <cstdio>
 #include <cstring>
@@ -181,8 +182,11 @@ class Syncer {
   struct Item {
     std::string path, id, status;
   };
-  explicit Syncer(const std::string& work_dir)
-      : manifest_path_(work_dir + "/manifest.txt"), manifest_(manifest_path_, std::ios::app) {
+  /// `study_part`: the study file being assembled, whose writeback starts after each batch.
+  Syncer(const std::string& work_dir, const std::string& study_part)
+      : manifest_path_(work_dir + "/manifest.txt"),
+        manifest_(manifest_path_, std::ios::app),
+        study_part_(study_part) {
     thread_ = std::thread([this] { loop(); });
   }
   ~Syncer() { close(); }
@@ -229,6 +233,16 @@ class Syncer {
             manifest_.flush();
             if (!manifest_) throw std::runtime_error("cannot write " + manifest_path_);
           });
+          // Every 8 MB the study file has grown, its pages start towards the disk, not all at
+          // its final fsync (about 0.1 s of a 1000-run gait sweep's end, when the other cores
+          // idle). Not after every batch: HDF5 rewrites some pages (the runs group's index),
+          // and writing them back each time costs more than it saves.
+          struct stat st {};
+          if (::stat(study_part_.c_str(), &st) == 0 &&
+              static_cast<std::uint64_t>(st.st_size) >= written_back_ + (8u << 20)) {
+            start_writeback(study_part_);
+            written_back_ = static_cast<std::uint64_t>(st.st_size);
+          }
         } catch (const std::exception& e) {
           error_ = e.what();
           failed_.store(true);
@@ -241,6 +255,8 @@ class Syncer {
 
   std::string manifest_path_;
   std::ofstream manifest_;
+  std::string study_part_;
+  std::uint64_t written_back_ = 0;  ///< the study file's size at the last start_writeback
   std::mutex mutex_;
   std::condition_variable ready_;
   std::vector<Item> items_;
@@ -450,7 +466,7 @@ class StudyWriter final : public RunSink {
     if (plan_.sharded)
       manifest.open(plan_.work_dir + "/manifest.txt", std::ios::app);
     else
-      syncer.emplace(plan_.work_dir);
+      syncer.emplace(plan_.work_dir, opt_.output + ".part");
     try {
       if (!plan_.sharded) {
         assembler_ = std::make_unique<StudyFileAssembler>(opt_.output, prov_);

@@ -1417,6 +1417,13 @@ void commit_run_files(const std::vector<std::string>& paths,
   for (const auto& dir : dirs) PartFile::sync_path(dir, O_RDONLY | O_DIRECTORY);
 }
 
+void start_writeback(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return;
+  ::sync_file_range(fd, 0, 0, SYNC_FILE_RANGE_WRITE);
+  ::close(fd);
+}
+
 StudyFileContents read_study_file(const std::string& path) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   ErrorPrintingOff quiet;

@@ -47,6 +47,12 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
 void commit_run_files(const std::vector<std::string>& paths,
                       const std::function<void(std::size_t)>& renamed = {});
 
+/// Starts the writeback of `path`'s dirty pages to the disk without waiting for it
+/// (sync_file_range, SYNC_FILE_RANGE_WRITE; best effort: a missing file or a file system without
+/// it is ignored). The batch runner calls it on the study file being assembled after each
+/// batch of run files, so that its final fsync finds little left to write.
+void start_writeback(const std::string& path);
+
 /// The results format of the run files this build writes (the root attribute `format`).
 const char* run_file_format();
 
