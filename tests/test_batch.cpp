@@ -38,7 +38,8 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-// A fresh, empty temporary directory per test.
+// A fresh, empty temporary directory per test: this process's directory NAME for one test's files, emptied (test_temp_cleanup.cpp removes
+// wiresim_test_batch_PID at the end of the program).
 fs::path fresh_dir(const std::string& name) {
   const fs::path d =
       fs::temp_directory_path() / ("wiresim_test_batch_" + std::to_string(getpid())) / name;
@@ -306,17 +307,6 @@ std::string run_attr_string(const Dump& d, const std::string& id, const std::str
   return v;
 }
 
-// Removes this process's temporary directory at the end of the test program.
-class TempCleanup : public ::testing::Environment {
- public:
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(fs::temp_directory_path() / ("wiresim_test_batch_" + std::to_string(getpid())),
-                   ec);
-  }
-};
-[[maybe_unused]] ::testing::Environment* const kTempCleanup =
-    ::testing::AddGlobalTestEnvironment(new TempCleanup);
 
 }  // namespace
 
