@@ -176,13 +176,14 @@ double thread_cpu_seconds() {
 
 // The run files the writer left as NAME.part travel to the syncer, which makes them durable
 // and renames them in batches (commit_run_files: one journal commit per batch instead of two
-// fsyncs per run on the writer's path), appending each run's manifest line after its rename.
+// fsyncs per run on the writer's path), appending each run's manifest line after its rename,
+// and starts the study file's writeback every 8 MB it grows.
 class Syncer {
  public:
   struct Item {
     std::string path, id, status;
   };
-  /// `study_part`: the study file being assembled, whose writeback starts after each batch.
+  /// `study_part`: the study file being assembled, whose writeback starts every 8 MB it grows.
   Syncer(const std::string& work_dir, const std::string& study_part)
       : manifest_path_(work_dir + "/manifest.txt"),
         manifest_(manifest_path_, std::ios::app),

@@ -1405,16 +1405,25 @@ void commit_run_files(const std::vector<std::string>& paths,
       ::close(fd);
     }
   std::set<std::string> dirs;
-  for (std::size_t i = 0; i < paths.size(); ++i) {
-    const std::string& path = paths[i];
-    const std::string part = path + ".part";
-    if (std::rename(part.c_str(), path.c_str()) != 0)
-      throw std::runtime_error("results file '" + part + "': cannot rename it to '" + path +
-                               "': " + std::strerror(errno));
-    if (renamed) renamed(i);
-    dirs.insert(PartFile::directory_of(path));
+  // The renames done are made durable also when a later one (or `renamed`) throws.
+  const auto sync_dirs = [&] {
+    for (const auto& dir : dirs) PartFile::sync_path(dir, O_RDONLY | O_DIRECTORY);
+  };
+  try {
+    for (std::size_t i = 0; i < paths.size(); ++i) {
+      const std::string& path = paths[i];
+      const std::string part = path + ".part";
+      if (std::rename(part.c_str(), path.c_str()) != 0)
+        throw std::runtime_error("results file '" + part + "': cannot rename it to '" + path +
+                                 "': " + std::strerror(errno));
+      dirs.insert(PartFile::directory_of(path));
+      if (renamed) renamed(i);
+    }
+  } catch (...) {
+    sync_dirs();
+    throw;
   }
-  for (const auto& dir : dirs) PartFile::sync_path(dir, O_RDONLY | O_DIRECTORY);
+  sync_dirs();
 }
 
 void start_writeback(const std::string& path) {

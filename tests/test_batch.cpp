@@ -38,8 +38,8 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-// A fresh, empty temporary directory per test: this process's directory NAME for one test's files, emptied (test_temp_cleanup.cpp removes
-// wiresim_test_batch_PID at the end of the program).
+// A fresh, empty directory NAME for one test's files, in wiresim_test_batch_PID (which
+// test_temp_cleanup.cpp removes at the end of the program).
 fs::path fresh_dir(const std::string& name) {
   const fs::path d =
       fs::temp_directory_path() / ("wiresim_test_batch_" + std::to_string(getpid())) / name;
@@ -306,7 +306,6 @@ std::string run_attr_string(const Dump& d, const std::string& id, const std::str
   while (!v.empty() && v.back() == '\0') v.pop_back();
   return v;
 }
-
 
 }  // namespace
 

@@ -520,8 +520,8 @@ TEST(ResultsFile, SmallSeriesAreOneChecksummedChunkLargeOnesDeflatedAndBothReadB
 
 // The batch runner's path: StudyFileAssembler::write_run leaves the run file complete as
 // NAME.part (not yet synced or renamed) and copies its group into the study file from the open
-// run file; commit_run_files renames it and reports each rename. The study file equals one assembled from run files
-// written by write_run_file, run by run and value by value.
+// run file; commit_run_files renames it and reports each rename. The study file equals one
+// assembled from run files written by write_run_file, run by run and value by value.
 TEST(ResultsFile, WriteRunLeavesAPartThatCommitRenamesAndAssemblesTheSameStudyFile) {
   TempDir dir;
   const Study study = make_study();

@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <string>
 
 #include "wiresim/closed_loop.hpp"
 #include "wiresim/elastic_plant.hpp"
@@ -21,8 +22,16 @@ bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; 
 
 }  // namespace
 
-TEST(RigJacobian, EstimateColumnsShortcutGivesEvaluatesBitsForEveryEstimate) {
-  const Scenario s = rig_scenario(ControllerKind::adaptive, SwitchRealisation::boundary_layer);
+struct Case {
+  const char* name;
+  ControllerKind kind;
+};
+class RigJacobian : public ::testing::TestWithParam<Case> {};
+
+// Adaptive, and robust with a boundary layer (robust-adaptive: its adapted groups are states,
+// and its k o sigma term reads the estimates' regressor columns too).
+TEST_P(RigJacobian, EstimateColumnsShortcutGivesEvaluatesBitsForEveryEstimate) {
+  const Scenario s = rig_scenario(GetParam().kind, SwitchRealisation::boundary_layer);
   ClosedLoop<ElasticPlant> sys(s, ElasticPlant(s));
   auto ctx = sys.make_context();
   const int n = sys.state_size();
@@ -58,4 +67,12 @@ TEST(RigJacobian, EstimateColumnsShortcutGivesEvaluatesBitsForEveryEstimate) {
     if (!(full.u - base.u).isZero(0.0)) ++moved;
   }
   EXPECT_GT(moved, (n - kElasticStates) / 2);
+  if (GetParam().kind == ControllerKind::robust) {
+    EXPECT_FALSE(base.sigma.isZero(0.0)) << "the switching term is exercised";
+  }
 }
+
+INSTANTIATE_TEST_SUITE_P(Controllers, RigJacobian,
+                         ::testing::Values(Case{"adaptive", ControllerKind::adaptive},
+                                           Case{"robust_layer", ControllerKind::robust}),
+                         [](const auto& info) { return std::string(info.param.name); });

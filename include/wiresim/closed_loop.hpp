@@ -163,7 +163,8 @@ class ClosedLoop {
   /// Everything at (t, y). `with_tensions`: also u = B^{-1}[w; 0] (output, roots);
   /// `condition` (with tensions): also cond(B) (WireSolver::condition_one_norm), from the same
   /// factorisation (solver.wire_solve).
-  /// `with_acceleration` false: nu_dot is not computed (zero; the witnesses do not read it).
+  /// `with_acceleration` false: nu_dot and the wrench are not computed (zero; the witnesses and
+  /// the observers read neither).
   Evaluation evaluate(const Context& c, double t, const double* y, bool with_tensions,
                       double* condition = nullptr, bool with_acceleration = true) const {
     Evaluation ev;
@@ -192,10 +193,15 @@ class ClosedLoop {
       ev.u = wires.tensions(ev.command);
       if (with_tensions && condition) *condition = wires.condition_one_norm();
     }
-    ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, tensions));
-    ev.nu_dot = with_acceleration
-                    ? body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench)
-                    : Vec6::Zero();
+    // The wrench is read by nu_dot alone (the witnesses and the observers read u, the commands
+    // and the plant's own state): not formed without it (zero).
+    if (with_acceleration) {
+      ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, tensions));
+      ev.nu_dot = body_acceleration(s_.body, ev.ts.rotation, nu, ev.load, ev.wrench);
+    } else {
+      ev.wrench.setZero();
+      ev.nu_dot.setZero();
+    }
     return ev;
   }
 
@@ -227,6 +233,12 @@ class ClosedLoop {
   }
   Evaluation evaluate_at_estimates(const Context& c, const Evaluation& base,
                                    const WireSolver& wires, const double* y) const {
+    // On a plant whose wrench is the commands' (the ideal plant), base.wrench would be stale.
+    static_assert(Plant::kCommandsInRhs,
+                  "evaluate_at_estimates keeps base's wrench: only for a plant whose wrench comes "
+                  "from its own state (kCommandsInRhs), not from the commands");
+    if (sampled_)
+      throw std::logic_error("evaluate_at_estimates: a sampled controller holds its commands");
     Evaluation ev = base;
     const Eigen::Map<const Vec6> nu(y + layout_.twist.offset);
     controller_command(c, y, nu, ev);

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <array>
+#include <optional>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -335,13 +336,15 @@ class ElasticPlant {
       throw std::logic_error("elastic Jacobian: estimates do not follow the plant's states");
     // An estimate's column changes only the controller's output: its evaluations share ev's
     // tracking state, frame and wire factorisation (evaluate_at_estimates, the same bits).
-    const WireSolver wires = loop.wire_solver(ev);
+    // (Factorised only when there are estimates: the robust rig without adapted groups has none.)
+    std::optional<WireSolver> wires;
+    if (estimates) wires.emplace(loop.wire_solver(ev));
     for (int col = 0; col < n; ++col) {
       if (col >= 12 && col < kElasticStates) continue;
       const double h = 1e-7 * std::max(1.0, std::abs(y[col]));
       yy[col] = y[col] + h;
       const Evaluation ep = col >= kElasticStates
-                                ? loop.evaluate_at_estimates(c, ev, wires, yy.data())
+                                ? loop.evaluate_at_estimates(c, ev, *wires, yy.data())
                                 : loop.evaluate(c, t, yy.data(), true);
       const ElasticInputs ip = inputs(loop.plant_args(c, ep, t, yy.data(), true));
       const ElasticCommandVec dcmd = (ip.command - in.command) / h;

@@ -41,16 +41,18 @@ void write_run_file(const std::string& path, const RunSpec& spec, const RunResul
 /// StudyFileAssembler::write_run: every file's data reach the disk (fdatasync) before any is
 /// renamed to PATH, and each directory is synced once after the renames. One call for many
 /// files costs about one journal commit, where write_run_file costs two per file. Throws
-/// std::runtime_error naming a file that cannot be renamed. `renamed`, when given, is called
-/// with each path's index right after its rename (the batch's manifest lines: a kill can then
-/// leave at most one renamed file unlisted).
+/// std::runtime_error naming a file that cannot be renamed, or passes on what `renamed` throws
+/// (the renames done before are synced; the later files stay PATH.part). `renamed`, when given,
+/// is called with each path's index right after its rename (the batch's manifest lines: a kill
+/// can then leave at most one renamed file unlisted).
 void commit_run_files(const std::vector<std::string>& paths,
                       const std::function<void(std::size_t)>& renamed = {});
 
 /// Starts the writeback of `path`'s dirty pages to the disk without waiting for it
 /// (sync_file_range, SYNC_FILE_RANGE_WRITE; best effort: a missing file or a file system without
-/// it is ignored). The batch runner calls it on the study file being assembled after each
-/// batch of run files, so that its final fsync finds little left to write.
+/// it is ignored; it can block while the device's queue is full). The batch runner's syncer
+/// calls it on the study file being assembled every 8 MB the file grows, so that its final
+/// fsync finds little left to write.
 void start_writeback(const std::string& path);
 
 /// The results format of the run files this build writes (the root attribute `format`).
