@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <string>
 #include <vector>
@@ -106,10 +107,25 @@ void sweep(FILE* out, const char* plant, bool rig, const std::vector<Realisation
 }  // namespace
 
 int main(int argc, char** argv) {
-  FILE* out = argc > 1 ? std::fopen(argv[1], "w") : stdout;
-  if (!out) return 1;
-  const double horizon = argc > 2 ? std::atof(argv[2]) : 10.0;
+  const char* usage = "usage: %s [out.csv] [horizon_s] [ideal|elastic|all]\n";
+  // An option (-h, --help) or a malformed argument is not taken for a file name or a horizon.
+  if (argc > 4 || (argc > 1 && argv[1][0] == '-')) {
+    std::fprintf(stderr, usage, argv[0]);
+    return 2;
+  }
+  char* end = nullptr;
+  const double horizon = argc > 2 ? std::strtod(argv[2], &end) : 10.0;
   const std::string which = argc > 3 ? argv[3] : "all";
+  if ((argc > 2 && (end == argv[2] || *end != '\0' || !(horizon > 0.0))) ||
+      (which != "all" && which != "ideal" && which != "elastic")) {
+    std::fprintf(stderr, usage, argv[0]);
+    return 2;
+  }
+  FILE* out = argc > 1 ? std::fopen(argv[1], "w") : stdout;
+  if (!out) {
+    std::fprintf(stderr, "%s: cannot write %s\n", argv[0], argv[1]);
+    return 1;
+  }
   std::fprintf(out,
                "plant,realisation,method,rtol,error,cpu_s,steps,rhs_evals,status,rms_position\n");
   if (which == "all" || which == "ideal")
