@@ -384,6 +384,8 @@ class ClosedLoop {
   template <class Branch>
   void sensitivity_nominal(const Context& c, double t, const double* y, Evaluation& ev, Branch& b,
                            WireSolve& ws) const {
+    // evaluate() without tensions forms the frame and u only on a plant whose RHS needs them.
+    static_assert(Plant::kCommandsInRhs, "sensitivity_nominal reads the frame and u");
     assert(!sampled_);
     ev = evaluate(c, t, y, false, nullptr, false);
     b = plant_.sensitivity_branch(plant_args(c, ev, t, y, true));
