@@ -30,6 +30,7 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
+#include "scratch_dir.hpp"
 
 extern char** environ;
 
@@ -41,11 +42,7 @@ using namespace std::chrono_literals;
 // A fresh, empty directory NAME for one test's files, in wiresim_test_batch_PID (which
 // test_temp_cleanup.cpp removes at the end of the program).
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("wiresim_test_batch_" + std::to_string(getpid())) / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
+  return wiresim::testing::scratch_dir("wiresim_test_batch", name);
 }
 
 std::string read_text(const fs::path& p) {

@@ -3,14 +3,12 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
-#include <unistd.h>
-
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <string>
 
 #include "cli_run.hpp"
+#include "scratch_dir.hpp"
 
 namespace {
 
@@ -19,13 +17,8 @@ struct Output {
   std::string text;
 };
 
-// This process's directory for the files it writes (two suites at once do not collide;
-// test_temp_cleanup.cpp removes it).
-std::string scratch() {
-  const std::string dir = ::testing::TempDir() + "/wiresim_cli_check_" + std::to_string(::getpid());
-  std::filesystem::create_directories(dir);
-  return dir;
-}
+// This test's directory for the files it writes.
+std::string scratch() { return wiresim::testing::test_scratch_dir("wiresim_cli_check").string(); }
 
 Output run(const std::string& args) {
   const wiresim::testing::CliResult r = wiresim::testing::run_wiresim(args);

@@ -5,8 +5,8 @@
 #include <numbers>
 
 #include "wiresim/controller.hpp"
-#include "wiresim/regressor.hpp"
 #include "wiresim/dynamics.hpp"
+#include "wiresim/regressor.hpp"
 #include "wiresim/rotation.hpp"
 #include "wiresim/scenario.hpp"
 #include "wiresim/simulation.hpp"

@@ -21,6 +21,7 @@
 #include "wiresim/scenario.hpp"
 #include "wiresim/simulation.hpp"
 #include "wiresim/study.hpp"
+#include "scratch_dir.hpp"
 
 namespace wiresim {
 namespace {
@@ -32,14 +33,7 @@ using testing::run_cli;
 
 const std::string kHead = "[study]\nname = \"t\"\n";  // lines 1-2
 
-fs::path scratch_dir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir =
-      fs::temp_directory_path() / ("wiresim_hostile_" + std::to_string(::getpid())) / info->name();
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+fs::path scratch_dir() { return wiresim::testing::test_scratch_dir("wiresim_hostile"); }
 
 fs::path write(const fs::path& p, const std::string& text) {
   std::ofstream(p, std::ios::binary) << text;

@@ -16,6 +16,7 @@
 #include "wiresim/limits.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/simulation.hpp"
+#include "scratch_dir.hpp"
 
 namespace {
 
@@ -187,10 +188,7 @@ std::string read_text(const fs::path& p) {
 // A study whose trolley leaves a deliberately short travel: `ok` for the solver, a violation
 // for the plant; --strict makes it exit 4, without --strict it exits 0 and still reports.
 TEST(Limits, StrictExitsFourOnViolationsAndTheReportNamesThem) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("wiresim_test_limits_" + std::to_string(getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = wiresim::testing::scratch_dir("wiresim_test_limits");
   // The paper rails (data/paper_rails.toml) with trolley 1's travel cut to [-3, 1.0] m.
   std::string rails_text = read_text(fs::path(WIRESIM_SOURCE_DIR) / "data/paper_rails.toml");
   const std::string full = "travel = [-3.0, 10.0]";

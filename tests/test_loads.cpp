@@ -1,15 +1,14 @@
 // Load models of MODEL.md §8: bounds, period, torques.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <array>
 #include <cmath>
-#include <filesystem>
 #include <fstream>
 #include <string>
 
 #include "wiresim/loads.hpp"
 #include "wiresim/rotation.hpp"
+#include "scratch_dir.hpp"
 
 namespace wiresim {
 namespace {
@@ -141,15 +140,9 @@ TEST(Loads, ComponentsDeclaredConstantHaveOneValueAndTheOthersVary) {
   }
 }
 
-// This process's directory for the tables (test_temp_cleanup.cpp removes it).
-std::string table_dir() {
-  const std::string dir = ::testing::TempDir() + "/wiresim_loads_" + std::to_string(::getpid());
-  std::filesystem::create_directories(dir);
-  return dir;
-}
-
 TEST(TableLoads, InterpolateLinearlyAndRejectMalformedRows) {
-  const std::string path = table_dir() + "/loads_ok.csv";
+  const std::string dir = wiresim::testing::test_scratch_dir("wiresim_loads").string();
+  const std::string path = dir + "/loads_ok.csv";
   {
     std::ofstream f(path);
     f << "t,fx,fy,fz,tx,ty,tz\n0,0,0,1000,0,0,0\n1,10,0,1200,2,0,0\n";
@@ -162,7 +155,7 @@ TEST(TableLoads, InterpolateLinearlyAndRejectMalformedRows) {
   EXPECT_NEAR(load.at(0.5).torque.x(), 1.0, 1e-12);
   EXPECT_NEAR(load.at(3.0).force.x(), 10.0, 1e-12);
 
-  const std::string bad = table_dir() + "/loads_bad.csv";
+  const std::string bad = dir + "/loads_bad.csv";
   {
     std::ofstream f(bad);
     f << "t,fx,fy,fz,tx,ty,tz\n0,0,0,1000,0,0,0\n1,10,zero,1200,2,0,0\n";
@@ -174,7 +167,7 @@ TEST(TableLoads, InterpolateLinearlyAndRejectMalformedRows) {
     EXPECT_NE(std::string(e.what()).find("loads_bad.csv:3"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("column 3"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(read_load_table(table_dir() + "/missing.csv"), std::runtime_error);
+  EXPECT_THROW(read_load_table(dir + "/missing.csv"), std::runtime_error);
 }
 
 }  // namespace

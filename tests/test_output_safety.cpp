@@ -25,17 +25,14 @@
 #include "wiresim/batch.hpp"
 #include "wiresim/results_file.hpp"
 #include "wiresim/study.hpp"
+#include "scratch_dir.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("wiresim_test_safety_" + std::to_string(getpid())) / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
+  return wiresim::testing::scratch_dir("wiresim_test_safety", name);
 }
 
 std::string read_text(const fs::path& p) {

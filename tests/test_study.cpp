@@ -3,7 +3,6 @@
 // the line, the key and what is wrong.
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -12,6 +11,7 @@
 
 #include "wiresim/scenario.hpp"
 #include "wiresim/study.hpp"
+#include "scratch_dir.hpp"
 
 namespace wiresim {
 namespace {
@@ -52,14 +52,7 @@ void expect_error(const StudyError& e, int line, const std::string& key, const s
 Scenario base_of(const std::string& body) { return load_study_text(kHead + body, "t.toml").base; }
 
 /// A fresh directory for files written by one test.
-fs::path scratch_dir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(::testing::TempDir()) /
-                       ("wiresim_study_" + std::to_string(::getpid())) / info->name();
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+fs::path scratch_dir() { return wiresim::testing::test_scratch_dir("wiresim_study"); }
 
 void write_file(const fs::path& path, const std::string& text) {
   fs::create_directories(path.parent_path());

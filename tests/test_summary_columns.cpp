@@ -25,6 +25,7 @@
 #include "wiresim/scenario.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/sweep_check.hpp"
+#include "scratch_dir.hpp"
 
 namespace {
 
@@ -46,10 +47,7 @@ Output cli(const std::string& args) {
 }
 
 std::string temp_dir(const std::string& name) {
-  const fs::path d = fs::path(::testing::TempDir()) / (name + "-" + std::to_string(getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d.string();
+  return wiresim::testing::scratch_dir("wiresim_summary_columns", name).string();
 }
 
 void write_file(const std::string& path, const std::string& text) {

@@ -7,7 +7,6 @@
 
 #include <gtest/gtest.h>
 #include <hdf5.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -22,6 +21,7 @@
 #include "wiresim/simulator.hpp"
 #include "wiresim/study.hpp"
 #include "wiresim/tuner.hpp"
+#include "scratch_dir.hpp"
 
 namespace wiresim {
 namespace {
@@ -100,14 +100,9 @@ tension_weight = 1e-3
 effort_weight = 1e-6
 )";
 
-/// This process's directory NAME for one test's files, emptied (all of them sit in
-/// wiresim_tuner_PID, which test_temp_cleanup.cpp removes: two suites at once do not collide).
+/// This process's directory NAME for one test's files, emptied.
 fs::path tuner_dir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("wiresim_tuner_" + std::to_string(::getpid())) / name;
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
+  return wiresim::testing::scratch_dir("wiresim_tuner", name);
 }
 
 /// A scratch directory holding train.toml, valid.toml and the tuning file.

@@ -174,7 +174,7 @@ class ClosedLoop {
       // Zero-order hold of the tension vectors commanded at the last sample.
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
       if (with_tensions && condition)
-        *condition = WireSolver(ev.frame, s_.solver.wire_solve).condition_one_norm();
+        *condition = wire_solver(ev).condition_one_norm();
       ev.u = c.held_u;
       ev.wrench = plant_.wire_wrench(plant_args(c, ev, t, y, true));
       ev.command = ev.wrench;
@@ -189,7 +189,7 @@ class ClosedLoop {
     const bool tensions = with_tensions || Plant::kCommandsInRhs;
     if (tensions) {
       ev.frame = wire_frame(s_.geometry, q.head<3>(), ev.ts.rotation);
-      const WireSolver wires(ev.frame, s_.solver.wire_solve);
+      const WireSolver wires = wire_solver(ev);
       ev.u = wires.tensions(ev.command);
       if (with_tensions && condition) *condition = wires.condition_one_norm();
     }
@@ -221,16 +221,16 @@ class ClosedLoop {
     ev.command = ev.ctrl.w0 - ev.ctrl.k.cwiseProduct(ev.sigma);
   }
 
+  /// The wire solve evaluate() factorises at an evaluation's frame.
+  WireSolver wire_solver(const Evaluation& ev) const {
+    return WireSolver(ev.frame, s_.solver.wire_solve);
+  }
   /// evaluate(c, t, y, true) at a y that differs from `base`'s only in the estimates
   /// (continuous controllers; `wires`: wire_solver(base)): the tracking state, the
   /// load and the wires' frame and factorisation are base's, so only the controller's output,
   /// the command and u are formed again; the same bits as evaluate() for those (the plant's
   /// Jacobian, whose estimate columns perturb nothing else). The wrench and nu_dot are base's,
   /// not the perturbed ones: callers read the commands and the estimates' rates only.
-  /// The wire solve evaluate() factorises at an evaluation's frame.
-  WireSolver wire_solver(const Evaluation& ev) const {
-    return WireSolver(ev.frame, s_.solver.wire_solve);
-  }
   Evaluation evaluate_at_estimates(const Context& c, const Evaluation& base,
                                    const WireSolver& wires, const double* y) const {
     // On a plant whose wrench is the commands' (the ideal plant), base.wrench would be stale.
@@ -538,7 +538,7 @@ class ClosedLoop {
     ev.load = load_at(t);
     ev.frame = wire_frame(s_.geometry, q.head<3>(), ts.rotation);
     ev.command = w;
-    const Vec9 u = WireSolver(ev.frame, s_.solver.wire_solve).tensions(w);
+    const Vec9 u = wire_solver(ev).tensions(w);
     ev.u = u;
     const typename Plant::Input input = plant_.hold(plant_args(c, ev, t, y, true), u);
     if (!delay_ || k == 0) {
