@@ -21,7 +21,12 @@ if(CCACHE_PROGRAM)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-find_package(SUNDIALS 6 REQUIRED)
+# SUNDIALS: CVODES and ARKODE built with optimisation from Debian's source when it has been
+# fetched (cmake/sundials_optimised.cmake), else Debian's libraries.
+execute_process(COMMAND dpkg-query -W -f=\${Version} libsundials-dev
+                OUTPUT_VARIABLE WIRESIM_SUNDIALS_DEB_VERSION ERROR_QUIET
+                OUTPUT_STRIP_TRAILING_WHITESPACE)
+include(cmake/sundials_optimised.cmake)
 find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
@@ -89,13 +94,13 @@ set_source_files_properties(src/sundials_fast.cpp PROPERTIES COMPILE_OPTIONS "-f
 # Debian's source package of the installed libsundials-dev (scripts/fetch-sundials-source.sh,
 # run by scripts/install-deps.sh). Without it the library's own unoptimised routines serve,
 # with the same bits.
-execute_process(COMMAND dpkg-query -W -f=\${Version} libsundials-dev
-                OUTPUT_VARIABLE WIRESIM_SUNDIALS_DEB_VERSION ERROR_QUIET
-                OUTPUT_STRIP_TRAILING_WHITESPACE)
 set(WIRESIM_SUNDIALS_DENSE_SOURCE
     "${CMAKE_SOURCE_DIR}/third_party/sundials/${WIRESIM_SUNDIALS_DEB_VERSION}/sundials_dense.c"
     CACHE FILEPATH "SUNDIALS' src/sundials/sundials_dense.c for the installed SUNDIALS")
-if(WIRESIM_SUNDIALS_DEB_VERSION AND EXISTS "${WIRESIM_SUNDIALS_DENSE_SOURCE}")
+if(WIRESIM_SUNDIALS_LIBRARY_KIND STREQUAL "static")
+  # The whole library is built from that source with optimisation: its own routines serve.
+  message(STATUS "wiresim: SUNDIALS' dense LU: the optimised library's own")
+elseif(WIRESIM_SUNDIALS_DEB_VERSION AND EXISTS "${WIRESIM_SUNDIALS_DENSE_SOURCE}")
   message(STATUS "wiresim: SUNDIALS' dense LU compiled from ${WIRESIM_SUNDIALS_DENSE_SOURCE}")
   target_sources(wiresim_sim PRIVATE src/sundials_dense_opt.c)
   set_source_files_properties(src/sundials_dense_opt.c PROPERTIES
@@ -107,9 +112,7 @@ else()
                  " CVODE's dense solver runs the library's unoptimised routines (the same bits)."
                  " bash scripts/fetch-sundials-source.sh fetches it.")
 endif()
-target_link_libraries(wiresim_sim PUBLIC wiresim_core
-  SUNDIALS::cvodes_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
-  SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared)
+target_link_libraries(wiresim_sim PUBLIC wiresim_core ${WIRESIM_SUNDIALS_TARGETS})
 
 # io: study files (toml++) and result files (HDF5); neither appears in a public header.
 add_library(wiresim_io
@@ -150,6 +153,8 @@ endif()
 
 add_executable(wiresim src/cli/main.cpp)
 target_link_libraries(wiresim PRIVATE wiresim_batch CLI11::CLI11)
+# --version names the SUNDIALS build (cmake/sundials_optimised.cmake)
+target_compile_definitions(wiresim PRIVATE "WIRESIM_SUNDIALS_BUILD=\"${WIRESIM_SUNDIALS_BUILD}\"")
 if(WIRESIM_BUILD_TUNER)
   target_link_libraries(wiresim PRIVATE wiresim_tune)
 endif()

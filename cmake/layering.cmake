@@ -14,7 +14,7 @@ endforeach()
 
 # What each layer may link directly ($<LINK_ONLY:x> counts as x).
 set(_allowed_wiresim_core "Eigen3::Eigen")
-set(_allowed_wiresim_sim "wiresim_core;SUNDIALS::cvodes_shared;SUNDIALS::arkode_shared;SUNDIALS::nvecserial_shared;SUNDIALS::sunmatrixdense_shared;SUNDIALS::sunlinsoldense_shared")
+set(_allowed_wiresim_sim "wiresim_core;${WIRESIM_SUNDIALS_TARGETS}")  # cmake/sundials_optimised.cmake
 # wiresim_sampling: the Monte Carlo sampling core (standard library only), for [[sample]] tables.
 set(_allowed_wiresim_io "wiresim_sim;wiresim_sampling;tomlplusplus::tomlplusplus;hdf5::hdf5")
 set(_allowed_wiresim_batch "wiresim_io;OpenMP::OpenMP_CXX")

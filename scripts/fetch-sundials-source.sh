@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# SUNDIALS' own dense LU (src/sundials/sundials_dense.c) from Debian's source package of the
-# installed libsundials-dev, into third_party/sundials/<version>/, where CMake finds it
-# (src/sundials_dense_opt.c; docs/performance.md, "Sixth session"). Debian builds the library
+# Debian's source package of the installed libsundials-dev, into third_party/sundials/<version>/,
+# where CMake finds it: the upstream tarball (sundials_<upstream>.orig.tar.*), from which CMake builds
+# CVODES and ARKODE with optimisation (cmake/sundials_optimised.cmake), and SUNDIALS' own dense
+# LU (src/sundials/sundials_dense.c, for src/sundials_dense_opt.c). Debian builds the library
 # without optimisation (its rules pass -DCMAKE_C_FLAGS=-fcommon and no build type, so dpkg's
-# -O2 never reaches the compiler), and CVODE's dense factorisation and solve are then the
-# largest part of an ideal-plant run. Compiled with -O3 and without contraction, the same source
-# gives the same bits.
+# -O2 never reaches the compiler); compiled with optimisation and without contraction, the same
+# source performs the same IEEE operations in the same order: the same bits
+# (docs/performance.md, "Sixth session" and "Eleventh session").
 #
 # Best effort: without the source (no network, another version) the build uses the library's
 # own routines, the same bits, slower. Downloads through apt with a private source list and
@@ -15,7 +16,7 @@ set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 version="$(dpkg-query -W -f='${Version}' libsundials-dev 2>/dev/null)" || exit 0
 dest="$root/third_party/sundials/$version"
-[[ -f "$dest/sundials_dense.c" ]] && exit 0
+[[ -f "$dest/sundials_dense.c" ]] && compgen -G "$dest/sundials_*.orig.tar.*" > /dev/null && exit 0
 
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
@@ -40,4 +41,6 @@ if ! tar -xf "${orig[0]}" -C "$work" --wildcards '*/src/sundials/sundials_dense.
 fi
 mkdir -p "$dest"
 cp "$work"/sundials-*/src/sundials/sundials_dense.c "$dest/"
-echo "fetch-sundials-source: SUNDIALS' dense LU source ($version) in ${dest#"$root"/}" >&2
+tarball="${orig[0]##*/}"
+cp "${orig[0]}" "$dest/$tarball.tmp" && mv "$dest/$tarball.tmp" "$dest/$tarball"
+echo "fetch-sundials-source: SUNDIALS' source ($version) in ${dest#"$root"/}" >&2

@@ -296,8 +296,10 @@ TEST(FastKernels, DenseLuHasTheLibrarysBits) {
     EXPECT_TRUE(optimised);
 #else
     EXPECT_FALSE(optimised);
-    GTEST_SKIP() << "built without SUNDIALS' dense LU source (scripts/fetch-sundials-source.sh): "
-                    "the library's routines serve";
+    GTEST_SKIP() << "no separate optimised dense LU in this build: either SUNDIALS itself is built "
+                    "with optimisation from Debian's source (cmake/sundials_optimised.cmake; the "
+                    "golden files check its bits) or its source was not fetched "
+                    "(scripts/fetch-sundials-source.sh): the library's routines serve";
 #endif
     ASSERT_NE(lib->ops->setup, fast->ops->setup);
     for (int trial = 0; trial < 2; ++trial) {

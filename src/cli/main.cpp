@@ -654,8 +654,8 @@ int cmd_tune(const std::string& path, int threads, bool gradient_only, bool prog
 
 int main(int argc, char** argv) {
   CLI::App app{"wiresim: stiff-ODE batch simulation of wire-suspended parallel manipulators"};
-  app.set_version_flag("--version",
-                       std::string(wiresim::kVersion) + " (" + wiresim::kGitRevision + ")");
+  app.set_version_flag("--version", std::string(wiresim::kVersion) + " (" +
+                                        wiresim::kGitRevision + "); " + WIRESIM_SUNDIALS_BUILD);
   app.require_subcommand(0, 1);
   std::string command_line;
   for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
