@@ -88,8 +88,16 @@ if(WIRESIM_SUNDIALS_FROM_SOURCE AND WIRESIM_SUNDIALS_DEB_VERSION AND _ws_tarball
     endif()
   endif()
   if(EXISTS "${_ws_stamp}")
-    find_package(SUNDIALS 6 REQUIRED CONFIG PATHS "${_ws_prefix}/install/lib/cmake/sundials"
-                 NO_DEFAULT_PATH)
+    # SUNDIALS_DIR set: find_package reads it before any path (a build directory configured
+    # before this file existed has Debian's cached, whose static libraries are unoptimised too).
+    set(SUNDIALS_DIR "${_ws_prefix}/install/lib/cmake/sundials" CACHE PATH
+        "SUNDIALS' CMake package (cmake/sundials_optimised.cmake)" FORCE)
+    find_package(SUNDIALS 6 REQUIRED CONFIG NO_DEFAULT_PATH)
+    get_target_property(_ws_location SUNDIALS::cvodes_static LOCATION)
+    if(NOT _ws_location MATCHES "^${_ws_prefix}/")
+      message(FATAL_ERROR "wiresim: SUNDIALS::cvodes_static is ${_ws_location}, not the"
+                          " optimised build in ${_ws_prefix}")
+    endif()
     set(WIRESIM_SUNDIALS_LIBRARY_KIND static)
     set(WIRESIM_SUNDIALS_BUILD
         "SUNDIALS ${SUNDIALS_VERSION} from Debian's source ${WIRESIM_SUNDIALS_DEB_VERSION}, ${_ws_sundials_flags}")
@@ -101,6 +109,10 @@ elseif(WIRESIM_SUNDIALS_FROM_SOURCE)
 endif()
 
 if(WIRESIM_SUNDIALS_LIBRARY_KIND STREQUAL "shared")
+  if(SUNDIALS_DIR MATCHES "^${_ws_prefix}/")  # left by an earlier configure with the build above
+    unset(SUNDIALS_DIR CACHE)
+    unset(SUNDIALS_DIR)
+  endif()
   find_package(SUNDIALS 6 REQUIRED)
 endif()
 # What wiresim_sim links (and all that cmake/layering.cmake lets it link besides wiresim_core).
