@@ -90,10 +90,10 @@ add_library(wiresim_sim
 )
 # SUNDIALS' own bits: no fused multiply-add in its re-implemented kernels (sundials_fast.hpp)
 set_source_files_properties(src/sundials_fast.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
-# SUNDIALS' own dense LU compiled with optimisation (src/sundials_dense_opt.c): its source from
-# Debian's source package of the installed libsundials-dev (scripts/fetch-sundials-source.sh,
-# run by scripts/install-deps.sh). Without it the library's own unoptimised routines serve,
-# with the same bits.
+# Where Debian's (unoptimised) SUNDIALS serves: its dense LU alone compiled with optimisation
+# (src/sundials_dense_opt.c), from Debian's source package of the installed libsundials-dev
+# (scripts/fetch-sundials-source.sh, run by scripts/install-deps.sh). Without that source the
+# library's own routines serve, with the same bits. Not needed with the optimised build.
 set(WIRESIM_SUNDIALS_DENSE_SOURCE
     "${CMAKE_SOURCE_DIR}/third_party/sundials/${WIRESIM_SUNDIALS_DEB_VERSION}/sundials_dense.c"
     CACHE FILEPATH "SUNDIALS' src/sundials/sundials_dense.c for the installed SUNDIALS")

@@ -14,7 +14,11 @@ endforeach()
 
 # What each layer may link directly ($<LINK_ONLY:x> counts as x).
 set(_allowed_wiresim_core "Eigen3::Eigen")
-set(_allowed_wiresim_sim "wiresim_core;${WIRESIM_SUNDIALS_TARGETS}")  # cmake/sundials_optimised.cmake
+# SUNDIALS: Debian's shared libraries or the optimised static build (cmake/sundials_optimised.cmake)
+set(_allowed_wiresim_sim wiresim_core)
+foreach(_lib cvodes arkode nvecserial sunmatrixdense sunlinsoldense)
+  list(APPEND _allowed_wiresim_sim SUNDIALS::${_lib}_shared SUNDIALS::${_lib}_static)
+endforeach()
 # wiresim_sampling: the Monte Carlo sampling core (standard library only), for [[sample]] tables.
 set(_allowed_wiresim_io "wiresim_sim;wiresim_sampling;tomlplusplus::tomlplusplus;hdf5::hdf5")
 set(_allowed_wiresim_batch "wiresim_io;OpenMP::OpenMP_CXX")

@@ -16,7 +16,7 @@ set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 version="$(dpkg-query -W -f='${Version}' libsundials-dev 2>/dev/null)" || exit 0
 dest="$root/third_party/sundials/$version"
-[[ -f "$dest/sundials_dense.c" ]] && compgen -G "$dest/sundials_*.orig.tar.*" > /dev/null && exit 0
+[[ -f "$dest/sundials_dense.c" ]] && compgen -G "$dest/sundials_*.orig.tar.[xg]z" > /dev/null && exit 0
 
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
@@ -31,7 +31,7 @@ if ! (apt-get "${apt_opts[@]}" update > "$work/log" 2>&1 &&
       cd "$work/get" && apt-get "${apt_opts[@]}" source --download-only "sundials=$version" \
         >> "$work/log" 2>&1); then
   echo "fetch-sundials-source: could not fetch Debian's sundials $version source; the build" \
-       "uses the library's unoptimised dense LU (the same results, slower)" >&2
+       "uses Debian's unoptimised libraries (the same results, slower)" >&2
   exit 0
 fi
 orig=("$work"/get/sundials_*.orig.tar.*)
@@ -41,6 +41,15 @@ if ! tar -xf "${orig[0]}" -C "$work" --wildcards '*/src/sundials/sundials_dense.
 fi
 mkdir -p "$dest"
 cp "$work"/sundials-*/src/sundials/sundials_dense.c "$dest/"
-tarball="${orig[0]##*/}"
-cp "${orig[0]}" "$dest/$tarball.tmp" && mv "$dest/$tarball.tmp" "$dest/$tarball"
+# The whole source package: the upstream tarball CMake builds, and Debian's .dsc and patches
+# (debian/patches; cmake/sundials_optimised.cmake says why they are not applied), each copied
+# under a temporary name and renamed, so that an interrupted copy leaves no file CMake reads.
+for f in "$work"/get/sundials_*; do
+  name="${f##*/}"
+  if ! { cp "$f" "$dest/$name.tmp" && mv "$dest/$name.tmp" "$dest/$name"; }; then
+    rm -f "$dest/$name.tmp"
+    echo "fetch-sundials-source: could not copy $name into ${dest#"$root"/}" >&2
+    exit 0
+  fi
+done
 echo "fetch-sundials-source: SUNDIALS' source ($version) in ${dest#"$root"/}" >&2

@@ -3,7 +3,10 @@
 //
 // Debian's SUNDIALS 6.4.1 packages are compiled without optimisation (-O0: every operation
 // reloads its operands from the stack), so CVODE's vector operations cost about 20
-// instructions per entry and SUNMatCopy / SUNMatScaleAddI about 25 per matrix entry. SUNDIALS'
+// instructions per entry and SUNMatCopy / SUNMatScaleAddI about 25 per matrix entry. (Since the
+// eleventh session the build links SUNDIALS compiled with optimisation from Debian's source when
+// it has it, cmake/sundials_optimised.cmake; these tables then cost about what the library's own
+// do, and stay for the builds on Debian's libraries.) SUNDIALS'
 // own extension point for this is a vector's or a matrix's operation table: the entries below
 // replace the elementwise operations and reductions of the serial vector (and supply its fused
 // and vector-array operations, which the library would otherwise perform in its -O0 generic
@@ -47,7 +50,8 @@ void use_fast_matrix_ops(SUNMatrix a);
 
 /// Makes a SUNLinSol_Dense factor and solve with SUNDIALS' own GETRF / GETRS compiled with
 /// optimisation (src/sundials_dense_opt.c, from Debian's source package: the same bits), when
-/// the build has that source (WIRESIM_SUNDIALS_DENSE_OPT); returns whether it did.
+/// the build links Debian's libraries and has that source (WIRESIM_SUNDIALS_DENSE_OPT); returns
+/// whether it did (false with the optimised SUNDIALS, whose own routines are the optimised ones).
 bool use_fast_dense_solver(SUNLinearSolver ls);
 
 /// SUNDIALS' SUNDlsMat_denseGETRF / SUNDlsMat_denseGETRS on column pointers `a` (m x n,

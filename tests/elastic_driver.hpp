@@ -5,7 +5,7 @@
 // does the same with a controller; this one takes its inputs as a function of time.
 #pragma once
 
-#include <cvode/cvode.h>
+#include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
 #include <sunlinsol/sunlinsol_dense.h>

@@ -78,7 +78,8 @@ struct IntegratorOptions {
   int unit_block = 0;
   /// CVODE and ARKODE: the engine's optimised serial-vector and dense-matrix operations and
   /// SUNDIALS' dense LU compiled with optimisation when the build has its source
-  /// (sundials_fast.hpp, the same bits as the library's); false: SUNDIALS' own (-O0) ones.
+  /// (sundials_fast.hpp, the same bits as the library's); false: SUNDIALS' own ones (-O0 in
+  /// Debian's libraries; optimised in the build of cmake/sundials_optimised.cmake).
   bool fast_kernels = true;
   /// ARKODE's Hermite dense output (erk, dirk): its polynomial degree, 0 .. 5; -1: ARKODE's
   /// default for the method (5 for Dormand-Prince, which costs an extra right-hand side per

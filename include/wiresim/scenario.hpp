@@ -141,8 +141,8 @@ struct SolverSpec {
   double chattering_window = 0.05;  ///< s; more than chattering_events events in it is chattering
   int chattering_events = 200;
   /// The solvers' vector and matrix operations and the dense LU compiled with the engine
-  /// (sundials_fast.hpp: the same arithmetic, the same bits) instead of Debian's unoptimised
-  /// SUNDIALS library. Not a
+  /// (sundials_fast.hpp: the same arithmetic, the same bits) instead of the SUNDIALS library's
+  /// (unoptimised in Debian's build). Not a
   /// study key: false only for the test that compares the two (docs/performance.md).
   bool fast_kernels = true;
 };
