@@ -12,9 +12,11 @@
 // Methods: bdf (CVODE, difference-quotient Jacobian: the ideal plant has no exact one), adams,
 // erk (ARKODE Dormand-Prince 5(4)), dirk (ARKODE, default 4th-order DIRK, difference-quotient
 // Jacobian). A run that fails (or takes more than 20 s) is written with its status.
-// The elastic plant (the MODEL.md section 11 rig, rig_scenario(): adaptive and boundary layer)
-// with BDF and its exact Jacobian ("bdf") against BDF with CVODE's difference quotients
-// ("bdf_dq"), reference BDF (exact Jacobian) at rtol 1e-12 / atol 1e-15 (issue 11).
+// The elastic plant (the MODEL.md section 11 rig, rig_scenario(): adaptive, boundary layer, and
+// the sampled robust controller at 1 kHz with sat(s_k / phi) in the samples, the 10 s run of
+// BM_RigRunRobustSampled1kLayer) with the same methods, BDF both with the plant's exact Jacobian
+// ("bdf") and with CVODE's difference quotients ("bdf_dq"); references as above (BDF with the
+// exact Jacobian for the continuous realisations).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +36,7 @@ struct Realisation {
   const char* name;
   ControllerKind kind;
   SwitchRealisation r;
+  SampleSwitching sample_switching = SampleSwitching::sgn;  // sampled: sgn(s_k) or sat(s_k/phi)
 };
 
 struct Method {
@@ -56,6 +59,7 @@ void sweep(FILE* out, const char* plant, bool rig, const std::vector<Realisation
     Scenario s = rig ? rig_scenario(re.kind, re.r) : paper_scenario();
     s.controller.kind = re.kind;
     s.controller.realisation = re.r;
+    s.controller.sample_switching = re.sample_switching;
     s.solver.horizon = std::min(horizon, s.solver.horizon);
     s.solver.max_steps = 20000000;
     s.output.interval = 0.01;
@@ -142,8 +146,14 @@ int main(int argc, char** argv) {
   if (which == "all" || which == "elastic")
     sweep(out, "elastic", true,
           {{"adaptive", ControllerKind::adaptive, SwitchRealisation::boundary_layer},
-           {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer}},
-          {{"bdf", IntegratorMethod::bdf, false}, {"bdf_dq", IntegratorMethod::bdf, true}},
+           {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
+           {"robust_sampled_1k_layer", ControllerKind::robust, SwitchRealisation::sampled,
+            SampleSwitching::boundary_layer}},
+          {{"bdf", IntegratorMethod::bdf, false},
+           {"bdf_dq", IntegratorMethod::bdf, true},
+           {"adams", IntegratorMethod::adams, false},
+           {"erk", IntegratorMethod::erk, false},
+           {"dirk", IntegratorMethod::dirk, false}},
           horizon);
   if (out != stdout) std::fclose(out);
   return 0;

@@ -20,11 +20,19 @@ COLOURS = {"bdf": "#0072B2", "bdf_dq": "#56B4E9", "adams": "#009E73", "erk": "#D
 MARKERS = {"bdf": "o", "bdf_dq": "v", "adams": "s", "erk": "^", "dirk": "D"}
 # bdf on the elastic plant uses its exact Jacobian; bdf_dq CVODE's difference quotients.
 LABELS = {"bdf_dq": "bdf, difference-quotient Jacobian"}
+# Panel titles per plant (the realisations each plant's rows have, in panel order).
 TITLES = {
-    "adaptive": "adaptive",
-    "robust_filippov": "robust, Filippov",
-    "robust_boundary_layer": "robust, boundary layer φ = 0.01",
-    "robust_sampled_1k": "robust, sampled 1 kHz",
+    "ideal": {
+        "adaptive": "adaptive",
+        "robust_filippov": "robust, Filippov",
+        "robust_boundary_layer": "robust, boundary layer φ = 0.01",
+        "robust_sampled_1k": "robust, sampled 1 kHz",
+    },
+    "elastic": {
+        "adaptive": "adaptive",
+        "robust_boundary_layer": "robust, boundary layer φ = 0.2 m/s, 2 rad/s",
+        "robust_sampled_1k_layer": "robust, sampled 1 kHz, sat(s_k/φ)",
+    },
 }
 
 
@@ -37,7 +45,8 @@ def main(csv, outdir):
     data = data[data["status"] == "ok"]
     floor = 1e-14  # an error of 0 (identical to the reference) is drawn at the floor
     for plant, by_plant in data.groupby("plant"):
-        names = [r for r in TITLES if r in set(by_plant["realisation"])]
+        titles = TITLES.get(plant, {})
+        names = [r for r in titles if r in set(by_plant["realisation"])]
         fig, axes = plt.subplots(2, 2, figsize=(10, 8), squeeze=False)
         for ax, name in zip(axes.flat, names):
             part = by_plant[by_plant["realisation"] == name]
@@ -52,7 +61,7 @@ def main(csv, outdir):
                                                      first["cpu_s"] * 1e3),
                             fontsize=7, color=COLOURS.get(method),
                             textcoords="offset points", xytext=(4, 2))
-            ax.set_title(TITLES[name])
+            ax.set_title(titles[name])
             ax.set_xlabel("max |q − q_ref| over the run (m, rad)")
             ax.set_ylabel("CPU time per run (ms)")
             ax.grid(True, which="both", alpha=0.3)
