@@ -18,6 +18,17 @@ target_compile_definitions(wiresim_tests PRIVATE
   WIRESIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   WIRESIM_BINARY="$<TARGET_FILE:wiresim>")
 add_dependencies(wiresim_tests wiresim)
+# test_sundials_build.cpp: the optimised SUNDIALS build against Debian's library, loaded at run
+# time (cmake/sundials_optimised.cmake).
+target_link_libraries(wiresim_tests PRIVATE ${CMAKE_DL_LIBS})
+if(WIRESIM_SUNDIALS_LIBRARY_KIND STREQUAL "static")
+  find_library(WIRESIM_DEBIAN_CVODES NAMES sundials_cvodes NAMES_PER_DIR
+               PATHS "/usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}" NO_DEFAULT_PATH)
+  if(WIRESIM_DEBIAN_CVODES)
+    target_compile_definitions(wiresim_tests PRIVATE WIRESIM_SUNDIALS_OPTIMISED=1
+      WIRESIM_DEBIAN_CVODES_SO="${WIRESIM_DEBIAN_CVODES}")
+  endif()
+endif()
 # The tuner tests (test_tuner.cpp) compile only with WIRESIM_HAVE_TUNER, which wiresim_tune
 # carries as a public compile definition.
 if(WIRESIM_BUILD_TUNER)
