@@ -32,8 +32,9 @@ set(WIRESIM_SUNDIALS_BUILD "Debian's libsundials ${WIRESIM_SUNDIALS_DEB_VERSION}
 set(_ws_sundials_flags "-O3 -ffp-contract=off -fcommon")
 set(_ws_prefix "${CMAKE_BINARY_DIR}/sundials-opt")
 set(_ws_package_dir "${_ws_prefix}/install/lib/cmake/sundials")
-file(GLOB _ws_tarball "${CMAKE_SOURCE_DIR}/third_party/sundials/${WIRESIM_SUNDIALS_DEB_VERSION}/sundials_*.orig.tar.xz"
-     "${CMAKE_SOURCE_DIR}/third_party/sundials/${WIRESIM_SUNDIALS_DEB_VERSION}/sundials_*.orig.tar.gz")
+set(_ws_source_package "${CMAKE_SOURCE_DIR}/third_party/sundials/${WIRESIM_SUNDIALS_DEB_VERSION}")
+file(GLOB _ws_tarball "${_ws_source_package}/sundials_*.orig.tar.xz"
+     "${_ws_source_package}/sundials_*.orig.tar.gz")
 
 # True if `path` lies under `dir` (a plain prefix test: a build path may hold regex characters).
 function(_ws_under path dir out)
@@ -65,7 +66,8 @@ if(WIRESIM_SUNDIALS_FROM_SOURCE AND WIRESIM_SUNDIALS_DEB_VERSION AND _ws_tarball
       -DBUILD_FORTRAN_MODULE_INTERFACE=OFF -DSUNDIALS_BUILD_WITH_MONITORING=OFF)
   # What the installed libraries were built from: another tarball, compiler or argument
   # rebuilds them. The stamp is written after the install (success) or after a failure.
-  string(SHA256 _ws_stamp_text "${_ws_hash};${CMAKE_C_COMPILER};${CMAKE_C_COMPILER_VERSION};${_ws_args}")
+  string(SHA256 _ws_stamp_text
+         "${_ws_hash};${CMAKE_C_COMPILER};${CMAKE_C_COMPILER_VERSION};${_ws_args}")
   set(_ws_ok_stamp "${_ws_prefix}/built-${_ws_stamp_text}")
   set(_ws_failed_stamp "${_ws_prefix}/failed-${_ws_stamp_text}")
   if(EXISTS "${_ws_failed_stamp}")

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Debian's source package of the installed libsundials-dev, into third_party/sundials/<version>/,
-# where CMake finds it: the upstream tarball (sundials_<upstream>.orig.tar.*), from which CMake builds
-# CVODES and ARKODE with optimisation (cmake/sundials_optimised.cmake), and SUNDIALS' own dense
-# LU (src/sundials/sundials_dense.c, for src/sundials_dense_opt.c). Debian builds the library
+# where CMake finds it: the upstream tarball (sundials_<upstream>.orig.tar.xz), from which CMake
+# builds CVODES and ARKODE with optimisation (cmake/sundials_optimised.cmake), and SUNDIALS' own
+# dense LU (src/sundials/sundials_dense.c, for src/sundials_dense_opt.c). Debian builds the library
 # without optimisation (its rules pass -DCMAKE_C_FLAGS=-fcommon and no build type, so dpkg's
 # -O2 never reaches the compiler); compiled with optimisation and without contraction, the same
 # source performs the same IEEE operations in the same order: the same bits
@@ -16,7 +16,8 @@ set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 version="$(dpkg-query -W -f='${Version}' libsundials-dev 2>/dev/null)" || exit 0
 dest="$root/third_party/sundials/$version"
-[[ -f "$dest/sundials_dense.c" ]] && compgen -G "$dest/sundials_*.orig.tar.[xg]z" > /dev/null && exit 0
+[[ -f "$dest/sundials_dense.c" ]] && compgen -G "$dest/sundials_*.orig.tar.[xg]z" > /dev/null &&
+  exit 0
 
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT

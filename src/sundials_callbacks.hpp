@@ -24,8 +24,8 @@ inline void error(int, const char* module, const char* function, char* msg, void
 
 /// The entries of a serial vector: NV_DATA_S, not N_VGetArrayPointer (the library's generic
 /// call and the serial vector's, both compiled at -O0 in Debian's libraries: about 20
-/// instructions per call, 211 000 calls in a sampled paper run). Every vector the integrators pass to these callbacks is a
-/// serial vector (a clone of the state).
+/// instructions per call, 211 000 calls in a sampled paper run). Every vector the integrators
+/// pass to these callbacks is a serial vector (a clone of the state).
 inline double* data(N_Vector v) { return NV_DATA_S(v); }
 
 /// y' = f(t, y). A non-finite derivative is recoverable (the solver retries a smaller step).

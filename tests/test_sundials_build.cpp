@@ -49,12 +49,12 @@ struct Cvodes {
 };
 
 Cvodes linked() {
-  return {SUNContext_Create,    SUNContext_Free,    N_VNew_Serial,      N_VDestroy,
-          SUNDenseMatrix,       SUNMatDestroy,      SUNLinSol_Dense,    SUNLinSolFree,
-          CVodeCreate,          CVodeInit,          CVodeSStolerances,  CVodeSetLinearSolver,
-          CVodeSetUserData,     CVodeSetMaxNumSteps,  CVodeRootInit,      CVode,              CVodeGetDky,
-          CVodeGetNumSteps,     CVodeGetNumRhsEvals, CVodeGetNumJacEvals, CVodeGetNumLinSolvSetups,
-          CVodeGetNumGEvals,    CVodeFree};
+  return {SUNContext_Create, SUNContext_Free,  N_VNew_Serial,       N_VDestroy,
+          SUNDenseMatrix,    SUNMatDestroy,    SUNLinSol_Dense,     SUNLinSolFree,
+          CVodeCreate,       CVodeInit,        CVodeSStolerances,   CVodeSetLinearSolver,
+          CVodeSetUserData,  CVodeSetMaxNumSteps, CVodeRootInit,    CVode,
+          CVodeGetDky,       CVodeGetNumSteps, CVodeGetNumRhsEvals, CVodeGetNumJacEvals,
+          CVodeGetNumLinSolvSetups, CVodeGetNumGEvals, CVodeFree};
 }
 
 // Debian's libsundials_cvodes.so (self-contained: the generic layer, the serial vector, the dense
