@@ -104,9 +104,9 @@ struct Loaded {
   }
 };
 
-// The test problem: a stiff linear system y' = A y + sin(3t) e (a random A with eigenvalues
-// from -1 to -1e4, n = 42 as the rig's adaptive closed loop, and n = 17 for the vector loops'
-// remainders) with a nonlinear term, and a root function that crosses zero several times.
+// The test problem: a stiff system y' = A y - 0.1 y.^2 + sin(3t) e_1 (A: diagonal rates from -1
+// to -1e4 with random couplings; n = 42 as the rig's adaptive closed loop, and n = 17 for the
+// vectorised loops' remainders), with two root functions.
 struct Problem {
   int n;
   std::vector<double> a;  // column-major
