@@ -283,6 +283,22 @@ TEST(FastKernels, MatrixCopyAndScaleAddIdentityHaveTheLibrarysBits) {
 // the flags the same bits, on a random well-scaled matrix and on a singular one.
 TEST(FastKernels, DenseLuHasTheLibrarysBits) {
   Ctx c;
+#ifndef WIRESIM_SUNDIALS_DENSE_OPT
+  {  // nothing to compare: the dense solver keeps the library's routines (and nothing leaks)
+    N_Vector y = N_VNew_Serial(4, c.ctx);
+    SUNMatrix a = SUNDenseMatrix(4, 4, c.ctx);
+    SUNLinearSolver ls = SUNLinSol_Dense(y, a, c.ctx);
+    const bool optimised = sundials_fast::use_fast_dense_solver(ls);
+    SUNLinSolFree(ls);
+    SUNMatDestroy(a);
+    N_VDestroy(y);
+    EXPECT_FALSE(optimised);
+  }
+  GTEST_SKIP() << "no separate optimised dense LU in this build: either SUNDIALS itself is built "
+                  "with optimisation from Debian's source (cmake/sundials_optimised.cmake; "
+                  "OptimisedSundials.* checks its bits against Debian's library) or its source "
+                  "was not fetched (scripts/fetch-sundials-source.sh): the library's routines serve";
+#endif
   std::mt19937 rng(17);
   // the sizes of the Newton systems and of their Schur complements (12, 24, 33 - 9, 42), and odd
   // ones for the vectorised loops' remainders
@@ -291,16 +307,7 @@ TEST(FastKernels, DenseLuHasTheLibrarysBits) {
     SUNMatrix a_lib = SUNDenseMatrix(n, n, c.ctx), a_fast = SUNDenseMatrix(n, n, c.ctx);
     SUNLinearSolver lib = SUNLinSol_Dense(y, a_lib, c.ctx),
                     fast = SUNLinSol_Dense(y, a_fast, c.ctx);
-    const bool optimised = sundials_fast::use_fast_dense_solver(fast);
-#ifdef WIRESIM_SUNDIALS_DENSE_OPT
-    EXPECT_TRUE(optimised);
-#else
-    EXPECT_FALSE(optimised);
-    GTEST_SKIP() << "no separate optimised dense LU in this build: either SUNDIALS itself is built "
-                    "with optimisation from Debian's source (cmake/sundials_optimised.cmake; the "
-                    "golden files check its bits) or its source was not fetched "
-                    "(scripts/fetch-sundials-source.sh): the library's routines serve";
-#endif
+    EXPECT_TRUE(sundials_fast::use_fast_dense_solver(fast));
     ASSERT_NE(lib->ops->setup, fast->ops->setup);
     for (int trial = 0; trial < 2; ++trial) {
       random_matrix(a_lib, rng);
