@@ -241,6 +241,12 @@ void BM_RigRunAdaptiveSchur(benchmark::State& st) {
 void BM_RigRunRobustLayer(benchmark::State& st) {
   rig_run(st, ControllerKind::robust, SwitchRealisation::boundary_layer, st.range(0));
 }
+// The same with solver.method = "adams" (an option: on this soft rig Adams is faster and more
+// accurate than BDF, on stiffer rigs slower; docs/performance.md, "Eleventh session").
+void BM_RigRunRobustLayerAdams(benchmark::State& st) {
+  rig_run(st, ControllerKind::robust, SwitchRealisation::boundary_layer, st.range(0),
+          IntegratorMethod::adams);
+}
 void BM_RigRunRobustSampled1k(benchmark::State& st) {
   rig_run(st, ControllerKind::robust, SwitchRealisation::sampled, st.range(0));
 }
@@ -254,6 +260,7 @@ void BM_RigRunRobustSampled1kLayer(benchmark::State& st) {
 BENCHMARK(BM_RigRunAdaptive)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunAdaptiveSchur)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustLayer)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigRunRobustLayerAdams)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustSampled1k)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RigRunRobustSampled1kLayer)->Arg(0)->Unit(benchmark::kMillisecond);
 
