@@ -132,29 +132,27 @@ int main(int argc, char** argv) {
   }
   std::fprintf(out,
                "plant,realisation,method,rtol,error,cpu_s,steps,rhs_evals,status,rms_position\n");
+  // The methods of both plants; the elastic plant also runs BDF with difference quotients.
+  const std::vector<Method> methods = {{"bdf", IntegratorMethod::bdf, false},
+                                       {"adams", IntegratorMethod::adams, false},
+                                       {"erk", IntegratorMethod::erk, false},
+                                       {"dirk", IntegratorMethod::dirk, false}};
+  std::vector<Method> elastic_methods = methods;
+  elastic_methods.insert(elastic_methods.begin() + 1, {"bdf_dq", IntegratorMethod::bdf, true});
   if (which == "all" || which == "ideal")
     sweep(out, "ideal", false,
           {{"adaptive", ControllerKind::adaptive, SwitchRealisation::filippov},
            {"robust_filippov", ControllerKind::robust, SwitchRealisation::filippov},
            {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
            {"robust_sampled_1k", ControllerKind::robust, SwitchRealisation::sampled}},
-          {{"bdf", IntegratorMethod::bdf, false},
-           {"adams", IntegratorMethod::adams, false},
-           {"erk", IntegratorMethod::erk, false},
-           {"dirk", IntegratorMethod::dirk, false}},
-          horizon);
+          methods, horizon);
   if (which == "all" || which == "elastic")
     sweep(out, "elastic", true,
           {{"adaptive", ControllerKind::adaptive, SwitchRealisation::boundary_layer},
            {"robust_boundary_layer", ControllerKind::robust, SwitchRealisation::boundary_layer},
            {"robust_sampled_1k_layer", ControllerKind::robust, SwitchRealisation::sampled,
             SampleSwitching::boundary_layer}},
-          {{"bdf", IntegratorMethod::bdf, false},
-           {"bdf_dq", IntegratorMethod::bdf, true},
-           {"adams", IntegratorMethod::adams, false},
-           {"erk", IntegratorMethod::erk, false},
-           {"dirk", IntegratorMethod::dirk, false}},
-          horizon);
+          elastic_methods, horizon);
   if (out != stdout) std::fclose(out);
   return 0;
 }

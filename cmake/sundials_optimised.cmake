@@ -46,6 +46,16 @@ function(_ws_under path dir out)
   endif()
 endfunction()
 
+# One step of the build below, run only while the steps before it succeeded (_ws_rc 0 in the
+# caller): its output in <prefix>/<name>.log, its result in _ws_rc, its log in _ws_log.
+macro(_ws_step name dir)
+  if(_ws_rc EQUAL 0)
+    set(_ws_log "${_ws_prefix}/${name}.log")
+    execute_process(COMMAND ${ARGN} WORKING_DIRECTORY "${dir}" RESULT_VARIABLE _ws_rc
+                    OUTPUT_FILE "${_ws_log}" ERROR_FILE "${_ws_log}")
+  endif()
+endmacro()
+
 set(_ws_compiler_ok FALSE)
 if(CMAKE_C_COMPILER_ID MATCHES "^(GNU|Clang|AppleClang)$")
   set(_ws_compiler_ok TRUE)
@@ -82,34 +92,18 @@ if(WIRESIM_SUNDIALS_FROM_SOURCE AND WIRESIM_SUNDIALS_DEB_VERSION AND _ws_tarball
     if(CCACHE_PROGRAM)
       set(_ws_launcher "-DCMAKE_C_COMPILER_LAUNCHER=${CCACHE_PROGRAM}")
     endif()
-    set(_ws_log "${_ws_prefix}/extract.log")
-    execute_process(COMMAND "${CMAKE_COMMAND}" -E tar xf "${_ws_tarball}"
-                    WORKING_DIRECTORY "${_ws_prefix}/src" RESULT_VARIABLE _ws_rc
-                    OUTPUT_FILE "${_ws_log}" ERROR_FILE "${_ws_log}")
+    cmake_host_system_information(RESULT _ws_cores QUERY NUMBER_OF_LOGICAL_CORES)
+    set(_ws_rc 0)
+    _ws_step(extract "${_ws_prefix}/src" "${CMAKE_COMMAND}" -E tar xf "${_ws_tarball}")
     file(GLOB _ws_source_dir LIST_DIRECTORIES true "${_ws_prefix}/src/sundials-*")
     if(_ws_rc EQUAL 0 AND NOT EXISTS "${_ws_source_dir}/CMakeLists.txt")
       set(_ws_rc "no sundials-*/CMakeLists.txt in the tarball")
     endif()
-    if(_ws_rc EQUAL 0)
-      set(_ws_log "${_ws_prefix}/configure.log")
-      execute_process(
-        COMMAND "${CMAKE_COMMAND}" -S "${_ws_source_dir}" -B "${_ws_prefix}/build"
-                ${_ws_launcher} ${_ws_args}
-        RESULT_VARIABLE _ws_rc OUTPUT_FILE "${_ws_log}" ERROR_FILE "${_ws_log}")
-    endif()
-    if(_ws_rc EQUAL 0)
-      set(_ws_log "${_ws_prefix}/build.log")
-      cmake_host_system_information(RESULT _ws_cores QUERY NUMBER_OF_LOGICAL_CORES)
-      execute_process(
-        COMMAND "${CMAKE_COMMAND}" --build "${_ws_prefix}/build" --parallel ${_ws_cores}
-        RESULT_VARIABLE _ws_rc OUTPUT_FILE "${_ws_log}" ERROR_FILE "${_ws_log}")
-    endif()
-    if(_ws_rc EQUAL 0)
-      set(_ws_log "${_ws_prefix}/install.log")
-      execute_process(
-        COMMAND "${CMAKE_COMMAND}" --install "${_ws_prefix}/build"
-        RESULT_VARIABLE _ws_rc OUTPUT_FILE "${_ws_log}" ERROR_FILE "${_ws_log}")
-    endif()
+    _ws_step(configure "${_ws_prefix}" "${CMAKE_COMMAND}" -S "${_ws_source_dir}"
+             -B "${_ws_prefix}/build" ${_ws_launcher} ${_ws_args})
+    _ws_step(build "${_ws_prefix}" "${CMAKE_COMMAND}" --build "${_ws_prefix}/build"
+             --parallel ${_ws_cores})
+    _ws_step(install "${_ws_prefix}" "${CMAKE_COMMAND}" --install "${_ws_prefix}/build")
     if(_ws_rc EQUAL 0 AND EXISTS "${_ws_package_dir}/SUNDIALSConfig.cmake")
       file(WRITE "${_ws_ok_stamp}" "${_ws_tarball}\n")
       file(REMOVE_RECURSE "${_ws_prefix}/src")  # 80 MB of sources the libraries no longer need
